@@ -1,0 +1,1 @@
+"""One module per ``mavcal`` subcommand; each defines ``command``."""

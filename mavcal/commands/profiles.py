@@ -1,0 +1,41 @@
+"""``mavcal profiles list|show``: the motor profiles mavcal ships and reads."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+from ..profiles import load_profile, shipped_profiles
+
+
+@click.group(name="profiles")
+def command() -> None:
+    """List and show motor profiles (shipped by name, or any profile file by path)."""
+
+
+@command.command(name="list")
+def list_profiles() -> None:
+    """List the shipped profiles."""
+    for name in shipped_profiles():
+        p = load_profile(name)
+        m = p.motor
+        click.echo(f"{name:<14} {m.slots}N{m.poles}P  cogging order {m.cogging_fundamental:<4} {p.description}")
+
+
+@command.command(name="show")
+@click.argument("profile")
+@click.option("--json", "as_json", is_flag=True, help="Print the resolved profile as JSON.")
+def show(profile: str, as_json: bool) -> None:
+    """Validate PROFILE (name or path) and print it resolved to SI units."""
+    doc = load_profile(profile).to_document()
+    if as_json:
+        click.echo(json.dumps(doc, indent=2))
+        return
+    for section, body in doc.items():
+        rows = body if isinstance(body, list) else [body]
+        for row in rows:
+            click.echo(f"[[{section}]]" if isinstance(body, list) else f"[{section}]")
+            for key, value in row.items():
+                click.echo(f"{key} = {json.dumps(value)}")
+            click.echo("")

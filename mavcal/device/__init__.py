@@ -1,0 +1,25 @@
+"""Devices: the transport-independent interface and the URL -> backend registry."""
+
+from .base import (
+    SAMPLE_DTYPE,
+    Capability,
+    CompensationTable,
+    ControlMode,
+    Device,
+    DeviceDisconnected,
+    DeviceError,
+    DeviceFault,
+    DeviceInfo,
+    DeviceProtocolError,
+    DeviceTimeout,
+    DeviceUnsupported,
+    Fault,
+    Gains,
+)
+from .registry import DeviceURL, backends, open_device, register_backend
+
+__all__ = [
+    "SAMPLE_DTYPE", "Capability", "CompensationTable", "ControlMode", "Device", "DeviceDisconnected",
+    "DeviceError", "DeviceFault", "DeviceInfo", "DeviceProtocolError", "DeviceTimeout",
+    "DeviceUnsupported", "DeviceURL", "Fault", "Gains", "backends", "open_device", "register_backend",
+]

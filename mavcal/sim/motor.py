@@ -1,0 +1,186 @@
+"""The simulated driver firmware: one motor unit, its controllers, table and faults.
+
+:class:`SimMotor` is what the ``sim://`` device and the protocol servers drive. It keeps its
+own simulated clock; nothing here reads wall-clock time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..profiles import Profile
+from . import kernel as k
+from .unit import UnitTruth, draw_unit
+
+
+class SimMotor:
+    """A simulated motor + driver. ``seed`` picks the noise sequence, ``unit`` the motor."""
+
+    def __init__(self, profile: Profile, unit: int = 0, seed: int = 0):
+        self.profile = profile
+        self.truth: UnitTruth = draw_unit(profile, unit)
+        self.seed = seed
+        self.dt_s = 1.0 / profile.controller.loop_rate_hz
+        self._params = self._build_params()
+        self._state = np.zeros(k.N_STATE)
+        self._state[k.S_TEMP] = profile.thermal.ambient_c
+        self._state[k.S_STUCK] = 1.0
+        # Start at a unit-specific resting angle, already estimated by the PLL.
+        start = np.random.default_rng([seed, unit, 7]).uniform(0.0, 2.0 * math.pi)
+        self._state[k.S_THETA] = start
+        self._state[k.S_POS_EST] = float(self.truth.encoder_angle(start))
+        self._rng = np.array([np.uint64(seed * 1_000_003 + unit * 7919 + 12345)], dtype=np.uint64)
+        self._cog = (
+            self.truth.cogging_orders.astype(np.float64),
+            self.truth.cogging_amplitudes_nm.astype(np.float64),
+            self.truth.cogging_phases_rad.astype(np.float64),
+        )
+        self._table = np.zeros(2)
+        self._last = np.zeros((1, k.N_OUT))
+        self.run_steps(1)
+
+    def _build_params(self) -> np.ndarray:
+        pr, t = self.profile, self.truth
+        c, d = pr.controller, pr.driver
+        p = np.zeros(k.N_PARAM)
+        p[k.P_DT] = self.dt_s
+        p[k.P_INERTIA] = pr.motor.inertia_kg_m2
+        p[k.P_KT] = t.kt_nm_per_a
+        p[k.P_MAGNET_TC] = pr.motor.magnet_temp_coeff_per_k
+        p[k.P_R0] = pr.motor.phase_resistance_ohm
+        p[k.P_RTH] = pr.thermal.thermal_resistance_k_per_w
+        p[k.P_CTH] = pr.thermal.thermal_capacitance_j_per_k
+        p[k.P_TAMB] = pr.thermal.ambient_c
+        p[k.P_STICTION] = t.stiction_nm
+        p[k.P_COULOMB] = t.coulomb_nm
+        p[k.P_VISCOUS] = t.viscous_nm_s_per_rad
+        p[k.P_STRIBECK] = pr.friction.stribeck_velocity_rad_s
+        p[k.P_GRAVITY] = t.gravity_torque_nm
+        p[k.P_GRAVITY_PHASE] = t.gravity_phase_rad
+        p[k.P_CPR] = pr.encoder.cpr
+        p[k.P_ENC_NOISE] = pr.encoder.noise_counts
+        p[k.P_ECC] = t.eccentricity_rad
+        p[k.P_ECC_PHASE] = t.eccentricity_phase_rad
+        # PLL gains as motor firmware sets them: critically damped at the given bandwidth.
+        bw = 2.0 * math.pi * c.vel_estimator_bandwidth_hz
+        p[k.P_PLL_KP] = 2.0 * bw
+        p[k.P_PLL_KI] = bw * bw
+        p[k.P_CURRENT_ALPHA] = 1.0 - math.exp(-2.0 * math.pi * c.current_bandwidth_hz * self.dt_s)
+        p[k.P_CURRENT_BW] = 2.0 * math.pi * c.current_bandwidth_hz
+        p[k.P_CURRENT_LIMIT] = pr.limits.current_a
+        p[k.P_OC_TRIP] = pr.limits.overcurrent_trip_a
+        p[k.P_TEMP_LIMIT] = pr.limits.temperature_c
+        p[k.P_POS_ERR_LIMIT] = pr.limits.position_error_rad
+        p[k.P_POLE_PAIRS] = pr.motor.pole_pairs
+        p[k.P_RIPPLE6] = d.torque_ripple_6x_fraction
+        p[k.P_RIPPLE12] = d.torque_ripple_12x_fraction
+        p[k.P_RIPPLE6_PHASE], p[k.P_RIPPLE12_PHASE] = t.ripple_phases_rad
+        r = pr.motor.phase_resistance_ohm
+        # Dead time: a voltage error V_bus * t_dead * f_pwm, seen as current through R.
+        p[k.P_DEADTIME_A] = d.bus_voltage_v * d.deadtime_s * d.pwm_frequency_hz / r
+        # PWM resolution: one duty step of voltage, dithered by the current loop; the
+        # resulting current ripple is bounded by the winding's L over one PWM period.
+        dv = d.bus_voltage_v / d.pwm_resolution_counts
+        p[k.P_PWM_DITHER_A] = 0.5 * min(dv / r, dv / (pr.motor.phase_inductance_h * d.pwm_frequency_hz))
+        p[k.P_CURRENT_NOISE] = d.current_noise_a
+        p[k.P_VBUS] = d.bus_voltage_v
+        self.set_gains(c.pos_gain_per_s, c.vel_gain_a_s_per_rad, c.vel_integrator_gain_a_per_rad, p)
+        return p
+
+    # --- firmware commands ------------------------------------------------------------
+    def set_gains(self, pos_gain: float, vel_gain: float, vel_integrator_gain: float, params=None) -> None:
+        p = self._params if params is None else params
+        p[k.P_POS_GAIN], p[k.P_VEL_GAIN], p[k.P_VEL_INT_GAIN] = pos_gain, vel_gain, vel_integrator_gain
+
+    @property
+    def gains(self) -> tuple[float, float, float]:
+        p = self._params
+        return float(p[k.P_POS_GAIN]), float(p[k.P_VEL_GAIN]), float(p[k.P_VEL_INT_GAIN])
+
+    @property
+    def armed(self) -> bool:
+        return self._state[k.S_ARMED] > 0.5
+
+    @property
+    def mode(self) -> int:
+        return int(self._state[k.S_MODE])
+
+    @property
+    def faults(self) -> int:
+        return int(self._state[k.S_FAULT])
+
+    @property
+    def time_s(self) -> float:
+        return float(self._state[k.S_TIME])
+
+    def arm(self, mode: int) -> None:
+        """Energize in ``mode``; the position setpoint starts where the rotor is."""
+        s = self._state
+        if s[k.S_FAULT] != 0:
+            return
+        s[k.S_MODE] = mode
+        s[k.S_POS_SP] = s[k.S_POS_EST]
+        s[k.S_VEL_SP] = 0.0
+        s[k.S_EFFORT_SP] = 0.0
+        s[k.S_VEL_INT] = 0.0
+        s[k.S_ARMED] = 1.0
+
+    def disarm(self) -> None:
+        self._state[k.S_ARMED] = 0.0
+        self._state[k.S_VEL_INT] = 0.0
+
+    def set_mode(self, mode: int) -> None:
+        if self.armed:
+            self.arm(mode)
+        else:
+            self._state[k.S_MODE] = mode
+
+    def set_position(self, angle_rad: float, velocity_rad_s: float = 0.0, effort_ff: float = 0.0) -> None:
+        s = self._state
+        s[k.S_POS_SP], s[k.S_VEL_SP], s[k.S_EFFORT_SP] = angle_rad, velocity_rad_s, effort_ff
+
+    def set_velocity(self, velocity_rad_s: float) -> None:
+        self._state[k.S_VEL_SP] = velocity_rad_s
+        self._state[k.S_EFFORT_SP] = 0.0
+
+    def set_effort(self, effort: float) -> None:
+        self._state[k.S_EFFORT_SP] = effort
+
+    def set_table(self, values: np.ndarray | None) -> None:
+        self._table = np.zeros(2) if values is None else np.ascontiguousarray(values, dtype=np.float64)
+
+    def set_compensation(self, enabled: bool) -> None:
+        self._state[k.S_COMP_ON] = 1.0 if enabled else 0.0
+
+    @property
+    def compensation_enabled(self) -> bool:
+        return self._state[k.S_COMP_ON] > 0.5
+
+    def clear_faults(self) -> None:
+        self._state[k.S_FAULT] = 0.0
+
+    def inject_overcurrent(self) -> None:
+        """Test hook: the next current reading exceeds the trip level (the driver must trip)."""
+        self._state[k.S_INJECT_OC] = 1.0
+
+    # --- running ----------------------------------------------------------------------
+    def run_steps(self, n_steps: int, decimation: int = 1) -> np.ndarray:
+        """Run ``n_steps`` control cycles; return every ``decimation``-th as rows of ``kernel.O_*``."""
+        out = np.empty((n_steps // decimation, k.N_OUT))
+        rows = k.run(self._state, self._params, *self._cog, self._table, self._rng, n_steps, decimation, out)
+        if rows:
+            self._last = out[rows - 1 : rows]
+        return out[:rows]
+
+    def last_sample(self) -> np.ndarray:
+        return self._last[0].copy()
+
+    @property
+    def true_angle_rad(self) -> float:
+        return float(self._state[k.S_THETA])
+
+    @property
+    def true_velocity_rad_s(self) -> float:
+        return float(self._state[k.S_OMEGA])

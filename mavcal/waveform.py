@@ -1,0 +1,55 @@
+"""A cogging waveform: effort measured against rotor angle, the common input of ``fit``.
+
+Every source (mavcal MCAP recordings of holds or sweeps, CSV from a torque sensor, an ODrive
+``.npy`` map dump) is read into :class:`Waveform`; the analysis never sees file formats.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .angles import AngleFrame
+
+
+@dataclass
+class Waveform:
+    """Samples of effort vs angle. All arrays have one entry per sample (or hold point).
+
+    ``direction`` is the approach / travel direction (+1 forward, -1 backward) and is what
+    separates friction from cogging. For hold data, ``effort_std`` and ``n_samples`` carry
+    the spread inside each hold; for sweeps, ``velocity_rad_s`` and ``time_s`` allow
+    correcting the inertial and viscous terms.
+    """
+
+    angle_rad: np.ndarray  # measured mechanical angle in ``frame`` (may be multi-turn)
+    direction: np.ndarray  # +1 / -1
+    effort: np.ndarray  # in ``effort_unit``
+    effort_unit: str  # "A", "Nm" or "duty"
+    kind: str  # "hold" or "sweep" (or "map" for a one-value-per-position import)
+    source: str  # file the data came from
+    frame: AngleFrame = field(default_factory=AngleFrame)
+    time_s: np.ndarray | None = None
+    velocity_rad_s: np.ndarray | None = None
+    effort_std: np.ndarray | None = None
+    n_samples: np.ndarray | None = None
+    temperature_c: np.ndarray | None = None
+    metadata: dict = field(default_factory=dict)  # profile, device info, method... if known
+
+    def __post_init__(self):
+        self.angle_rad = np.asarray(self.angle_rad, dtype=float)
+        self.direction = np.asarray(self.direction, dtype=np.int8)
+        self.effort = np.asarray(self.effort, dtype=float)
+        n = self.angle_rad.size
+        for name in ("direction", "effort", "time_s", "velocity_rad_s", "effort_std", "n_samples", "temperature_c"):
+            value = getattr(self, name)
+            if value is not None and np.asarray(value).shape != (n,):
+                raise ValueError(f"waveform {name} has {np.asarray(value).size} entries, angle has {n}")
+
+    def __len__(self) -> int:
+        return int(self.angle_rad.size)
+
+    @property
+    def directions(self) -> set[int]:
+        return set(np.unique(self.direction).tolist())
