@@ -9,7 +9,7 @@ Plant, per cycle (semi-implicit Euler at the firmware loop rate):
 with τ_hold = cogging (scaled by magnet strength squared) + gravity load; friction is the
 Karnopp stick-slip model: stuck while |drive torque| <= stiction, else Coulomb + Stribeck +
 viscous. Firmware: encoder (quantization, eccentricity, noise) -> PLL estimator -> position P
--> velocity PI -> feedforward table -> current limit -> first-order current loop with PWM
+-> velocity PI -> feedforward table -> current limit (and the bus voltage against back-EMF) -> first-order current loop with PWM
 resolution dither and dead-time residual -> faults that disarm.
 """
 
@@ -143,6 +143,9 @@ def run(state, p, cog_orders, cog_amps, cog_phases, table, rng, n_steps, decimat
                 feedback = p[P_VEL_GAIN] * vel_err + state[S_VEL_INT] + state[S_EFFORT_SP]
             if state[S_COMP_ON] > 0.5:
                 feedforward = table_lookup(table, angle)
+            # The bridge can only drive current against back-EMF up to its phase voltage.
+            headroom = max(0.0, (p[P_VBUS] / math.sqrt(3.0) - abs(omega) * p[P_KT] / 1.5) / p[P_R0])
+            limit = min(limit, headroom)
             i_cmd = min(max(feedback + feedforward, -limit), limit)
 
         # Current loop: first-order lag, PWM-resolution dither, dead-time residual the loop

@@ -39,6 +39,9 @@ class SimMotor:
         )
         self._table = np.zeros(2)
         self._last = np.zeros((1, k.N_OUT))
+        # Let the unpowered rotor fall into a cogging detent, then start the clock at zero.
+        self.run_steps(int(round(0.5 / self.dt_s)), decimation=int(round(0.5 / self.dt_s)))
+        self._state[k.S_TIME] = 0.0
         self.run_steps(1)
 
     def _build_params(self) -> np.ndarray:
