@@ -1,0 +1,47 @@
+"""Table writers, one module per format; every file is written atomically.
+
+``write_table(table, path, fmt)`` with ``fmt`` one of :data:`FORMATS`: ``c`` (header),
+``json`` (what ``load_table`` reads), ``csv``, ``bin`` (bootloader image), ``moteus``
+(``conf set`` lines), ``odrive`` (3600-float list). The vendor formats resample the table
+at the vendor's own positions and units (see ``docs/tables.md`` for what each loses).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..errors import InputError
+from ..fileio import atomic_write
+from ..table import LookupTable
+from . import binary, c_header, csv_table, json_table, moteus, odrive
+from .c_header import DEFAULT_NAME
+
+FORMATS = ("c", "json", "csv", "bin", "moteus", "odrive")
+VENDOR_FORMATS = {"moteus": moteus, "odrive": odrive}
+_BY_SUFFIX = {".h": "c", ".json": "json", ".csv": "csv", ".bin": "bin"}
+
+
+def format_for_path(path: str | Path) -> str:
+    """The format a file name implies (``.h``, ``.json``, ``.csv``, ``.bin``)."""
+    fmt = _BY_SUFFIX.get(Path(path).suffix.lower())
+    if fmt is None:
+        raise InputError(f"{path}: cannot tell the format from the file name; pass --format ({', '.join(FORMATS)})")
+    return fmt
+
+
+def render_table(table: LookupTable, fmt: str, name: str = DEFAULT_NAME) -> bytes:
+    """The file contents of ``table`` in ``fmt`` (``name``: the C identifier prefix)."""
+    if fmt == "c":
+        return c_header.render(table, name)
+    writers = {"json": json_table, "csv": csv_table, "bin": binary, **VENDOR_FORMATS}
+    if fmt not in writers:
+        raise InputError(f"unknown table format {fmt!r} (one of {', '.join(FORMATS)})")
+    return writers[fmt].render(table)
+
+
+def write_table(table: LookupTable, path: str | Path, fmt: str, name: str = DEFAULT_NAME) -> Path:
+    """Render, then write atomically: never a half-written table on disk."""
+    return atomic_write(path, render_table(table, fmt, name))
+
+
+__all__ = ["DEFAULT_NAME", "FORMATS", "VENDOR_FORMATS", "format_for_path", "render_table", "write_table"]

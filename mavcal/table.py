@@ -1,0 +1,492 @@
+"""The firmware lookup table: a cogging model sampled, sized, quantized and checked.
+
+Semantics (fixed, documented in ``docs/tables.md``): ``values[i]`` is the feedforward effort
+[``units``] the firmware ADDS to its controller output when the measured mechanical angle is
+``2*pi*i/size`` rad in the model's encoder frame; between entries it interpolates linearly,
+wrapping at one revolution. Integer tables store ``stored[i]`` with ``values[i] = stored[i] *
+scale``.
+
+API (what ``export-table``, ``verify`` and ``calibrate`` call)::
+
+    table = build_table(model, size="auto", dtype="float32", units=None, max_interp_error=0.01)
+    table.budget                     # ErrorBudget vs the model, in table units
+    table.evaluate(angle_rad)        # physical effort, interpolated as firmware and simulator do
+    table.lookup_counts(raw_counts)  # exactly what the generated C integer path returns
+    table.to_compensation_table("A") # mavcal.device.CompensationTable for Device.upload_table
+    table.crc32                      # CRC-32 of the little-endian payload (C, bin and JSON agree)
+    table = load_table("table.json") # the JSON export form; checks schema, version and crc32
+    mavcal.export.write_table(table, path, fmt)   # c, json, csv, bin, moteus, odrive
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import zlib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from . import __version__
+from .angles import AngleFrame
+from .device.base import CompensationTable
+from .errors import InputError
+from .model import CoggingModel
+
+SCHEMA = "mavcal.cogging-table"
+VERSION = 1
+SEMANTICS = (
+    "values[i] = stored[i] * scale is the feedforward effort [units] added to the controller output "
+    "at measured mechanical angle 2*pi*i/size rad in angle_frame; linear interpolation, wrapping at one revolution"
+)
+UNITS = ("A", "Nm", "duty")
+MIN_SIZE = 2
+MAX_SIZE = 65536  # 256 kB as float32: larger than any motor-driver table needs
+DEFAULT_MAX_INTERP_ERROR = 0.01  # of cogging RMS
+MIN_GRID_POINTS = 65536  # dense grid per revolution the errors are measured on
+FLOAT32_EPS = 2.0**-24  # unit roundoff of float32
+
+
+@dataclass(frozen=True)
+class StorageType:
+    """How the table entries are stored: numpy dtype (little-endian), C type, binary code."""
+
+    name: str
+    numpy: str
+    c_type: str
+    code: int
+    int_max: int | None  # symmetric integer range +-int_max; None for floating point
+
+    @property
+    def itemsize(self) -> int:
+        return np.dtype(self.numpy).itemsize
+
+
+DTYPES = {
+    "float32": StorageType("float32", "<f4", "float", 1, None),
+    "int16": StorageType("int16", "<i2", "int16_t", 2, 32767),
+    "int8": StorageType("int8", "i1", "int8_t", 3, 127),
+}
+
+
+@dataclass(frozen=True)
+class MotorConstants:
+    """What converting between effort units needs.
+
+    A <-> Nm: ``Nm = A * kt``. duty is the fraction of bus voltage a voltage-mode driver
+    applies; at low speed the winding is resistive, so ``duty = A * R / V_bus`` (back-EMF and
+    inductance neglected: a duty table is a standstill/low-speed table).
+    """
+
+    kt_nm_per_a: float | None = None
+    bus_voltage_v: float | None = None
+    phase_resistance_ohm: float | None = None
+
+    def amps_per(self, unit: str) -> float:
+        """Current [A] that one ``unit`` of effort stands for."""
+        if unit == "A":
+            return 1.0
+        if unit == "Nm":
+            if not self.kt_nm_per_a:
+                raise InputError("converting between A and Nm needs the torque constant kt, which the model does not record")
+            return 1.0 / self.kt_nm_per_a
+        if unit == "duty":
+            if not (self.bus_voltage_v and self.phase_resistance_ohm):
+                raise InputError("converting to or from duty needs the bus voltage and the phase resistance: "
+                                 "pass --bus-voltage and --phase-resistance")
+            return self.bus_voltage_v / self.phase_resistance_ohm
+        raise InputError(f"unknown effort unit {unit!r} (one of {', '.join(UNITS)})")
+
+    def factor(self, from_unit: str, to_unit: str) -> float:
+        """Multiply an effort in ``from_unit`` by this to get it in ``to_unit``."""
+        if from_unit == to_unit:
+            return 1.0
+        return self.amps_per(from_unit) / self.amps_per(to_unit)
+
+
+@dataclass(frozen=True)
+class ErrorBudget:
+    """Errors of the table against the cogging model, in the table's units.
+
+    ``interpolation_*``: linear interpolation between exact samples (the size's cost).
+    ``quantization_max``: storage rounding at the entries (the dtype's cost).
+    ``float_evaluation_max``: bound on the float32 arithmetic of the generated C float path
+    (angles within one revolution either side of zero). ``count_rounding_max``: the C integer
+    count path rounds its result to the nearest LSB. ``total_*``: measured ``|table - model|``.
+    All maxima and RMS are over ``grid_points`` evenly spaced angles per revolution.
+    """
+
+    cogging_rms: float
+    target: float  # interpolation target: max_interp_error * cogging_rms
+    interpolation_max: float
+    interpolation_rms: float
+    quantization_max: float
+    float_evaluation_max: float
+    count_rounding_max: float
+    total_max: float
+    total_rms: float
+    grid_points: int
+
+    @property
+    def c_float_tolerance(self) -> float:
+        """Stated bound between the C float path and :meth:`LookupTable.evaluate`."""
+        return self.float_evaluation_max
+
+    @property
+    def c_counts_tolerance(self) -> float:
+        """Stated bound between the C count path and :meth:`LookupTable.evaluate`."""
+        return self.float_evaluation_max + self.count_rounding_max
+
+    def summary_lines(self, units: str) -> list[str]:
+        """A small table for people: each error, absolute and as % of cogging RMS."""
+        rms = self.cogging_rms or float("nan")
+
+        def row(name: str, value: float) -> str:
+            return f"  {name:<28} {value:11.4g} {units:<4} {100.0 * value / rms:8.3f} %"
+
+        return [
+            f"error budget vs model (max over {self.grid_points} angles; cogging RMS {self.cogging_rms:.4g} {units})",
+            row("interpolation", self.interpolation_max),
+            row("interpolation target", self.target),
+            row("quantization (storage)", self.quantization_max),
+            row("float32 evaluation (bound)", self.float_evaluation_max),
+            row("integer path rounding", self.count_rounding_max),
+            row("total, measured", self.total_max),
+            row("total RMS, measured", self.total_rms),
+        ]
+
+
+@dataclass(frozen=True)
+class LookupTable:
+    """A cogging feedforward table as firmware stores it (see the module docstring)."""
+
+    stored: np.ndarray = field(repr=False)  # entries in ``dtype``: integers for int dtypes
+    dtype: str
+    scale: float  # units per LSB: values = stored * scale (1.0 for float32)
+    units: str
+    frame: AngleFrame
+    motor: MotorConstants
+    budget: ErrorBudget
+    quality: dict[str, Any] = field(default_factory=dict)
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def storage(self) -> StorageType:
+        return DTYPES[self.dtype]
+
+    @property
+    def size(self) -> int:
+        return int(self.stored.size)
+
+    @property
+    def values(self) -> np.ndarray:
+        """Physical entries [units], float64."""
+        return self.stored.astype(np.float64) * self.scale
+
+    @property
+    def payload(self) -> bytes:
+        """The entries as little-endian bytes of ``dtype``: what the CRC covers."""
+        return self.stored.astype(self.storage.numpy).tobytes()
+
+    @property
+    def crc32(self) -> int:
+        """CRC-32 (IEEE 802.3, as zlib) of :attr:`payload`."""
+        return zlib.crc32(self.payload)
+
+    def to_compensation_table(self, effort_unit: str) -> CompensationTable:
+        """The physical table in ``effort_unit`` (the device's), for ``Device.upload_table``."""
+        return CompensationTable(self.values * self.motor.factor(self.units, effort_unit), units=effort_unit)
+
+    def evaluate(self, angle_rad: np.ndarray | float) -> np.ndarray:
+        """Feedforward effort [units] at ``angle_rad``: the one interpolation firmware and simulator use."""
+        return self.to_compensation_table(self.units).evaluate(angle_rad)
+
+    @property
+    def cpr(self) -> int:
+        """Encoder counts per revolution of the table's frame (the raw-count lookup needs it)."""
+        if not self.frame.cpr:
+            raise InputError("the table's angle frame has no cpr: the raw-count lookup needs it")
+        return int(self.frame.cpr)
+
+    def count_index(self) -> tuple[int, int]:
+        """``(multiplier, divisor)``: ``index = counts * multiplier / divisor`` in lowest terms."""
+        g = math.gcd(self.size, self.cpr)
+        return self.size // g, self.cpr // g
+
+    def frame_counts(self, raw_counts: np.ndarray | int) -> np.ndarray:
+        """Raw encoder counts -> counts in the table's frame, in ``[0, cpr)`` (zero and direction applied)."""
+        cpr = self.cpr
+        c = np.mod(np.asarray(raw_counts, dtype=np.int64) - self.frame.zero_counts, cpr)
+        return np.mod(-c, cpr) if self.frame.direction < 0 else c
+
+    def lookup_counts(self, raw_counts: np.ndarray | int) -> np.ndarray:
+        """What the generated C ``*_lookup_counts`` returns for ``raw_counts``.
+
+        Integer tables: the interpolated entry in LSB (int64), rounded half away from zero,
+        integer arithmetic only (multiply by ``scale`` for the physical value). float32 tables:
+        the physical value, with integer index and fraction.
+        """
+        mul, div = self.count_index()
+        pos = self.frame_counts(raw_counts) * mul
+        i0, rem = pos // div, pos % div
+        i1 = (i0 + 1) % self.size
+        if self.storage.int_max is None:
+            v = self.stored.astype(np.float64)
+            return v[i0] + (rem / div) * (v[i1] - v[i0])
+        v = self.stored.astype(np.int64)
+        n = (v[i1] - v[i0]) * rem
+        q = (np.abs(n) + div // 2) // div
+        return v[i0] + np.where(n >= 0, q, -q)
+
+    def evaluate_counts(self, raw_counts: np.ndarray | int) -> np.ndarray:
+        """Physical effort [units] the firmware's integer count path yields."""
+        return self.lookup_counts(raw_counts) * self.scale
+
+    def as_dict(self) -> dict[str, Any]:
+        """The JSON export form (``docs/tables.md``)."""
+        if self.storage.int_max is None:
+            values: list = [float(str(v)) for v in self.stored.astype(np.float32)]  # shortest float32 text
+        else:
+            values = [int(v) for v in self.stored]
+        return {
+            "schema": SCHEMA,
+            "version": VERSION,
+            "semantics": SEMANTICS,
+            "size": self.size,
+            "dtype": self.dtype,
+            "scale": self.scale,
+            "units": self.units,
+            "angle_frame": self.frame.as_dict(),
+            "motor": asdict(self.motor),
+            "error_budget": asdict(self.budget),
+            "quality": self.quality,
+            "provenance": self.provenance,
+            "crc32": self.crc32,
+            "values": values,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "table") -> LookupTable:
+        if not isinstance(data, dict) or data.get("schema") != SCHEMA:
+            raise InputError(f"{source}: not a mavcal table (schema {SCHEMA!r} expected)")
+        if data.get("version") != VERSION:
+            raise InputError(f"{source}: table version {data.get('version')!r} is not supported (this mavcal reads {VERSION})")
+        try:
+            dtype = str(data["dtype"])
+            if dtype not in DTYPES:
+                raise ValueError(f"dtype {dtype!r} is not one of {', '.join(DTYPES)}")
+            units = str(data["units"])
+            if units not in UNITS:
+                raise ValueError(f"units {units!r} is not one of {', '.join(UNITS)}")
+            storage = DTYPES[dtype]
+            raw = np.asarray(data["values"], dtype=np.float64)
+            check_size(raw.size)
+            if raw.ndim != 1 or raw.size != int(data["size"]):
+                raise ValueError(f"size {data['size']} but {raw.size} values")
+            if storage.int_max is not None and (np.any(raw != np.rint(raw)) or np.any(np.abs(raw) > storage.int_max)):
+                raise ValueError(f"values are not {dtype} integers within +-{storage.int_max}")
+            scale = float(data["scale"])
+            if not (math.isfinite(scale) and scale > 0.0):
+                raise ValueError("scale must be a positive number")
+            table = cls(
+                stored=raw.astype(storage.numpy),
+                dtype=dtype,
+                scale=scale,
+                units=units,
+                frame=AngleFrame.from_dict(data.get("angle_frame") or {}),
+                motor=MotorConstants(**(data.get("motor") or {})),
+                budget=ErrorBudget(**data["error_budget"]),
+                quality=dict(data.get("quality") or {}),
+                provenance=dict(data.get("provenance") or {}),
+            )
+            crc = int(data["crc32"])
+        except InputError as exc:
+            raise InputError(f"{source}: {exc}") from None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"{source}: malformed table ({exc})") from None
+        if crc != table.crc32:
+            raise InputError(f"{source}: crc32 mismatch (file says 0x{crc:08x}, values give 0x{table.crc32:08x}): corrupt or edited table")
+        return table
+
+
+def load_table(path: str | Path) -> LookupTable:
+    """Read a table written with ``--format json``; checks schema, version, ranges and crc32."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: not a readable JSON table ({exc})") from None
+    return LookupTable.from_dict(data, source=str(path))
+
+
+def check_size(size: int) -> int:
+    """A table size must be a power of two in [MIN_SIZE, MAX_SIZE] (cheap wrapping in firmware)."""
+    if size < MIN_SIZE or size & (size - 1):
+        raise InputError(f"table size {size} is not a power of two >= {MIN_SIZE}")
+    if size > MAX_SIZE:
+        raise InputError(f"table size {size} is too large (at most {MAX_SIZE} entries)")
+    return size
+
+
+def model_effort(model: CoggingModel, units: str, motor: MotorConstants) -> Callable[[np.ndarray], np.ndarray]:
+    """The model's cogging feedforward [units] as a function of angle [rad]."""
+    factor = motor.factor(model.effort_unit, units)
+    return lambda angle_rad: model.evaluate(angle_rad) * factor
+
+
+class _Grid:
+    """The model evaluated on dense grids of angles, each computed once."""
+
+    def __init__(self, effort: Callable[[np.ndarray], np.ndarray]):
+        self.effort = effort
+        self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def for_size(self, size: int) -> tuple[np.ndarray, np.ndarray, int]:
+        """(angles, model effort, points per table interval) with >= 8 points per interval."""
+        points = max(8 * size, MIN_GRID_POINTS)
+        if points not in self._cache:
+            angle = 2.0 * np.pi * np.arange(points) / points
+            self._cache[points] = (angle, self.effort(angle))
+        angle, effort = self._cache[points]
+        return angle, effort, points // size
+
+
+def _interpolation_error(grid: _Grid, size: int) -> tuple[float, float]:
+    """(max, rms) of linear interpolation between exact samples, against the model."""
+    angle, exact, step = grid.for_size(size)
+    err = CompensationTable(exact[::step]).evaluate(angle) - exact
+    return float(np.max(np.abs(err))), float(np.sqrt(np.mean(err**2)))
+
+
+def choose_size(grid: _Grid, target: float) -> int:
+    """The smallest power of two whose interpolation error stays within ``target``."""
+    size = MIN_SIZE
+    while size <= MAX_SIZE:
+        if _interpolation_error(grid, size)[0] <= target:
+            return size
+        size *= 2
+    worst = _interpolation_error(grid, MAX_SIZE)[0]
+    raise InputError(f"no table size up to {MAX_SIZE} meets the interpolation target {target:.3g} "
+                     f"(at {MAX_SIZE}: {worst:.3g}); raise --max-interp-error")
+
+
+def _float32_scale(scale: float) -> float:
+    """The scale as firmware holds it (float32), never smaller than asked (so the range fits)."""
+    s = np.float32(scale)
+    if float(s) < scale:
+        s = np.nextafter(s, np.float32(np.inf))
+    return float(s)
+
+
+def quantize(values: np.ndarray, dtype: str, scale: float | None = None) -> tuple[np.ndarray, float]:
+    """``values`` [units] -> (stored entries, scale [units/LSB]).
+
+    float32: stored as is, scale 1. Integers: symmetric range ``+-int_max``; ``scale=None``
+    picks the finest LSB that holds the range; a given ``scale`` that cannot hold it is an error.
+    """
+    storage = DTYPES[dtype]
+    peak = float(np.max(np.abs(values)))
+    if storage.int_max is None:
+        if scale is not None:
+            raise InputError("--scale applies to integer tables only (int16, int8)")
+        if peak > float(np.finfo(np.float32).max):
+            raise InputError(f"float32 cannot hold the table's range (+-{peak:.3g})")
+        return values.astype(storage.numpy), 1.0
+    if scale is None:
+        scale = _float32_scale(peak / storage.int_max)
+    elif not (math.isfinite(scale) and scale > 0.0):
+        raise InputError(f"--scale must be a positive number, got {scale!r}")
+    else:
+        scale = float(np.float32(scale))
+    counts = np.rint(values / scale)
+    if np.max(np.abs(counts)) > storage.int_max:
+        raise InputError(f"{dtype} with scale {scale:.6g} cannot hold the table's range +-{peak:.6g} "
+                         f"(largest entry {int(np.max(np.abs(counts)))} > {storage.int_max}; "
+                         f"needs scale >= {peak / storage.int_max:.6g})")
+    return counts.astype(storage.numpy), scale
+
+
+def _budget(table_values: np.ndarray, stored_values: np.ndarray, scale: float, dtype: str,
+            grid: _Grid, cogging_rms: float, target: float) -> ErrorBudget:
+    size = table_values.size
+    angle, exact, _ = grid.for_size(size)
+    interp_max, interp_rms = _interpolation_error(grid, size)
+    total = CompensationTable(stored_values).evaluate(angle) - exact
+    peak = float(np.max(np.abs(stored_values)))
+    max_step = float(np.max(np.abs(np.roll(stored_values, -1) - stored_values)))
+    # float path: angle -> turns -> index costs <= 3 float32 roundoffs of a turn (x size in
+    # index units, times the largest step between entries); interpolation and scaling <= 4 of the value.
+    float_eval = max_step * 3.0 * size * FLOAT32_EPS + 4.0 * FLOAT32_EPS * peak
+    return ErrorBudget(
+        cogging_rms=cogging_rms,
+        target=target,
+        interpolation_max=interp_max,
+        interpolation_rms=interp_rms,
+        quantization_max=float(np.max(np.abs(stored_values - table_values))),
+        float_evaluation_max=float_eval,
+        count_rounding_max=0.0 if DTYPES[dtype].int_max is None else 0.5 * scale,
+        total_max=float(np.max(np.abs(total))),
+        total_rms=float(np.sqrt(np.mean(total**2))),
+        grid_points=int(angle.size),
+    )
+
+
+def model_sha256(model: CoggingModel) -> str:
+    """Content hash of a model (its canonical JSON), independent of where the file lives."""
+    return hashlib.sha256(model.to_json().encode("utf-8")).hexdigest()
+
+
+def build_table(
+    model: CoggingModel,
+    size: int | str = "auto",
+    dtype: str = "float32",
+    units: str | None = None,
+    max_interp_error: float = DEFAULT_MAX_INTERP_ERROR,
+    scale: float | None = None,
+    bus_voltage_v: float | None = None,
+    phase_resistance_ohm: float | None = None,
+) -> LookupTable:
+    """Sample ``model`` into a firmware table.
+
+    ``size="auto"``: the smallest power of two whose linear-interpolation error (max over a
+    dense grid) is at most ``max_interp_error`` x the cogging RMS. ``units`` defaults to the
+    model's effort unit; converting needs kt (A <-> Nm) or bus voltage and phase resistance
+    (duty). ``scale`` fixes the LSB of an integer table [units]; by default the finest that
+    holds the range.
+    """
+    if dtype not in DTYPES:
+        raise InputError(f"dtype {dtype!r} is not one of {', '.join(DTYPES)}")
+    units = units or model.effort_unit
+    if units not in UNITS:
+        raise InputError(f"units {units!r} is not one of {', '.join(UNITS)}")
+    if not (math.isfinite(max_interp_error) and max_interp_error > 0.0):
+        raise InputError(f"--max-interp-error must be a positive fraction, got {max_interp_error!r}")
+    if not model.harmonics or model.rms() == 0.0:
+        raise InputError("the model has no cogging harmonics: there is nothing to put in a table")
+    motor = MotorConstants(model.kt_nm_per_a, bus_voltage_v, phase_resistance_ohm)
+    effort = model_effort(model, units, motor)
+    cogging_rms = model.rms() * motor.factor(model.effort_unit, units)
+    target = max_interp_error * cogging_rms
+    grid = _Grid(effort)
+    if size == "auto":
+        n = choose_size(grid, target)
+    else:
+        n = check_size(int(size))
+    _, exact, step = grid.for_size(n)
+    table_values = exact[::step]
+    stored, scale = quantize(table_values, dtype, scale)
+    budget = _budget(table_values, stored.astype(np.float64) * scale, scale, dtype, grid, cogging_rms, target)
+    provenance = {
+        "model_sha256": model_sha256(model),
+        "model": model.provenance,
+        "size_choice": "auto" if size == "auto" else "fixed",
+        "max_interp_error_fraction": max_interp_error,
+        "mavcal_version": __version__,
+    }
+    return LookupTable(stored=stored, dtype=dtype, scale=scale, units=units, frame=model.frame, motor=motor,
+                       budget=budget, quality=dict(model.quality), provenance=provenance)
