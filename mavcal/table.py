@@ -241,10 +241,6 @@ class LookupTable:
         q = (np.abs(n) + div // 2) // div
         return v[i0] + np.where(n >= 0, q, -q)
 
-    def evaluate_counts(self, raw_counts: np.ndarray | int) -> np.ndarray:
-        """Physical effort [units] the firmware's integer count path yields."""
-        return self.lookup_counts(raw_counts) * self.scale
-
     def as_dict(self) -> dict[str, Any]:
         """The JSON export form (``docs/tables.md``)."""
         if self.storage.int_max is None:

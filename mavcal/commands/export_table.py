@@ -113,11 +113,15 @@ def command(model_path, output, fmt, size, dtype, units, name, max_interp_error,
     if size in (None, "auto"):
         click.echo(f"size: auto -> {table.size}, the smallest power of two with interpolation error "
                    f"<= {100.0 * table.provenance['max_interp_error_fraction']:g}% of cogging RMS")
-    click.echo(f"table: {table.size} x {table.dtype} ({table.size * table.storage.itemsize} bytes), units {table.units}, "
+    role = f"table (resampled into the {fmt} map)" if fmt in VENDOR_FORMATS else "table"
+    click.echo(f"{role}: {table.size} x {table.dtype} ({table.size * table.storage.itemsize} bytes), units {table.units}, "
                f"scale {table.scale:.6g} {table.units}/LSB, crc32 0x{table.crc32:08x}")
     for line in b.summary_lines(table.units):
         click.echo(line)
-    if b.total_max > b.target:
+    if b.interpolation_max > b.target:
+        click.echo(f"note: at {table.size} entries interpolation misses the target ({b.target:.3g} {table.units}); "
+                   "--size auto picks the smallest size that meets it")
+    elif b.total_max > b.target:
         click.echo(f"note: total error exceeds the interpolation target ({b.target:.3g} {table.units}): "
                    f"{table.dtype} quantization adds {b.quantization_max:.3g}; a wider dtype avoids it")
     if fmt in VENDOR_FORMATS:
