@@ -234,7 +234,7 @@ def _bad_model(tmp_path, **changes):
 
 @pytest.mark.parametrize("case", [
     "schema", "version", "size-not-power-of-two", "size-too-large", "size-text", "dtype-cannot-hold", "dtype-unknown",
-    "units-need-kt", "duty-needs-bus", "vendor-size", "bad-name", "no-such-model", "not-json", "no-format",
+    "scale-text", "scale-on-float", "units-need-kt", "duty-needs-bus", "vendor-size", "bad-name", "no-such-model", "not-json", "no-format",
 ])
 def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, model_file, case):
     out = tmp_path / "out.h"
@@ -248,6 +248,8 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, model_file, 
         "size-text": lambda: [m, "--size", "big"],
         "dtype-cannot-hold": lambda: [m, "--dtype", "int8", "--scale", "1e-5"],
         "dtype-unknown": lambda: [m, "--dtype", "int32"],
+        "scale-text": lambda: [m, "--dtype", "int16", "--scale", "tiny"],
+        "scale-on-float": lambda: [m, "--scale", "1e-6"],
         "units-need-kt": lambda: [_bad_model(tmp_path, motor={"slots": 12, "poles": 14, "kt_nm_per_a": None}), "--units", "Nm"],
         "duty-needs-bus": lambda: [m, "--units", "duty"],
         "vendor-size": lambda: [m, "--format", "moteus", "--size", "64"],

@@ -42,6 +42,15 @@ def _fraction(text: str) -> float:
     return value
 
 
+def _number(text: str | None, flag: str) -> float | None:
+    if text is None:
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise InputError(f"{flag} {text!r} is not a number") from None
+
+
 def _quantity(text: str | None, unit: str, flag: str) -> float | None:
     if text is None:
         return None
@@ -75,7 +84,7 @@ def _vendor_error(model: CoggingModel, table: LookupTable, fmt: str) -> tuple[fl
 @click.option("--name", default=DEFAULT_NAME, show_default=True, help="C identifier prefix (format c).")
 @click.option("--max-interp-error", default="1%", show_default=True,
               help="Interpolation error target for --size auto: fraction or % of cogging RMS (max over angle).")
-@click.option("--scale", type=float, help="LSB of an integer table in --units (default: finest that holds the range).")
+@click.option("--scale", metavar="LSB", help="LSB of an integer table in --units (default: finest that holds the range).")
 @click.option("--bus-voltage", metavar="'12 V'", help="Bus voltage, for duty tables.")
 @click.option("--phase-resistance", metavar="'10 ohm'", help="Phase resistance, for duty tables.")
 def command(model_path, output, fmt, size, dtype, units, name, max_interp_error, scale, bus_voltage, phase_resistance):
@@ -104,7 +113,7 @@ def command(model_path, output, fmt, size, dtype, units, name, max_interp_error,
         dtype=dtype or "float32",
         units=units,
         max_interp_error=_fraction(max_interp_error),
-        scale=scale,
+        scale=_number(scale, "--scale"),
         bus_voltage_v=_quantity(bus_voltage, "V", "--bus-voltage"),
         phase_resistance_ohm=_quantity(phase_resistance, "ohm", "--phase-resistance"),
     )
