@@ -8,6 +8,7 @@ import click
 import numpy as np
 
 from ..device import ControlMode, open_device
+from ..errors import InputError
 from ..motion import move_to
 
 
@@ -49,3 +50,45 @@ def run(profile: str, unit: int, seed: int, points: int, dwell: float) -> None:
                        f"{held['effort'].std():9.5f} {true:10.5f}")
         device.disarm()
         click.echo(f"simulated time {samples['time_s'][-1]:.2f} s; motor disarmed")
+
+
+@command.command(name="serve")
+@click.option("--profile", default="gbm2804", show_default=True, help="Shipped profile name or profile file.")
+@click.option("--unit", default=0, show_default=True, type=click.IntRange(min=0), help="Which simulated unit.")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Noise seed.")
+@click.option("--serial", "serial_line", is_flag=True, help="Serve serial protocol v1 on a new pseudo-terminal.")
+@click.option("--socket", "socket_port", type=click.IntRange(0, 65535), default=None,
+              help="With --serial: listen on socket://127.0.0.1:PORT instead of a pty (0 = any free port).")
+@click.option("--can", "can_interface", metavar="INTERFACE", default=None,
+              help="Serve CAN protocol v1 on a python-can interface; 'slcan' without --channel emulates "
+                   "an slcan adapter on a new pseudo-terminal.")
+@click.option("--channel", default=None, help="With --can: the python-can channel.")
+@click.option("--bitrate", default=1_000_000, show_default=True, type=click.IntRange(min=1), help="With --can: bit/s.")
+@click.option("--node", default=1, show_default=True, type=click.IntRange(1, 31), help="With --can: node id.")
+@click.option("--odrive", is_flag=True, help="With --can: speak ODrive CAN Simple instead of mavcal CAN v1.")
+@click.option("--speed", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              help="Run the simulated clock continuously at SPEED x real time (1 = real time). "
+                   "Default: lockstep, the clock runs only while a stream or state request does.")
+@click.option("--watchdog", default=1.0, show_default=True, type=click.FloatRange(min=0.05),
+              help="Seconds of host silence after which the device disarms itself.")
+def serve(profile: str, unit: int, seed: int, serial_line: bool, socket_port: int | None, can_interface: str | None,
+          channel: str | None, bitrate: int, node: int, odrive: bool, speed: float | None, watchdog: float) -> None:
+    """Run the simulator behind a real transport until Ctrl-C.
+
+    Prints the device URL to use (e.g. serial:///dev/pts/4) on the first line of stdout.
+    """
+    from ..sim.servers import open_server
+
+    if serial_line == (can_interface is not None):
+        raise InputError("choose one transport: --serial or --can INTERFACE")
+    if socket_port is not None and not serial_line:
+        raise InputError("--socket goes with --serial")
+    if odrive and can_interface is None:
+        raise InputError("--odrive goes with --can")
+    with open_server(profile, unit=unit, seed=seed, serial=serial_line, socket_port=socket_port,
+                     can_interface=can_interface, channel=channel, bitrate=bitrate, node=node, odrive=odrive,
+                     speed=speed, watchdog_s=watchdog) as server:
+        click.echo(server.url)
+        pacing = "lockstep" if speed is None else f"{speed:g}x real time"
+        click.echo(f"mavcal sim serve: {profile} unit {unit} seed {seed}, {pacing}; Ctrl-C stops", err=True)
+        server.serve_forever()

@@ -1,0 +1,138 @@
+"""``can://INTERFACE/CHANNEL?node=N&bitrate=B`` — a device speaking mavcal CAN protocol v1.
+
+INTERFACE and CHANNEL are python-can's (``virtual/bench``, ``socketcan/can0``,
+``slcan//dev/ttyACM0``, ``pcan/PCAN_USBBUS1``, ``gs_usb/0``...). Leave either out
+(``can:///can0``, ``can://socketcan/``) and python-can's own configuration supplies it
+(``CAN_INTERFACE``/``CAN_CHANNEL``/``CAN_BITRATE`` or ``~/.canrc``), as for any python-can
+program. ``node`` (1..31, default 1) is the device's node id, ``timeout`` and ``retries``
+as for ``serial://``; any other option is passed to ``can.Bus`` as a keyword (numbers and
+true/false converted), e.g. ``sleep_after_open=0`` for slcan.
+"""
+
+from __future__ import annotations
+
+import collections
+import time
+
+import can
+
+from ..errors import InputError
+from ..protocol.can_codec import MAX_STREAM_COUNT, NODE_MASK, TABLE_CHUNK_VALUES, CanCodec, HostAssembler, encode_host
+from ..protocol.client import Link, ProtocolDevice
+from ..protocol.messages import DeviceMessage, HostMessage
+from .base import DeviceDisconnected
+from .registry import DeviceURL
+
+OWN_PARAMS = {"node", "timeout", "retries"}
+
+
+def bus_kwargs(url: DeviceURL, own: set[str]) -> dict:
+    """python-can ``Bus`` keywords from a ``can://``-style URL: interface/channel from the
+    target (omitted when empty, so python-can's config applies), the rest from the query."""
+    interface, _, channel = url.target.partition("/")
+    kwargs: dict = {}
+    if interface:
+        kwargs["interface"] = interface
+    if channel:
+        kwargs["channel"] = channel
+    for key, text in url.params.items():
+        if key in own:
+            continue
+        kwargs[key] = _literal(text)
+    return kwargs
+
+
+def _literal(text: str):
+    lowered = text.lower()
+    if lowered in ("true", "false"):
+        return lowered == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def open_bus(kwargs: dict, description: str) -> can.BusABC:
+    """``can.Bus(**kwargs)`` with python-can's errors turned into mavcal's."""
+    try:
+        return can.Bus(**kwargs)
+    except (can.CanInterfaceNotImplementedError, ValueError, TypeError) as exc:
+        raise InputError(f"{description}: python-can cannot use this interface ({exc})") from None
+    except (can.CanError, OSError) as exc:
+        raise DeviceDisconnected(f"{description}: cannot open the CAN interface ({exc})") from None
+
+
+class CanLink(Link):
+    """mavcal CAN protocol v1 over a python-can bus, for one node id."""
+
+    table_chunk_values = TABLE_CHUNK_VALUES
+    max_stream_count = MAX_STREAM_COUNT
+
+    def __init__(self, bus: can.BusABC, node: int, name: str):
+        self.bus = bus
+        self.name = name
+        self.codec = CanCodec(node)
+        self.assembler = HostAssembler(self.codec)
+        self.error_frames = 0
+        self._inbox: collections.deque[DeviceMessage] = collections.deque()
+
+    def send(self, message: HostMessage) -> None:
+        self.assembler.sent(message)
+        try:
+            for frame_id, data in encode_host(self.codec, message):
+                self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False), timeout=1.0)
+        except (can.CanError, OSError) as exc:
+            raise DeviceDisconnected(f"{self.name}: CAN send failed ({exc})") from None
+
+    def receive(self, timeout_s: float) -> DeviceMessage | None:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            try:
+                frame = self.bus.recv(max(0.0, left))
+            except (can.CanError, OSError) as exc:
+                raise DeviceDisconnected(f"{self.name}: CAN bus error ({exc})") from None
+            if frame is None:
+                return None
+            if frame.is_error_frame:
+                self.error_frames += 1
+            elif not frame.is_extended_id and not frame.is_remote_frame:
+                message = self.assembler.feed(frame.arbitration_id, frame.data)
+                if message is not None:
+                    return message
+            if time.monotonic() >= deadline:
+                return None
+
+    def close(self) -> None:
+        try:
+            self.bus.shutdown()
+        except (can.CanError, OSError):
+            pass
+
+    def noise(self) -> dict[str, int]:
+        return {"error_frames": self.error_frames, **self.assembler.dropped}
+
+
+class CanDevice(ProtocolDevice):
+    scheme = "can"
+
+    def __init__(self, bus_options: dict, node: int = 1, timeout_s: float = 0.5, retries: int = 3,
+                 description: str | None = None):
+        super().__init__(description or f"can node {node}", timeout_s, retries)
+        self.bus_options = bus_options
+        self.node = node
+
+    @classmethod
+    def from_url(cls, url: DeviceURL) -> CanDevice:
+        node = url.number("node", int, 1, minimum=1)
+        if node > NODE_MASK:
+            raise InputError(f"device URL {url.text!r}: node must be 1..{NODE_MASK}")
+        kwargs = bus_kwargs(url, OWN_PARAMS)
+        kwargs.setdefault("can_filters", [{"can_id": node, "can_mask": NODE_MASK, "extended": False}])
+        return cls(kwargs, node=node, timeout_s=url.number("timeout", float, 0.5, minimum=0.001),
+                   retries=url.number("retries", int, 3, minimum=0), description=url.text)
+
+    def _connect(self) -> Link:
+        return CanLink(open_bus(self.bus_options, self.description), self.node, self.description)

@@ -1,0 +1,97 @@
+"""``serial://PORT?baud=N`` — a device speaking mavcal serial protocol v1 over pyserial.
+
+PORT is anything ``serial.serial_for_url`` opens: a device path (``/dev/ttyACM0``,
+``/dev/pts/3``, ``COM4``), ``socket://127.0.0.1:5760`` or ``loop://``. Options:
+``baud`` (default 921600), ``timeout`` (first reply timeout in s, default 0.5; it doubles
+on each retry) and ``retries`` (default 3).
+"""
+
+from __future__ import annotations
+
+import collections
+import time
+
+import serial
+
+from ..errors import InputError
+from ..protocol.client import Link, ProtocolDevice
+from ..protocol.framing import FrameReader, encode_frame
+from ..protocol.messages import DeviceMessage, HostMessage
+from ..protocol.serial_codec import DecodeError, decode_device, encode_host
+from .base import DeviceDisconnected
+from .registry import DeviceURL
+
+DEFAULT_BAUD = 921600
+POLL_S = 0.01  # the port's read timeout: the longest one read call blocks with no data
+
+
+class SerialLink(Link):
+    """Serial protocol v1 frames over an open pyserial port."""
+
+    table_chunk_values = 64
+
+    def __init__(self, port: serial.SerialBase, name: str):
+        self.port = port
+        self.name = name
+        self.reader = FrameReader()
+        self.undecodable = 0
+        self._inbox: collections.deque[DeviceMessage] = collections.deque()
+
+    def send(self, message: HostMessage) -> None:
+        try:
+            self.port.write(encode_frame(encode_host(message)))
+        except (serial.SerialException, OSError) as exc:
+            raise DeviceDisconnected(f"{self.name}: write failed ({exc})") from None
+
+    def receive(self, timeout_s: float) -> DeviceMessage | None:
+        deadline = time.monotonic() + timeout_s
+        while not self._inbox:
+            try:
+                data = self.port.read(1)
+                if data and self.port.in_waiting:
+                    data += self.port.read(self.port.in_waiting)
+            except (serial.SerialException, OSError) as exc:
+                raise DeviceDisconnected(f"{self.name}: link lost ({exc})") from None
+            for payload in self.reader.feed(data):
+                try:
+                    self._inbox.append(decode_device(payload))
+                except DecodeError:
+                    self.undecodable += 1
+            if not self._inbox and time.monotonic() >= deadline:
+                return None
+        return self._inbox.popleft()
+
+    def close(self) -> None:
+        try:
+            self.port.close()
+        except (serial.SerialException, OSError):
+            pass
+
+    def noise(self) -> dict[str, int]:
+        s = self.reader.stats
+        return {"bad_crc": s.bad_crc, "malformed": s.malformed, "undecodable": self.undecodable}
+
+
+class SerialDevice(ProtocolDevice):
+    scheme = "serial"
+
+    def __init__(self, port: str, baud: int = DEFAULT_BAUD, timeout_s: float = 0.5, retries: int = 3):
+        super().__init__(f"serial://{port}", timeout_s, retries)
+        self.port_url = port
+        self.baud = baud
+
+    @classmethod
+    def from_url(cls, url: DeviceURL) -> SerialDevice:
+        url.check_params({"baud", "timeout", "retries"})
+        if not url.target:
+            raise InputError(f"device URL {url.text!r}: name a port, e.g. serial:///dev/ttyACM0 or serial://socket://127.0.0.1:5760")
+        return cls(url.target, baud=url.number("baud", int, DEFAULT_BAUD, minimum=1),
+                   timeout_s=url.number("timeout", float, 0.5, minimum=0.001),
+                   retries=url.number("retries", int, 3, minimum=0))
+
+    def _connect(self) -> Link:
+        try:
+            port = serial.serial_for_url(self.port_url, baudrate=self.baud, timeout=POLL_S, write_timeout=2.0)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise DeviceDisconnected(f"{self.description}: cannot open the port ({exc})") from None
+        return SerialLink(port, self.description)

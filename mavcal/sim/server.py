@@ -1,0 +1,349 @@
+"""The simulator firmware behind mavcal protocol v1: what a real board would run.
+
+:class:`SimFirmware` answers protocol requests for one :class:`~mavcal.sim.SimMotor`, keeps
+the host session, runs the watchdog, streams samples, and paces simulated time:
+
+* lockstep (``speed=None``, the default): the simulated clock advances only while a
+  STREAM or GET_STATE request runs, as fast as the CPU allows. Host commands then land on
+  exactly the control cycles they land on in-process, so a collection over a transport
+  records what ``sim://`` records for the same seed.
+* paced (``speed=1.0`` real time, ``speed=N`` N times real time): the motor runs
+  continuously against the wall clock, like hardware; commands land whenever they arrive.
+
+:func:`serve` runs a firmware over any :class:`FirmwareTransport` (serial, CAN) until stopped.
+"""
+
+from __future__ import annotations
+
+import abc
+import threading
+import time
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import __version__
+from ..device.base import Fault
+from ..device.sim import rows_to_samples
+from ..protocol.messages import (
+    CAPABILITY_BITS,
+    PROTOCOL_VERSION,
+    UNIT_CODES,
+    Boot,
+    Command,
+    DeviceMessage,
+    ErrorCode,
+    ErrorReply,
+    Heartbeat,
+    HostMessage,
+    Mode,
+    Reply,
+    Request,
+    Sample,
+    StreamEnd,
+    StreamStatus,
+)
+from . import kernel as k
+from .motor import SimMotor
+
+_KERNEL_MODES = {Mode.IDLE: k.MODE_IDLE, Mode.POSITION: k.MODE_POSITION, Mode.VELOCITY: k.MODE_VELOCITY,
+                 Mode.EFFORT: k.MODE_EFFORT}
+LOCKSTEP_CHUNK_SAMPLES = 64  # samples simulated and sent per step while streaming in lockstep
+MAX_TABLE_SIZE = 16384
+
+
+@dataclass
+class Malformed:
+    """A host frame that arrived intact but does not parse: answered with BAD_REQUEST."""
+
+    tag: int
+    command: int
+    reason: str
+
+
+class FirmwareTransport(abc.ABC):
+    """The device end of a link: decoded host messages in, device messages out."""
+
+    @abc.abstractmethod
+    def receive(self, timeout_s: float) -> HostMessage | Malformed | None: ...
+
+    @abc.abstractmethod
+    def send(self, messages: list[DeviceMessage]) -> None: ...
+
+    def close(self) -> None:
+        pass
+
+
+@dataclass
+class _Stream:
+    tag: int
+    decimation: int  # control cycles per sample
+    count: int  # samples requested
+    sent: int = 0
+
+
+class SimFirmware:
+    """Device-side protocol v1 for one simulated motor. Not thread-safe: one serve loop calls it
+    (other threads may call :meth:`request_reset`)."""
+
+    def __init__(self, motor: SimMotor, speed: float | None = None, watchdog_s: float = 1.0,
+                 clock=time.monotonic):
+        if speed is not None and speed <= 0:
+            raise ValueError("speed must be > 0 (or None for lockstep)")
+        self.motor = motor
+        self.speed = speed
+        self.watchdog_s = watchdog_s
+        self._clock = clock
+        self._reset_requested = threading.Event()
+        self.watchdog_trips = 0
+        self._boot()
+
+    def _boot(self) -> None:
+        """Power-on state: no session, disarmed, idle, no table."""
+        self.motor.disarm()
+        self.motor.set_mode(k.MODE_IDLE)
+        self.motor.set_compensation(False)
+        self.motor.set_table(None)
+        self.motor.clear_faults()
+        self.session = False
+        self.firmware_faults = 0  # faults the firmware raises itself (watchdog)
+        self._mode = Mode.IDLE
+        self._last: tuple[int, int, list[DeviceMessage]] | None = None  # (tag, command, replies)
+        self._stream: _Stream | None = None
+        self._table: np.ndarray | None = None  # committed values, float32
+        self._staging: np.ndarray | None = None  # a table being uploaded
+        self._staged_units = 0
+        self._staged_next = 0
+        self._heard = self._clock()
+        self._anchor = (self._clock(), self.motor.time_s)  # paced: wall time <-> simulated time
+
+    @property
+    def faults(self) -> int:
+        return self.motor.faults | self.firmware_faults
+
+    def startup(self) -> list[DeviceMessage]:
+        """What the firmware announces when it starts."""
+        return [Boot(PROTOCOL_VERSION)]
+
+    def request_reset(self) -> None:
+        """Simulate a firmware restart (from any thread); the serve loop performs it."""
+        self._reset_requested.set()
+
+    # --- the loop body ----------------------------------------------------------------
+    def poll(self) -> list[DeviceMessage]:
+        """Advance time as the pacing says and run the watchdog; return what to send."""
+        if self._reset_requested.is_set():
+            self._reset_requested.clear()
+            self._boot()
+            return [Boot(PROTOCOL_VERSION)]
+        now = self._clock()
+        if self.session and self.motor.armed and now - self._heard > self.watchdog_s:
+            self.motor.disarm()  # the host went silent: never leave the motor energized
+            self.firmware_faults |= int(Fault.WATCHDOG)
+            self.watchdog_trips += 1
+        if self.speed is None:
+            return self._run_stream(LOCKSTEP_CHUNK_SAMPLES * (self._stream.decimation if self._stream else 0))
+        due = int((now - self._anchor[0]) * self.speed / self.motor.dt_s) \
+            - int(round((self.motor.time_s - self._anchor[1]) / self.motor.dt_s))
+        if due > int(0.05 / self.motor.dt_s):  # fell behind (slow host CPU): slip rather than burst
+            self._anchor = (now, self.motor.time_s)
+            due = int(0.05 / self.motor.dt_s)
+        if self._stream is not None:
+            return self._run_stream(due)
+        if due > 0:
+            self.motor.run_steps(due, due)
+        return []
+
+    def idle_timeout_s(self) -> float:
+        """How long the serve loop may wait for a host message before calling :meth:`poll`."""
+        if self.speed is None and self._stream is None:
+            return 0.05
+        return 0.0 if self.speed is None else 0.002
+
+    def _run_stream(self, cycles: int) -> list[DeviceMessage]:
+        stream = self._stream
+        if stream is None:
+            return []
+        n = min(cycles // stream.decimation, stream.count - stream.sent)
+        out: list[DeviceMessage] = []
+        if n > 0:
+            samples = rows_to_samples(self.motor.run_steps(n * stream.decimation, stream.decimation))
+            samples["faults"] |= self.firmware_faults
+            for record in samples:
+                out.append(Sample(stream.tag, stream.sent, record))
+                stream.sent += 1
+        if stream.sent == stream.count:
+            out.append(StreamEnd(stream.tag, StreamStatus.COMPLETE, self.faults, stream.sent))
+            self._stream = None
+        return out
+
+    # --- requests ---------------------------------------------------------------------
+    def handle(self, message: HostMessage | Malformed) -> list[DeviceMessage]:
+        self._heard = self._clock()
+        if isinstance(message, Heartbeat):
+            return []
+        if isinstance(message, Malformed):
+            return [ErrorReply(message.command, message.tag, ErrorCode.BAD_REQUEST, 0, message.reason)]
+        if self._last and self._last[:2] == (message.tag, int(message.command)):
+            return list(self._last[2])  # a retry: answer again, do not act twice
+        if not self.session and message.command is not Command.HELLO:
+            return [ErrorReply(message.command, message.tag, ErrorCode.NO_SESSION, 0, "no session: send HELLO")]
+        try:
+            replies = self._execute(message)
+        except _Refused as refused:
+            replies = [ErrorReply(message.command, message.tag, refused.code, refused.detail, refused.text)]
+        self._last = (message.tag, int(message.command), [r for r in replies if not isinstance(r, (Sample, StreamEnd))])
+        return replies
+
+    def _execute(self, request: Request) -> list[DeviceMessage]:
+        c, a, m = request.command, request.args, self.motor
+        data: dict = {}
+        if c is Command.HELLO:
+            self.session = True
+            data = {"protocol_version": PROTOCOL_VERSION,
+                    "capabilities": sum(CAPABILITY_BITS.values()),
+                    "watchdog_ms": int(round(self.watchdog_s * 1000)),
+                    "max_table_size": MAX_TABLE_SIZE}
+        elif c is Command.GET_INFO:
+            pr = m.profile
+            data = {"cpr": pr.encoder.cpr, "effort_unit": UNIT_CODES[pr.controller.effort_unit],
+                    "loop_rate_hz": pr.controller.loop_rate_hz, "effort_limit": pr.limits.current_a,
+                    "vendor": "mavcal", "model": f"simulator/{pr.name}", "firmware": f"mavcal-sim {__version__}",
+                    "serial_number": m.truth.serial_number}
+        elif c is Command.ARM:
+            if self.faults:
+                raise _Refused(ErrorCode.FAULTED, "cannot arm: clear the device fault first", self.faults)
+            m.arm(_KERNEL_MODES[self._mode])
+        elif c is Command.DISARM:
+            m.disarm()
+        elif c is Command.SET_MODE:
+            try:
+                mode = Mode(a["mode"])
+            except ValueError:
+                raise _Refused(ErrorCode.BAD_ARGUMENT, f"unknown mode {a['mode']}") from None
+            m.set_mode(_KERNEL_MODES[mode])
+            self._mode = mode
+        elif c is Command.SET_GAINS:
+            m.set_gains(a["pos_gain_per_s"], a["vel_gain"], a["vel_integrator_gain"])
+        elif c is Command.GET_GAINS:
+            data = dict(zip(("pos_gain_per_s", "vel_gain", "vel_integrator_gain"), m.gains))
+        elif c is Command.SET_POSITION:
+            m.set_position(a["angle_rad"], a["velocity_rad_s"], a["effort"])
+        elif c is Command.SET_VELOCITY:
+            m.set_velocity(a["velocity_rad_s"])
+        elif c is Command.SET_EFFORT:
+            m.set_effort(a["effort"])
+        elif c is Command.GET_STATE:
+            rows = m.run_steps(1) if self.speed is None else m.last_sample()[None, :]
+            record = rows_to_samples(rows)[-1]
+            record["faults"] |= self.firmware_faults
+            data = {"sample": record}
+        elif c is Command.STREAM:
+            if a["decimation"] < 1 or a["count"] < 1:
+                raise _Refused(ErrorCode.BAD_ARGUMENT, "decimation and count must be >= 1")
+            self._stream = _Stream(request.tag, a["decimation"], a["count"])
+        elif c is Command.STREAM_STOP:
+            if self._stream is not None:
+                stream, self._stream = self._stream, None
+                return [StreamEnd(stream.tag, StreamStatus.STOPPED, self.faults, stream.sent), Reply(c, request.tag)]
+        elif c is Command.TABLE_BEGIN:
+            if not 2 <= a["size"] <= MAX_TABLE_SIZE:
+                raise _Refused(ErrorCode.BAD_ARGUMENT, f"table size must be 2..{MAX_TABLE_SIZE}")
+            if a["units"] != UNIT_CODES[m.profile.controller.effort_unit]:
+                raise _Refused(ErrorCode.BAD_ARGUMENT, f"table units must be {m.profile.controller.effort_unit}")
+            self._staging = np.zeros(a["size"], "<f4")
+            self._staged_units, self._staged_next = a["units"], 0
+        elif c is Command.TABLE_CHUNK:
+            values = np.asarray(a["values"], "<f4")
+            if self._staging is None or a["offset"] != self._staged_next \
+                    or a["offset"] + len(values) > len(self._staging) or not len(values):
+                raise _Refused(ErrorCode.BAD_STATE, "table chunk out of order")
+            if zlib.crc32(values.tobytes()) != a["crc32"]:
+                raise _Refused(ErrorCode.BAD_CRC, f"chunk at {a['offset']}: CRC mismatch")
+            self._staging[a["offset"] : a["offset"] + len(values)] = values
+            self._staged_next += len(values)
+        elif c is Command.TABLE_COMMIT:
+            if self._staging is None or self._staged_next != len(self._staging):
+                raise _Refused(ErrorCode.BAD_STATE, "table incomplete")
+            if zlib.crc32(self._staging.tobytes()) != a["crc32"]:
+                self._staging = None
+                raise _Refused(ErrorCode.BAD_CRC, "whole-table CRC mismatch; upload again")
+            self._table, self._staging = self._staging, None
+            m.set_table(self._table.astype(np.float64))
+        elif c is Command.TABLE_READ:
+            if self._table is None or a["offset"] + a["count"] > len(self._table) or not a["count"]:
+                raise _Refused(ErrorCode.BAD_ARGUMENT, "no table there")
+            values = self._table[a["offset"] : a["offset"] + a["count"]]
+            data = {"crc32": zlib.crc32(values.tobytes()), "values": values.astype(np.float64)}
+        elif c is Command.SET_COMPENSATION:
+            if a["enabled"] and self._table is None:
+                raise _Refused(ErrorCode.BAD_STATE, "no compensation table: upload one first")
+            m.set_compensation(bool(a["enabled"]))
+        elif c is Command.GET_COMPENSATION:
+            table = self._table
+            data = {"size": 0 if table is None else len(table), "enabled": int(m.compensation_enabled),
+                    "crc32": 0 if table is None else zlib.crc32(table.tobytes())}
+        elif c is Command.CLEAR_FAULTS:
+            m.clear_faults()
+            self.firmware_faults = 0
+        else:  # pragma: no cover - every Command is handled above
+            raise _Refused(ErrorCode.UNKNOWN_COMMAND, c.name)
+        return [Reply(c, request.tag, data)]
+
+
+class _Refused(Exception):
+    def __init__(self, code: ErrorCode, text: str, detail: int = 0):
+        super().__init__(text)
+        self.code, self.text, self.detail = code, text, detail
+
+
+def serve(firmware, transport: FirmwareTransport, stop: threading.Event) -> None:
+    """Run ``firmware`` (``handle``/``poll``/``idle_timeout_s``) over ``transport`` until ``stop``."""
+    transport.send(firmware.startup())
+    while not stop.is_set():
+        message = transport.receive(firmware.idle_timeout_s())
+        out = firmware.handle(message) if message is not None else []
+        out += firmware.poll()
+        if out:
+            transport.send(out)
+
+
+class SimServer:
+    """A firmware served over a transport, on this thread (:meth:`serve_forever`) or a daemon
+    thread (:meth:`start`). Leaving it (or :meth:`stop`) closes the transport and disarms."""
+
+    def __init__(self, firmware, transport: FirmwareTransport, url: str):
+        self.firmware = firmware
+        self.transport = transport
+        self.url = url  # what a host passes to open_device
+        self.error: BaseException | None = None  # what ended a background server early
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def serve_forever(self) -> None:
+        serve(self.firmware, self.transport, self._stop)
+
+    def _run(self) -> None:
+        try:
+            self.serve_forever()
+        except BaseException as exc:  # surfaced to the owner through .error
+            self.error = exc
+
+    def start(self) -> SimServer:
+        self._thread = threading.Thread(target=self._run, name=f"mavcal sim server {self.url}", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        self.firmware.motor.disarm()
+        self.transport.close()
+
+    def __enter__(self) -> SimServer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
