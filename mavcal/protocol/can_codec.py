@@ -209,8 +209,11 @@ class HostAssembler:
 
     def _sample_field(self, name: str, s: dict) -> Sample | None:
         sample = self._sample
-        if sample is None or SAMPLE_FIELDS[sample["next"]][0] != name:
-            self.dropped["sample frame out of order"] += 1
+        if sample is None:
+            self.dropped["orphan sample frame"] += 1  # the rest of a sample already dropped
+            return None
+        if SAMPLE_FIELDS[sample["next"]][0] != name:
+            self.dropped["incomplete sample"] += 1  # a frame of it was lost
             self._sample = None
             return None
         _, signal, field = SAMPLE_FIELDS[sample["next"]]
