@@ -1,5 +1,54 @@
-"""``mavcal inspect``."""
+"""``mavcal inspect``: what a recording holds, at a glance."""
 
-from ._pending import pending
+from __future__ import annotations
 
-command = pending("inspect", "Summarize an MCAP recording")
+import json
+from pathlib import Path
+
+import click
+
+from ..recording import read_recording
+
+
+@click.command(name="inspect")
+@click.argument("recording", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+def command(recording: Path, as_json: bool) -> None:
+    """Summarize an MCAP recording: points, directions, coverage, bad points, times.
+
+    A truncated recording (the collecting process was killed) is shown with what it holds.
+    """
+    rec = read_recording(recording, recover=True)
+    info = rec.summary()
+    if as_json:
+        click.echo(json.dumps(info, indent=2))
+        return
+    state = "complete" if info["complete"] else ("TRUNCATED" if rec.truncated else "INCOMPLETE")
+    dev = info["device"]
+    lines = [
+        f"{info['file']}: {info['method']} recording, {state} ({info['status']})",
+        f"  profile      {info['profile']}",
+        f"  device       {dev['vendor']} {dev['model']}, serial {dev['serial_number']}, firmware {dev['firmware']}, "
+        f"cpr {dev['cpr']}",
+    ]
+    if info["method"] == "hold":
+        p = info["points"]
+        lines.append(f"  points       {p['recorded']} of {p['planned']} planned on a {p['grid']}-point grid, {p['good']} good")
+        for name, d in info["directions"].items():
+            lines.append(f"  {name:<12} {d['points']} points, {d['good']} good, coverage {100 * d['coverage']:.1f}% of the grid")
+    else:
+        p = info["passes"]
+        lines.append(f"  passes       {p['finished']} of {p['planned']} finished")
+        for name, d in info["directions"].items():
+            lines.append(f"  {name:<12} {d['traverses']} traverses, {d['samples']} samples, "
+                         f"coverage {100 * d['coverage']:.1f}% of 1-degree bins")
+    bad = info["bad_points"]
+    shown = ", ".join(f"{b['point']} {'fwd' if b['direction'] > 0 else 'bwd'}" for b in bad[:10])
+    lines.append(f"  bad points   {len(bad)}" + (f": {shown}" + (" ..." if len(bad) > 10 else "") if bad else ""))
+    lines.append(f"  samples      {info['samples']} in {info['sessions']} session(s), unit {info['effort_unit']}")
+    lines.append(f"  duration     {info['duration_s']:.3f} s; device time {info['device_time_s']:.3f} s")
+    if info["converged"] is not None:
+        lines.append(f"  converged    {'yes' if info['converged'] else 'no'}")
+    ev = info["events"]
+    lines.append(f"  events       {ev['info']} info, {ev['warning']} warnings, {ev['error'] + ev['fatal']} errors")
+    click.echo("\n".join(lines))

@@ -1,0 +1,211 @@
+"""Piccoli & Yim's position-hold collection: hold the rotor at many angles, both directions.
+
+The grid is N angles ``2*pi*k/N`` in the encoder frame. Each pass visits its points in
+order of travel, forward then backward, so every point is approached from one side by one
+grid step: the holding effort then carries the friction with one sign, and the forward /
+backward average cancels it. At each point: ramp there, wait until settled (|mean
+velocity| and |mean position error| below thresholds for a dwell; per-attempt timeout),
+average the effort over a window and record the **measured** angle. A point that does not
+settle is re-approached once, then kept but marked bad.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Iterable
+
+import numpy as np
+
+from ..progress import Progress
+from .convergence import HarmonicConvergence
+from .recorder import Recorder
+from .settings import HoldSettings
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class HoldTarget:
+    """One planned hold: grid point ``point`` of ``pass_index``, approached in ``direction``.
+
+    ``index`` is the grid index continued across turns (``point = index mod N``), so the
+    commanded angle ``2*pi*index/N`` follows the travel without wrapping.
+    """
+
+    pass_index: int
+    direction: int
+    point: int
+    index: int
+
+    @property
+    def key(self) -> tuple[int, int, int]:
+        return (self.pass_index, self.direction, self.point)
+
+
+def _bit_reversed(i: int, n: int) -> int:
+    """Visit order of interleaved subsets: 0, n/2, n/4, 3n/4, ... (plain order unless n is 2^m)."""
+    if n & (n - 1):
+        return i
+    bits = n.bit_length() - 1
+    return int(format(i, f"0{bits}b")[::-1], 2) if bits else 0
+
+
+def plan_holds(settings: HoldSettings, start_index: int) -> list[HoldTarget]:
+    """Every hold of the collection in order, starting near grid index ``start_index``.
+
+    With both directions a pass goes up then comes back; a one-direction pass continues
+    onto the next turn instead of travelling back.
+    """
+    n, passes = settings.points, settings.passes
+    per_pass = n // passes
+    signs = settings.direction_signs
+    plan: list[HoldTarget] = []
+    base = start_index
+    for p in range(passes):
+        offset = _bit_reversed(p, passes)
+        first = base + (offset - base) % passes
+        indices = [first + passes * i for i in range(per_pass)]
+        if signs == (-1,):
+            indices = [i - n for i in indices]
+        for d in signs:
+            for index in indices if d > 0 else indices[::-1]:
+                plan.append(HoldTarget(p, d, index % n, index))
+        if len(signs) == 1:
+            base += signs[0] * n
+    return plan
+
+
+@dataclass
+class HoldResult:
+    settled: bool
+    settle_s: float
+    window: np.ndarray  # the samples averaged
+
+
+def _settle(rec: Recorder, settings: HoldSettings, target: HoldTarget) -> tuple[bool, float]:
+    """Stream until the last ``dwell_s`` is still and on target, or the timeout passes.
+
+    Returns (settled, seconds from arrival to settled or to the timeout)."""
+    need = max(1, math.ceil(settings.dwell_s / settings.check_s - 1e-9))
+    recent: deque[bool] = deque(maxlen=need)
+    arrival_s = rec.last_time_s
+    elapsed = 0.0
+    while elapsed < settings.timeout_s - 1e-9:
+        chunk = rec.stream(settings.check_s, direction=target.direction, pass_index=target.pass_index,
+                           point=target.point)
+        elapsed = float(chunk["time_s"][-1]) - arrival_s
+        still = abs(float(np.mean(chunk["velocity_rad_s"]))) < settings.settle_velocity_rad_s
+        on_target = abs(float(np.mean(chunk["setpoint_rad"] - chunk["angle_rad"]))) < settings.settle_position_rad
+        recent.append(still and on_target)
+        if len(recent) == need and all(recent):
+            return True, elapsed
+    return False, elapsed
+
+
+def run_holds(rec: Recorder, settings: HoldSettings, targets: Iterable[HoldTarget], *, position_rad: float,
+              turn_offset: int, progress: Progress, convergence: HarmonicConvergence | None,
+              on_point) -> tuple[bool | None, list[dict]]:
+    """Hold at each target in order; ``on_point(summary)`` gets each point's summary.
+
+    ``turn_offset`` (whole turns) maps the plan onto the device's multi-turn angle.
+    Returns (converged, summaries) — converged is None without ``until_converged``.
+    """
+    n = settings.points
+    step_index = settings.passes
+    targets = list(targets)
+    summaries: list[dict] = []
+    previous: HoldTarget | None = None
+    phase: tuple[int, int] | None = None
+    converged: bool | None = False if settings.until_converged else None
+    bad_in_phase = 0
+    for i, target in enumerate(targets):
+        if (target.pass_index, target.direction) != phase:
+            phase = (target.pass_index, target.direction)
+            total = sum(1 for t in targets if (t.pass_index, t.direction) == phase)
+            progress.begin(f"hold {_name(target.direction)} pass {target.pass_index + 1}/{settings.passes}", total)
+            done_in_phase, bad_in_phase = 0, 0
+        goal = TWO_PI * (target.index + turn_offset * n) / n
+        contiguous = (previous is not None and (previous.pass_index, previous.direction) == phase
+                      and target.index - previous.index == target.direction * step_index)
+        if not contiguous:  # approach from one grid step before, in the pass direction
+            before = goal - target.direction * TWO_PI * step_index / n
+            rec.move(position_rad, before, settings.move_speed_rad_s, direction=target.direction,
+                     pass_index=target.pass_index, point=target.point)
+            position_rad = before
+        summary = _hold_point(rec, settings, target, position_rad, goal, turn=(target.index + turn_offset * n) // n)
+        position_rad = goal
+        previous = target
+        summaries.append(summary)
+        on_point(summary)
+        done_in_phase += 1
+        bad_in_phase += not summary["ok"]
+        if not summary["ok"]:
+            progress.note(f"point {target.point} ({_name(target.direction)}) did not settle twice: marked bad")
+        progress.advance(done_in_phase, f"effort {summary['effort_mean']:+.4f} {rec.effort_unit}")
+        last_of_phase = i + 1 == len(targets) or (targets[i + 1].pass_index, targets[i + 1].direction) != phase
+        if last_of_phase:
+            progress.end(f"{done_in_phase} points, {bad_in_phase} bad, device time {rec.device_time_s:.1f} s")
+        if convergence is not None:
+            if summary["ok"]:
+                convergence.add(summary["angle_rad"], summary["effort_mean"], summary["direction"])
+            last_of_pass = i + 1 == len(targets) or targets[i + 1].pass_index != target.pass_index
+            if last_of_pass:
+                change = convergence.estimate()
+                text = "first estimate" if change is None else f"change {100 * change:.2f}%"
+                rec.log("info", f"pass {target.pass_index + 1}: harmonic estimate {text}")
+                progress.note(f"pass {target.pass_index + 1}: harmonic estimate {text}")
+                if convergence.converged(change):
+                    converged = True
+                    break
+    return converged, summaries
+
+
+def _hold_point(rec: Recorder, settings: HoldSettings, target: HoldTarget, position_rad: float,
+                goal_rad: float, turn: int) -> dict:
+    """Move onto one point, settle (retry once), average; the point's summary."""
+    tags = dict(direction=target.direction, pass_index=target.pass_index, point=target.point)
+    step = TWO_PI * settings.passes / settings.points
+    rec.move(position_rad, goal_rad, settings.move_speed_rad_s, **tags)
+    settled, settle_s = _settle(rec, settings, target)
+    attempts = 1
+    if not settled:
+        rec.log("warning", f"point {target.point} ({_name(target.direction)}, pass {target.pass_index + 1}) "
+                           f"did not settle in {settings.timeout_s:g} s: retrying")
+        before = goal_rad - target.direction * step
+        rec.move(goal_rad, before, settings.move_speed_rad_s, **tags)
+        rec.move(before, goal_rad, settings.move_speed_rad_s, **tags)
+        settled, settle_s = _settle(rec, settings, target)
+        attempts = 2
+        if not settled:
+            rec.log("error", f"point {target.point} ({_name(target.direction)}, pass {target.pass_index + 1}) "
+                             "did not settle twice: marked bad")
+    window = rec.stream(settings.average_s, measure=True, **tags)
+    rec.flush()
+    angle = window["angle_rad"]
+    return {
+        "point": target.point,
+        "direction": target.direction,
+        "pass": target.pass_index,
+        "session": rec.session,
+        "commanded_rad": TWO_PI * target.point / settings.points,
+        "angle_rad": float(np.mean(angle)) - TWO_PI * turn,  # on the commanded angle's turn
+        "angle_std_rad": float(np.std(angle)),
+        "effort_mean": float(np.mean(window["effort"])),
+        "effort_std": float(np.std(window["effort"], ddof=1)) if len(window) > 1 else float("nan"),
+        "n_samples": int(len(window)),
+        "settle_s": settle_s,
+        "attempts": attempts,
+        "ok": settled,
+        "velocity_mean_rad_s": float(np.mean(window["velocity_rad_s"])),
+        "position_error_mean_rad": float(np.mean(window["setpoint_rad"] - angle)),
+        "temperature_c": float(np.mean(window["temperature_c"])),
+        "time_s": float(0.5 * (window["time_s"][0] + window["time_s"][-1])),
+        "window_start_s": float(window["time_s"][0]),
+        "window_end_s": float(window["time_s"][-1]),
+    }
+
+
+def _name(direction: int) -> str:
+    return "fwd" if direction > 0 else "bwd"

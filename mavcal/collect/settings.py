@@ -1,0 +1,229 @@
+"""What a collection does: the hold and sweep parameters, their defaults and their checks.
+
+Defaults come from the motor profile (encoder resolution, controller gains, expected cogging
+orders), so ``mavcal collect --device sim://gbm2804 -o x.mcap`` needs no other flag. Every
+parameter is written into the recording (``method`` metadata) and read back by ``--resume``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..device.base import Gains
+from ..errors import InputError
+from ..profiles import Profile
+
+DIRECTIONS = {"both": (1, -1), "fwd": (1,), "bwd": (-1,)}
+
+# Hold samples are recorded and averaged at this rate: the effort is already filtered by the
+# velocity estimator, so 1 kHz loses little averaging and keeps hold recordings small.
+HOLD_SAMPLE_RATE_HZ = 1000.0
+
+# Sweep speed: fraction of the cogging lost to the inertia of the rotor (see default_sweep_speed).
+SWEEP_INERTIAL_ERROR = 0.01
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Host-side abort thresholds, checked on every sample (the device has its own, too)."""
+
+    effort: float  # |feedback effort| in the device's effort unit
+    position_error_rad: float  # |setpoint - measured angle|
+    temperature_c: float  # winding temperature
+
+    @classmethod
+    def for_profile(cls, profile: Profile, effort: float | None = None, position_error_rad: float | None = None,
+                    temperature_c: float | None = None) -> SafetyLimits:
+        lim = profile.limits
+        unit = profile.controller.effort_unit
+        default_effort = {"A": lim.current_a, "Nm": lim.current_a * profile.motor.kt_nm_per_a, "duty": 1.0}[unit]
+        return cls(
+            effort=default_effort if effort is None else effort,
+            position_error_rad=lim.position_error_rad if position_error_rad is None else position_error_rad,
+            temperature_c=lim.temperature_c if temperature_c is None else temperature_c,
+        )
+
+
+@dataclass(frozen=True)
+class _Common:
+    directions: str = "both"  # "both", "fwd" or "bwd"
+    until_converged: bool = False  # stop once the harmonic estimate changes less than `tolerance`
+    tolerance: float = 0.02  # relative RMS change of the estimated cogging between passes
+    max_order: int = 252  # highest cogging order to resolve (mechanical cycles per revolution)
+    move_speed_rad_s: float = 1.0  # speed of moves that are not measurements
+    sample_rate_hz: float | None = None  # recorded (and averaged) sample rate; None: every control cycle
+    limits: SafetyLimits = field(default_factory=lambda: SafetyLimits(1.0, 0.5, 80.0))
+
+    name: ClassVar[str]
+
+    def _check_common(self) -> None:
+        if self.directions not in DIRECTIONS:
+            raise InputError(f"--directions: must be one of {', '.join(DIRECTIONS)}, got {self.directions!r}")
+        _positive("--tolerance", self.tolerance)
+        if self.max_order < 1:
+            raise InputError(f"--max-order: must be >= 1, got {self.max_order}")
+        _positive("--move-speed", self.move_speed_rad_s)
+        if self.sample_rate_hz is not None:
+            _positive("--sample-rate", self.sample_rate_hz)
+        _positive("--effort-limit", self.limits.effort)
+        _positive("--position-error-limit", self.limits.position_error_rad)
+        _positive("--temperature-limit", self.limits.temperature_c)
+
+    @property
+    def direction_signs(self) -> tuple[int, ...]:
+        return DIRECTIONS[self.directions]
+
+    def as_dict(self) -> dict[str, Any]:
+        """The ``method`` metadata: the method name and every parameter."""
+        out: dict[str, Any] = {"name": self.name}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            out[f.name] = dataclasses.asdict(value) if f.name == "limits" else value
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]):
+        """Settings back from a recording's ``method`` metadata."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        values = {k: v for k, v in data.items() if k in names}
+        try:
+            values["limits"] = SafetyLimits(**data["limits"])
+            return cls(**values)
+        except (KeyError, TypeError) as exc:
+            raise InputError(f"recording method parameters are incomplete ({exc})") from None
+
+
+@dataclass(frozen=True)
+class HoldSettings(_Common):
+    """Piccoli & Yim's position hold: hold ``points`` angles over one revolution in each direction.
+
+    With ``passes`` > 1 the grid is visited in interleaved subsets (every ``passes``-th point,
+    in bit-reversed order), so the estimate refines pass by pass and ``until_converged`` can
+    stop before the whole grid is done.
+    """
+
+    name: ClassVar[str] = "hold"
+    points: int = 1024  # grid size N: commanded angles 2*pi*k/N
+    passes: int = 1
+    settle_velocity_rad_s: float = 0.05  # |mean velocity| over the dwell below this ...
+    settle_position_rad: float = 0.0015  # ... and |mean setpoint - angle| below this ...
+    dwell_s: float = 0.02  # ... for this long: settled
+    timeout_s: float = 0.5  # per attempt; a point is retried once, then marked bad
+    average_s: float = 0.05  # averaging window once settled
+    check_s: float = 0.005  # how often the settle criterion is evaluated
+
+    def __post_init__(self):
+        self._check_common()
+        if self.points < 2:
+            raise InputError(f"--points: must be >= 2, got {self.points}")
+        if self.passes < 1 or self.points % self.passes:
+            raise InputError(f"--passes: must be >= 1 and divide --points ({self.points}), got {self.passes}")
+        if self.until_converged and self.passes < 2:
+            raise InputError("--until-converged needs --passes >= 2 (the estimate is compared between passes)")
+        for flag, value in (("--settle-velocity", self.settle_velocity_rad_s), ("--settle-position", self.settle_position_rad),
+                            ("--dwell", self.dwell_s), ("--timeout", self.timeout_s), ("--average", self.average_s),
+                            ("check interval", self.check_s)):
+            _positive(flag, value)
+        if self.timeout_s < self.dwell_s:
+            raise InputError(f"--timeout ({self.timeout_s:g} s) must be at least --dwell ({self.dwell_s:g} s)")
+        step = 2 * math.pi * self.passes / self.points
+        if step >= self.limits.position_error_rad:
+            raise InputError(f"a hold step of {step:.3g} rad would exceed the position-error limit: use more --points")
+
+    @classmethod
+    def for_profile(cls, profile: Profile, *, until_converged: bool = False, limits: SafetyLimits | None = None,
+                    **overrides: Any) -> HoldSettings:
+        """Defaults for a motor: N >= 4x the highest order, settle thresholds from the encoder."""
+        max_order = overrides.pop("max_order", None) or max(h.order for h in profile.cogging)
+        count_rad = 2 * math.pi / profile.encoder.cpr
+        values: dict[str, Any] = dict(
+            points=default_points(max_order),
+            passes=4 if until_converged else 1,
+            settle_position_rad=4 * count_rad,
+            sample_rate_hz=HOLD_SAMPLE_RATE_HZ,
+        )
+        values.update({k: v for k, v in overrides.items() if v is not None})
+        return cls(max_order=max_order, until_converged=until_converged,
+                   limits=limits or SafetyLimits.for_profile(profile), **values)
+
+
+@dataclass(frozen=True)
+class SweepSettings(_Common):
+    """Constant-velocity sweep: ``revolutions`` passes, each one revolution forward then back.
+
+    The rotor follows a position setpoint moving at ``speed_rad_s``; a run-up of
+    ``runup_s`` at speed before and after each revolution keeps the turnaround transients
+    out of the measured window. Every control sample is recorded.
+    """
+
+    name: ClassVar[str] = "sweep"
+    speed_rad_s: float = 0.25
+    revolutions: int = 1
+    runup_s: float = 0.3
+    chunk_s: float = 0.25  # samples are streamed, checked and written this many seconds at a time
+
+    def __post_init__(self):
+        self._check_common()
+        _positive("--speed", self.speed_rad_s)
+        if self.revolutions < 1:
+            raise InputError(f"--revolutions: must be >= 1, got {self.revolutions}")
+        if self.until_converged and self.revolutions < 2:
+            raise InputError("--until-converged needs --revolutions >= 2 (the estimate is compared between passes)")
+        _positive("--runup", self.runup_s)
+        _positive("chunk", self.chunk_s)
+
+    @classmethod
+    def for_profile(cls, profile: Profile, *, gains: Gains | None = None, until_converged: bool = False,
+                    limits: SafetyLimits | None = None, **overrides: Any) -> SweepSettings:
+        max_order = overrides.pop("max_order", None) or max(h.order for h in profile.cogging)
+        values: dict[str, Any] = dict(speed_rad_s=default_sweep_speed(profile, gains),
+                                      revolutions=4 if until_converged else 1)
+        values.update({k: v for k, v in overrides.items() if v is not None})
+        return cls(max_order=max_order, until_converged=until_converged,
+                   limits=limits or SafetyLimits.for_profile(profile), **values)
+
+
+def default_points(max_order: int) -> int:
+    """Hold grid size: at least 4x the highest order to resolve, rounded up to a power of two."""
+    return 1 << max(3, math.ceil(math.log2(4 * max_order)))
+
+
+def velocity_bandwidth_rad_s(profile: Profile, gains: Gains | None = None) -> float:
+    """Velocity-loop crossover ``vel_gain * Kt / J`` [rad/s]: how fast the controller rejects a
+    torque disturbance. Above it the rotor's inertia, not the controller, absorbs cogging."""
+    vel_gain = gains.vel_gain if gains is not None else profile.controller.vel_gain_a_s_per_rad
+    unit = profile.controller.effort_unit
+    nm_per_effort = {"A": profile.motor.kt_nm_per_a, "Nm": 1.0}.get(unit)
+    if nm_per_effort is None:  # duty: volts per duty over resistance gives amps
+        nm_per_effort = profile.driver.bus_voltage_v / profile.motor.phase_resistance_ohm * profile.motor.kt_nm_per_a
+    return vel_gain * nm_per_effort / profile.motor.inertia_kg_m2
+
+
+def default_sweep_speed(profile: Profile, gains: Gains | None = None) -> float:
+    """Sweep speed [rad/s] keeping the inertial share of the measured cogging small.
+
+    Order-k cogging at speed v is a disturbance at k*v rad/s; the controller delivers a
+    fraction 1/(1 + j k v / wc) of it and the rotor's inertia the rest (speed ripple). After
+    averaging forward and backward the phase error cancels to first order and the amplitude
+    loss is about (k v / wc)^2, so over the profile's expected harmonics a_k the RMS error is
+    sqrt(sum a_k^2 (k v/wc)^4 / sum a_k^2); solve it for SWEEP_INERTIAL_ERROR. Clamped to at
+    least 4x the Stribeck velocity (steady sliding friction) and at most 2 rad/s; two
+    significant figures.
+    """
+    wc = velocity_bandwidth_rad_s(profile, gains)
+    amps = np.array([h.amplitude_nm for h in profile.cogging])
+    orders = np.array([h.order for h in profile.cogging], dtype=float)
+    speed = wc * (SWEEP_INERTIAL_ERROR**2 * np.sum(amps**2) / np.sum(amps**2 * orders**4)) ** 0.25
+    speed = min(max(speed, 4 * profile.friction.stribeck_velocity_rad_s), 2.0)
+    digits = 1 - math.floor(math.log10(speed))
+    return math.floor(speed * 10**digits) / 10**digits
+
+
+def _positive(flag: str, value: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise InputError(f"{flag}: must be a positive number, got {value!r}")

@@ -1,0 +1,124 @@
+"""Constant-velocity sweep collection: one revolution forward then back, every control sample.
+
+The position setpoint moves at the sweep speed (position mode with velocity feedforward, so
+the rotor is held on the moving setpoint rather than left to stall on cogging), over the
+revolution plus a run-up at each end; only samples whose setpoint lies inside the
+revolution are marked as measured. Averaging forward and backward cancels Coulomb and
+viscous friction and, to first order, the controller's phase lag; what is left is the
+inertial share (see :func:`mavcal.collect.settings.default_sweep_speed`), which the raw
+angle, velocity and time samples let the analysis correct offline.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable
+
+import numpy as np
+
+from ..progress import Progress
+from .convergence import HarmonicConvergence
+from .recorder import Recorder
+from .settings import SweepSettings
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class Traverse:
+    """One revolution of pass ``pass_index`` in ``direction``, over [start, start + 2*pi) (plan frame)."""
+
+    pass_index: int
+    direction: int
+    start_rad: float  # lower end of the measured revolution, multi-turn, relative to the plan's start
+
+    @property
+    def key(self) -> tuple[int, int]:
+        return (self.pass_index, self.direction)
+
+
+def plan_sweep(settings: SweepSettings) -> list[Traverse]:
+    """Every traverse in order. Both directions: up then back over one revolution; one
+    direction: each pass continues onto the next turn instead of travelling back."""
+    signs = settings.direction_signs
+    plan = []
+    lower = 0.0 if signs != (-1,) else -TWO_PI
+    for p in range(settings.revolutions):
+        for d in signs:
+            plan.append(Traverse(p, d, lower))
+        if len(signs) == 1:
+            lower += signs[0] * TWO_PI
+    return plan
+
+
+def run_sweep(rec: Recorder, settings: SweepSettings, traverses: Iterable[Traverse], *, origin_rad: float,
+              position_rad: float, progress: Progress, convergence: HarmonicConvergence | None,
+              on_traverse) -> bool | None:
+    """Run the traverses (``origin_rad`` maps the plan onto the device angle); returns
+    converged (None without ``until_converged``)."""
+    traverses = list(traverses)
+    runup = settings.speed_rad_s * settings.runup_s
+    converged: bool | None = False if settings.until_converged else None
+    for i, trav in enumerate(traverses):
+        lower = origin_rad + trav.start_rad
+        upper = lower + TWO_PI
+        start, end = (lower - runup, upper + runup) if trav.direction > 0 else (upper + runup, lower - runup)
+        if abs(position_rad - start) > 1e-12:
+            rec.move(position_rad, start, settings.move_speed_rad_s, direction=trav.direction,
+                     pass_index=trav.pass_index)
+        title = f"sweep {'fwd' if trav.direction > 0 else 'bwd'} pass {trav.pass_index + 1}/{settings.revolutions}"
+        summary = _traverse(rec, settings, trav, start, end, lower, upper, progress, title, convergence)
+        position_rad = end
+        on_traverse(summary)
+        progress.end(f"{summary['n_samples']} samples at {settings.speed_rad_s:g} rad/s, "
+                     f"speed ripple {summary['velocity_std_rad_s']:.3g} rad/s, device time {rec.device_time_s:.1f} s")
+        last_of_pass = i + 1 == len(traverses) or traverses[i + 1].pass_index != trav.pass_index
+        if convergence is not None and last_of_pass:
+            change = convergence.estimate()
+            text = "first estimate" if change is None else f"change {100 * change:.2f}%"
+            rec.log("info", f"pass {trav.pass_index + 1}: harmonic estimate {text}")
+            progress.note(f"pass {trav.pass_index + 1}: harmonic estimate {text}")
+            if convergence.converged(change):
+                converged = True
+                break
+    return converged
+
+
+def _traverse(rec: Recorder, settings: SweepSettings, trav: Traverse, start: float, end: float, lower: float,
+              upper: float, progress: Progress, title: str, convergence: HarmonicConvergence | None) -> dict:
+    """Move the setpoint from ``start`` to ``end`` at the sweep speed, in chunks; the traverse's summary."""
+    velocity = trav.direction * settings.speed_rad_s
+    duration = abs(end - start) / settings.speed_rad_s
+    chunks = max(1, math.ceil(duration / settings.chunk_s - 1e-9))
+    progress.begin(title, chunks)
+    rec.device.command_position(start, velocity)
+    def in_revolution(samples: np.ndarray) -> np.ndarray:
+        return (samples["setpoint_rad"] >= lower) & (samples["setpoint_rad"] <= upper)
+
+    measured = []
+    elapsed = 0.0
+    for c in range(chunks):
+        length = min(settings.chunk_s, duration - elapsed)
+        samples = rec.stream(length, direction=trav.direction, pass_index=trav.pass_index, measure=in_revolution)
+        elapsed += length
+        inside = in_revolution(samples)
+        measured.append(samples[inside])
+        if convergence is not None:
+            convergence.add(samples["angle_rad"][inside], samples["effort"][inside], trav.direction)
+        progress.advance(c + 1, f"effort {rec.last_effort:+.4f} {rec.effort_unit}")
+    rec.device.command_position(end)
+    window = np.concatenate(measured)
+    return {
+        "pass": trav.pass_index,
+        "direction": trav.direction,
+        "session": rec.session,
+        "speed_rad_s": settings.speed_rad_s,
+        "n_samples": int(len(window)),
+        "velocity_mean_rad_s": float(np.mean(window["velocity_rad_s"])),
+        "velocity_std_rad_s": float(np.std(window["velocity_rad_s"])),
+        "effort_mean": float(np.mean(window["effort"])),
+        "temperature_c": float(np.mean(window["temperature_c"])),
+        "window_start_s": float(window["time_s"][0]),
+        "window_end_s": float(window["time_s"][-1]),
+    }
