@@ -1,5 +1,89 @@
-"""``mavcal calibrate``."""
+"""``mavcal calibrate``: collect, fit, export, verify and report in one run."""
 
-from ._pending import pending
+from __future__ import annotations
 
-command = pending("calibrate", "Collect, fit, export, verify and report in one run")
+import sys
+
+import click
+
+from ..calibrate import FORMATS, CalibrateSettings, calibrate
+from ..device import open_device
+from ..progress import make_progress
+from ..verify import DEFAULT_POINTS, VerificationFailed, VerifySettings
+from .options import profile_for_device
+from .verify import print_verify
+
+
+@click.command(name="calibrate")
+@click.option("--device", "device_url", default="sim://gbm2804", show_default=True,
+              help="Device URL (the default is the built-in simulator of a 12N14P gimbal motor).")
+@click.option("--profile", help="Motor profile (name or file); sim:// devices default to their own.")
+@click.option("-o", "--output", "outdir", default="calibration", show_default=True,
+              type=click.Path(file_okay=False), help="Directory for every file the run produces.")
+@click.option("--method", type=click.Choice(["sweep", "hold"]), default="sweep", show_default=True,
+              help="Collection method: constant-velocity sweep or position holds.")
+@click.option("--until-converged/--full", default=True, show_default=True,
+              help="Stop collecting once the harmonic estimate stops changing between passes.")
+@click.option("--format", "formats", multiple=True, type=click.Choice(sorted(FORMATS)),
+              help="Table formats to write (repeat; default c, json, csv, bin).")
+@click.option("--dtype", type=click.Choice(["float32", "int16", "int8"]), default="int16", show_default=True)
+@click.option("--size", default="auto", show_default=True, help="Table size (power of two) or auto.")
+@click.option("--name", default="mavcal_cogging", show_default=True, help="C identifier prefix.")
+@click.option("--verify/--no-verify", default=True, show_default=True, help="Verify the table on the device.")
+@click.option("--verify-points", type=click.IntRange(min=8), default=DEFAULT_POINTS, show_default=True)
+@click.option("--require-reduction", type=click.FloatRange(0, 100), default=80.0, show_default=True,
+              help="Verification passes at this RMS ripple reduction [%].")
+@click.option("--report/--no-report", default=True, show_default=True, help="Write report.html with plots.")
+@click.option("--quiet", is_flag=True, help="No progress display.")
+def command(device_url, profile, outdir, method, until_converged, formats, dtype, size, name, verify,
+            verify_points, require_reduction, report, quiet) -> None:
+    """Calibrate a motor end to end and print a summary table.
+
+    Writes OUTPUT/recording.mcap, model.json, table.h/.json/.csv/.bin, verify.json,
+    report.html and summary.json. Exit 5 when verification misses --require-reduction.
+    """
+    if size != "auto":
+        try:
+            size = int(size)
+        except ValueError:
+            raise click.BadParameter("must be a power of two or auto", param_hint="--size") from None
+    settings = CalibrateSettings(
+        method=method, until_converged=until_converged, formats=tuple(formats) or CalibrateSettings.formats,
+        size=size, dtype=dtype, name=name, verify=verify, report=report,
+        verify_settings=VerifySettings(points=verify_points, require_reduction_percent=require_reduction),
+    )
+    motor = profile_for_device(device_url, profile)
+    progress = make_progress(quiet, sys.stderr)
+    with open_device(device_url) as device:
+        info = device.info()
+        try:
+            summary = calibrate(device, motor, outdir, settings, progress)
+        finally:
+            progress.close()
+    q, c, t = summary.model.quality, summary.collect, summary.table
+    unit = summary.model.effort_unit
+    rows = [
+        ("device", f"{info.model}, serial {info.serial_number}, {info.cpr} cpr"),
+        ("collect", f"{c['method']}, {c['finished']}/{c['planned']} {'points' if c['method'] == 'hold' else 'traverses'}"
+                    f", {c['reason']}, device time {c['device_time_s']:.1f} s"),
+        ("fit", f"{len(summary.model.harmonics)} harmonics, cogging RMS {q['cogging_rms']:.4g} {unit}, "
+                f"residual {100 * (q['residual_fraction'] or 0):.1f} %, predicted reduction "
+                f"{q['ripple_reduction_predicted_percent']:.1f} %"),
+        ("table", f"{t['size']} x {t['dtype']} = {t['bytes']} bytes, CRC-32 {t['crc32']}"),
+    ]
+    if summary.verify is not None:
+        v = summary.verify
+        rows.append(("verify", f"{'PASS' if v.passed else 'FAIL'}: RMS ripple {v.hold['rms_off']:.4g} -> "
+                               f"{v.hold['rms_on']:.4g} {unit} ({v.reduction_rms_percent:.1f} % removed, noise floor "
+                               f"{v.hold['noise_floor']:.2g}), device time {v.device_time_s:.1f} s"))
+    rows.append(("files", f"{summary.outdir}/ " + " ".join(summary.files.values())))
+    rows.append(("wall time", f"{summary.wall_s:.1f} s"))
+    width = max(len(k) for k, _ in rows)
+    click.echo("")
+    for key, value in rows:
+        click.echo(f"{key:<{width}}  {value}")
+    for warning in summary.model.warnings:
+        click.echo(f"warning: {warning}")
+    if summary.verify is not None and not summary.verify.passed:
+        raise VerificationFailed(f"{summary.verify.reduction_rms_percent:.1f} % reduction is below the required "
+                                 f"{require_reduction:g} %")

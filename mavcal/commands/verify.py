@@ -1,5 +1,84 @@
-"""``mavcal verify``."""
+"""``mavcal verify``: prove on the device that a table removes the ripple."""
 
-from ._pending import pending
+from __future__ import annotations
 
-command = pending("verify", "Verify a compensation table on the device")
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import click
+
+from ..device import open_device
+from ..progress import make_progress
+from ..table import load_table
+from ..verify import DEFAULT_POINTS, VerificationFailed, VerifyResult, VerifySettings, verify_table
+from .options import profile_for_device
+
+
+def print_verify(result: VerifyResult, echo=click.echo) -> None:
+    """The human summary of a verification (also used by ``calibrate``)."""
+    h, unit = result.hold, result.effort_unit
+    echo(f"holding effort ripple, {h['points']} points x 2 directions [{unit}]:")
+    echo(f"  RMS  {h['rms_off']:.4g} -> {h['rms_on']:.4g}   reduction {h['reduction_rms_percent']:.1f} %")
+    echo(f"  p2p  {h['p2p_off']:.4g} -> {h['p2p_on']:.4g}   reduction {h['reduction_p2p_percent']:.1f} %")
+    echo(f"  noise floor (from forward/backward spread) {h['noise_floor']:.3g} {unit}")
+    if result.sweep:
+        s = result.sweep
+        echo(f"slow run at {s['speed_rad_s']:g} rad/s:")
+        echo(f"  velocity ripple {s['velocity_ripple_off']:.4g} -> {s['velocity_ripple_on']:.4g} rad/s "
+             f"({s['reduction_velocity_ripple_percent']:.1f} %)")
+        echo(f"  tracking error RMS {s['tracking_error_rms_off']:.4g} -> {s['tracking_error_rms_on']:.4g} rad "
+             f"({s['reduction_tracking_error_rms_percent']:.1f} %)")
+    verdict = "PASS" if result.passed else "FAIL"
+    echo(f"{verdict}: {h['reduction_rms_percent']:.1f} % of the RMS ripple removed "
+         f"(required {result.require_reduction_percent:g} %); device time {result.device_time_s:.1f} s")
+
+
+@click.command(name="verify")
+@click.argument("table_path", metavar="TABLE.json", type=click.Path(dir_okay=False))
+@click.option("--device", "device_url", required=True, help="Device URL, e.g. sim://gbm2804?unit=3.")
+@click.option("--profile", help="Motor profile (name or file); sim:// devices default to their own.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the result as JSON here.")
+@click.option("--points", type=click.IntRange(min=8), default=DEFAULT_POINTS, show_default=True,
+              help="Hold points per direction (a prime spreads them over every harmonic's phase).")
+@click.option("--require-reduction", type=click.FloatRange(0, 100), default=80.0, show_default=True,
+              help="Pass when the RMS holding-effort ripple falls by at least this many percent.")
+@click.option("--sweep/--no-sweep", default=True, show_default=True, help="Also run the slow constant-velocity check.")
+@click.option("--sweep-speed", type=click.FloatRange(min=0, min_open=True), help="Speed of that run [rad/s].")
+@click.option("--keep/--restore", default=True, show_default=True,
+              help="On a pass, leave the table enabled (--keep) or put the previous compensation back.")
+@click.option("--record-dir", type=click.Path(file_okay=False), help="Keep the verification recordings here.")
+@click.option("--quiet", is_flag=True, help="No progress display.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
+def command(table_path, device_url, profile, output, points, require_reduction, sweep, sweep_speed, keep,
+            record_dir, quiet, as_json) -> None:
+    """Upload TABLE.json to the device, measure ripple with compensation off and on, report.
+
+    Exit 5 when the reduction misses --require-reduction; the device's previous compensation
+    is restored on failure or interruption.
+    """
+    table = load_table(table_path)
+    motor = profile_for_device(device_url, profile)
+    settings = VerifySettings(points=points, require_reduction_percent=require_reduction,
+                              sweep_speed_rad_s=sweep_speed, sweep=sweep, keep=keep)
+    progress = make_progress(quiet or as_json, sys.stderr)
+    with tempfile.TemporaryDirectory(prefix="mavcal-verify-") as scratch:
+        workdir = Path(record_dir) if record_dir else Path(scratch)
+        workdir.mkdir(parents=True, exist_ok=True)
+        with open_device(device_url) as device:
+            upload = table.to_compensation_table(device.info().effort_unit)
+            try:
+                result = verify_table(device, motor, upload, settings, workdir, progress)
+            finally:
+                progress.close()
+    if output:
+        result.save(output)
+    if as_json:
+        click.echo(json.dumps({k: v for k, v in result.as_dict().items() if k not in ("hold", "sweep")}
+                              | {"reduction_rms_percent": result.reduction_rms_percent}, default=float))
+    else:
+        print_verify(result)
+    if not result.passed:
+        raise VerificationFailed(f"{result.reduction_rms_percent:.1f} % reduction is below the required "
+                                 f"{require_reduction:g} %")

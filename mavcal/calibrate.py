@@ -1,0 +1,130 @@
+"""``calibrate``: the one-shot chain collect -> fit -> export -> verify -> report.
+
+Every stage writes its file into one directory, so each can be re-run offline:
+``recording.mcap``, ``model.json``, ``table.{h,json,csv,bin}``, ``verify.json`` (+ its
+recordings), ``report.html`` (+ PNGs) and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .analysis import fit_waveforms
+from .analysis.sweep import MotorConstants
+from .collect import HoldSettings, SweepSettings, collect
+from .device import Device
+from .export import write_table
+from .fileio import atomic_write
+from .model import CoggingModel
+from .profiles import Profile
+from .progress import Progress
+from .recording import read_recording
+from .report import load_verify_result, render_report
+from .table import build_table
+from .verify import VerifyResult, VerifySettings, verify_table
+
+FORMATS = {"c": "table.h", "json": "table.json", "csv": "table.csv", "bin": "table.bin",
+           "moteus": "table.moteus.txt", "odrive": "table.odrive.json"}
+DEFAULT_FORMATS = ("c", "json", "csv", "bin")
+
+
+@dataclass(frozen=True)
+class CalibrateSettings:
+    # A slow constant-velocity sweep collects the waveform in less device time than holds
+    # (every control cycle is a sample; kinetic friction is steady, so it cancels exactly).
+    method: str = "sweep"
+    until_converged: bool = True
+    formats: tuple[str, ...] = DEFAULT_FORMATS
+    size: int | str = "auto"
+    dtype: str = "int16"  # half the bytes of float32, quantization error ~1e-5 of the range
+    name: str = "mavcal_cogging"
+    verify: bool = True
+    verify_settings: VerifySettings = field(default_factory=VerifySettings)
+    report: bool = True
+    collect_overrides: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class CalibrationSummary:
+    outdir: Path
+    files: dict[str, str]
+    collect: dict[str, Any]
+    model: CoggingModel
+    table: dict[str, Any]
+    verify: VerifyResult | None
+    wall_s: float
+
+    def as_dict(self) -> dict[str, Any]:
+        q = self.model.quality
+        return {
+            "files": self.files,
+            "collect": self.collect,
+            "model": {"orders": [h.order for h in self.model.harmonics], "effort_unit": self.model.effort_unit,
+                      "quality": q, "warnings": self.model.warnings},
+            "table": self.table,
+            "verify": None if self.verify is None else {
+                "pass": self.verify.passed,
+                "reduction_rms_percent": self.verify.reduction_rms_percent,
+                "reduction_p2p_percent": self.verify.hold["reduction_p2p_percent"],
+                "noise_floor": self.verify.hold["noise_floor"],
+                "device_time_s": self.verify.device_time_s,
+            },
+            "wall_s": self.wall_s,
+        }
+
+
+def collect_settings(profile: Profile, settings: CalibrateSettings) -> HoldSettings | SweepSettings:
+    cls = {"hold": HoldSettings, "sweep": SweepSettings}[settings.method]
+    return cls.for_profile(profile, until_converged=settings.until_converged, **settings.collect_overrides)
+
+
+def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: CalibrateSettings,
+              progress: Progress | None = None) -> CalibrationSummary:
+    """Run the whole chain on an open device; returns what each stage produced."""
+    progress = progress or Progress()
+    started = time.monotonic()
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    files: dict[str, str] = {}
+
+    recording_path = outdir / "recording.mcap"
+    collected = collect(device, profile, collect_settings(profile, settings), recording_path, progress)
+    files["recording"] = recording_path.name
+
+    progress.note("fit: harmonic model")
+    waveform = read_recording(recording_path).waveform()
+    model = fit_waveforms([waveform], profile=profile)
+    model.save(outdir / "model.json")
+    files["model"] = "model.json"
+
+    table = build_table(model, size=settings.size, dtype=settings.dtype)
+    for fmt in settings.formats:
+        write_table(table, outdir / FORMATS[fmt], fmt, name=settings.name)
+        files[f"table_{fmt}"] = FORMATS[fmt]
+    table_info = {"size": table.size, "dtype": settings.dtype, "bytes": int(table.stored.nbytes),
+                  "crc32": f"0x{table.crc32:08x}", "budget": table.budget.summary_lines(table.units)}
+
+    verified = None
+    if settings.verify:
+        progress.note("verify: compensation off, then on")
+        upload = table.to_compensation_table(device.info().effort_unit)
+        verified = verify_table(device, profile, upload, settings.verify_settings, outdir, progress)
+        verified.save(outdir / "verify.json")
+        files["verify"] = "verify.json"
+
+    if settings.report:
+        motor = MotorConstants(profile.motor.kt_nm_per_a, profile.motor.inertia_kg_m2,
+                               profile.friction.viscous_nm_s_per_rad)
+        verify_doc = None if verified is None else load_verify_result(outdir / "verify.json")
+        written = render_report(model, [waveform], verify_doc, outdir / "report.html", "html", motor)
+        files["report"] = written[0].name
+
+    summary = CalibrationSummary(outdir, files, collected.as_dict(), model, table_info, verified,
+                                 time.monotonic() - started)
+    atomic_write(outdir / "summary.json", json.dumps(summary.as_dict(), indent=2, default=float) + "\n")
+    files["summary"] = "summary.json"
+    return summary
