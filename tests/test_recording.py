@@ -64,7 +64,7 @@ def test_hold_waveform_has_one_entry_per_good_point(hold_path):
     wave = rec.waveform()
     assert wave.kind == "hold" and len(wave) == 32 and wave.effort_unit == "A"
     assert np.array_equal(wave.effort, rec.holds["effort_mean"].to_numpy())
-    assert wave.n_samples.min() >= 40  # 50 ms at 1 kHz
+    assert wave.n_samples.min() >= 25  # the 30 ms window at 1 kHz
     assert wave.frame.cpr == 16384 and wave.metadata is rec.metadata
 
 

@@ -5,7 +5,9 @@ order of travel, forward then backward, so every point is approached from one si
 grid step: the holding effort then carries the friction with one sign, and the forward /
 backward average cancels it. At each point: ramp there, wait until settled (|mean
 velocity| and |mean position error| below thresholds for a dwell; per-attempt timeout),
-average the effort over a window and record the **measured** angle. A point that does not
+average the effort over a window and record the **measured** angle. The approach ends
+with a slow creep: a PI controller overshoots a ramp that stops abruptly, and a rotor that
+came back last rests with the friction of the wrong sign. A point that does not
 settle is re-approached once, then kept but marked bad.
 """
 
@@ -89,18 +91,20 @@ def _settle(rec: Recorder, settings: HoldSettings, target: HoldTarget) -> tuple[
 
     Returns (settled, seconds from arrival to settled or to the timeout)."""
     need = max(1, math.ceil(settings.dwell_s / settings.check_s - 1e-9))
-    recent: deque[bool] = deque(maxlen=need)
+    recent: deque[np.ndarray] = deque(maxlen=need)
     arrival_s = rec.last_time_s
     elapsed = 0.0
     while elapsed < settings.timeout_s - 1e-9:
         chunk = rec.stream(settings.check_s, direction=target.direction, pass_index=target.pass_index,
                            point=target.point)
         elapsed = float(chunk["time_s"][-1]) - arrival_s
-        still = abs(float(np.mean(chunk["velocity_rad_s"]))) < settings.settle_velocity_rad_s
-        on_target = abs(float(np.mean(chunk["setpoint_rad"] - chunk["angle_rad"]))) < settings.settle_position_rad
-        recent.append(still and on_target)
-        if len(recent) == need and all(recent):
-            return True, elapsed
+        recent.append(chunk)
+        if len(recent) == need:
+            dwell = np.concatenate(recent)
+            still = abs(float(np.mean(dwell["velocity_rad_s"]))) < settings.settle_velocity_rad_s
+            on_target = abs(float(np.mean(dwell["setpoint_rad"] - dwell["angle_rad"]))) < settings.settle_position_rad
+            if still and on_target:
+                return True, elapsed
     return False, elapsed
 
 
@@ -167,7 +171,7 @@ def _hold_point(rec: Recorder, settings: HoldSettings, target: HoldTarget, posit
     """Move onto one point, settle (retry once), average; the point's summary."""
     tags = dict(direction=target.direction, pass_index=target.pass_index, point=target.point)
     step = TWO_PI * settings.passes / settings.points
-    rec.move(position_rad, goal_rad, settings.move_speed_rad_s, **tags)
+    _approach(rec, settings, position_rad, goal_rad, tags)
     settled, settle_s = _settle(rec, settings, target)
     attempts = 1
     if not settled:
@@ -175,7 +179,7 @@ def _hold_point(rec: Recorder, settings: HoldSettings, target: HoldTarget, posit
                            f"did not settle in {settings.timeout_s:g} s: retrying")
         before = goal_rad - target.direction * step
         rec.move(goal_rad, before, settings.move_speed_rad_s, **tags)
-        rec.move(before, goal_rad, settings.move_speed_rad_s, **tags)
+        _approach(rec, settings, before, goal_rad, tags)
         settled, settle_s = _settle(rec, settings, target)
         attempts = 2
         if not settled:
@@ -205,6 +209,17 @@ def _hold_point(rec: Recorder, settings: HoldSettings, target: HoldTarget, posit
         "window_start_s": float(window["time_s"][0]),
         "window_end_s": float(window["time_s"][-1]),
     }
+
+
+def _approach(rec: Recorder, settings: HoldSettings, start_rad: float, goal_rad: float, tags: dict) -> None:
+    """Ramp onto a point, creeping over the last stretch: the rotor arrives moving slowly in
+    the approach direction and stops without overshooting, so the effort it rests at carries
+    the friction with the pass's sign."""
+    creep = min(abs(goal_rad - start_rad), settings.creep_speed_rad_s * settings.creep_s)
+    before = goal_rad - np.copysign(creep, goal_rad - start_rad)
+    if before != start_rad:
+        rec.move(start_rad, before, settings.approach_speed_rad_s, **tags)
+    rec.move(before, goal_rad, settings.creep_speed_rad_s, **tags)
 
 
 def _name(direction: int) -> str:

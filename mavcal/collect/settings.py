@@ -110,11 +110,14 @@ class HoldSettings(_Common):
     name: ClassVar[str] = "hold"
     points: int = 1024  # grid size N: commanded angles 2*pi*k/N
     passes: int = 1
-    settle_velocity_rad_s: float = 0.05  # |mean velocity| over the dwell below this ...
+    approach_speed_rad_s: float = 0.5  # ramp onto each point ...
+    creep_speed_rad_s: float = 0.03  # ... ending with a creep at this speed ...
+    creep_s: float = 0.15  # ... for this long (or the whole step if shorter)
+    settle_velocity_rad_s: float = 0.1  # |mean velocity| over the dwell below this ...
     settle_position_rad: float = 0.0015  # ... and |mean setpoint - angle| below this ...
-    dwell_s: float = 0.02  # ... for this long: settled
+    dwell_s: float = 0.01  # ... for this long: settled
     timeout_s: float = 0.5  # per attempt; a point is retried once, then marked bad
-    average_s: float = 0.05  # averaging window once settled
+    average_s: float = 0.03  # averaging window once settled (longer lets the integrator drift in the friction band)
     check_s: float = 0.005  # how often the settle criterion is evaluated
 
     def __post_init__(self):
@@ -125,15 +128,14 @@ class HoldSettings(_Common):
             raise InputError(f"--passes: must be >= 1 and divide --points ({self.points}), got {self.passes}")
         if self.until_converged and self.passes < 2:
             raise InputError("--until-converged needs --passes >= 2 (the estimate is compared between passes)")
-        for flag, value in (("--settle-velocity", self.settle_velocity_rad_s), ("--settle-position", self.settle_position_rad),
+        for flag, value in (("--approach-speed", self.approach_speed_rad_s), ("--creep-speed", self.creep_speed_rad_s),
+                            ("--creep", self.creep_s),
+                            ("--settle-velocity", self.settle_velocity_rad_s), ("--settle-position", self.settle_position_rad),
                             ("--dwell", self.dwell_s), ("--timeout", self.timeout_s), ("--average", self.average_s),
                             ("check interval", self.check_s)):
             _positive(flag, value)
         if self.timeout_s < self.dwell_s:
             raise InputError(f"--timeout ({self.timeout_s:g} s) must be at least --dwell ({self.dwell_s:g} s)")
-        step = 2 * math.pi * self.passes / self.points
-        if step >= self.limits.position_error_rad:
-            raise InputError(f"a hold step of {step:.3g} rad would exceed the position-error limit: use more --points")
 
     @classmethod
     def for_profile(cls, profile: Profile, *, until_converged: bool = False, limits: SafetyLimits | None = None,
@@ -145,6 +147,8 @@ class HoldSettings(_Common):
             points=default_points(max_order),
             passes=4 if until_converged else 1,
             settle_position_rad=4 * count_rad,
+            # above the velocity estimate's noise averaged over a dwell (it grows as counts get coarser)
+            settle_velocity_rad_s=0.1 * math.sqrt(16384 / profile.encoder.cpr),
             sample_rate_hz=HOLD_SAMPLE_RATE_HZ,
         )
         values.update({k: v for k, v in overrides.items() if v is not None})

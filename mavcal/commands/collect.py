@@ -16,7 +16,9 @@ from ..progress import make_progress
 from ..recording import read_recording
 
 # Flags that only one method takes (the rest apply to both).
-HOLD_FLAGS = {"points": "--points", "passes": "--passes", "settle_velocity": "--settle-velocity",
+HOLD_FLAGS = {"points": "--points", "passes": "--passes", "approach_speed": "--approach-speed",
+              "creep_speed": "--creep-speed", "creep": "--creep",
+              "settle_velocity": "--settle-velocity",
               "settle_position": "--settle-position", "dwell": "--dwell", "timeout": "--timeout",
               "average": "--average"}
 SWEEP_FLAGS = {"speed": "--speed", "revolutions": "--revolutions", "runup": "--runup"}
@@ -44,6 +46,9 @@ COMMON_FLAGS = {"method": "--method", "directions": "--directions", "until_conve
               help="Stop once the harmonic estimate changes less than --tolerance between passes.")
 @click.option("--tolerance", type=float, default=None, help="Relative change that counts as converged [0.02].")
 @click.option("--max-order", type=int, default=None, help="Highest cogging order to resolve [the profile's highest].")
+@click.option("--approach-speed", type=float, default=None, help="Hold: ramp speed onto each point, rad/s [0.5].")
+@click.option("--creep-speed", type=float, default=None, help="Hold: speed of the final creep onto each point, rad/s [0.03].")
+@click.option("--creep", type=float, default=None, help="Hold: seconds of final creep onto each point [0.15].")
 @click.option("--settle-velocity", type=float, default=None, help="Hold: settled below this |mean velocity|, rad/s.")
 @click.option("--settle-position", type=float, default=None, help="Hold: settled below this |mean position error|, rad [4 counts].")
 @click.option("--dwell", type=float, default=None, help="Hold: seconds the settle thresholds must hold.")
@@ -132,7 +137,9 @@ def _settings(profile, options: dict, given: set[str], device) -> HoldSettings |
     if method == "hold":
         return HoldSettings.for_profile(
             profile, until_converged=options["until_converged"], limits=limits, points=options["points"],
-            passes=options["passes"], settle_velocity_rad_s=options["settle_velocity"],
+            passes=options["passes"], approach_speed_rad_s=options["approach_speed"],
+            creep_speed_rad_s=options["creep_speed"], creep_s=options["creep"],
+            settle_velocity_rad_s=options["settle_velocity"],
             settle_position_rad=options["settle_position"], dwell_s=options["dwell"], timeout_s=options["timeout"],
             average_s=options["average"], **common)
     return SweepSettings.for_profile(
