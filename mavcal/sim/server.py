@@ -75,6 +75,25 @@ class FirmwareTransport(abc.ABC):
         pass
 
 
+class Pacer:
+    """Wall-clock time -> simulated control cycles due, at ``speed`` x real time."""
+
+    MAX_BURST_S = 0.05  # behind by more (a slow or busy CPU): let simulated time slip instead
+
+    def __init__(self, motor: SimMotor, speed: float, now: float):
+        self.motor = motor
+        self.speed = speed
+        self._anchor = (now, motor.time_s)
+
+    def due(self, now: float) -> int:
+        dt = self.motor.dt_s
+        due = int((now - self._anchor[0]) * self.speed / dt) - int(round((self.motor.time_s - self._anchor[1]) / dt))
+        if due > int(self.MAX_BURST_S / dt):
+            self._anchor = (now, self.motor.time_s)
+            due = int(self.MAX_BURST_S / dt)
+        return due
+
+
 @dataclass
 class _Stream:
     tag: int
@@ -116,7 +135,7 @@ class SimFirmware:
         self._staged_units = 0
         self._staged_next = 0
         self._heard = self._clock()
-        self._anchor = (self._clock(), self.motor.time_s)  # paced: wall time <-> simulated time
+        self._pacer = Pacer(self.motor, self.speed or 1.0, self._clock())
 
     @property
     def faults(self) -> int:
@@ -144,11 +163,7 @@ class SimFirmware:
             self.watchdog_trips += 1
         if self.speed is None:
             return self._run_stream(LOCKSTEP_CHUNK_SAMPLES * (self._stream.decimation if self._stream else 0))
-        due = int((now - self._anchor[0]) * self.speed / self.motor.dt_s) \
-            - int(round((self.motor.time_s - self._anchor[1]) / self.motor.dt_s))
-        if due > int(0.05 / self.motor.dt_s):  # fell behind (slow host CPU): slip rather than burst
-            self._anchor = (now, self.motor.time_s)
-            due = int(0.05 / self.motor.dt_s)
+        due = self._pacer.due(now)
         if self._stream is not None:
             return self._run_stream(due)
         if due > 0:

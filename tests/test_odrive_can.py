@@ -1,0 +1,130 @@
+"""odrive-can:// against the simulator speaking ODrive CAN Simple on python-can's virtual
+bus (real time): frame layout per ODrive's public protocol, collection primitives, the
+watchdog, and "unsupported" for compensation."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import struct
+import time
+
+import can
+import numpy as np
+import pytest
+
+from mavcal.device import CompensationTable, ControlMode, DeviceFault, DeviceTimeout, DeviceUnsupported, Fault, open_device
+from mavcal.errors import ExitCode, InputError
+from mavcal.motion import move_to
+from mavcal.profiles import load_profile
+from mavcal.sim import SimMotor
+from mavcal.sim.server import SimServer
+from mavcal.sim.server_odrive import ODriveSimFirmware, RawCanTransport
+
+_channels = itertools.count()
+
+
+@pytest.fixture
+def odrive():
+    """A simulated ODrive axis, node 3, on a fresh virtual channel; yields (url, firmware)."""
+    channel = f"odrive-test-{next(_channels)}"
+    fw = ODriveSimFirmware(SimMotor(load_profile("gbm2804"), unit=0, seed=3), node=3, watchdog_s=0.3)
+    server = SimServer(fw, RawCanTransport(can.Bus(interface="virtual", channel=channel)), channel).start()
+    yield f"odrive-can://{channel}?node=3&interface=virtual&cpr=16384&kt=0.05", fw, channel
+    server.stop()
+
+
+def test_hold_primitives_track_the_simulated_axis_in_radians(odrive):
+    url, fw, _ = odrive
+    with open_device(url) as device:
+        assert device.info().vendor == "ODrive Robotics" and device.info().effort_unit == "A"
+        device.set_mode(ControlMode.POSITION)
+        device.arm()
+        assert fw.motor.armed
+        start = float(device.read_state()["angle_rad"])
+        assert abs(start - fw.motor.last_sample()[1]) < 3e-3  # turns on the wire, radians here (a live axis)
+        move_to(device, start, start + 0.4, speed_rad_s=2.0, rate_hz=200.0)
+        started = time.monotonic()
+        held = device.stream(0.4, rate_hz=200.0)
+        assert 0.39 < time.monotonic() - started < 0.6  # a real-time device: stream takes its duration
+        assert len(held) > 40 and np.all(np.diff(held["time_s"]) > 0)
+        assert abs(float(np.mean(held["angle_rad"][-10:])) - (start + 0.4)) < 0.01
+        assert np.all(held["temperature_c"] > 0) and np.all(held["bus_voltage_v"] > 0)
+    assert not fw.motor.armed  # leaving the context disarmed the axis
+
+
+def test_frames_follow_the_can_simple_layout(odrive):
+    url, fw, channel = odrive
+    sniffer = can.Bus(interface="virtual", channel=channel)
+    try:
+        with open_device(url) as device:
+            device.set_mode(ControlMode.POSITION)
+            device.arm()
+            device.command_position(2 * math.pi * 1.5)
+        frames = [f for f in iter(lambda: sniffer.recv(0), None) if not f.is_remote_frame]
+    finally:
+        sniffer.shutdown()
+    by_cmd = {}
+    for frame in frames:
+        assert not frame.is_extended_id and frame.arbitration_id >> 5 == 3  # node_id << 5 | cmd_id
+        by_cmd.setdefault(frame.arbitration_id & 0x1F, []).append(bytes(frame.data))
+    assert struct.unpack("<II", by_cmd[0x0B][0]) == (3, 1)  # Set_Controller_Mode: position, passthrough
+    assert struct.unpack("<I", by_cmd[0x07][0]) == (8,)  # Set_Axis_State: closed loop
+    assert struct.unpack("<I", by_cmd[0x07][-1]) == (1,)  # ... then idle on exit
+    assert struct.unpack("<fhh", by_cmd[0x0C][-1])[0] == pytest.approx(1.5)  # Set_Input_Pos in turns
+    heartbeat = struct.unpack("<IBBBx", by_cmd[0x01][-1])
+    assert heartbeat[1] in (1, 8)
+
+
+def test_compensation_is_unsupported_with_its_exit_code(odrive):
+    url, _, _ = odrive
+    with open_device(url) as device:
+        with pytest.raises(DeviceUnsupported, match="export") as caught:
+            device.upload_table(CompensationTable(np.zeros(8), "A"))
+        assert caught.value.exit_code == ExitCode.UNSUPPORTED
+        assert device.compensation() == (None, False)
+
+
+def test_the_axis_watchdog_trips_when_the_host_goes_silent_and_is_cleared(odrive):
+    url, fw, channel = odrive
+    host = can.Bus(interface="virtual", channel=channel)
+    try:  # a host that arms the axis and then says nothing more
+        host.send(can.Message(arbitration_id=3 << 5 | 0x0B, data=struct.pack("<II", 3, 1), is_extended_id=False))
+        host.send(can.Message(arbitration_id=3 << 5 | 0x07, data=struct.pack("<I", 8), is_extended_id=False))
+        deadline = time.monotonic() + 2.0
+        while not fw.motor.armed and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert fw.motor.armed
+        time.sleep(0.6)
+        assert not fw.motor.armed
+    finally:
+        host.shutdown()
+    with open_device(url) as device:
+        device.set_mode(ControlMode.POSITION)
+        with pytest.raises(DeviceFault) as caught:
+            device.arm()
+        assert Fault.WATCHDOG in caught.value.faults
+        device.clear_faults()
+        device.arm()
+        assert fw.motor.armed
+
+
+def test_no_axis_on_the_bus_times_out():
+    with pytest.raises(DeviceTimeout, match="HEARTBEAT"):
+        open_device("odrive-can://nobody-here?interface=virtual&timeout=0.05").open()
+
+
+@pytest.mark.parametrize("url,message", [
+    ("odrive-can://x?interface=virtual&node=64", "node must be 0..63"),
+    ("odrive-can://x?interface=virtual&cpr=two", "cpr='two'"),
+])
+def test_bad_odrive_urls(url, message):
+    with pytest.raises(InputError, match=message):
+        open_device(url)
+
+
+def test_torque_commands_need_kt(odrive):
+    url, _, _ = odrive
+    with open_device(url.replace("&kt=0.05", "")) as device:
+        with pytest.raises(InputError, match="kt="):
+            device.command_effort(0.1)
