@@ -1,0 +1,157 @@
+"""Transport benchmark: round-trip latency, sustained sample-stream rate, and what a hold
+collection costs over each transport against in-process (``sim://``).
+
+Every transport runs the lockstep simulator firmware on a thread of this process (so the
+host and the device share the GIL and the 2 cores: the numbers are a floor for a real
+link, where the device is another computer). Prints Markdown tables.
+
+    python bench/transport.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import can
+import numpy as np
+from click.testing import CliRunner
+
+from mavcal.cli import cli
+from mavcal.device import SAMPLE_DTYPE, open_device
+from mavcal.profiles import load_profile
+from mavcal.protocol.framing import encode_frame
+from mavcal.protocol.messages import Sample
+from mavcal.protocol.serial_codec import encode_device
+from mavcal.sim import SimMotor
+from mavcal.sim.server import SimFirmware, SimServer
+from mavcal.sim.server_can import CanTransport, SlcanPty
+from mavcal.sim.server_odrive import ODriveSimFirmware, RawCanTransport
+from mavcal.sim.server_serial import PtyTransport, SocketTransport
+
+SEED = 1
+BAUD = 921600
+
+
+def _motor():
+    return SimMotor(load_profile("gbm2804"), unit=0, seed=SEED)
+
+
+def serve(kind: str) -> tuple[SimServer, str]:
+    """A lockstep server for ``kind`` and the URL a host opens."""
+    if kind == "serial pty":
+        t = PtyTransport()
+        return SimServer(SimFirmware(_motor()), t, "").start(), f"serial://{t.path}"
+    if kind == "serial socket":
+        t = SocketTransport(0)
+        return SimServer(SimFirmware(_motor()), t, "").start(), f"serial://{t.url}"
+    if kind == "can virtual":
+        bus = can.Bus(interface="virtual", channel="bench")
+        return SimServer(SimFirmware(_motor()), CanTransport(bus, 1), "").start(), "can://virtual/bench?node=1"
+    if kind == "can slcan pty":
+        pty = SlcanPty()
+        return (SimServer(SimFirmware(_motor()), CanTransport(pty, 1), "").start(),
+                f"can://slcan/{pty.path}?node=1&bitrate=1000000&sleep_after_open=0")
+    if kind == "odrive-can virtual":
+        bus = can.Bus(interface="virtual", channel="bench-odrive")
+        return (SimServer(ODriveSimFirmware(_motor(), node=1), RawCanTransport(bus), "").start(),
+                "odrive-can://bench-odrive?node=1&interface=virtual&cpr=16384")
+    raise ValueError(kind)
+
+
+KINDS = ["serial pty", "serial socket", "can virtual", "can slcan pty"]
+
+
+def latency(kind: str, n: int) -> tuple[float, float]:
+    """Median and 95th percentile of a GET_GAINS round trip [ms] (ODrive: read_state, 4 RTR reads)."""
+    server, url = serve(kind) if kind != "in-process" else (None, f"sim://gbm2804?seed={SEED}")
+    try:
+        with open_device(url) as device:
+            call = device.gains if kind != "odrive-can virtual" else device.read_state
+            times = []
+            for _ in range(n):
+                t = time.perf_counter()
+                call()
+                times.append((time.perf_counter() - t) * 1e3)
+    finally:
+        if server:
+            server.stop()
+    return statistics.median(times), float(np.percentile(times, 95))
+
+
+def stream_rate(kind: str, device_s: float) -> tuple[int, float, int]:
+    """Samples received, samples per wall second, samples lost (every control cycle, lockstep)."""
+    server, url = serve(kind) if kind != "in-process" else (None, f"sim://gbm2804?seed={SEED}")
+    try:
+        with open_device(url) as device:
+            device.stream(0.01)  # warm up
+            t = time.perf_counter()
+            samples = device.stream(device_s)
+            wall = time.perf_counter() - t
+    finally:
+        if server:
+            server.stop()
+    expected = int(round(device_s * 8000))
+    return len(samples), len(samples) / wall, expected - len(samples)
+
+
+def collection(kind: str, points: int, tmp: Path) -> tuple[float, float, bytes]:
+    """A hold collection: (wall s, device s, recording bytes)."""
+    server, url = serve(kind) if kind != "in-process" else (None, f"sim://gbm2804?seed={SEED}")
+    out = tmp / f"{kind.replace(' ', '_')}.mcap"
+    try:
+        t = time.perf_counter()
+        result = CliRunner().invoke(cli, ["collect", "--device", url, "--profile", "gbm2804", "-o", str(out),
+                                          "--points", str(points), "--quiet", "--json", "--force"])
+        wall = time.perf_counter() - t
+    finally:
+        if server:
+            server.stop()
+    if result.exit_code != 0:
+        raise RuntimeError(f"{kind}: {result.output}")
+    return wall, json.loads(result.output)["device_time_s"], out.read_bytes()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions")
+    args = parser.parse_args()
+    n = 50 if args.quick else 300
+    frame = len(encode_frame(encode_device(Sample(0, 0, np.zeros((), SAMPLE_DTYPE)))))
+    print(f"Serial sample frame: {frame} bytes on the line; at {BAUD} baud 8N1 the line carries "
+          f"{BAUD / 10 / frame:.0f} samples/s (target >= 1000). CAN: 10 frames per sample.\n")
+
+    print("| transport | round trip median [ms] | p95 [ms] |")
+    print("|---|---:|---:|")
+    for kind in ["in-process", *KINDS, "odrive-can virtual"]:
+        med, p95 = latency(kind, n if kind != "can slcan pty" else n // 3)
+        label = kind + (" (read_state: 4 RTR reads)" if kind.startswith("odrive") else
+                        " (GET_GAINS)" if kind != "in-process" else " (gains())")
+        print(f"| {label} | {med:.3f} | {p95:.3f} |")
+
+    print("\n| transport | samples (every cycle, 8 kHz) | sustained [samples/s wall] | lost |")
+    print("|---|---:|---:|---:|")
+    for kind in ["in-process", *KINDS]:
+        device_s = 0.25 if kind == "can slcan pty" else (1.0 if args.quick else 2.0)
+        got, rate, lost = stream_rate(kind, device_s)
+        print(f"| {kind} | {got} | {rate:,.0f} | {lost} |")
+
+    points = 16
+    print(f"\nHold collection, gbm2804 seed {SEED}, --points {points} (lockstep servers):\n")
+    print("| transport | wall [s] | device [s] | device-time overhead vs in-process | wall ratio | recording equals in-process |")
+    print("|---|---:|---:|---:|---:|---|")
+    with tempfile.TemporaryDirectory() as tmp:
+        base_wall, base_device, base_bytes = collection("in-process", points, Path(tmp))
+        print(f"| in-process | {base_wall:.2f} | {base_device:.3f} | — | 1.00 | — |")
+        for kind in KINDS:
+            wall, device_s, data = collection(kind, points, Path(tmp))
+            print(f"| {kind} | {wall:.2f} | {device_s:.3f} | {device_s - base_device:+.3f} s | "
+                  f"{wall / base_wall:.2f} | {'yes' if data == base_bytes else 'NO'} |")
+
+
+if __name__ == "__main__":
+    main()
