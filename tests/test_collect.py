@@ -18,7 +18,7 @@ from mavcal.collect import HoldSettings, SweepSettings, collect
 from mavcal.device import open_device
 from mavcal.device.base import CompensationTable
 from mavcal.profiles import load_profile, shipped_profiles
-from mavcal.progress import LineProgress
+from mavcal.progress import LineProgress, make_progress
 from mavcal.recording import read_recording
 
 # Small, quick settings (the defaults are exercised by bench/collect.py).
@@ -289,3 +289,28 @@ def test_inspect_summarizes_complete_and_incomplete_recordings(tmp_path):
     assert info["device_time_s"] > 0 and info["directions"]["fwd"]["coverage"] < 1
     missing = CliRunner().invoke(cli, ["inspect", str(tmp_path / "none.mcap")])
     assert missing.exit_code == 2 and "no such recording" in missing.stderr
+
+
+def test_progress_bar_on_a_terminal_shows_points_eta_and_effort():
+    import io
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    screen = Terminal()
+    progress = make_progress(stream=screen)
+    ticks = iter(range(100))
+    progress.clock = lambda: float(next(ticks))  # one second per call
+    progress.begin("hold fwd pass 1/1", 4)
+    progress.advance(1, "effort +0.0123 A")
+    progress.note("point 7 (fwd) did not settle twice: marked bad")
+    progress.advance(2, "effort -0.0040 A")
+    progress.end("4 points, 1 bad")
+    progress.close()
+    text = screen.getvalue()
+    # 2 s for the first of 4 points: 6 s to go
+    assert "\r" in text and "1/4 hold fwd pass 1/1  effort +0.0123 A  ETA 0:06" in text
+    assert "  point 7 (fwd) did not settle twice: marked bad\n" in text
+    assert text.endswith("hold fwd pass 1/1: 4 points, 1 bad\n")
+    assert make_progress(quiet=True, stream=screen).__class__.__name__ == "Progress"

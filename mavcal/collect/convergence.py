@@ -9,6 +9,7 @@ estimate and the previous one over a revolution, relative to the RMS of this one
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
 
@@ -68,3 +69,11 @@ class HarmonicConvergence:
 
     def converged(self, change: float | None) -> bool:
         return change is not None and change < self.tolerance
+
+    def after_pass(self, pass_number: int, say: Callable[[str], None]) -> bool:
+        """Estimate at the end of pass ``pass_number`` (1-based), ``say`` how much it changed,
+        and return whether collection can stop."""
+        change = self.estimate()
+        say(f"pass {pass_number}: harmonic estimate " + ("first estimate" if change is None else
+                                                         f"change {100 * change:.2f}%"))
+        return self.converged(change)

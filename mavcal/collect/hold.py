@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Iterable
+from typing import Callable, Iterable
 
 import numpy as np
 
@@ -79,13 +79,6 @@ def plan_holds(settings: HoldSettings, start_index: int) -> list[HoldTarget]:
     return plan
 
 
-@dataclass
-class HoldResult:
-    settled: bool
-    settle_s: float
-    window: np.ndarray  # the samples averaged
-
-
 def _settle(rec: Recorder, settings: HoldSettings, target: HoldTarget) -> tuple[bool, float]:
     """Stream until the last ``dwell_s`` is still and on target, or the timeout passes.
 
@@ -110,16 +103,15 @@ def _settle(rec: Recorder, settings: HoldSettings, target: HoldTarget) -> tuple[
 
 def run_holds(rec: Recorder, settings: HoldSettings, targets: Iterable[HoldTarget], *, position_rad: float,
               turn_offset: int, progress: Progress, convergence: HarmonicConvergence | None,
-              on_point) -> tuple[bool | None, list[dict]]:
+              on_point: Callable[[dict], None], say: Callable[[str], None]) -> bool | None:
     """Hold at each target in order; ``on_point(summary)`` gets each point's summary.
 
-    ``turn_offset`` (whole turns) maps the plan onto the device's multi-turn angle.
-    Returns (converged, summaries) — converged is None without ``until_converged``.
+    ``turn_offset`` (whole turns) maps the plan onto the device's multi-turn angle; ``say``
+    reports convergence estimates. Returns converged (None without ``until_converged``).
     """
     n = settings.points
     step_index = settings.passes
     targets = list(targets)
-    summaries: list[dict] = []
     previous: HoldTarget | None = None
     phase: tuple[int, int] | None = None
     converged: bool | None = False if settings.until_converged else None
@@ -141,7 +133,6 @@ def run_holds(rec: Recorder, settings: HoldSettings, targets: Iterable[HoldTarge
         summary = _hold_point(rec, settings, target, position_rad, goal, turn=(target.index + turn_offset * n) // n)
         position_rad = goal
         previous = target
-        summaries.append(summary)
         on_point(summary)
         done_in_phase += 1
         bad_in_phase += not summary["ok"]
@@ -155,15 +146,10 @@ def run_holds(rec: Recorder, settings: HoldSettings, targets: Iterable[HoldTarge
             if summary["ok"]:
                 convergence.add(summary["angle_rad"], summary["effort_mean"], summary["direction"])
             last_of_pass = i + 1 == len(targets) or targets[i + 1].pass_index != target.pass_index
-            if last_of_pass:
-                change = convergence.estimate()
-                text = "first estimate" if change is None else f"change {100 * change:.2f}%"
-                rec.log("info", f"pass {target.pass_index + 1}: harmonic estimate {text}")
-                progress.note(f"pass {target.pass_index + 1}: harmonic estimate {text}")
-                if convergence.converged(change):
-                    converged = True
-                    break
-    return converged, summaries
+            if last_of_pass and convergence.after_pass(target.pass_index + 1, say):
+                converged = True
+                break
+    return converged
 
 
 def _hold_point(rec: Recorder, settings: HoldSettings, target: HoldTarget, position_rad: float,

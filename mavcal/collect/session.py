@@ -117,6 +117,10 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
         writer.write_traverse(summary)
         traverses.append(summary)
 
+    def say(text: str) -> None:
+        rec.log("info", text)
+        progress.note(text)
+
     try:
         rec.log("info", f"{'resumed' if previous else 'started'} {settings.name} collection, session {session}: "
                         f"{info.vendor} {info.model} serial {info.serial_number}")
@@ -132,8 +136,8 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
             done = {(int(h["pass"]), int(h["direction"]), int(h["point"])) for h in holds}
             todo = [t for t in plan_holds(settings, plan["start_index"]) if t.key not in done]
             turn = 0 if not todo else round((position - TWO_PI * todo[0].index / settings.points) / TWO_PI)
-            converged, _ = run_holds(rec, settings, todo, position_rad=position, turn_offset=turn,
-                                     progress=progress, convergence=convergence, on_point=keep_hold)
+            converged = run_holds(rec, settings, todo, position_rad=position, turn_offset=turn, progress=progress,
+                                  convergence=convergence, on_point=keep_hold, say=say)
         else:
             done = {(int(t["pass"]), int(t["direction"])) for t in traverses}
             todo = [t for t in plan_sweep(settings) if t.key not in done]
@@ -141,7 +145,7 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
             if todo:
                 origin += TWO_PI * round((position - (origin + todo[0].start_rad)) / TWO_PI)
             converged = run_sweep(rec, settings, todo, origin_rad=origin, position_rad=position, progress=progress,
-                                  convergence=convergence, on_traverse=keep_traverse)
+                                  convergence=convergence, on_traverse=keep_traverse, say=say)
         status = {"complete": True, "reason": "converged" if converged else "done"}
         rec.log("info", f"{settings.name} collection {status['reason']}: device time {rec.device_time_s:.3f} s")
     except KeyboardInterrupt:
@@ -169,9 +173,14 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
             writer.close(status)
             if previous is not None:
                 os.replace(writer.path, path)
-    result = read_recording(path)
-    return _summary(result, path, device_time_s=rec.device_time_s, reason=status["reason"],
-                    convergence=convergence.changes if convergence else [])
+    bad = [{"point": int(h["point"]), "direction": int(h["direction"]), "pass": int(h["pass"]),
+            "commanded_rad": float(h["commanded_rad"])} for h in holds if not h["ok"]]
+    return CollectSummary(
+        path=str(path), method=settings.name, complete=True, reason=status["reason"], converged=converged,
+        device_time_s=rec.device_time_s,
+        total_device_time_s=rec.device_time_s + (previous.device_time_s if previous is not None else 0.0),
+        planned=int(plan["planned"]), finished=len(holds) if settings.name == "hold" else len(traverses),
+        bad_points=bad, convergence=list(convergence.changes if convergence else []), sessions=session + 1)
 
 
 def _new_plan(settings: Settings, position_rad: float) -> dict[str, Any]:
@@ -221,25 +230,12 @@ def _convergence(profile: Profile, settings: Settings, previous: Recording | Non
     return tracker
 
 
-def _summary(rec: Recording, path: Path, device_time_s: float, reason: str,
-             convergence: list | None = None) -> CollectSummary:
+def _summary(rec: Recording, path: Path, device_time_s: float, reason: str) -> CollectSummary:
+    """The summary of a recording that needs no more collection."""
     info = rec.summary()
-    if rec.method == "hold":
-        planned, finished = info["points"]["planned"], info["points"]["recorded"]
-    else:
-        planned = int(rec.metadata["plan"]["planned"])
-        finished = 0 if rec.traverses is None else len(rec.traverses)
+    finished = info["points"]["recorded"] if rec.method == "hold" else len(rec.traverses)
     return CollectSummary(
-        path=str(path),
-        method=rec.method,
-        complete=rec.complete,
-        reason=reason,
-        converged=rec.status.get("converged"),
-        device_time_s=device_time_s,
-        total_device_time_s=rec.device_time_s,
-        planned=planned,
-        finished=finished,
-        bad_points=info["bad_points"],
-        convergence=list(convergence if convergence is not None else rec.status.get("convergence", [])),
-        sessions=info["sessions"],
-    )
+        path=str(path), method=rec.method, complete=rec.complete, reason=reason,
+        converged=rec.status.get("converged"), device_time_s=device_time_s, total_device_time_s=rec.device_time_s,
+        planned=int(rec.metadata["plan"]["planned"]), finished=finished, bad_points=info["bad_points"],
+        convergence=list(rec.status.get("convergence", [])), sessions=info["sessions"])

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Iterable
+from typing import Callable, Iterable
 
 import numpy as np
 
@@ -54,9 +54,9 @@ def plan_sweep(settings: SweepSettings) -> list[Traverse]:
 
 def run_sweep(rec: Recorder, settings: SweepSettings, traverses: Iterable[Traverse], *, origin_rad: float,
               position_rad: float, progress: Progress, convergence: HarmonicConvergence | None,
-              on_traverse) -> bool | None:
-    """Run the traverses (``origin_rad`` maps the plan onto the device angle); returns
-    converged (None without ``until_converged``)."""
+              on_traverse: Callable[[dict], None], say: Callable[[str], None]) -> bool | None:
+    """Run the traverses (``origin_rad`` maps the plan onto the device angle; ``say`` reports
+    convergence estimates); returns converged (None without ``until_converged``)."""
     traverses = list(traverses)
     runup = settings.speed_rad_s * settings.runup_s
     converged: bool | None = False if settings.until_converged else None
@@ -74,14 +74,9 @@ def run_sweep(rec: Recorder, settings: SweepSettings, traverses: Iterable[Traver
         progress.end(f"{summary['n_samples']} samples at {settings.speed_rad_s:g} rad/s, "
                      f"speed ripple {summary['velocity_std_rad_s']:.3g} rad/s, device time {rec.device_time_s:.1f} s")
         last_of_pass = i + 1 == len(traverses) or traverses[i + 1].pass_index != trav.pass_index
-        if convergence is not None and last_of_pass:
-            change = convergence.estimate()
-            text = "first estimate" if change is None else f"change {100 * change:.2f}%"
-            rec.log("info", f"pass {trav.pass_index + 1}: harmonic estimate {text}")
-            progress.note(f"pass {trav.pass_index + 1}: harmonic estimate {text}")
-            if convergence.converged(change):
-                converged = True
-                break
+        if convergence is not None and last_of_pass and convergence.after_pass(trav.pass_index + 1, say):
+            converged = True
+            break
     return converged
 
 
