@@ -30,6 +30,7 @@ VERSION = 1
 # A prime number of hold points: its grid is not commensurate with any cogging order, so the
 # points sample every harmonic's phase evenly (a power of two could sit on a detent pattern).
 DEFAULT_POINTS = 127
+SWEEP_SAMPLE_RATE_HZ = 1000.0
 
 
 class VerificationFailed(MavcalError):
@@ -107,7 +108,9 @@ def verify_table(device: Device, profile: Profile, table: CompensationTable, set
     workdir = Path(workdir)
     previous_table, previous_enabled = device.compensation()
     hold_settings = HoldSettings.for_profile(profile, points=settings.points)
-    sweep_settings = SweepSettings.for_profile(profile, speed_rad_s=settings.sweep_speed_rad_s)
+    # The slow run's figures are ripple statistics: 1 kHz samples are plenty and keep it light.
+    sweep_settings = SweepSettings.for_profile(profile, speed_rad_s=settings.sweep_speed_rad_s,
+                                               sample_rate_hz=SWEEP_SAMPLE_RATE_HZ)
     runs: dict[str, str] = {}
     device_time = 0.0
     passed = False
