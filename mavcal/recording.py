@@ -453,7 +453,7 @@ def read_recording(path: str | Path, *, recover: bool = False) -> Recording:
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
     topics: dict[int, str] = {}
-    blocks: list[dict] = []
+    blocks: list[np.ndarray] = []
     holds: list[dict] = []
     traverses: list[dict] = []
     events: list[dict] = []
@@ -469,16 +469,21 @@ def read_recording(path: str | Path, *, recover: bool = False) -> Recording:
                     topic = topics.get(record.channel_id)
                     target = {"/mavcal/samples": blocks, "/mavcal/hold": holds,
                               "/mavcal/sweep": traverses, "/mavcal/log": events}.get(topic)
-                    if target is not None:
-                        data = json.loads(record.data)
-                        target.append(data)
+                    if target is blocks:  # to numpy at once: a sweep has millions of numbers
+                        block = _block_records(json.loads(record.data), path)
+                        blocks.append(block)
                         log_times.append(record.log_time)
-                        if target is blocks and data.get("time_s"):  # a block spans its samples
-                            log_times.append(record.log_time + int(round((data["time_s"][-1] - data["time_s"][0]) * 1e9)))
+                        if len(block):  # a block spans its samples
+                            log_times.append(record.log_time + int(round((block["time_s"][-1] - block["time_s"][0]) * 1e9)))
+                    elif target is not None:
+                        target.append(json.loads(record.data))
+                        log_times.append(record.log_time)
                 elif isinstance(record, Metadata):
                     meta[record.name] = dict(record.metadata)
                 elif isinstance(record, (DataEnd, Footer)):
                     ended = True
+        except InputError:
+            raise
         except Exception as exc:  # the mcap package raises many kinds on damaged input
             if "mavcal" not in meta:
                 raise InputError(f"{path}: not a readable MCAP recording ({type(exc).__name__}: {exc})") from None
@@ -505,7 +510,7 @@ def read_recording(path: str | Path, *, recover: bool = False) -> Recording:
         path=path,
         metadata=metadata,
         status=status,
-        samples=_samples_from_blocks(blocks, path),
+        samples=np.concatenate(blocks) if blocks else np.zeros(0, RECORD_DTYPE),
         holds=_table(holds, HOLD_FIELDS) if method == "hold" else None,
         traverses=_table(traverses, TRAVERSE_FIELDS) if method == "sweep" else None,
         events=events,
@@ -515,14 +520,14 @@ def read_recording(path: str | Path, *, recover: bool = False) -> Recording:
     )
 
 
-def _samples_from_blocks(blocks: list[dict], path: Path) -> np.ndarray:
-    out = np.zeros(sum(int(b["count"]) for b in blocks), RECORD_DTYPE)
+def _block_records(block: dict, path: Path) -> np.ndarray:
+    """One ``/mavcal/samples`` block message as ``RECORD_DTYPE`` records."""
     try:
+        out = np.zeros(int(block["count"]), RECORD_DTYPE)
         for name in RECORD_DTYPE.names:
-            if blocks:
-                out[name] = np.concatenate([np.asarray(b[name], dtype=RECORD_DTYPE[name]) for b in blocks])
+            out[name] = np.asarray(block[name], dtype=RECORD_DTYPE[name])
     except (KeyError, ValueError, TypeError) as exc:
-        raise InputError(f"{path}: malformed sample block ({exc})") from None
+        raise InputError(f"{path}: malformed sample block ({type(exc).__name__}: {exc})") from None
     return out
 
 
