@@ -6,7 +6,6 @@ dies mid-run leaves a valid recording marked incomplete and exit code 3.
 
 from __future__ import annotations
 
-import os
 import select
 import signal
 import subprocess
@@ -94,15 +93,27 @@ def test_a_server_killed_mid_collection_leaves_a_valid_incomplete_recording(run_
     import threading
 
     server = ServedSimulator("--serial", "--seed", str(SEED))
-    killer = threading.Timer(2.0, server.kill)  # the device vanishes mid-run (USB unplugged)
+    out = tmp_path / "cut.mcap"
+    done = threading.Event()
+
+    def unplug():  # the device vanishes mid-run (USB unplugged), once samples are being recorded
+        deadline = time.monotonic() + 60
+        while not done.is_set() and time.monotonic() < deadline:
+            if out.exists() and out.stat().st_size > 200_000:
+                server.kill()
+                return
+            time.sleep(0.01)
+
+    killer = threading.Thread(target=unplug, daemon=True)
     killer.start()
     try:
-        result = _collect(run_cli, server.url + "?timeout=0.1&retries=2", tmp_path / "cut.mcap", "--points", "64")
+        result = _collect(run_cli, server.url + "?timeout=0.1&retries=2", out, "--points", "128")
     finally:
-        killer.cancel()
+        done.set()
+        killer.join(timeout=5)
         server.stop()
     assert result.exit_code == ExitCode.DEVICE, result.output
-    recording = read_recording(tmp_path / "cut.mcap")
+    recording = read_recording(out)
     summary = recording.summary()
     assert not recording.complete and summary["samples"] > 0
     assert summary["status"] != "done"
