@@ -16,10 +16,10 @@ from .base import (
     Fault,
     Gains,
 )
-from .registry import DeviceURL, backends, open_device, register_backend
+from .registry import DeviceURL, backend, open_device, register_backend, schemes
 
 __all__ = [
     "SAMPLE_DTYPE", "Capability", "CompensationTable", "ControlMode", "Device", "DeviceDisconnected",
     "DeviceError", "DeviceFault", "DeviceInfo", "DeviceProtocolError", "DeviceTimeout",
-    "DeviceUnsupported", "DeviceURL", "Fault", "Gains", "backends", "open_device", "register_backend",
+    "DeviceUnsupported", "DeviceURL", "Fault", "Gains", "backend", "open_device", "register_backend", "schemes",
 ]

@@ -63,20 +63,24 @@ def register_backend(scheme: str, cls: type[Device]) -> None:
     _registered[scheme.lower()] = cls
 
 
-def backends() -> dict[str, type[Device]]:
-    """Every known scheme and its backend class."""
-    found = dict(_registered)
-    for ep in metadata.entry_points(group="mavcal.devices"):
-        if ep.name not in found:
-            found[ep.name] = ep.load()
-    return found
+def schemes() -> list[str]:
+    """Every known URL scheme (nothing is imported to list them)."""
+    return sorted(set(_registered) | {ep.name for ep in metadata.entry_points(group="mavcal.devices")})
+
+
+def backend(scheme: str) -> type[Device] | None:
+    """The backend class for ``scheme``; only that backend's module is imported."""
+    if scheme in _registered:
+        return _registered[scheme]
+    for ep in metadata.entry_points(group="mavcal.devices", name=scheme):
+        return ep.load()
+    return None
 
 
 def open_device(url: str) -> Device:
     """Construct (not yet open) the device a URL names; use it as a context manager."""
     parsed = DeviceURL.parse(url)
-    known = backends()
-    cls = known.get(parsed.scheme)
+    cls = backend(parsed.scheme)
     if cls is None:
-        raise InputError(f"device URL {url!r}: unknown scheme {parsed.scheme!r} (known: {', '.join(sorted(known))})")
+        raise InputError(f"device URL {url!r}: unknown scheme {parsed.scheme!r} (known: {', '.join(schemes())})")
     return cls.from_url(parsed)
