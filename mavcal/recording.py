@@ -228,7 +228,12 @@ class RecordingWriter:
             return
         block: dict[str, Any] = {"count": int(len(records))}
         for name in RECORD_DTYPE.names:
-            block[name] = records[name].tolist()
+            column = records[name]
+            if column.dtype.kind == "f" and not np.isfinite(column).all():
+                # a device may not measure a value (an ODrive without thermistor: NaN temperature)
+                block[name] = [v if math.isfinite(v) else None for v in column.tolist()]
+            else:
+                block[name] = column.tolist()
         self._add("/mavcal/samples", float(records["time_s"][0]), block)
 
     def write_hold(self, summary: dict[str, Any]) -> None:

@@ -9,8 +9,9 @@ import pytest
 from mcap.writer import Writer
 
 from mavcal.collect import HoldSettings, SweepSettings, collect
-from mavcal.device import open_device
+from mavcal.device import DeviceURL, open_device
 from mavcal.device.base import SAMPLE_DTYPE
+from mavcal.device.sim import SimDevice
 from mavcal.errors import InputError
 from mavcal.profiles import from_document, load_profile
 from mavcal.recording import read_recording
@@ -130,3 +131,21 @@ def test_corrupt_bytes_are_an_input_error(tmp_path, hold_path):
     bad.write_bytes(bytes(data))
     with pytest.raises(InputError, match="bad.mcap"):
         read_recording(bad)
+
+
+def test_unmeasured_values_round_trip_as_nan(tmp_path):
+    """A device that cannot measure a value (no thermistor) reports NaN; the recording keeps it."""
+    class NoThermistor(SimDevice):
+        def stream(self, duration_s, rate_hz=None):
+            samples = super().stream(duration_s, rate_hz)
+            samples["temperature_c"] = np.nan
+            return samples
+
+    profile = load_profile("gbm2804")
+    device = NoThermistor.from_url(DeviceURL.parse("sim://gbm2804"))
+    with device:
+        collect(device, profile, HoldSettings.for_profile(profile, points=8), tmp_path / "t.mcap")
+    rec = read_recording(tmp_path / "t.mcap")
+    assert rec.complete
+    assert np.isnan(rec.samples["temperature_c"]).all()
+    assert np.isfinite(rec.samples["effort"]).all() and len(rec.waveform()) == 16
