@@ -98,3 +98,13 @@ def test_back_emf_limits_speed_and_heating_weakens_magnets():
     assert 0.5 * no_load_limit < top_speed < no_load_limit
     assert samples["temperature_c"][-1] > samples["temperature_c"][0]
     device.close()
+
+
+@pytest.mark.parametrize("profile", ["gbm2804", "drone1306", "joint24n22p", "arm5208"])
+def test_every_unit_starts_at_rest(profile):
+    """A motor on the bench is still before it is armed: in a detent, or an arm hanging down."""
+    for unit in range(3):
+        with open_device(f"sim://{profile}?unit={unit}") as device:
+            assert device.motor.true_velocity_rad_s == 0.0
+            samples = device.stream(0.2, rate_hz=100)
+            assert np.ptp(samples["angle_rad"]) < 1e-2

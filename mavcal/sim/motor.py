@@ -15,6 +15,9 @@ from . import kernel as k
 from .unit import UnitTruth, draw_unit
 
 
+SETTLE_S = 3.0  # simulated seconds the unpowered rotor is left to come to rest before time zero
+
+
 class SimMotor:
     """A simulated motor + driver. ``seed`` picks the noise sequence, ``unit`` the motor."""
 
@@ -27,8 +30,13 @@ class SimMotor:
         self._state = np.zeros(k.N_STATE)
         self._state[k.S_TEMP] = profile.thermal.ambient_c
         self._state[k.S_STUCK] = 1.0
-        # Start at a unit-specific resting angle, already estimated by the PLL.
-        start = np.random.default_rng([seed, unit, 7]).uniform(0.0, 2.0 * math.pi)
+        # Start at a unit-specific resting angle, already estimated by the PLL; a gravity-loaded
+        # arm hangs near its stable equilibrium (holding torque m*g*l*cos(angle + phase) = 0,
+        # restoring) instead of being dropped from anywhere.
+        rng = np.random.default_rng([seed, unit, 7])
+        start = rng.uniform(0.0, 2.0 * math.pi)
+        if self.truth.gravity_torque_nm > 0:
+            start = -0.5 * math.pi - self.truth.gravity_phase_rad + rng.uniform(-0.2, 0.2)
         self._state[k.S_THETA] = start
         self._state[k.S_POS_EST] = float(self.truth.encoder_angle(start))
         self._rng = np.array([np.uint64(seed * 1_000_003 + unit * 7919 + 12345)], dtype=np.uint64)
@@ -39,8 +47,9 @@ class SimMotor:
         )
         self._table = np.zeros(2)
         self._last = np.zeros((1, k.N_OUT))
-        # Let the unpowered rotor fall into a cogging detent, then start the clock at zero.
-        self.run_steps(int(round(0.5 / self.dt_s)), decimation=int(round(0.5 / self.dt_s)))
+        # Let the unpowered rotor come to rest (a detent, or the arm hanging), then start the clock at zero.
+        settle = int(round(SETTLE_S / self.dt_s))
+        self.run_steps(settle, decimation=settle)
         self._state[k.S_TIME] = 0.0
         self.run_steps(1)
 
