@@ -6,7 +6,8 @@ Shared by collection (convergence checks between passes) and by the analysis (th
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -45,17 +46,22 @@ class HarmonicFit:
     offset: float
     residual_rms: float
     dof: int
+    # coefficients (and standard errors) of the extra ``regressors`` columns, by name
+    regressors: dict[str, float] = field(default_factory=dict)
+    regressor_stderr: dict[str, float] = field(default_factory=dict)
 
     def evaluate(self, angle_rad: np.ndarray) -> np.ndarray:
         theta = np.asarray(angle_rad, dtype=float)[..., None]
         return (self.amplitudes * np.cos(self.orders * theta + self.phases_rad)).sum(axis=-1)
 
 
-def fit_harmonics(angle_rad: np.ndarray, values: np.ndarray, orders, weights: np.ndarray | None = None) -> HarmonicFit:
+def fit_harmonics(angle_rad: np.ndarray, values: np.ndarray, orders, weights: np.ndarray | None = None,
+                  regressors: Mapping[str, np.ndarray] | None = None) -> HarmonicFit:
     """Least-squares harmonic amplitudes and phases on arbitrary (non-uniform) angles.
 
     Standard errors come from the residual variance and the normal matrix; with ``weights``
-    (1/sigma^2 per point) they are scaled by the reduced chi-square.
+    (1/sigma^2 per point) they are scaled by the reduced chi-square. ``regressors`` are extra
+    columns fitted jointly (e.g. the travel direction, whose coefficient is the friction).
     """
     theta = np.asarray(angle_rad, dtype=float)
     y = np.asarray(values, dtype=float)
@@ -63,6 +69,8 @@ def fit_harmonics(angle_rad: np.ndarray, values: np.ndarray, orders, weights: np
     columns = [np.ones_like(theta)]
     for k in orders:
         columns += [np.cos(k * theta), np.sin(k * theta)]
+    extra = dict(regressors or {})
+    columns += [np.asarray(column, dtype=float) for column in extra.values()]
     design = np.stack(columns, axis=1)
     w = np.ones_like(y) if weights is None else np.asarray(weights, dtype=float)
     sw = np.sqrt(w)
@@ -74,6 +82,10 @@ def fit_harmonics(angle_rad: np.ndarray, values: np.ndarray, orders, weights: np
         cov = np.linalg.inv((design * w[:, None]).T @ design) * sigma2
     except np.linalg.LinAlgError:
         cov = np.full((design.shape[1], design.shape[1]), np.nan)
+    n_harm = 1 + 2 * orders.size
+    extra_coef = dict(zip(extra, coef[n_harm:].tolist()))
+    extra_se = dict(zip(extra, np.sqrt(np.diag(cov)[n_harm:]).tolist()))
+    coef, cov = coef[:n_harm], cov[:n_harm, :n_harm]
     c, s = coef[1::2], coef[2::2]
     # a*cos(k t + phi) = a cos(phi) cos(k t) - a sin(phi) sin(k t)  =>  c = a cos phi, s = -a sin phi
     amps = np.hypot(c, s)
@@ -91,4 +103,6 @@ def fit_harmonics(angle_rad: np.ndarray, values: np.ndarray, orders, weights: np
         offset=float(coef[0]),
         residual_rms=float(np.sqrt(np.mean(residual**2))),
         dof=dof,
+        regressors=extra_coef,
+        regressor_stderr=extra_se,
     )

@@ -1,0 +1,209 @@
+"""Waveforms -> cogging model: the analysis ``mavcal fit`` and ``mavcal calibrate`` run.
+
+Steps: combine the inputs (sweeps corrected for inertia and drag), look at how the angles
+sample a revolution, select harmonic orders from physics and evidence, measure and correct a
+forward/backward angle offset, separate friction, and write down the quality figures,
+warnings and provenance. Deterministic: the same inputs give the same model, byte for byte.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import __version__
+from ..errors import InputError
+from ..model import CoggingModel, ModelHarmonic
+from ..profiles import Profile, ProfileError, from_document
+from ..waveform import Waveform
+from . import quality
+from .document import json_ready
+from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
+from .points import Points, build_points
+from .selection import Selection, candidate_orders, select_orders
+from .spectrum import Sampling, sampling
+from .sweep import MotorConstants
+
+OFFSET_MODES = ("auto", "on", "off")
+MAX_DATA_DRIVEN_ORDER = 2048  # highest order searched by default without slots and poles
+MIN_PHYSICS_ORDER = 512  # with slots and poles: default search cap when 4 x LCM is lower
+
+
+@dataclass
+class FitResult:
+    """The model and what it was made from (for reports and comparisons)."""
+
+    model: CoggingModel
+    points: Points  # after the angle-offset correction, if any
+    sampling: Sampling
+    selection: Selection
+    friction: FrictionCurve | None
+    offset: AngleOffset | None
+    candidates: dict[int, str]  # physics-predicted orders (empty without slots/poles)
+
+
+def profile_of(waveforms: list[Waveform]) -> Profile | None:
+    """The motor profile recorded in the first input that has one (mavcal recordings do)."""
+    for w in waveforms:
+        doc = w.metadata.get("profile")
+        if doc:
+            try:
+                return from_document(doc, source=w.source)
+            except ProfileError as exc:
+                raise InputError(f"{w.source}: recorded profile is invalid ({exc})") from None
+    return None
+
+
+def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int | None = None,
+            max_order: int | None = None, profile: Profile | None = None,
+            offset_correction: str = "auto") -> FitResult:
+    """Fit a cogging model to ``waveforms``. ``slots``/``poles`` override the profile's (given,
+    or recorded in the inputs); without either, order selection is purely data-driven."""
+    if (slots is None) != (poles is None):
+        raise InputError("give both --slots and --poles, or neither")
+    if slots is not None and (slots < 1 or poles < 2 or poles % 2):
+        raise InputError(f"slots must be >= 1 and poles an even number >= 2 (got {slots} slots, {poles} poles)")
+    if max_order is not None and max_order < 1:
+        raise InputError(f"--max-order must be >= 1 (got {max_order})")
+    profile = profile or profile_of(waveforms)
+    if slots is None and profile is not None:
+        slots, poles = profile.motor.slots, profile.motor.poles
+    motor = MotorConstants()
+    if profile is not None:
+        motor = MotorConstants(profile.motor.kt_nm_per_a, profile.motor.inertia_kg_m2,
+                               profile.friction.viscous_nm_s_per_rad)
+    physics = slots is not None
+    sweep_order = max_order or (2 * math.lcm(slots, poles) if physics else 256)
+    points = build_points(waveforms, motor, sweep_order)
+    samp = sampling(points.angle_rad)
+    if max_order is None:
+        max_order = default_max_order(samp, slots, poles)
+    if samp.resolvable_order < 1:
+        raise InputError(f"{_names(waveforms)}: the angles do not resolve even order 1")
+    candidates = candidate_orders(slots, poles, max_order) if physics else {}
+    selection = select_orders(points, samp, max_order, candidates)
+    offset = direction_offset(points, selection.orders)
+    corrected = offset is not None and _correct_offset(offset, offset_correction, waveforms)
+    if corrected:
+        points = points.shifted(offset.offset_rad)
+        samp = sampling(points.angle_rad)
+        selection = select_orders(points, samp, max_order, candidates)
+    fit = selection.fit
+    curve = friction_curve(points, points.effort - fit.offset - fit.evaluate(points.angle_rad))
+    model = CoggingModel(
+        harmonics=[ModelHarmonic(int(k), float(a), float(p), float(se), float(pse)) for k, a, p, se, pse in
+                   zip(fit.orders, fit.amplitudes, fit.phases_rad, fit.amplitude_stderr, fit.phase_stderr_rad)],
+        effort_unit=points.effort_unit,
+        frame=points.frame,
+        slots=slots,
+        poles=poles,
+        kt_nm_per_a=profile.motor.kt_nm_per_a if profile else None,
+        mean_effort=fit.offset,
+        directions=points.direction_label,
+    )
+    model.friction = json_ready(_friction_section(points, selection, curve, offset, corrected))
+    if not physics and max_order > samp.resolvable_order:
+        points.notes.append(f"orders above {samp.resolvable_order} cannot be resolved with "
+                            f"{samp.n_distinct} distinct angles: searched up to {samp.resolvable_order}")
+    model.quality = json_ready(quality.figures(points, samp, selection, model, curve, _reference(profile, points.effort_unit)))
+    model.quality["max_order"] = max_order
+    model.warnings = quality.warnings_for(points, samp, selection, model.quality,
+                                          profile.motor.magnet_temp_coeff_per_k if profile else None)
+    model.provenance = json_ready(_provenance(waveforms, profile, slots, poles, max_order))
+    return FitResult(model, points, samp, selection, curve, offset, candidates)
+
+
+def _correct_offset(offset: AngleOffset, mode: str, waveforms: list[Waveform]) -> bool:
+    """Whether to shift the directions onto each other. ``auto``: when the offset is
+    significant and every input is a sweep (a moving rotor: encoder and estimator lag).
+    An offset in hold data (rotor at rest, no lag) is friction hysteresis in the effort,
+    which the direction average already cancels: reported, not corrected. ``on`` corrects
+    any significant offset (backlash between rotor and encoder), ``off`` never."""
+    if mode not in OFFSET_MODES:
+        raise InputError(f"offset correction must be one of {', '.join(OFFSET_MODES)} (got {mode!r})")
+    if mode == "off" or not offset.significant:
+        return False
+    return mode == "on" or all(w.kind == "sweep" for w in waveforms)
+
+
+def default_max_order(samp: Sampling, slots: int | None, poles: int | None) -> int:
+    """The highest order searched when none is given: what the sampling resolves, capped
+    (at 4 x LCM(slots, poles) or 512, whichever is higher, with physics; at 2048 without);
+    with physics never below 2 x LCM, so that a sampling too coarse for it is warned about."""
+    if slots is None:
+        return min(MAX_DATA_DRIVEN_ORDER, samp.resolvable_order)
+    fundamental = math.lcm(slots, poles)
+    return max(2 * fundamental, min(samp.resolvable_order, max(4 * fundamental, MIN_PHYSICS_ORDER)))
+
+
+def fit_waveforms(waveforms: list[Waveform], **options) -> CoggingModel:
+    """:func:`analyze` and keep only the model (what ``calibrate`` needs)."""
+    return analyze(waveforms, **options).model
+
+
+def _names(waveforms: list[Waveform]) -> str:
+    return ", ".join(w.source for w in waveforms)
+
+
+def _friction_section(points: Points, selection: Selection, curve: FrictionCurve | None,
+                      offset: AngleOffset | None, corrected: bool) -> dict:
+    fit = selection.fit
+    section: dict = {"effort_unit": points.effort_unit}
+    if curve is None:
+        section.update(separated=False, note=f"{points.direction_label} data only: the map includes the friction "
+                                             "bias (its mean was removed)")
+    else:
+        finite = np.isfinite(curve.friction)
+        section.update(
+            separated=True,
+            scalar=fit.regressors["direction"],
+            scalar_stderr=fit.regressor_stderr["direction"],
+            spread=float(np.std(curve.friction[finite])) if finite.sum() > 1 else None,
+            definition="half of forward minus backward effort (positive opposes motion)",
+            per_angle={"angle_rad": curve.angle_rad.tolist(), "friction": curve.friction.tolist()},
+        )
+    if offset is not None:
+        section["angle_offset"] = offset.as_dict(corrected=corrected)
+    if points.sweep:
+        section["sweep_correction"] = points.sweep
+    return section
+
+
+def _reference(profile: Profile | None, effort_unit: str) -> quality.Reference:
+    if profile is None:
+        return quality.Reference(None, "no profile: rated effort unknown")
+    if effort_unit == "A":
+        return quality.Reference(profile.limits.current_a, "profile current limit")
+    if effort_unit == "Nm":
+        return quality.Reference(profile.limits.current_a * profile.motor.kt_nm_per_a, "profile current limit x Kt")
+    return quality.Reference(None, f"rated effort in {effort_unit} unknown")
+
+
+def _provenance(waveforms: list[Waveform], profile: Profile | None, slots, poles, max_order) -> dict:
+    inputs = []
+    serials = []
+    for w in waveforms:
+        digest = w.metadata.get("sha256") or _content_hash(w)
+        inputs.append({"name": w.source.replace("\\", "/").rsplit("/", 1)[-1], "sha256": digest, "kind": w.kind,
+                       "points": len(w), "method": w.metadata.get("method")})
+        serial = (w.metadata.get("device") or {}).get("serial_number")
+        if serial and serial not in serials:
+            serials.append(serial)
+    return {
+        "mavcal_version": __version__,
+        "inputs": inputs,
+        "profile": profile.name if profile else None,
+        "device_serial_number": serials[0] if len(serials) == 1 else (serials or None),
+        "options": {"slots": slots, "poles": poles, "max_order": max_order},
+    }
+
+
+def _content_hash(w: Waveform) -> str:
+    """SHA-256 of a waveform's arrays, for inputs that did not come from a file."""
+    h = hashlib.sha256()
+    for a in (w.angle_rad, w.direction, w.effort):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()

@@ -1,0 +1,118 @@
+"""All inputs of one fit as one set of points: the data the analysis works on.
+
+Several waveforms (a forward file and a backward file, holds and sweeps, repeated passes)
+are combined here after each is brought to the same footing: sweeps corrected for inertia
+and drag (:mod:`.sweep`), angles wrapped to one revolution of the shared encoder frame, and
+one effort unit for all.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..angles import AngleFrame, wrap_angle
+from ..errors import InputError
+from ..waveform import Waveform
+from .sweep import MotorConstants, correct_sweep
+
+MIN_POINTS = 8  # distinct angles below which no harmonic model is attempted
+
+
+@dataclass
+class Points:
+    """Effort at wrapped mechanical angles [rad, 0..2π, encoder frame], with travel direction."""
+
+    angle_rad: np.ndarray
+    direction: np.ndarray  # +1 forward, -1 backward
+    effort: np.ndarray  # effort_unit; sweeps already corrected for inertia and drag
+    effort_unit: str
+    frame: AngleFrame
+    kinds: tuple[str, ...]  # kind of each input ("hold", "sweep", "map")
+    temperature_c: np.ndarray  # nan where not recorded
+    hold_sem: np.ndarray  # standard error of each hold's mean effort [effort_unit]; nan if unknown
+    notes: list[str] = field(default_factory=list)
+    sweep: dict = field(default_factory=dict)  # what the sweep correction removed
+
+    def __len__(self) -> int:
+        return int(self.angle_rad.size)
+
+    @property
+    def both_directions(self) -> bool:
+        return bool((self.direction > 0).any() and (self.direction < 0).any())
+
+    @property
+    def direction_label(self) -> str:
+        if self.both_directions:
+            return "both"
+        return "forward" if (self.direction > 0).all() else "backward"
+
+    def weights(self) -> np.ndarray:
+        """Weights that give each direction half the say, however many points it has:
+        the least-squares fit then is the fit of the direction average."""
+        w = np.ones(len(self))
+        if self.both_directions:
+            for d in (1, -1):
+                mask = self.direction == d
+                w[mask] = len(self) / (2.0 * mask.sum())
+        return w
+
+    def shifted(self, offset_rad: float) -> Points:
+        """A copy with each direction's angles moved by half of ``offset_rad`` toward the other:
+        ``angle + direction * offset/2`` (corrects a forward/backward angle offset)."""
+        copy = Points(**{**self.__dict__})
+        copy.angle_rad = wrap_angle(self.angle_rad + self.direction * offset_rad / 2.0)
+        return copy
+
+
+def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: int) -> Points:
+    """Combine ``waveforms`` into :class:`Points`; raise :class:`InputError` naming the file
+    when inputs cannot be combined or are too few to fit."""
+    if not waveforms:
+        raise InputError("no input waveforms")
+    units = {w.effort_unit for w in waveforms}
+    if len(units) > 1:
+        listing = ", ".join(f"{w.source} ({w.effort_unit})" for w in waveforms)
+        raise InputError(f"inputs mix effort units: {listing}; convert them to one unit first")
+    frames = {(w.frame.zero_counts, w.frame.direction) for w in waveforms}
+    if len(frames) > 1:
+        raise InputError("inputs are in different angle frames (encoder zero or direction differ): "
+                         "fit them separately and use --compare")
+    cprs = {w.frame.cpr for w in waveforms if w.frame.cpr}
+    if len(cprs) > 1:
+        raise InputError(f"inputs disagree on the encoder resolution ({', '.join(map(str, sorted(cprs)))} cpr)")
+    frame = next((w.frame for w in waveforms if w.frame.cpr), waveforms[0].frame)
+    parts: list[tuple[np.ndarray, ...]] = []
+    notes: list[str] = []
+    sweep: dict = {}
+    for w in waveforms:
+        if len(w) == 0:
+            raise InputError(f"{w.source}: no data points")
+        bad = set(np.unique(w.direction).tolist()) - {1, -1}
+        if bad:
+            raise InputError(f"{w.source}: direction must be +1 or -1 (found {sorted(bad)[0]})")
+        nan = np.full(len(w), np.nan)
+        if w.kind == "sweep":
+            s = correct_sweep(w, motor, max_order)
+            notes += s.notes
+            sweep[w.source] = {"inertial_rms_removed": None if math.isnan(s.inertial_rms) else s.inertial_rms,
+                               "viscous_per_rad_s": s.viscous_per_rad_s, "points_after_thinning": int(s.angle_rad.size)}
+            parts.append((s.angle_rad, s.direction, s.effort, s.temperature_c, np.full(s.angle_rad.size, np.nan)))
+        else:
+            sem = nan
+            if w.effort_std is not None and w.n_samples is not None:
+                sem = np.asarray(w.effort_std, float) / np.sqrt(np.maximum(np.asarray(w.n_samples, float), 1.0))
+            temperature = nan if w.temperature_c is None else np.asarray(w.temperature_c, float)
+            parts.append((wrap_angle(w.angle_rad), w.direction.astype(np.int8), w.effort, temperature, sem))
+        notes += list(w.metadata.get("notes", []))
+    angle, direction, effort, temperature, sem = (np.concatenate(column) for column in zip(*parts))
+    points = Points(angle, direction.astype(np.int8), effort, units.pop(), frame, tuple(w.kind for w in waveforms),
+                    temperature, sem, notes, sweep)
+    distinct = np.unique(np.round(points.angle_rad, 9)).size
+    if distinct < MIN_POINTS:
+        names = ", ".join(w.source for w in waveforms)
+        raise InputError(f"{names}: only {distinct} distinct angle{'s' if distinct != 1 else ''}; "
+                         f"a cogging fit needs at least {MIN_POINTS}")
+    return points

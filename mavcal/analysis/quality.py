@@ -1,0 +1,213 @@
+"""How far to trust a cogging model: quality figures and warnings, from the data themselves.
+
+Every figure is in the model's effort unit. The noise floor comes from the residual
+spectrum (the primary source: it sees everything the model does not explain), cross-checked
+by the spread inside each hold, repeated points and the forward/backward disagreement.
+The ripple predicted to remain after compensation is the structure the model leaves out
+(residual spectrum power above the noise floor) plus the model's own uncertainty.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model import CoggingModel
+from .friction import FrictionCurve
+from .points import Points
+from .selection import Selection, residual
+from .spectrum import Sampling
+
+BIG_RESIDUAL = 0.5  # residual RMS / cogging RMS above which the model may not explain the data
+STRUCTURE_LEFT = 0.10  # unmodelled RMS / cogging RMS above which orders are missing
+MIN_COVERAGE = 0.95  # fraction of a revolution below which the map is partial
+TEMPERATURE_DRIFT_C = 5.0  # temperature range during a run that changes cogging noticeably
+POINTS_PER_PERIOD = 4  # distinct angles per period of the highest kept order, recommended
+MIN_DISTINCT = 32  # distinct angles below which any model is a rough one
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The effort the torque ripple ratio is relative to (the profile's rated current)."""
+
+    effort: float | None
+    what: str
+
+
+def _rms(x: np.ndarray, w: np.ndarray | None = None) -> float:
+    w = np.ones_like(x) if w is None else w
+    return float(np.sqrt(np.sum(w * x**2) / np.sum(w)))
+
+
+def noise_estimates(points: Points, selection: Selection, friction: FrictionCurve | None) -> dict:
+    """Per-point noise sigma [effort unit] from each source the data offer."""
+    w = points.weights()
+    n_eff = float(w.sum() ** 2 / np.sum(w**2))
+    free = [k for k in range(1, selection.searched_order + 1) if k not in selection.orders]
+    floor_median = float(np.median(selection.floor[free])) if free else float("nan")
+    out = {"residual_spectrum": floor_median * math.sqrt(n_eff / 2.0) if free else None}
+    if np.isfinite(points.hold_sem).any():
+        out["within_hold"] = float(np.sqrt(np.nanmean(points.hold_sem**2)))
+    key = np.round(points.angle_rad, 6) * points.direction
+    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    repeated = counts[inverse] > 1
+    if repeated.sum() >= 4:
+        groups = inverse[repeated]
+        means = np.bincount(groups, weights=points.effort[repeated]) / np.maximum(np.bincount(groups), 1)
+        dev = points.effort[repeated] - means[groups]
+        dof = repeated.sum() - np.unique(groups).size
+        out["repeat_points"] = float(np.sqrt(np.sum(dev**2) / max(1, dof)))
+    if friction is not None and np.isfinite(friction.noise_sigma):
+        out["forward_backward"] = friction.noise_sigma
+    return {"per_point_sigma": out, "harmonic_floor_median": floor_median if free else None,
+            "source": "residual spectrum"}
+
+
+def figures(points: Points, sampling: Sampling, selection: Selection, model: CoggingModel,
+            friction: FrictionCurve | None, reference: Reference) -> dict:
+    """The quality section of the model file."""
+    fit = selection.fit
+    w = points.weights()
+    grid = np.linspace(0.0, 2 * math.pi, max(4096, 16 * (selection.searched_order + 1)), endpoint=False)
+    cogging = model.evaluate(grid)
+    cogging_rms = model.rms()
+    cogging_p2p = float(cogging.max() - cogging.min()) if model.harmonics else 0.0
+    resid = residual(points, fit)
+    residual_rms = _rms(resid, w)
+    free = np.array([k for k in range(1, selection.searched_order + 1) if k not in selection.orders], dtype=int)
+    # E[A^2] = 2 s^2 for a no-signal order; what is above that is structure the model leaves out
+    excess = float(np.sum(selection.residual_spectrum[free] ** 2 - 2.0 * selection.floor[free] ** 2) / 2.0) if free.size else 0.0
+    unmodelled_rms = math.sqrt(max(0.0, excess))
+    model_unc = math.sqrt(sum((h.amplitude_stderr**2 + (h.amplitude * h.phase_stderr_rad) ** 2) / 2.0
+                              for h in model.harmonics if np.isfinite(h.amplitude_stderr) and np.isfinite(h.phase_stderr_rad)))
+    remaining = math.hypot(unmodelled_rms, model_unc)
+    sine_p2p = 2.0 * math.sqrt(2.0)
+    ratio = None
+    if reference.effort:
+        ratio = {"reference_effort": reference.effort, "reference": reference.what,
+                 "before": cogging_p2p / reference.effort,
+                 "after_predicted": remaining * sine_p2p / reference.effort}
+    per_direction = {"forward": int((points.direction > 0).sum()), "backward": int((points.direction < 0).sum())}
+    temps = points.temperature_c[np.isfinite(points.temperature_c)]
+    return {
+        "points": len(points),
+        "points_per_direction": per_direction,
+        "distinct_angles": sampling.n_distinct,
+        "uniform_grid_points": sampling.uniform_points,
+        "coverage_fraction": sampling.coverage,
+        "resolvable_order": sampling.resolvable_order,
+        "searched_order": selection.searched_order,
+        "cogging_rms": cogging_rms,
+        "cogging_p2p": cogging_p2p,
+        "residual_rms": residual_rms,
+        "residual_fraction": residual_rms / cogging_rms if cogging_rms > 0 else None,
+        "noise": noise_estimates(points, selection, friction),
+        "unmodelled_rms": unmodelled_rms,
+        "model_uncertainty_rms": model_unc,
+        "remaining_ripple_rms_predicted": remaining,
+        "remaining_ripple_p2p_predicted": remaining * sine_p2p,
+        "remaining_ripple_note": "structure the model leaves out plus model uncertainty; p2p is sine-equivalent "
+                                 "(2*sqrt(2)*RMS); table interpolation error not included",
+        "ripple_reduction_predicted_percent": 100.0 * (1.0 - remaining / cogging_rms) if cogging_rms > 0 else None,
+        "torque_ripple_ratio": ratio,
+        "orders": [e.as_dict() for e in selection.evidence],
+        "unresolvable_orders": sorted(selection.unresolvable),
+        "temperature_range_c": float(temps.max() - temps.min()) if temps.size else None,
+    }
+
+
+def warnings_for(points: Points, sampling: Sampling, selection: Selection, quality: dict,
+                 magnet_temp_coeff_per_k: float | None) -> list[str]:
+    """Plain-language reasons not to trust the model (empty when there are none)."""
+    out: list[str] = list(dict.fromkeys(points.notes))
+    if not selection.orders:
+        out.append("no harmonic stands above the noise floor: the model is empty")
+    if not points.both_directions:
+        out.append(f"{points.direction_label} data only: friction cannot be separated, the map includes "
+                   "the friction bias (its mean was removed); collect both directions")
+    if sampling.n_distinct < MIN_DISTINCT:
+        out.append(f"only {sampling.n_distinct} distinct angles: too few points for a trustworthy model")
+    elif selection.orders and sampling.n_distinct < POINTS_PER_PERIOD * max(selection.orders):
+        top = max(selection.orders)
+        out.append(f"{sampling.n_distinct} distinct angles for order {top}: {POINTS_PER_PERIOD * top} or more recommended")
+    if sampling.coverage < MIN_COVERAGE:
+        holes = ", ".join(f"{math.degrees(a):.0f}-{math.degrees(b):.0f} deg" for a, b in sampling.holes_rad)
+        out.append(f"data cover {100 * sampling.coverage:.0f}% of a revolution (no data at {holes}): "
+                   "the model is not valid there")
+    primary = {k: why for k, why in selection.unresolvable.items() if "sideband" not in why}
+    if primary:
+        listed = ", ".join(map(str, list(primary)[:8])) + (" ..." if len(primary) > 8 else "")
+        key = next((k for k, why in primary.items() if "LCM" in why), next(iter(primary)))
+        out.append(f"predicted orders {listed} (and their sidebands) cannot be resolved with "
+                   f"{_points_phrase(sampling)}: resolving order {key} ({primary[key]}) needs more than "
+                   f"{2 * key} uniform points per revolution (collect --points {_power_of_two(4 * key)} recommended)")
+    for low, high in sorted(selection.aliases.items()):
+        out.append(f"order {low} may be the alias of unresolved order {high}")
+    frac = quality.get("residual_fraction")
+    if frac is not None and frac > BIG_RESIDUAL:
+        out.append(f"residual RMS is {100 * frac:.0f}% of the cogging RMS: noisy data or friction that varies")
+    cog = quality["cogging_rms"]
+    if cog > 0 and quality["unmodelled_rms"] > STRUCTURE_LEFT * cog:
+        out.append(f"structure left in the residual ({100 * quality['unmodelled_rms'] / cog:.0f}% of the cogging RMS): "
+                   "orders the model does not include")
+    drift = quality.get("temperature_range_c")
+    if drift is not None and drift > TEMPERATURE_DRIFT_C:
+        effect = ""
+        if magnet_temp_coeff_per_k:
+            effect = f" (cogging changes by about {abs(200 * magnet_temp_coeff_per_k * drift):.1f}% over it)"
+        out.append(f"temperature drifted {drift:.1f} degC during the run{effect}")
+    return out
+
+
+def _points_phrase(sampling: Sampling) -> str:
+    if sampling.uniform_points:
+        return f"{sampling.uniform_points} points per revolution"
+    return f"point spacing {math.degrees(sampling.spacing_rad):.3g} deg"
+
+
+def _power_of_two(n: int) -> int:
+    return 1 << max(0, math.ceil(math.log2(max(1, n))))
+
+
+def describe(model: CoggingModel) -> list[str]:
+    """The model's quality figures as lines for a terminal."""
+    q, f, u = model.quality, model.friction, model.effort_unit
+    lines = [f"points: {q.get('points')} ({q.get('distinct_angles')} distinct angles, "
+             f"{100 * q.get('coverage_fraction', 0):.0f}% coverage), directions: {model.directions}"]
+    lines.append(f"cogging: RMS {_g(q.get('cogging_rms'))} {u}, peak-to-peak {_g(q.get('cogging_p2p'))} {u}")
+    if f.get("separated"):
+        lines.append(f"friction: {_g(f.get('scalar'))} {u} +/- {_g(f.get('scalar_stderr'))} (spread over angle "
+                     f"{_g(f.get('spread'))} {u})")
+        offset = f.get("angle_offset") or {}
+        if offset:
+            state = "corrected" if offset.get("corrected") else "not significant"
+            lines.append(f"forward/backward angle offset: {_g(offset.get('offset_rad'))} rad "
+                         f"+/- {_g(offset.get('stderr_rad'))} ({state})")
+    else:
+        lines.append(f"friction: not separated ({f.get('note', 'one direction only')})")
+    lines.append(f"harmonics kept ({len(model.harmonics)}), searched up to order {q.get('searched_order')}:")
+    lines.append(f"  {'order':>5}  {'amplitude':>11}  {'+/- stderr':>10}  {'phase rad':>9}  {'SNR':>7}  why")
+    why = {o["order"]: o for o in q.get("orders", [])}
+    for h in sorted(model.harmonics, key=lambda h: h.order):
+        e = why.get(h.order, {})
+        lines.append(f"  {h.order:>5}  {h.amplitude:>11.4g}  {_g(h.amplitude_stderr):>10}  {h.phase_rad:>9.3f}  "
+                     f"{_g(e.get('snr'), 4):>7}  {e.get('why', '')}")
+    lines.append(f"residual: RMS {_g(q.get('residual_rms'))} {u} ({_pct(q.get('residual_fraction'))} of cogging RMS); "
+                 f"noise floor {_g((q.get('noise') or {}).get('harmonic_floor_median'))} {u} per harmonic")
+    lines.append(f"predicted after compensation: ripple RMS {_g(q.get('remaining_ripple_rms_predicted'))} {u} "
+                 f"({_g(q.get('ripple_reduction_predicted_percent'), 3)}% reduction)")
+    ratio = q.get("torque_ripple_ratio")
+    if ratio:
+        lines.append(f"torque ripple ratio (p2p / {ratio['reference']}): {_pct(ratio['before'])} before, "
+                     f"{_pct(ratio['after_predicted'])} predicted after")
+    return lines
+
+
+def _g(x, digits: int = 3) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and not np.isfinite(x)) else f"{x:.{digits}g}"
+
+
+def _pct(x) -> str:
+    return "n/a" if x is None else f"{100 * x:.3g}%"

@@ -1,0 +1,159 @@
+"""Harmonic amplitude spectra of effort vs angle, the noise floor, and what sampling resolves.
+
+The spectrum is how order selection sees the data: an FFT where the angles lie on a uniform
+grid, otherwise a per-order least-squares projection on the actual angles (a Lomb-Scargle
+periodogram in angle). The noise floor is read off the residual spectrum itself: for white
+noise the amplitude found at an order with no signal is Rayleigh distributed, so a local
+median of the spectrum estimates its scale without knowing the noise in advance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..angles import wrap_angle
+
+_GRID_TOLERANCE = 0.02  # fraction of the grid spacing a point may sit off a uniform grid
+_RAYLEIGH_MEDIAN = math.sqrt(2.0 * math.log(2.0))  # median / scale of a Rayleigh distribution
+_MIN_WINDOW = 40  # usable orders the running median of the noise floor spans at least
+
+
+@dataclass(frozen=True)
+class Sampling:
+    """How a set of angles covers one revolution."""
+
+    n_distinct: int  # distinct angles
+    uniform_points: int | None  # N if the angles lie on a uniform N-point grid, else None
+    spacing_rad: float  # typical spacing that limits resolution (95th percentile of gaps)
+    resolvable_order: int  # highest order this sampling can resolve (order < pi / spacing)
+    coverage: float  # fraction of the revolution not inside a hole
+    holes_rad: tuple[tuple[float, float], ...]  # (start, end) of each gap much wider than the spacing
+
+
+def sampling(angle_rad: np.ndarray) -> Sampling:
+    """Describe how ``angle_rad`` (any turns) samples a revolution."""
+    theta = np.unique(np.round(wrap_angle(angle_rad), 12))
+    n = theta.size
+    if n < 2:
+        return Sampling(n, None, 2 * math.pi, 0, 0.0, ())
+    gaps = np.diff(np.concatenate([theta, [theta[0] + 2 * math.pi]]))
+    grid = _uniform_grid_size(theta)
+    if grid is not None:
+        return Sampling(n, grid, 2 * math.pi / grid, math.ceil(grid / 2) - 1, 1.0, ())
+    typical = float(np.percentile(gaps, 75))
+    # near-duplicates (the forward and backward visit of one commanded angle, repeats) do not
+    # add resolution: merge angles closer than a third of the typical spacing
+    keep = np.concatenate([[True], np.diff(theta) >= typical / 3.0])
+    theta = theta[keep]
+    gaps = np.diff(np.concatenate([theta, [theta[0] + 2 * math.pi]]))
+    is_hole = gaps > 8.0 * typical
+    holes = tuple((float(theta[i]), float(wrap_angle(theta[i] + gaps[i]))) for i in np.flatnonzero(is_hole))
+    spacing = float(np.percentile(gaps[~is_hole], 95)) if np.any(~is_hole) else 2 * math.pi
+    resolvable = max(0, math.ceil(math.pi / spacing * (1 - 1e-9)) - 1)
+    coverage = 1.0 - float(gaps[is_hole].sum()) / (2 * math.pi)
+    return Sampling(n, None, spacing, resolvable, coverage, holes)
+
+
+def _uniform_grid_size(theta: np.ndarray) -> int | None:
+    """N if the sorted distinct angles ``theta`` are the N points of a uniform grid."""
+    n = theta.size
+    step = 2 * math.pi / n
+    offset = (theta - theta[0]) / step
+    return n if np.all(np.abs(offset - np.round(offset)) < _GRID_TOLERANCE) else None
+
+
+def amplitude_spectrum(angle_rad: np.ndarray, values: np.ndarray, max_order: int,
+                       weights: np.ndarray | None = None) -> np.ndarray:
+    """Amplitude [unit of ``values``] of orders 0..max_order (index = order; entry 0 unused).
+
+    FFT of the per-angle means when the angles lie on a uniform grid; otherwise, for each
+    order on its own, the weighted least-squares amplitude of ``cos``/``sin`` at the actual
+    angles after removing the weighted mean.
+    """
+    theta = wrap_angle(np.asarray(angle_rad, dtype=float))
+    y = np.asarray(values, dtype=float)
+    w = np.ones_like(y) if weights is None else np.asarray(weights, dtype=float)
+    y = y - np.sum(w * y) / np.sum(w)
+    out = np.zeros(max_order + 1)
+    if max_order < 1:
+        return out
+    cells = 1 << math.ceil(math.log2(8 * max_order))
+    if theta.size > cells:
+        return _binned_spectrum(theta, y, w, max_order, cells)
+    grid = sampling(theta).uniform_points
+    if grid is not None and max_order < grid / 2:
+        index = np.round((theta - theta.min()) / (2 * math.pi / grid)).astype(np.int64) % grid
+        sums = np.bincount(index, weights=w * y, minlength=grid)
+        cell_weight = np.bincount(index, weights=w, minlength=grid)
+        cell_mean = sums / cell_weight
+        # the grid may be rotated: shift phases, amplitudes are unaffected
+        out[1:] = 2.0 * np.abs(np.fft.rfft(cell_mean)[1 : max_order + 1]) / grid
+        return out
+    # Per order, the weighted LS fit of a*cos + b*sin needs Z_k = sum w*y*e^{ik θ} and the
+    # normal matrix, which follows from S_2k = sum w*e^{i2k θ}: a11 = (W + Re S)/2,
+    # a22 = (W - Re S)/2, a12 = Im S/2. e^{ik θ} is built by repeated multiplication.
+    wy, total = w * y, float(np.sum(w))
+    step = np.exp(1j * theta)
+    e = np.ones_like(step)
+    for k in range(1, max_order + 1):
+        e *= step
+        z = np.dot(wy, e)
+        s2 = np.dot(w, e * e)
+        a11, a22, a12 = (total + s2.real) / 2, (total - s2.real) / 2, s2.imag / 2
+        det = a11 * a22 - a12 * a12
+        if det > 1e-12 * total * total:
+            cc = (a22 * z.real - a12 * z.imag) / det
+            ss = (a11 * z.imag - a12 * z.real) / det
+            out[k] = math.hypot(cc, ss)
+    return out
+
+
+def _binned_spectrum(theta, y, w, max_order: int, cells: int) -> np.ndarray:
+    """Spectrum of many points through ``cells`` uniform angle bins (at least 8 per period of
+    ``max_order``): weighted bin means, FFT if every bin has data (else the projection on
+    the bin centres), amplitudes divided by the bins' sinc attenuation."""
+    index = np.minimum((theta / (2 * math.pi) * cells).astype(np.int64), cells - 1)
+    weight = np.bincount(index, weights=w, minlength=cells)
+    full = weight > 0
+    mean = np.bincount(index, weights=w * y, minlength=cells)[full] / weight[full]
+    centres = (np.flatnonzero(full) + 0.5) * 2 * math.pi / cells
+    out = amplitude_spectrum(centres, mean, max_order, weight[full])
+    out[1:] /= np.sinc(np.arange(1, max_order + 1) / cells)
+    return out
+
+
+def noise_floor(spectrum: np.ndarray, exclude: set[int] | frozenset[int] = frozenset(),
+                half_window: int | None = None) -> np.ndarray:
+    """Rayleigh scale [effort] of a no-signal harmonic at each order (index = order).
+
+    A running median of the spectrum over nearby orders, leaving out ``exclude`` (orders
+    that carry signal), divided by the Rayleigh median factor. The local window follows
+    noise that is not white (more at low orders, for instance); it spans at least
+    ``_MIN_WINDOW`` usable orders, since a median of few values would often underestimate
+    the floor and let noise through as signal.
+    """
+    max_order = spectrum.size - 1
+    floor = np.zeros_like(spectrum)
+    if max_order < 1:
+        return floor
+    half = half_window or max(24, max_order // 16)
+    usable = np.array([k not in exclude for k in range(max_order + 1)])
+    usable[0] = False
+    if not usable.any():
+        usable[1:] = True
+    orders = np.flatnonzero(usable)
+    values = spectrum[orders]
+    for k in range(1, max_order + 1):
+        lo, hi = np.searchsorted(orders, [k - half, k + half + 1])
+        while hi - lo < min(_MIN_WINDOW, orders.size):  # widen toward the side that has orders
+            lo, hi = max(0, lo - 1), min(orders.size, hi + 1)
+        floor[k] = float(np.median(values[lo:hi])) / _RAYLEIGH_MEDIAN
+    return floor
+
+
+def rayleigh_threshold(false_alarm: float) -> float:
+    """Multiple of the Rayleigh scale a no-signal amplitude exceeds with probability ``false_alarm``."""
+    return math.sqrt(-2.0 * math.log(false_alarm))

@@ -1,0 +1,147 @@
+"""Velocity-sweep preprocessing: remove the inertial and drag terms, then thin long sweeps.
+
+During a sweep the controller's effort is not only cogging and friction: it also accelerates
+the rotor through the cogging-induced speed ripple (``J * dω/dt``) and overcomes viscous
+drag (``b * ω``). Both are subtracted per sample, before the direction average, when the
+motor's inertia, viscous coefficient and torque constant are known (from the profile). Long
+sweeps are then averaged into narrow angle bins (2π/16384 wide: order 500 loses 0.2 % of
+its amplitude), so the analysis works on a bounded number of points.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from ..angles import wrap_angle
+from ..waveform import Waveform
+
+SWEEP_BINS = 16384  # bins per revolution when a long sweep is thinned
+_THIN_ABOVE = SWEEP_BINS  # samples per direction beyond which a sweep is thinned
+
+
+@dataclass(frozen=True)
+class MotorConstants:
+    """What the sweep correction needs to turn torques into effort; None where unknown."""
+
+    kt_nm_per_a: float | None = None
+    inertia_kg_m2: float | None = None
+    viscous_nm_s_per_rad: float | None = None
+
+    def effort_per_nm(self, effort_unit: str) -> float | None:
+        """Effort [effort_unit] that makes one Nm, or None if the unit cannot be converted."""
+        if effort_unit == "Nm":
+            return 1.0
+        if effort_unit == "A" and self.kt_nm_per_a:
+            return 1.0 / self.kt_nm_per_a
+        return None
+
+
+@dataclass
+class SweepPoints:
+    """A sweep's samples after correction (and thinning): angle wrapped to [0, 2π)."""
+
+    angle_rad: np.ndarray
+    direction: np.ndarray
+    effort: np.ndarray
+    temperature_c: np.ndarray
+    notes: list[str]
+    inertial_rms: float  # RMS of the inertial effort removed [effort unit]; nan if not corrected
+    viscous_per_rad_s: float | None  # drag coefficient removed [effort unit per rad/s]
+
+
+def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int) -> SweepPoints:
+    """Subtract ``J*α`` and ``b*ω`` from a sweep's effort and thin it to angle bins."""
+    notes: list[str] = []
+    effort = waveform.effort.astype(float).copy()
+    scale = motor.effort_per_nm(waveform.effort_unit)
+    velocity, acceleration = _velocity_and_acceleration(waveform, max_order)
+    inertial_rms = float("nan")
+    viscous = None
+    if velocity is None:
+        notes.append(f"{waveform.source}: sweep has no time or velocity: inertial and drag terms not corrected")
+    elif scale is None:
+        notes.append(f"{waveform.source}: effort unit {waveform.effort_unit} cannot be converted from Nm "
+                     "(no torque constant): inertial and drag terms not corrected")
+    else:
+        if motor.inertia_kg_m2 and acceleration is not None:
+            inertial = motor.inertia_kg_m2 * acceleration * scale
+            effort -= inertial
+            inertial_rms = float(np.sqrt(np.mean(inertial**2)))
+        else:
+            notes.append(f"{waveform.source}: rotor inertia unknown (give --profile): inertial term not corrected")
+        if motor.viscous_nm_s_per_rad is not None:
+            viscous = motor.viscous_nm_s_per_rad * scale
+            effort -= viscous * velocity
+        else:
+            notes.append(f"{waveform.source}: viscous drag unknown (give --profile): it stays in the friction estimate")
+    temperature = waveform.temperature_c if waveform.temperature_c is not None else np.full(len(waveform), np.nan)
+    angle, direction, effort, temperature = _thin(wrap_angle(waveform.angle_rad), waveform.direction, effort, temperature)
+    return SweepPoints(angle, direction, effort, temperature, notes, inertial_rms, viscous)
+
+
+def _segments(waveform: Waveform) -> list[slice]:
+    """Runs of samples in one direction without a time gap (differentiation stays inside)."""
+    n = len(waveform)
+    breaks = np.flatnonzero(np.diff(waveform.direction) != 0) + 1
+    if waveform.time_s is not None and n > 2:
+        dt = np.diff(waveform.time_s)
+        typical = float(np.median(dt))
+        breaks = np.union1d(breaks, np.flatnonzero((dt > 10 * typical) | (dt <= 0)) + 1)
+    edges = [0, *breaks.tolist(), n]
+    return [slice(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+
+def _velocity_and_acceleration(waveform: Waveform, max_order: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Velocity [rad/s] (recorded or differentiated) and acceleration [rad/s^2] per sample.
+
+    The acceleration is a Savitzky-Golay derivative of the velocity over a window of an
+    eighth of the period of ``max_order`` at the sweep speed: short enough to keep the
+    cogging-induced speed ripple, long enough to tame differentiated encoder noise.
+    """
+    if waveform.time_s is None:
+        return (waveform.velocity_rad_s, None) if waveform.velocity_rad_s is not None else (None, None)
+    t = waveform.time_s
+    velocity = np.zeros(len(waveform)) if waveform.velocity_rad_s is None else waveform.velocity_rad_s.astype(float)
+    acceleration = np.zeros(len(waveform))
+    for seg in _segments(waveform):
+        ts = t[seg]
+        if ts.size < 7:
+            continue
+        dt = float(np.median(np.diff(ts)))
+        if waveform.velocity_rad_s is None:
+            velocity[seg] = np.gradient(np.unwrap(waveform.angle_rad[seg]), ts)
+        speed = max(float(np.median(np.abs(velocity[seg]))), 1e-9)
+        period_s = 2 * math.pi / (speed * max(1, max_order))
+        window = int(period_s / 8 / dt) | 1
+        window = min(max(window, 7), ts.size - (1 - ts.size % 2))
+        acceleration[seg] = savgol_filter(velocity[seg], window, 2, deriv=1, delta=dt)
+    return velocity, acceleration
+
+
+def _thin(angle, direction, effort, temperature):
+    """Average each direction of a long sweep into ``SWEEP_BINS`` angle bins (empty bins dropped)."""
+    out = ([], [], [], [])
+    for d in (1, -1):
+        mask = direction == d
+        if not mask.any():
+            continue
+        a, e, tc = angle[mask], effort[mask], temperature[mask]
+        if a.size <= _THIN_ABOVE:
+            parts = (a, np.full(a.size, d), e, tc)
+        else:
+            index = np.minimum((a / (2 * math.pi) * SWEEP_BINS).astype(np.int64), SWEEP_BINS - 1)
+            count = np.bincount(index, minlength=SWEEP_BINS)
+            full = count > 0
+            mean = [np.bincount(index, weights=v, minlength=SWEEP_BINS)[full] / count[full] for v in (a, e)]
+            if np.isnan(tc).any():
+                t_mean = np.full(mean[0].size, np.nan)
+            else:
+                t_mean = np.bincount(index, weights=tc, minlength=SWEEP_BINS)[full] / count[full]
+            parts = (mean[0], np.full(mean[0].size, d), mean[1], t_mean)
+        for store, part in zip(out, parts):
+            store.append(part)
+    return tuple(np.concatenate(store) for store in out)

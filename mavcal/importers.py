@@ -1,0 +1,260 @@
+"""Read cogging data from files into :class:`~mavcal.waveform.Waveform` (the input of ``fit``).
+
+Three sources: mavcal MCAP recordings (through :mod:`mavcal.recording`), CSV tables from
+anywhere (the format is public and documented in ``docs/fit.md``), and numpy ``.npy`` maps
+with one value per encoder position over a revolution (an ODrive anticogging map dump).
+Every problem is an :class:`~mavcal.errors.InputError` that names the file; rows with
+missing values are skipped and reported in ``waveform.metadata["notes"]``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .angles import AngleFrame
+from .errors import InputError
+from .waveform import Waveform
+
+EFFORT_UNITS = ("A", "Nm", "duty")
+ANGLE_UNITS = ("rad", "deg", "rev", "counts")
+MAX_REVOLUTIONS = 1000.0  # |angle| beyond this many turns is not a plausible measurement
+MAX_SKIPPED_FRACTION = 0.5  # more rows with missing values than this and the file is rejected
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+_NPY_MAGIC = b"\x93NUMPY"
+_ANGLE_COLUMNS = {"angle_rad": "rad", "angle_deg": "deg", "angle_rev": "rev", "angle_counts": "counts", "angle": None}
+_OPTIONAL = ("time_s", "velocity_rad_s", "temperature_c", "effort_std", "n_samples")
+
+
+def read_input(path: str | Path, *, angle_unit: str | None = None, cpr: int | None = None,
+               effort_unit: str | None = None) -> Waveform:
+    """Read any supported file: MCAP recording, ``.npy`` map, or CSV (chosen by content, then
+    by extension). The unit options apply to CSV and ``.npy`` inputs only."""
+    path = Path(path)
+    head = _head(path)
+    if head.startswith(_MCAP_MAGIC) or path.suffix.lower() == ".mcap":
+        return read_recording_waveform(path)  # a recording states its own units and frame
+    if head.startswith(_NPY_MAGIC) or path.suffix.lower() == ".npy":
+        if angle_unit:
+            raise InputError(f"{path}: --angle-unit does not apply to a .npy map (one value per position)")
+        return read_npy(path, cpr=cpr, effort_unit=effort_unit or "A")
+    return read_csv(path, angle_unit=angle_unit, cpr=cpr, effort_unit=effort_unit or "A")
+
+
+def _head(path: Path) -> bytes:
+    try:
+        with path.open("rb") as handle:
+            return handle.read(16)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a directory, not a data file") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+
+
+def _sha256(raw: bytes) -> str:
+    return hashlib.sha256(raw).hexdigest()
+
+
+def _read_bytes(path: Path) -> bytes:
+    _head(path)
+    return path.read_bytes()
+
+
+# --- MCAP ---------------------------------------------------------------------------------
+def read_recording_waveform(path: str | Path) -> Waveform:
+    """The waveform of a mavcal MCAP recording (hold points or sweep samples)."""
+    path = Path(path)
+    raw = _read_bytes(path)
+    from .recording import read_recording  # the recording format lives with its writer
+
+    try:
+        rec = read_recording(path)
+        waveform = rec.waveform()
+    except InputError as exc:
+        message = str(exc)
+        raise InputError(message if str(path) in message or path.name in message else f"{path}: {message}") from None
+    except Exception as exc:  # a damaged file can fail anywhere inside the MCAP library
+        raise InputError(f"{path}: not a readable mavcal recording ({type(exc).__name__}: {exc})") from None
+    notes = list(waveform.metadata.get("notes", []))
+    if not rec.complete:
+        notes.append(f"{path.name}: recording is incomplete (collection was interrupted): fitting the "
+                     f"{len(waveform)} points it has")
+    waveform.source = str(path)
+    waveform.metadata = {**waveform.metadata, "sha256": _sha256(raw), "notes": notes}
+    if len(waveform) == 0:
+        raise InputError(f"{path}: the recording holds no usable points")
+    return waveform
+
+
+# --- numpy maps ---------------------------------------------------------------------------
+def read_npy(path: str | Path, *, cpr: int | None = None, effort_unit: str = "A") -> Waveform:
+    """A map with one effort value per encoder position over one revolution (forward only).
+
+    Entry ``i`` of ``n`` is at angle ``2*pi*i/n``; ``cpr`` (if given) must be a multiple of
+    ``n`` (ODrive: 32768 cpr, 4096 entries, one every 8 counts) and sets the angle frame.
+    """
+    path = Path(path)
+    _check_effort_unit(effort_unit)
+    raw = _read_bytes(path)
+    try:
+        values = np.load(io.BytesIO(raw), allow_pickle=False)
+    except ValueError as exc:
+        if "pickle" in str(exc).lower():
+            raise InputError(f"{path}: holds Python objects, not a numeric array") from None
+        raise InputError(f"{path}: not a readable .npy file ({exc})") from None
+    except (OSError, EOFError) as exc:
+        raise InputError(f"{path}: not a readable .npy file ({exc})") from None
+    if not isinstance(values, np.ndarray) or values.dtype.kind not in "iuf":
+        raise InputError(f"{path}: expected a numeric array, got {getattr(values, 'dtype', type(values))}")
+    if values.ndim != 1:
+        raise InputError(f"{path}: expected one value per encoder position (a 1-D array), got shape {values.shape}")
+    n = values.size
+    if n < 2:
+        raise InputError(f"{path}: only {n} value{'s' if n != 1 else ''}; a map needs one per encoder position")
+    if cpr is not None and (cpr < n or cpr % n):
+        raise InputError(f"{path}: --cpr {cpr} is not a multiple of the {n} map entries")
+    values = values.astype(float)
+    if np.isinf(values).any():
+        raise InputError(f"{path}: entry {int(np.flatnonzero(np.isinf(values))[0])} is infinite")
+    angle = 2.0 * math.pi * np.arange(n) / n
+    keep, notes = _drop_missing(path, np.isnan(values), "entries")
+    return Waveform(angle_rad=angle[keep], direction=np.ones(int(keep.sum()), np.int8), effort=values[keep],
+                    effort_unit=effort_unit, kind="map", source=str(path), frame=AngleFrame(cpr=cpr),
+                    metadata={"sha256": _sha256(raw), "notes": notes, "method": "map"})
+
+
+# --- CSV ----------------------------------------------------------------------------------
+def read_csv(path: str | Path, *, angle_unit: str | None = None, cpr: int | None = None,
+             effort_unit: str = "A") -> Waveform:
+    """A table with a header row: an angle column (``angle_rad``, ``angle_deg``, ``angle_rev``,
+    ``angle_counts`` with ``cpr``, or ``angle`` in ``angle_unit``), ``direction`` (+1/-1) and
+    ``effort``; optionally ``time_s``, ``velocity_rad_s``, ``temperature_c``, ``effort_std``,
+    ``n_samples``. Comma, tab, semicolon or whitespace separated; ``#`` starts a comment."""
+    path = Path(path)
+    _check_effort_unit(effort_unit)
+    if angle_unit is not None and angle_unit not in ANGLE_UNITS:
+        raise InputError(f"angle unit must be one of {', '.join(ANGLE_UNITS)} (got {angle_unit!r})")
+    raw = _read_bytes(path)
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a text (CSV) file") from None
+    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
+        raise InputError(f"{path}: empty file (no header, no data)")
+    sep = next((s for s in (",", "\t", ";") if s in lines[0]), r"\s+")
+    try:
+        table = pd.read_csv(io.StringIO(text), sep=sep, comment="#", dtype=str, keep_default_na=False,
+                            skip_blank_lines=True, engine="python", skipinitialspace=True)
+    except (pd.errors.ParserError, ValueError) as exc:
+        raise InputError(f"{path}: not a readable CSV table ({str(exc).splitlines()[0]})") from None
+    table.columns = [str(c).strip().lower() for c in table.columns]
+    if all(_is_number(c) for c in table.columns):
+        raise InputError(f"{path}: no header row (the first line is numbers); name the columns, "
+                         "e.g. angle_rad,direction,effort")
+    angle_column, unit = _angle_column(path, table.columns, angle_unit)
+    for required in ("direction", "effort"):
+        if required not in table.columns:
+            raise InputError(f"{path}: missing column {required!r} (found: {', '.join(table.columns)})")
+    if table.empty:
+        raise InputError(f"{path}: header only, no data rows")
+    used = [angle_column, "direction", "effort", *[c for c in _OPTIONAL if c in table.columns]]
+    data = {c: _numbers(path, table[c], c) for c in used}
+    missing = np.zeros(len(table), bool)
+    for c, column in data.items():
+        missing |= np.isnan(column)
+        if np.isinf(column).any():
+            raise InputError(f"{path}: data row {int(np.flatnonzero(np.isinf(column))[0]) + 1}: "
+                             f"{c} is infinite")
+    keep, notes = _drop_missing(path, missing, "rows")
+    data = {c: v[keep] for c, v in data.items()}
+    direction = data["direction"]
+    bad = np.flatnonzero((direction != 1) & (direction != -1))
+    if bad.size:
+        raise InputError(f"{path}: data row {_row(keep, bad[0])}: direction must be +1 or -1, got {direction[bad[0]]:g}")
+    angle = _to_rad(path, data[angle_column], unit, cpr, angle_column, keep)
+    if "n_samples" in data and (data["n_samples"] < 1).any():
+        raise InputError(f"{path}: data row {_row(keep, np.flatnonzero(data['n_samples'] < 1)[0])}: n_samples must be >= 1")
+    return Waveform(
+        angle_rad=angle, direction=direction.astype(np.int8), effort=data["effort"], effort_unit=effort_unit,
+        kind="sweep" if "time_s" in data else "hold", source=str(path), frame=AngleFrame(cpr=cpr),
+        time_s=data.get("time_s"), velocity_rad_s=data.get("velocity_rad_s"), effort_std=data.get("effort_std"),
+        n_samples=data.get("n_samples"), temperature_c=data.get("temperature_c"),
+        metadata={"sha256": _sha256(raw), "notes": notes, "method": "csv"},
+    )
+
+
+def _check_effort_unit(unit: str) -> None:
+    if unit not in EFFORT_UNITS:
+        raise InputError(f"effort unit must be one of {', '.join(EFFORT_UNITS)} (got {unit!r})")
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _angle_column(path: Path, columns, angle_unit: str | None) -> tuple[str, str]:
+    found = [c for c in _ANGLE_COLUMNS if c in columns]
+    if not found:
+        raise InputError(f"{path}: missing angle column: one of {', '.join(_ANGLE_COLUMNS)} "
+                         f"(found: {', '.join(columns)})")
+    if len(found) > 1:
+        raise InputError(f"{path}: several angle columns ({', '.join(found)}): keep one")
+    column = found[0]
+    unit = _ANGLE_COLUMNS[column]
+    if unit is None:
+        return column, angle_unit or "rad"
+    if angle_unit is not None and angle_unit != unit:
+        raise InputError(f"{path}: column {column} is in {unit}, but --angle-unit says {angle_unit}")
+    return column, unit
+
+
+def _numbers(path: Path, column: pd.Series, name: str) -> np.ndarray:
+    """Floats of a text column; empty cells and NaN are missing (nan), anything else is an error."""
+    text = column.str.strip()
+    values = pd.to_numeric(text, errors="coerce").to_numpy(dtype=float)
+    missing_words = text.str.lower().isin(["", "nan", "na", "null", "none"])
+    bad = np.flatnonzero(np.isnan(values) & ~missing_words.to_numpy())
+    if bad.size:
+        raise InputError(f"{path}: data row {bad[0] + 1}: {name} {text.iloc[bad[0]]!r} is not a number")
+    return values
+
+
+def _drop_missing(path: Path, missing: np.ndarray, what: str) -> tuple[np.ndarray, list[str]]:
+    """Keep-mask and a note for rows with missing values; too many of them is an error."""
+    n_missing = int(missing.sum())
+    if n_missing == 0:
+        return ~missing, []
+    first = ", ".join(str(i + 1) for i in np.flatnonzero(missing)[:5]) + (" ..." if n_missing > 5 else "")
+    if n_missing > MAX_SKIPPED_FRACTION * missing.size:
+        raise InputError(f"{path}: {n_missing} of {missing.size} {what} have missing or NaN values "
+                         f"({first}): too many to skip")
+    return ~missing, [f"{path.name}: skipped {n_missing} {what} with missing or NaN values ({first})"]
+
+
+def _row(keep: np.ndarray, index: int) -> int:
+    """1-based data row number in the file of the ``index``-th kept row."""
+    return int(np.flatnonzero(keep)[index]) + 1
+
+
+def _to_rad(path: Path, values: np.ndarray, unit: str, cpr: int | None, column: str, keep: np.ndarray) -> np.ndarray:
+    if unit == "counts" and not cpr:
+        raise InputError(f"{path}: {column} in encoder counts needs --cpr (counts per revolution)")
+    per_rev = {"rad": 2 * math.pi, "deg": 360.0, "rev": 1.0, "counts": float(cpr or 1)}[unit]
+    outside = np.flatnonzero(np.abs(values) > MAX_REVOLUTIONS * per_rev)
+    if outside.size:
+        i = outside[0]
+        raise InputError(f"{path}: data row {_row(keep, i)}: {column} {values[i]:g} is outside any sensible range "
+                         f"for {unit} (more than {MAX_REVOLUTIONS:g} revolutions)")
+    return values * (2 * math.pi / per_rev)

@@ -1,0 +1,229 @@
+"""The report's plots, rendered off-screen (matplotlib Agg) to PNG bytes.
+
+Each function returns a :class:`Figure` or None when its data are missing; with recordings
+the plots show the data against the model, without them only what the model file holds.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from dataclasses import dataclass
+
+import matplotlib
+
+matplotlib.use("Agg")  # no display: reports render on servers and in CI
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ..analysis.diagnostics import Diagnostics  # noqa: E402
+from ..harmonics import predicted_orders  # noqa: E402
+from ..model import CoggingModel  # noqa: E402
+
+_MAX_SCATTER = 20000  # raw points drawn per figure (evenly thinned beyond that)
+_FORWARD, _BACKWARD, _MODEL, _AVERAGE = "#1f77b4", "#d62728", "#111111", "#2ca02c"
+
+
+@dataclass(frozen=True)
+class Figure:
+    name: str  # file-name part: report-<name>.png
+    title: str
+    caption: str
+    png: bytes
+
+
+def _png(fig) -> bytes:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
+    plt.close(fig)
+    return buffer.getvalue()
+
+
+def _thin(n: int) -> slice:
+    return slice(None, None, max(1, math.ceil(n / _MAX_SCATTER)))
+
+
+def _deg(rad):
+    return np.degrees(rad)
+
+
+def waveform_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure:
+    """Raw forward and backward data, their direction average and the model (full turn + zoom)."""
+    unit = model.effort_unit
+    grid = np.linspace(0, 2 * math.pi, 8192, endpoint=False)
+    curve = model.evaluate(grid)
+    fig, axes = plt.subplots(2, 1, figsize=(10, 7.5))
+    dominant = max(model.harmonics, key=lambda h: h.amplitude, default=None)
+    centre = float(grid[np.argmax(np.abs(curve))]) if model.harmonics else math.pi
+    span = 2 * 2 * math.pi / max(dominant.order if dominant else 1, 1)
+    zoom = (centre - span, centre + span) if dominant and dominant.order > 2 else (0, 2 * math.pi)
+    for ax, (lo, hi) in zip(axes, [(0, 2 * math.pi), zoom]):
+        if diag is not None:
+            p = diag.points
+            friction = float(model.friction.get("scalar") or 0.0)
+            for d, colour, label in ((1, _FORWARD, "forward"), (-1, _BACKWARD, "backward")):
+                mask = p.direction == d
+                if mask.any():
+                    a = p.angle_rad[mask][_thin(mask.sum())]
+                    e = (diag.cogging_data + friction * p.direction)[mask][_thin(mask.sum())]
+                    ax.scatter(_deg(_unwrap_into(a, lo)), e, s=3, alpha=0.35, color=colour, label=f"{label} data", lw=0)
+            if 1 in diag.bin_average and -1 in diag.bin_average:
+                average = (diag.bin_average[1] + diag.bin_average[-1]) / 2
+                x = _unwrap_into(diag.bin_angle_rad, lo)
+                order = np.argsort(x)
+                ax.plot(_deg(x[order]), average[order], color=_AVERAGE, lw=1.2, label="direction average")
+        x = _unwrap_into(grid, lo)
+        order = np.argsort(x)
+        ax.plot(_deg(x[order]), curve[order], color=_MODEL, lw=1.0, label="model")
+        ax.set_xlim(_deg(lo), _deg(hi))
+        ax.set_xlabel("mechanical angle [deg] (encoder frame)")
+        ax.set_ylabel(f"effort [{unit}]")
+        ax.grid(alpha=0.3)
+    axes[0].set_title("Cogging: data and model, one revolution")
+    axes[1].set_title(f"Zoom: two periods of order {dominant.order}" if dominant and dominant.order > 2 else "Model")
+    axes[0].legend(loc="upper right", fontsize=8, markerscale=3)
+    fig.tight_layout()
+    caption = ("Forward and backward holding effort (mean removed, friction included), their direction average "
+               "and the harmonic model." if diag is not None else
+               "The harmonic model (pass the recordings to `mavcal report` to see the data).")
+    return Figure("waveform", "Waveforms and model", caption, _png(fig))
+
+
+def _unwrap_into(angle: np.ndarray, lo: float) -> np.ndarray:
+    """Angles moved by whole turns into [lo, lo + 2*pi)."""
+    return lo + np.mod(np.asarray(angle) - lo, 2 * math.pi)
+
+
+def friction_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure | None:
+    """Half the forward/backward difference vs angle, with the scalar friction."""
+    f = model.friction
+    if not f.get("separated"):
+        return None
+    if diag is not None and diag.friction is not None:
+        angle, value = diag.friction.angle_rad, diag.friction.friction
+    else:
+        per = f.get("per_angle") or {}
+        angle = np.asarray(per.get("angle_rad", []), float)
+        value = np.asarray([np.nan if v is None else v for v in per.get("friction", [])], float)
+    fig, ax = plt.subplots(figsize=(10, 3.8))
+    ax.plot(_deg(angle), value, "o-", ms=3, color=_FORWARD, label="half (forward - backward), per angle bin")
+    scalar, spread = f.get("scalar"), f.get("spread")
+    if scalar is not None:
+        ax.axhline(scalar, color=_MODEL, lw=1, label=f"friction {scalar:.4g} {model.effort_unit}")
+        if spread:
+            ax.axhspan(scalar - spread, scalar + spread, color=_MODEL, alpha=0.08, label=f"spread +/- {spread:.3g}")
+    ax.set_xlabel("mechanical angle [deg]")
+    ax.set_ylabel(f"friction [{model.effort_unit}]")
+    ax.set_xlim(0, 360)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Friction estimate")
+    fig.tight_layout()
+    return Figure("friction", "Friction", "Friction is half the difference between forward and backward effort "
+                  "(cogging removed); positive opposes motion.", _png(fig))
+
+
+def spectrum_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure:
+    """Amplitude per order with the noise floor, the kept orders and the predicted orders."""
+    unit = model.effort_unit
+    kept = {h.order: h for h in model.harmonics}
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    if diag is not None and diag.spectrum.size > 1:
+        k = np.arange(1, diag.spectrum.size)
+        ax.semilogy(k, np.maximum(diag.spectrum[1:], 1e-300), color="#888888", lw=0.7, label="data (direction average)")
+        ax.semilogy(k, diag.floor[1:], color=_AVERAGE, lw=1.0, label="noise floor (Rayleigh scale)")
+        top = diag.spectrum.size - 1
+    else:
+        orders = model.quality.get("orders") or []
+        floors = [(o["order"], o["noise_floor"]) for o in orders if o.get("noise_floor")]
+        if floors:
+            ax.semilogy(*zip(*sorted(floors)), "_", color=_AVERAGE, ms=10, label="noise floor at tested orders")
+        top = int(model.quality.get("searched_order") or max(kept or [1]))
+    if kept:
+        orders = np.array(sorted(kept))
+        amps = np.array([kept[o].amplitude for o in orders])
+        err = np.array([kept[o].amplitude_stderr for o in orders], float)
+        ax.errorbar(orders, amps, yerr=np.where(np.isfinite(err), err, 0), fmt="o", color=_BACKWARD, ms=4,
+                    capsize=2, label="kept orders (model, +/- stderr)")
+    ax.set_yscale("log")
+    if model.slots and model.poles:
+        predicted = predicted_orders(model.slots, model.poles, top)
+        for order, why in predicted.items():
+            ax.axvline(order, color=_FORWARD, lw=0.6, ls=":", alpha=0.7)
+        labelled = sorted(predicted, key=lambda o: -(kept[o].amplitude if o in kept else 0))[:10]
+        ymax = ax.get_ylim()[1]
+        for order in labelled:
+            ax.text(order, ymax, f" {order}: {predicted[order]}", rotation=90, va="top", ha="left", fontsize=7,
+                    color=_FORWARD)
+    ax.set_xlim(0, top + 1)
+    ax.set_xlabel("harmonic order [cycles per mechanical revolution]")
+    ax.set_ylabel(f"amplitude [{unit}]")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, loc="lower left")
+    ax.set_title("Harmonic spectrum" + (f" (dotted: orders predicted for {model.slots} slots / {model.poles} poles)"
+                                        if model.slots and model.poles else " (data-driven selection)"))
+    fig.tight_layout()
+    return Figure("spectrum", "Harmonic spectrum", "Amplitude of each order; an order is kept only if it stands "
+                  "significantly above the noise floor measured from the residual.", _png(fig))
+
+
+def residual_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure | None:
+    """Data minus model vs angle, per direction."""
+    if diag is None:
+        return None
+    p = diag.points
+    fig, ax = plt.subplots(figsize=(10, 3.8))
+    for d, colour, label in ((1, _FORWARD, "forward"), (-1, _BACKWARD, "backward")):
+        mask = p.direction == d
+        if mask.any():
+            cut = _thin(mask.sum())
+            ax.scatter(_deg(p.angle_rad[mask][cut]), diag.residual[mask][cut], s=3, alpha=0.35, lw=0,
+                       color=colour, label=label)
+    rms = diag.residual_rms
+    ax.axhline(rms, color=_MODEL, lw=0.8, ls="--", label=f"+/- RMS {rms:.3g} {model.effort_unit}")
+    ax.axhline(-rms, color=_MODEL, lw=0.8, ls="--")
+    ax.set_xlim(0, 360)
+    ax.set_xlabel("mechanical angle [deg]")
+    ax.set_ylabel(f"data - model [{model.effort_unit}]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, markerscale=3)
+    ax.set_title("Residual (includes friction that varies with angle)")
+    fig.tight_layout()
+    return Figure("residual", "Residual", "What the model does not explain: noise, friction that varies with "
+                  "angle, and any orders left out.", _png(fig))
+
+
+def verify_figure(verify: dict | None) -> Figure | None:
+    """Before/after compensation from a verify result: hold effort and sweep velocity."""
+    if verify is None:
+        return None
+    parts = [name for name in ("hold", "sweep") if verify.get(name)]
+    fig, axes = plt.subplots(len(parts), 1, figsize=(10, 3.6 * len(parts)), squeeze=False)
+    unit = verify.get("effort_unit", "")
+    for ax, name in zip(axes[:, 0], parts):
+        part = verify[name]
+        if name == "hold":
+            order = np.argsort(part["angle_rad"])
+            x = _deg(part["angle_rad"][order])
+            ax.plot(x, part["effort_off"][order], color=_BACKWARD, lw=0.8,
+                    label=f"compensation off (RMS {part.get('rms_off', float('nan')):.3g})")
+            ax.plot(x, part["effort_on"][order], color=_AVERAGE, lw=0.8,
+                    label=f"compensation on (RMS {part.get('rms_on', float('nan')):.3g})")
+            ax.set_xlabel("mechanical angle [deg]")
+            ax.set_ylabel(f"holding effort [{unit}]")
+            ax.set_title(f"Hold: ripple reduced by {part.get('reduction_rms_percent', float('nan')):.1f}%")
+        else:
+            ax.plot(part["time_s"], part["velocity_off"], color=_BACKWARD, lw=0.8,
+                    label=f"off (ripple {part.get('velocity_ripple_off', float('nan')):.3g})")
+            ax.plot(part["time_s"], part["velocity_on"], color=_AVERAGE, lw=0.8,
+                    label=f"on (ripple {part.get('velocity_ripple_on', float('nan')):.3g})")
+            ax.set_xlabel("time [s]")
+            ax.set_ylabel("velocity [rad/s]")
+            ax.set_title("Slow sweep: velocity ripple")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    verdict = "passed" if verify.get("pass") else "failed"
+    return Figure("verify", "Before / after compensation",
+                  f"Verification on the device {verdict} (required reduction "
+                  f"{verify.get('require_reduction_percent', 'n/a')}%).", _png(fig))

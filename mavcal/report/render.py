@@ -1,0 +1,150 @@
+"""Assemble the report: a self-contained HTML page (PNGs embedded) or Markdown, plus the PNGs.
+
+The PNGs are written beside the report as ``<stem>-<figure>.png``; the HTML embeds the same
+bytes as data URIs so the page can be mailed on its own, the Markdown links to the files.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+from pathlib import Path
+
+from ..analysis.diagnostics import diagnose
+from ..analysis.sweep import MotorConstants
+from ..errors import InputError
+from ..fileio import atomic_write
+from ..model import CoggingModel
+from ..waveform import Waveform
+from . import figures as fg
+
+FORMATS = ("html", "md")
+
+
+def build_figures(model: CoggingModel, recordings: list[Waveform], verify: dict | None,
+                  motor: MotorConstants | None = None) -> list[fg.Figure]:
+    """Every figure the inputs allow, in report order."""
+    diag = diagnose(model, recordings, motor) if recordings else None
+    candidates = [fg.waveform_figure(model, diag), fg.friction_figure(model, diag), fg.spectrum_figure(model, diag),
+                  fg.residual_figure(model, diag), fg.verify_figure(verify)]
+    return [f for f in candidates if f is not None]
+
+
+def render_report(model: CoggingModel, recordings: list[Waveform], verify: dict | None, out_path: str | Path,
+                  fmt: str = "html", motor: MotorConstants | None = None) -> list[Path]:
+    """Write the report and its PNGs; returns the paths written (report first)."""
+    if fmt not in FORMATS:
+        raise InputError(f"report format must be one of {', '.join(FORMATS)} (got {fmt!r})")
+    out_path = Path(out_path)
+    figures = build_figures(model, recordings, verify, motor)
+    written = [out_path]
+    png_names = {}
+    for figure in figures:
+        png = out_path.with_name(f"{out_path.stem}-{figure.name}.png")
+        atomic_write(png, figure.png)
+        written.append(png)
+        png_names[figure.name] = png.name
+    text = _html(model, recordings, verify, figures) if fmt == "html" else _markdown(model, recordings, verify, figures, png_names)
+    atomic_write(out_path, text)
+    return written
+
+
+def _summary_rows(model: CoggingModel, verify: dict | None) -> list[tuple[str, str]]:
+    q, f, u = model.quality, model.friction, model.effort_unit
+
+    def num(x, unit=u, digits=4):
+        return "n/a" if x is None else f"{x:.{digits}g} {unit}".strip()
+
+    rows = [
+        ("Points", f"{q.get('points')} ({q.get('distinct_angles')} distinct angles, "
+                   f"{100 * (q.get('coverage_fraction') or 0):.0f}% of a revolution)"),
+        ("Directions", model.directions),
+        ("Motor", f"{model.slots} slots / {model.poles} poles" if model.slots else "slots/poles not given (data-driven)"),
+        ("Cogging RMS", num(q.get("cogging_rms"))),
+        ("Cogging peak-to-peak", num(q.get("cogging_p2p"))),
+        ("Friction", num(f.get("scalar")) + (f" +/- {f['scalar_stderr']:.2g}" if f.get("scalar_stderr") else "")
+         if f.get("separated") else "not separated (one direction only)"),
+        ("Residual RMS", num(q.get("residual_rms")) + (f" ({100 * q['residual_fraction']:.1f}% of cogging RMS)"
+                                                        if q.get("residual_fraction") is not None else "")),
+        ("Predicted ripple after compensation", num(q.get("remaining_ripple_rms_predicted")) + " RMS"
+         + (f" ({q['ripple_reduction_predicted_percent']:.1f}% reduction)" if q.get("ripple_reduction_predicted_percent") is not None else "")),
+    ]
+    ratio = q.get("torque_ripple_ratio")
+    if ratio:
+        rows.append(("Torque ripple ratio", f"{100 * ratio['before']:.3g}% before, {100 * ratio['after_predicted']:.3g}% "
+                                            f"predicted after (p2p / {ratio['reference']})"))
+    if verify is not None:
+        hold = verify.get("hold") or {}
+        rows.append(("Verification", f"{'PASS' if verify.get('pass') else 'FAIL'}: RMS {hold.get('rms_off', float('nan')):.4g} -> "
+                                     f"{hold.get('rms_on', float('nan')):.4g} {verify.get('effort_unit', '')} "
+                                     f"({hold.get('reduction_rms_percent', float('nan')):.1f}% reduction)"))
+    return rows
+
+
+def _harmonic_rows(model: CoggingModel) -> list[list[str]]:
+    why = {o["order"]: o for o in model.quality.get("orders", [])}
+    rows = []
+    for h in sorted(model.harmonics, key=lambda h: h.order):
+        e = why.get(h.order, {})
+        se = "n/a" if h.amplitude_stderr != h.amplitude_stderr else f"{h.amplitude_stderr:.2g}"
+        snr = e.get("snr")
+        rows.append([str(h.order), f"{h.amplitude:.4g}", se, f"{h.phase_rad:.3f}",
+                     "n/a" if snr is None else f"{snr:.1f}", e.get("why", "")])
+    return rows
+
+
+_HARMONIC_HEAD = ["order", f"amplitude", "stderr", "phase [rad]", "SNR", "why"]
+
+
+def _sources(model: CoggingModel, recordings: list[Waveform]) -> list[str]:
+    p = model.provenance
+    lines = [f"{i['name']} ({i['kind']}, {i['points']} points, sha256 {i['sha256'][:12]}...)" for i in p.get("inputs", [])]
+    lines.append(f"profile {p.get('profile') or 'none'}, device {p.get('device_serial_number') or 'unknown'}, "
+                 f"mavcal {p.get('mavcal_version')}")
+    if recordings:
+        lines.append("figures drawn from: " + ", ".join(Path(w.source).name for w in recordings))
+    return lines
+
+
+def _html(model, recordings, verify, figures) -> str:
+    e = html.escape
+    rows = "".join(f"<tr><th>{e(k)}</th><td>{e(v)}</td></tr>" for k, v in _summary_rows(model, verify))
+    warnings = "".join(f"<li>{e(w)}</li>" for w in model.warnings) or "<li>none</li>"
+    head = "".join(f"<th>{e(h)}</th>" for h in _HARMONIC_HEAD[:-1]) + "<th>why</th>"
+    harmonics = "".join("<tr>" + "".join(f"<td>{e(c)}</td>" for c in row) + "</tr>" for row in _harmonic_rows(model))
+    figs = "".join(
+        f'<figure id="{e(f.name)}"><h2>{e(f.title)}</h2>'
+        f'<img alt="{e(f.title)}" src="data:image/png;base64,{base64.b64encode(f.png).decode()}">'
+        f"<figcaption>{e(f.caption)}</figcaption></figure>"
+        for f in figures)
+    sources = "".join(f"<li>{e(s)}</li>" for s in _sources(model, recordings))
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>mavcal cogging report</title>
+<style>
+body {{ font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; color: #222; }}
+table {{ border-collapse: collapse; margin: 1em 0; }} th, td {{ padding: 0.25em 0.8em; text-align: left; border-bottom: 1px solid #ddd; }}
+.warnings li {{ color: #a04000; }} figure {{ margin: 2em 0; }} img {{ max-width: 100%; }}
+figcaption {{ color: #555; font-size: 0.9em; }}
+</style></head><body>
+<h1>Cogging calibration report</h1>
+<table class="summary">{rows}</table>
+<h2>Warnings</h2><ul class="warnings">{warnings}</ul>
+<h2>Harmonics (effort unit {e(model.effort_unit)})</h2>
+<table class="harmonics"><tr>{head}</tr>{harmonics}</table>
+{figs}
+<h2>Provenance</h2><ul>{sources}</ul>
+</body></html>
+"""
+
+
+def _markdown(model, recordings, verify, figures, png_names) -> str:
+    lines = ["# Cogging calibration report", "", "| | |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in _summary_rows(model, verify)]
+    lines += ["", "## Warnings", ""] + ([f"- {w}" for w in model.warnings] or ["- none"])
+    lines += ["", f"## Harmonics (effort unit {model.effort_unit})", "",
+              "| " + " | ".join(_HARMONIC_HEAD) + " |", "|" + "---|" * len(_HARMONIC_HEAD)]
+    lines += ["| " + " | ".join(row) + " |" for row in _harmonic_rows(model)]
+    for f in figures:
+        lines += ["", f"## {f.title}", "", f"![{f.title}]({png_names[f.name]})", "", f.caption]
+    lines += ["", "## Provenance", ""] + [f"- {s}" for s in _sources(model, recordings)]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,47 @@
+"""Reading the verify result JSON (written by ``mavcal verify``) for the before/after figure."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+SCHEMA = "mavcal.verify-result"
+VERSION = 1
+_SERIES = {"hold": ("angle_rad", "effort_off", "effort_on"), "sweep": ("time_s", "velocity_off", "velocity_on")}
+
+
+def load_verify_result(path: str | Path) -> dict:
+    """The verify result as a dict with numpy arrays for its series; InputError if malformed."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: not a readable verify result ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
+        raise InputError(f"{path}: not a mavcal verify result (schema {SCHEMA!r} expected)")
+    if doc.get("version") != VERSION:
+        raise InputError(f"{path}: verify result version {doc.get('version')!r} is not supported (this mavcal reads {VERSION})")
+    for section, names in _SERIES.items():
+        part = doc.get(section)
+        if part is None:
+            continue
+        if not isinstance(part, dict):
+            raise InputError(f"{path}: {section} must be an object")
+        arrays = []
+        for name in names:
+            try:
+                arrays.append(np.asarray(part[name], dtype=float))
+            except (KeyError, TypeError, ValueError):
+                raise InputError(f"{path}: {section}.{name} missing or not a list of numbers") from None
+        if len({a.shape for a in arrays}) != 1 or arrays[0].ndim != 1:
+            raise InputError(f"{path}: {section} series {', '.join(names)} differ in length")
+        part.update(zip(names, arrays))
+    if doc.get("hold") is None and doc.get("sweep") is None:
+        raise InputError(f"{path}: verify result has neither a hold nor a sweep section")
+    return doc

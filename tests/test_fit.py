@@ -1,0 +1,262 @@
+"""mavcal fit: friction separation, order selection, aliasing guard, quality figures, warnings.
+
+Synthetic waveforms with known harmonics and seeded noise go through the library API
+(``analyze`` / ``fit_waveforms``) and the CLI; every expectation follows from the truth
+that built them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+
+import numpy as np
+import pytest
+
+from mavcal.analysis import analyze, fit_waveforms
+from mavcal.errors import InputError
+from mavcal.profiles import load_profile
+from mavcal.waveform import Waveform
+
+from .conftest import FIXTURES
+
+# a 12N14P motor: LCM 84, slot and pole orders, eccentricity
+TRUTH = {84: (0.020, 0.4), 12: (0.004, -0.7), 14: (0.003, 2.6), 1: (0.002, 0.2)}
+
+
+def cogging(theta, truth=TRUTH):
+    theta = np.asarray(theta, float)
+    return sum(a * np.cos(k * theta + p) for k, (a, p) in truth.items())
+
+
+def hold_waveform(n=512, friction=0.004, noise=0.0005, seed=0, directions=(1, -1), truth=TRUTH, uniform=False,
+                  span=2 * math.pi, temperature=None, source="synthetic"):
+    """Hold points at ``n`` angles per direction (jittered unless ``uniform``), effort = cogging
+    + direction*friction + offset + noise."""
+    rng = np.random.default_rng(seed)
+    angle, direction, effort = [], [], []
+    for d in directions:
+        a = (np.arange(n) + 0.5) * span / n
+        if not uniform:
+            a = a + rng.normal(0, 0.1 * span / n, n)
+        angle.append(a)
+        direction.append(np.full(n, d))
+        effort.append(cogging(a, truth) + d * friction + 0.01 + rng.normal(0, noise, n))
+    extra = {}
+    if temperature is not None:
+        extra["temperature_c"] = np.linspace(*temperature, n * len(directions))
+    return Waveform(angle_rad=np.concatenate(angle), direction=np.concatenate(direction),
+                    effort=np.concatenate(effort), effort_unit="A", kind="hold", source=source, **extra)
+
+
+def relative_error(model, truth=TRUTH):
+    theta = np.linspace(0, 2 * math.pi, 8192, endpoint=False)
+    true = cogging(theta, truth)
+    return float(np.sqrt(np.mean((model.evaluate(theta) - true) ** 2)) / np.sqrt(np.mean(true**2)))
+
+
+def test_physics_selection_recovers_the_orders_amplitudes_and_friction():
+    result = analyze([hold_waveform()], slots=12, poles=14)
+    model = result.model
+    assert sorted(h.order for h in model.harmonics) == sorted(TRUTH)
+    for h in model.harmonics:
+        amplitude, phase = TRUTH[h.order]
+        assert abs(h.amplitude - amplitude) < 5 * h.amplitude_stderr
+        assert abs(np.angle(np.exp(1j * (h.phase_rad - phase)))) < 5 * h.phase_stderr_rad
+    assert relative_error(model) < 0.01
+    assert model.friction["separated"] is True
+    assert model.friction["scalar"] == pytest.approx(0.004, abs=5 * model.friction["scalar_stderr"])
+    assert model.mean_effort == pytest.approx(0.01, abs=1e-4)
+    assert model.directions == "both" and model.warnings == []
+    why = {o["order"]: o["why"] for o in model.quality["orders"] if o["kept"]}
+    assert why[84] == "1x LCM(12,14)" and why[12] == "1x slots"
+
+
+def test_data_driven_selection_without_slots_and_poles_finds_the_same_orders():
+    model = fit_waveforms([hold_waveform(seed=3)])
+    assert model.slots is None
+    assert sorted(h.order for h in model.harmonics) == sorted(TRUTH)
+    assert all(o["why"].startswith("evidence only") for o in model.quality["orders"])
+
+
+def test_an_order_below_the_noise_floor_is_not_kept():
+    weak = {**TRUTH, 24: (0.00002, 1.0)}  # 2 % of the per-point noise: invisible in 1024 points
+    model = fit_waveforms([hold_waveform(truth=weak, noise=0.001, seed=5)], slots=12, poles=14)
+    tested = {o["order"]: o for o in model.quality["orders"]}
+    assert 24 in tested and not tested[24]["kept"]
+    assert 24 not in {h.order for h in model.harmonics}
+
+
+def test_noise_floor_matches_the_noise_put_in():
+    noise = 0.0008
+    model = fit_waveforms([hold_waveform(noise=noise, seed=7)], slots=12, poles=14)
+    sigma = model.quality["noise"]["per_point_sigma"]["residual_spectrum"]
+    assert sigma == pytest.approx(noise, rel=0.15)
+    assert model.quality["residual_rms"] == pytest.approx(noise, rel=0.15)
+
+
+def test_order_the_sampling_cannot_resolve_is_never_kept_and_warned_with_points_needed():
+    wave = hold_waveform(n=128, uniform=True)  # order 84 >= 128/2
+    model = fit_waveforms([wave], slots=12, poles=14)
+    orders = {h.order for h in model.harmonics}
+    assert 84 not in orders and max(orders) < 64
+    assert model.quality["resolvable_order"] == 63 and 84 in model.quality["unresolvable_orders"]
+    message = next(w for w in model.warnings if "cannot be resolved" in w)
+    assert "order 84" in message and "more than 168 uniform points" in message
+    # 84 folds to 128 - 84 = 44 on a 128-point grid: kept as evidence, flagged as a possible alias
+    assert 44 in orders
+    assert any("order 44 may be the alias of unresolved order 84" in w for w in model.warnings)
+
+
+def test_one_direction_only_is_said_in_the_model_and_the_mean_is_removed():
+    model = fit_waveforms([hold_waveform(directions=(1,))], slots=12, poles=14)
+    assert model.directions == "forward"
+    assert model.friction["separated"] is False
+    assert any("forward data only" in w for w in model.warnings)
+    assert model.mean_effort == pytest.approx(0.014, abs=2e-4)  # offset + friction bias
+    assert relative_error(model) < 0.02
+
+
+def test_forward_and_backward_files_combine_and_unbalanced_directions_weigh_equally():
+    fwd = hold_waveform(n=600, directions=(1,), seed=1, source="fwd.csv")
+    bwd = hold_waveform(n=200, directions=(-1,), seed=2, source="bwd.csv")
+    model = fit_waveforms([fwd, bwd], slots=12, poles=14)
+    assert model.friction["scalar"] == pytest.approx(0.004, abs=2e-4)
+    assert model.mean_effort == pytest.approx(0.01, abs=2e-4)
+    assert [i["name"] for i in model.provenance["inputs"]] == ["fwd.csv", "bwd.csv"]
+
+
+def test_friction_that_varies_with_angle_is_measured_per_angle():
+    wave = hold_waveform(friction=0.0)
+    wave.effort = wave.effort + wave.direction * (0.004 + 0.002 * np.cos(wave.angle_rad))
+    model = fit_waveforms([wave], slots=12, poles=14)
+    per = model.friction["per_angle"]
+    expected = 0.004 + 0.002 * np.cos(np.asarray(per["angle_rad"]))
+    assert np.max(np.abs(np.asarray(per["friction"]) - expected)) < 0.0005
+    assert model.friction["spread"] == pytest.approx(0.002 / math.sqrt(2), rel=0.2)
+    assert relative_error(model) < 0.01
+
+
+def _sweep(lag_rad, friction=0.004, seed=0):
+    """A constant-speed sweep whose measured angle lags the rotor by ``lag_rad`` (encoder lag)."""
+    rng = np.random.default_rng(seed)
+    parts = []
+    for d in (1, -1):
+        t = np.arange(40000) / 8000.0
+        true = 0.3 + d * 1.2 * t  # 1.2 rad/s, 5 s, about one revolution
+        measured = true - d * lag_rad
+        effort = cogging(true) + d * friction + rng.normal(0, 0.0005, t.size)
+        parts.append((measured, np.full(t.size, d), effort, t + (0 if d > 0 else 10.0)))
+    a, d, e, t = (np.concatenate(x) for x in zip(*parts))
+    return Waveform(angle_rad=a, direction=d, effort=e, effort_unit="A", kind="sweep", source="sweep", time_s=t)
+
+
+def test_direction_angle_offset_is_detected_and_corrected_for_sweeps():
+    lag = 0.004  # rad: 84 * 0.004 = 0.34 rad of phase at the cogging order
+    wave = _sweep(lag)
+    corrected = analyze([wave], slots=12, poles=14).model
+    offset = corrected.friction["angle_offset"]
+    assert offset["offset_rad"] == pytest.approx(2 * lag, rel=0.02)
+    assert offset["significant"] and offset["corrected"]
+    assert relative_error(corrected) < 0.02
+    uncorrected = analyze([wave], slots=12, poles=14, offset_correction="off").model
+    h84 = next(h for h in uncorrected.harmonics if h.order == 84)
+    assert h84.amplitude == pytest.approx(0.020 * math.cos(84 * lag), rel=0.01)  # the average attenuates
+    assert relative_error(uncorrected) > 3 * relative_error(corrected)
+
+
+def test_hold_offset_is_reported_not_corrected_by_default():
+    wave = hold_waveform(n=1024)
+    wave.angle_rad = wave.angle_rad - wave.direction * 0.002
+    model = fit_waveforms([wave], slots=12, poles=14)
+    assert model.friction["angle_offset"]["significant"] and not model.friction["angle_offset"]["corrected"]
+    forced = fit_waveforms([wave], slots=12, poles=14, offset_correction="on")
+    assert forced.friction["angle_offset"]["corrected"]
+    assert relative_error(forced) < relative_error(model)
+
+
+def test_sweep_inertia_and_drag_are_removed_with_the_profile():
+    profile = load_profile("gbm2804")
+    kt, inertia, viscous = profile.motor.kt_nm_per_a, profile.motor.inertia_kg_m2, profile.friction.viscous_nm_s_per_rad
+    parts = []
+    for d in (1, -1):
+        t = np.arange(8000) / 1000.0  # 8 s at 1 kHz: a little more than one revolution
+        omega0, ripple, k = 0.9, 0.15, 84  # speed ripple at the cogging order
+        theta = 0.1 + d * (omega0 * t + ripple / (k * omega0) * np.sin(k * omega0 * t))
+        omega = d * (omega0 + ripple * np.cos(k * omega0 * t))
+        alpha = d * (-ripple * k * omega0 * np.sin(k * omega0 * t))
+        # 30x the profile inertia makes the inertial term (0.021 A) as large as the cogging itself
+        effort = cogging(theta) + d * 0.004 + (30 * inertia * alpha + viscous * omega) / kt
+        parts.append((theta, np.full(t.size, d), effort, t + (0 if d > 0 else 10.0), omega))
+    a, d, e, t, w = (np.concatenate(x) for x in zip(*parts))
+    wave = Waveform(angle_rad=a, direction=d, effort=e, effort_unit="A", kind="sweep", source="sweep", time_s=t,
+                    velocity_rad_s=w)
+    heavy = dataclasses.replace(profile, motor=dataclasses.replace(profile.motor, inertia_kg_m2=30 * inertia))
+    with_profile = fit_waveforms([wave], profile=heavy)
+    without = fit_waveforms([wave], slots=12, poles=14)
+    assert relative_error(with_profile) < 0.03
+    assert relative_error(without) > 0.3
+    assert any("inertial and drag terms not corrected" in w for w in without.warnings)
+    assert with_profile.friction["sweep_correction"]["sweep"]["inertial_rms_removed"] > 0.01
+
+
+def test_temperature_drift_and_partial_coverage_are_warned():
+    model = fit_waveforms([hold_waveform(temperature=(25.0, 37.0), span=math.pi)], slots=12, poles=14)
+    assert any("temperature drifted 12.0 degC" in w for w in model.warnings)
+    assert any("cover 50% of a revolution" in w for w in model.warnings)
+
+
+def test_too_few_points_is_an_input_error():
+    with pytest.raises(InputError, match="only 5 distinct angles"):
+        fit_waveforms([hold_waveform(n=5, directions=(1,), uniform=True)])
+
+
+def test_quality_figures_are_consistent():
+    model = fit_waveforms([hold_waveform()], slots=12, poles=14)
+    q = model.quality
+    true_rms = math.sqrt(sum(a * a for a, _ in TRUTH.values()) / 2)
+    assert q["cogging_rms"] == pytest.approx(true_rms, rel=0.01)
+    assert q["cogging_p2p"] > 2 * q["cogging_rms"]
+    assert q["residual_fraction"] == pytest.approx(q["residual_rms"] / q["cogging_rms"])
+    assert 0 < q["remaining_ripple_rms_predicted"] < 0.05 * q["cogging_rms"]
+    assert q["ripple_reduction_predicted_percent"] > 95
+    assert q["torque_ripple_ratio"] is None  # no profile: no rated effort to compare with
+
+
+def test_fit_is_deterministic_and_the_model_round_trips(tmp_path, run_cli):
+    csv = FIXTURES / "csv" / "hold_both.csv"
+    outputs = []
+    for name in ("a.json", "b.json"):
+        result = run_cli("fit", csv, "--slots", "12", "--poles", "14", "-o", tmp_path / name)
+        assert result.exit_code == 0, result.output
+        outputs.append((tmp_path / name).read_bytes())
+    assert outputs[0] == outputs[1]
+    doc = json.loads(outputs[0])
+    assert doc["schema"] == "mavcal.cogging-model" and doc["version"] == 1
+    assert doc["provenance"]["inputs"][0]["sha256"] == hashlib.sha256(csv.read_bytes()).hexdigest()
+    assert "timestamp" not in json.dumps(doc)
+    assert "cogging: RMS" in result.output and "friction:" in result.output and "predicted after" in result.output
+
+
+def test_cli_json_output_and_profile(tmp_path, run_cli):
+    result = run_cli("fit", FIXTURES / "csv" / "hold_both.csv", "--profile", "gbm2804", "--json", "-o", tmp_path / "m.json")
+    assert result.exit_code == 0, result.output
+    doc = json.loads(result.output)
+    assert doc["motor"] == {"slots": 12, "poles": 14, "kt_nm_per_a": 0.095}
+    assert doc["quality"]["torque_ripple_ratio"]["reference"] == "profile current limit"
+
+
+@pytest.mark.parametrize("args, message", [
+    ((), "give -o MODEL.json"),
+    (("--slots", "12"), "give both --slots and --poles"),
+    (("--slots", "12", "--poles", "13"), "poles an even number"),
+    (("--profile", "nosuch"), "no profile named 'nosuch'"),
+])
+def test_cli_bad_options_exit_2_with_one_line(run_cli, tmp_path, args, message):
+    out = () if args == () else ("-o", tmp_path / "m.json")
+    result = run_cli("fit", FIXTURES / "csv" / "hold_both.csv", *args, *out)
+    assert result.exit_code == 2
+    assert message in result.output and "Traceback" not in result.output
+    assert len([line for line in result.output.splitlines() if line.startswith("mavcal: error")]) == 1
