@@ -46,7 +46,7 @@ class OrderEvidence:
 @dataclass(frozen=True)
 class Selection:
     orders: tuple[int, ...]  # kept, ascending
-    evidence: tuple[OrderEvidence, ...]  # every predicted order tested, and every kept order
+    evidence: tuple[OrderEvidence, ...]  # every kept order, and every predicted one tested (sidebands only if kept)
     fit: HarmonicFit  # the joint fit with the kept orders
     residual_spectrum: np.ndarray  # index = order, 0..searched_order
     floor: np.ndarray  # Rayleigh scale per order
@@ -123,7 +123,7 @@ def select_orders(points: Points, sampling: Sampling, max_order: int, candidates
     evidence = tuple(
         OrderEvidence(k, tested.get(k, EVIDENCE_ONLY), float(amplitude[k]), float(floor[k]),
                       float((relaxed if k in tested else strict) * floor[k]), k in kept)
-        for k in sorted(set(tested) | set(kept))
+        for k in sorted(set(kept) | {k for k, why in tested.items() if not why.startswith("sideband")})
     )
     aliases = {}
     n = sampling.uniform_points or round(2 * np.pi / sampling.spacing_rad)

@@ -19,7 +19,7 @@ from ..profiles import load_profile
 
 
 @click.command(name="fit")
-@click.argument("inputs", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("inputs", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
               help="Model JSON to write (with --compare: the comparison JSON).")
 @click.option("--profile", "profile_name", metavar="NAME|PATH", help="Motor profile: slots, poles, Kt, inertia, rated current.")

@@ -14,8 +14,8 @@ from ..report import FORMATS, load_verify_result, render_report
 
 
 @click.command(name="report")
-@click.argument("model_path", metavar="MODEL.json", type=click.Path(dir_okay=False, path_type=Path))
-@click.argument("recordings", metavar="[RECORDING]...", nargs=-1, type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("model_path", metavar="MODEL.json", type=click.Path(path_type=Path))
+@click.argument("recordings", metavar="[RECORDING]...", nargs=-1, type=click.Path(path_type=Path))
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="Report file to write; the PNGs go beside it as <stem>-<figure>.png.")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default="html", show_default=True)

@@ -150,7 +150,10 @@ def spectrum_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure:
         predicted = predicted_orders(model.slots, model.poles, top)
         for order, why in predicted.items():
             ax.axvline(order, color=_FORWARD, lw=0.6, ls=":", alpha=0.7)
-        labelled = sorted(predicted, key=lambda o: -(kept[o].amplitude if o in kept else 0))[:10]
+        labelled: list[int] = []  # the strongest predicted orders, spaced so labels do not overlap
+        for order in sorted(predicted, key=lambda o: -(kept[o].amplitude if o in kept else 0)):
+            if len(labelled) < 10 and all(abs(order - o) > 0.025 * top for o in labelled):
+                labelled.append(order)
         ymax = ax.get_ylim()[1]
         for order in labelled:
             ax.text(order, ymax, f" {order}: {predicted[order]}", rotation=90, va="top", ha="left", fontsize=7,

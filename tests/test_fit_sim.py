@@ -1,0 +1,40 @@
+"""End to end on the simulator: a default ``mavcal collect`` recording, fitted by ``mavcal fit``,
+recovers the simulated unit's true cogging (the gravity arm: its whole holding effort) with an
+RMS error of at most 5 % of the true RMS. Fixed seeds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mavcal.device.sim import SimDevice
+from mavcal.model import CoggingModel
+from mavcal.profiles import load_profile
+from mavcal.sim import SimMotor
+
+TOLERANCE = 0.05
+
+
+@pytest.mark.parametrize("profile, seed", [("gbm2804", 11), ("arm5208", 12)])
+def test_fit_of_default_collect_recovers_the_true_cogging(run_cli, tmp_path, profile, seed):
+    recording, model_path = tmp_path / "run.mcap", tmp_path / "model.json"
+    result = run_cli("collect", "--device", f"sim://{profile}?seed={seed}", "-o", recording, "--quiet")
+    assert result.exit_code == 0, result.output
+    result = run_cli("fit", recording, "-o", model_path)
+    assert result.exit_code == 0, result.output
+    model = CoggingModel.load(model_path)
+    truth = SimDevice(SimMotor(load_profile(profile), unit=0, seed=seed)).motor.truth
+    theta = np.linspace(0, 2 * math.pi, 1 << 15, endpoint=False)
+    true = (truth.holding_effort_in_encoder_frame(theta) if profile == "arm5208"
+            else truth.cogging_effort_in_encoder_frame(theta))
+    true = true - true.mean()
+    error = np.sqrt(np.mean((model.evaluate(theta) - true) ** 2)) / np.sqrt(np.mean(true**2))
+    assert error <= TOLERANCE, f"{profile}: RMS error {100 * error:.1f}% of the true RMS"
+    # the model says where it came from and what it is worth
+    assert model.provenance["profile"] == profile
+    assert model.provenance["device_serial_number"] == truth.serial_number
+    assert model.directions == "both" and model.friction["separated"]
+    assert model.quality["ripple_reduction_predicted_percent"] > 80
+    assert {"cogging_rms", "residual_rms", "remaining_ripple_rms_predicted", "torque_ripple_ratio"} <= set(model.quality)

@@ -1,0 +1,128 @@
+"""mavcal report: the HTML embeds every figure as a non-empty PNG, the PNGs are written beside
+it, Markdown links the same figures, and bad inputs are one-line errors (exit 2)."""
+
+from __future__ import annotations
+
+import base64
+import json
+import re
+from html.parser import HTMLParser
+
+import pytest
+
+from .conftest import FIXTURES
+
+CSV = FIXTURES / "csv" / "hold_both.csv"
+VERIFY = FIXTURES / "verify" / "verify-result.json"
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+class _Figures(HTMLParser):
+    """Collects <figure id=...> and the <img src=...> inside each."""
+
+    def __init__(self):
+        super().__init__()
+        self.figures: dict[str, list[str]] = {}
+        self._current = None
+
+    def handle_starttag(self, tag, attrs):
+        attrs = dict(attrs)
+        if tag == "figure":
+            self._current = attrs.get("id")
+            self.figures[self._current] = []
+        elif tag == "img" and self._current is not None:
+            self.figures[self._current].append(attrs.get("src", ""))
+
+    def handle_endtag(self, tag):
+        if tag == "figure":
+            self._current = None
+
+
+def _embedded(html_text: str) -> dict[str, bytes]:
+    parser = _Figures()
+    parser.feed(html_text)
+    out = {}
+    for name, sources in parser.figures.items():
+        assert len(sources) == 1, f"figure {name} has {len(sources)} images"
+        prefix = "data:image/png;base64,"
+        assert sources[0].startswith(prefix), f"figure {name} is not an embedded PNG"
+        out[name] = base64.b64decode(sources[0][len(prefix):], validate=True)
+    return out
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory):
+    from click.testing import CliRunner
+
+    from mavcal.cli import cli
+
+    path = tmp_path_factory.mktemp("model") / "model.json"
+    result = CliRunner().invoke(cli, ["fit", str(CSV), "--slots", "12", "--poles", "14", "-o", str(path), "-q"])
+    assert result.exit_code == 0, result.output
+    return path
+
+
+def test_html_report_embeds_every_figure_and_writes_the_pngs(run_cli, tmp_path, model_path):
+    out = tmp_path / "report.html"
+    result = run_cli("report", model_path, CSV, "--verify", VERIFY, "-o", out)
+    assert result.exit_code == 0, result.output
+    figures = _embedded(out.read_text())
+    assert set(figures) == {"waveform", "friction", "spectrum", "residual", "verify"}
+    for name, png in figures.items():
+        assert png.startswith(PNG_MAGIC) and len(png) > 10_000, name
+        assert (tmp_path / f"report-{name}.png").read_bytes() == png
+    text = out.read_text()
+    for figure in ("Cogging RMS", "Friction", "Residual RMS", "Predicted ripple after compensation", "Verification"):
+        assert figure in text
+    assert "1x LCM(12,14)" in text  # the harmonic table says why each order is there
+
+
+def test_report_from_the_model_alone_draws_what_the_model_holds(run_cli, tmp_path, model_path):
+    out = tmp_path / "model-only.html"
+    result = run_cli("report", model_path, "-o", out)
+    assert result.exit_code == 0, result.output
+    figures = _embedded(out.read_text())
+    assert set(figures) == {"waveform", "friction", "spectrum"}
+    assert all(png.startswith(PNG_MAGIC) and len(png) > 10_000 for png in figures.values())
+
+
+def test_markdown_report_links_the_same_figures(run_cli, tmp_path, model_path):
+    out = tmp_path / "summary.md"
+    result = run_cli("report", model_path, CSV, "--verify", VERIFY, "--format", "md", "-o", out)
+    assert result.exit_code == 0, result.output
+    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", out.read_text())
+    assert sorted(links) == sorted(f"summary-{n}.png" for n in ("waveform", "friction", "spectrum", "residual", "verify"))
+    for link in links:
+        assert (tmp_path / link).read_bytes().startswith(PNG_MAGIC)
+    assert "| Cogging RMS |" in out.read_text()
+
+
+def test_one_direction_model_has_no_friction_figure(run_cli, tmp_path):
+    model = tmp_path / "fwd.json"
+    assert run_cli("fit", FIXTURES / "csv" / "forward_deg.tsv", "-o", model, "-q").exit_code == 0
+    out = tmp_path / "fwd.html"
+    assert run_cli("report", model, FIXTURES / "csv" / "forward_deg.tsv", "-o", out).exit_code == 0
+    assert set(_embedded(out.read_text())) == {"waveform", "spectrum", "residual"}
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda p: p.write_text("{}"), "not a mavcal verify result"),
+    (lambda p: p.write_text("{not json"), "not a readable verify result"),
+    (lambda p: p.write_text(json.dumps({"schema": "mavcal.verify-result", "version": 1,
+                                        "hold": {"angle_rad": [0, 1], "effort_off": [1], "effort_on": [1, 2]}})),
+     "differ in length"),
+])
+def test_bad_verify_result_exit_2(run_cli, tmp_path, model_path, make, message):
+    bad = tmp_path / "verify.json"
+    make(bad)
+    result = run_cli("report", model_path, "--verify", bad, "-o", tmp_path / "r.html")
+    assert result.exit_code == 2
+    assert message in result.output and "verify.json" in result.output and "Traceback" not in result.output
+    assert not (tmp_path / "r.html").exists()
+
+
+def test_bad_model_exit_2(run_cli, tmp_path):
+    bad = tmp_path / "model.json"
+    bad.write_text(json.dumps({"schema": "something-else"}))
+    result = run_cli("report", bad, "-o", tmp_path / "r.html")
+    assert result.exit_code == 2 and "not a mavcal cogging model" in result.output
