@@ -15,7 +15,7 @@ from typing import Any
 
 from .analysis import fit_waveforms
 from .analysis.sweep import MotorConstants
-from .collect import HoldSettings, SweepSettings, collect
+from .collect import HoldSettings, SweepSettings, collect, default_sweep_speed
 from .device import Device
 from .export import write_table
 from .fileio import atomic_write
@@ -77,9 +77,18 @@ class CalibrationSummary:
         }
 
 
+# Calibration sweeps run at least this fast: two converging passes (four revolutions) then take
+# 53 s of device time. The inertial share of the effort this speed leaves (a few % raw, see
+# docs/collect.md) is what the fit removes with the measured acceleration.
+CALIBRATE_SWEEP_SPEED_RAD_S = 0.5
+
+
 def collect_settings(profile: Profile, settings: CalibrateSettings) -> HoldSettings | SweepSettings:
-    cls = {"hold": HoldSettings, "sweep": SweepSettings}[settings.method]
-    return cls.for_profile(profile, until_converged=settings.until_converged, **settings.collect_overrides)
+    overrides = dict(settings.collect_overrides)
+    if settings.method == "sweep":
+        overrides.setdefault("speed_rad_s", max(default_sweep_speed(profile), CALIBRATE_SWEEP_SPEED_RAD_S))
+        return SweepSettings.for_profile(profile, until_converged=settings.until_converged, **overrides)
+    return HoldSettings.for_profile(profile, until_converged=settings.until_converged, **overrides)
 
 
 def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: CalibrateSettings,

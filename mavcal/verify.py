@@ -142,6 +142,10 @@ def verify_table(device: Device, profile: Profile, table: CompensationTable, set
             "reduction_rms_percent": reduction_percent(off.rms, on.rms),
             "reduction_p2p_percent": reduction_percent(off.p2p, on.p2p),
             "noise_floor": float(np.hypot(off.noise_floor, on.noise_floor) / np.sqrt(2)),
+            # The same reduction with the noise floor taken out of both RMS values in quadrature:
+            # the part of the ripple that is cogging, not noise or friction left in the average.
+            "reduction_rms_above_floor_percent": reduction_percent(_above(off.rms, off.noise_floor),
+                                                                   _above(on.rms, on.noise_floor)),
             "noise_floor_off": off.noise_floor,
             "noise_floor_on": on.noise_floor,
         }
@@ -161,6 +165,10 @@ def verify_table(device: Device, profile: Profile, table: CompensationTable, set
         device=info.as_dict(),
         recordings=runs,
     )
+
+
+def _above(rms: float, floor: float) -> float:
+    return float(np.sqrt(max(0.0, rms**2 - floor**2)))
 
 
 def _on_the_same_points(angles: np.ndarray, on) -> np.ndarray:

@@ -22,7 +22,8 @@ def print_verify(result: VerifyResult, echo=click.echo) -> None:
     echo(f"holding effort ripple, {h['points']} points x 2 directions [{unit}]:")
     echo(f"  RMS  {h['rms_off']:.4g} -> {h['rms_on']:.4g}   reduction {h['reduction_rms_percent']:.1f} %")
     echo(f"  p2p  {h['p2p_off']:.4g} -> {h['p2p_on']:.4g}   reduction {h['reduction_p2p_percent']:.1f} %")
-    echo(f"  noise floor (from forward/backward spread) {h['noise_floor']:.3g} {unit}")
+    echo(f"  noise floor (from forward/backward spread) {h['noise_floor']:.3g} {unit}; "
+         f"reduction above it {h['reduction_rms_above_floor_percent']:.1f} %")
     if result.sweep:
         s = result.sweep
         echo(f"slow run at {s['speed_rad_s']:g} rad/s:")
