@@ -73,18 +73,24 @@ def fit_harmonics(angle_rad: np.ndarray, values: np.ndarray, orders, weights: np
     columns += [np.asarray(column, dtype=float) for column in extra.values()]
     design = np.stack(columns, axis=1)
     w = np.ones_like(y) if weights is None else np.asarray(weights, dtype=float)
-    sw = np.sqrt(w)
-    coef, *_ = np.linalg.lstsq(design * sw[:, None], y * sw, rcond=None)
+    # normal equations (fast for many points and columns); SVD least squares if ill-conditioned
+    normal = (design * w[:, None]).T @ design
+    eig = np.linalg.eigvalsh(normal)
+    if eig[0] > 1e-12 * eig[-1]:
+        coef = np.linalg.solve(normal, design.T @ (w * y))
+        cov = np.linalg.inv(normal)
+    else:
+        sw = np.sqrt(w)
+        coef, *_ = np.linalg.lstsq(design * sw[:, None], y * sw, rcond=None)
+        cov = np.full((design.shape[1], design.shape[1]), np.nan)
     residual = y - design @ coef
     dof = max(1, y.size - design.shape[1])
     sigma2 = float(np.sum(w * residual**2) / dof)
-    try:
-        cov = np.linalg.inv((design * w[:, None]).T @ design) * sigma2
-    except np.linalg.LinAlgError:
-        cov = np.full((design.shape[1], design.shape[1]), np.nan)
+    cov = cov * sigma2
     n_harm = 1 + 2 * orders.size
     extra_coef = dict(zip(extra, coef[n_harm:].tolist()))
-    extra_se = dict(zip(extra, np.sqrt(np.diag(cov)[n_harm:]).tolist()))
+    with np.errstate(invalid="ignore"):
+        extra_se = dict(zip(extra, np.sqrt(np.diag(cov)[n_harm:]).tolist()))
     coef, cov = coef[:n_harm], cov[:n_harm, :n_harm]
     c, s = coef[1::2], coef[2::2]
     # a*cos(k t + phi) = a cos(phi) cos(k t) - a sin(phi) sin(k t)  =>  c = a cos phi, s = -a sin phi

@@ -260,3 +260,19 @@ def test_cli_bad_options_exit_2_with_one_line(run_cli, tmp_path, args, message):
     assert result.exit_code == 2
     assert message in result.output and "Traceback" not in result.output
     assert len([line for line in result.output.splitlines() if line.startswith("mavcal: error")]) == 1
+
+
+def test_repeated_measurements_give_the_noise_floor_and_keep_dense_small_orders():
+    """Many small real orders fool a floor read from the residual spectrum; a second
+    measurement of the same angles tells signal (repeats) from noise (does not)."""
+    rng = np.random.default_rng(9)
+    dense = {**TRUTH, **{k: (0.0002, float(rng.uniform(-3, 3))) for k in range(30, 80) if k not in TRUTH}}
+    first = hold_waveform(truth=dense, uniform=True, seed=21, noise=0.001)
+    second = hold_waveform(truth=dense, uniform=True, seed=22, noise=0.001)
+    single = fit_waveforms([first], slots=12, poles=14)
+    repeated = fit_waveforms([first, second], slots=12, poles=14)
+    assert single.quality["noise"]["source"] == "residual spectrum"
+    assert repeated.quality["noise"]["source"] == "repeat points"
+    assert repeated.quality["noise"]["per_point_sigma"]["repeat_points"] == pytest.approx(0.001, rel=0.1)
+    assert len(repeated.harmonics) > len(single.harmonics) + 10
+    assert relative_error(repeated, dense) < relative_error(single, dense)

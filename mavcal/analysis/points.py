@@ -59,6 +59,24 @@ class Points:
                 w[mask] = len(self) / (2.0 * mask.sum())
         return w
 
+    def repeat_pairs(self, tolerance_rad: float) -> tuple[np.ndarray, np.ndarray]:
+        """Index pairs (i, j) of points measured twice: same direction, angles closer than
+        ``tolerance_rad`` (a repeated measurement, e.g. a second map or pass). Each point is
+        in at most one pair."""
+        order = np.lexsort((self.angle_rad, self.direction))
+        a, d = self.angle_rad[order], self.direction[order]
+        close = (np.diff(a) < tolerance_rad) & (d[1:] == d[:-1])
+        first, second = [], []
+        k = 0
+        while k < close.size:
+            if close[k]:
+                first.append(order[k])
+                second.append(order[k + 1])
+                k += 2
+            else:
+                k += 1
+        return np.asarray(first, dtype=np.int64), np.asarray(second, dtype=np.int64)
+
     def shifted(self, offset_rad: float) -> Points:
         """A copy with each direction's angles moved by half of ``offset_rad`` toward the other:
         ``angle + direction * offset/2`` (corrects a forward/backward angle offset)."""

@@ -1,8 +1,9 @@
 """How far to trust a cogging model: quality figures and warnings, from the data themselves.
 
-Every figure is in the model's effort unit. The noise floor comes from the residual
-spectrum (the primary source: it sees everything the model does not explain), cross-checked
-by the spread inside each hold, repeated points and the forward/backward disagreement.
+Every figure is in the model's effort unit. The noise floor comes from repeated
+measurements when the data hold them, else from the residual spectrum (it sees everything the
+model does not explain); the spread inside each hold and the forward/backward disagreement
+are reported beside it as cross-checks.
 The ripple predicted to remain after compensation is the structure the model leaves out
 (residual spectrum power above the noise floor) plus the model's own uncertainty.
 """
@@ -18,7 +19,7 @@ from ..model import CoggingModel
 from .friction import FrictionCurve
 from .points import Points
 from .selection import Selection, residual
-from .spectrum import Sampling
+from .spectrum import Sampling, noise_floor
 
 BIG_RESIDUAL = 0.5  # residual RMS / cogging RMS above which the model may not explain the data
 STRUCTURE_LEFT = 0.10  # unmodelled RMS / cogging RMS above which orders are missing
@@ -41,28 +42,23 @@ def _rms(x: np.ndarray, w: np.ndarray | None = None) -> float:
     return float(np.sqrt(np.sum(w * x**2) / np.sum(w)))
 
 
-def noise_estimates(points: Points, selection: Selection, friction: FrictionCurve | None) -> dict:
+def noise_estimates(points: Points, sampling: Sampling, selection: Selection, friction: FrictionCurve | None) -> dict:
     """Per-point noise sigma [effort unit] from each source the data offer."""
     w = points.weights()
     n_eff = float(w.sum() ** 2 / np.sum(w**2))
     free = [k for k in range(1, selection.searched_order + 1) if k not in selection.orders]
     floor_median = float(np.median(selection.floor[free])) if free else float("nan")
-    out = {"residual_spectrum": floor_median * math.sqrt(n_eff / 2.0) if free else None}
+    residual_floor = noise_floor(selection.residual_spectrum, exclude=set(selection.orders))
+    out = {"residual_spectrum": float(np.median(residual_floor[free])) * math.sqrt(n_eff / 2.0) if free else None}
     if np.isfinite(points.hold_sem).any():
         out["within_hold"] = float(np.sqrt(np.nanmean(points.hold_sem**2)))
-    key = np.round(points.angle_rad, 6) * points.direction
-    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    repeated = counts[inverse] > 1
-    if repeated.sum() >= 4:
-        groups = inverse[repeated]
-        means = np.bincount(groups, weights=points.effort[repeated]) / np.maximum(np.bincount(groups), 1)
-        dev = points.effort[repeated] - means[groups]
-        dof = repeated.sum() - np.unique(groups).size
-        out["repeat_points"] = float(np.sqrt(np.sum(dev**2) / max(1, dof)))
+    i, j = points.repeat_pairs(0.1 * sampling.spacing_rad)
+    if i.size >= 2:
+        out["repeat_points"] = float(np.std(points.effort[i] - points.effort[j]) / math.sqrt(2.0))
     if friction is not None and np.isfinite(friction.noise_sigma):
         out["forward_backward"] = friction.noise_sigma
     return {"per_point_sigma": out, "harmonic_floor_median": floor_median if free else None,
-            "source": "residual spectrum"}
+            "source": selection.noise_source}
 
 
 def figures(points: Points, sampling: Sampling, selection: Selection, model: CoggingModel,
@@ -103,7 +99,7 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
         "cogging_p2p": cogging_p2p,
         "residual_rms": residual_rms,
         "residual_fraction": residual_rms / cogging_rms if cogging_rms > 0 else None,
-        "noise": noise_estimates(points, selection, friction),
+        "noise": noise_estimates(points, sampling, selection, friction),
         "unmodelled_rms": unmodelled_rms,
         "model_uncertainty_rms": model_unc,
         "remaining_ripple_rms_predicted": remaining,

@@ -1,11 +1,15 @@
 """Which harmonic orders the model keeps: physics proposes, the data's evidence decides.
 
 Orders cogging physics predicts from slots and poles are tested one by one at a false-alarm
-rate of 1e-3; any other order must pass the same test corrected for the number of orders
-searched (so the whole search has a 1e-3 false-alarm rate). Without slots and poles every
-order is searched that way. An order's amplitude is compared with the noise floor at that
-order, read from the spectrum of the fit residual. Orders the sampling cannot resolve are
-never kept; they are reported with the number of points that would resolve them.
+rate of 1e-3. Every other order searched must pass a Benjamini-Hochberg test at a false
+discovery rate of 1e-3: as strict as a family-wise test when few orders carry signal (no
+order at all is kept from pure noise, 999 times in 1000), yet it keeps the many small
+repeatable orders of a map that has them. Without slots and poles every order is searched
+that way. An order's amplitude is compared with the noise floor at that order: from repeated
+measurements when the data hold them (half the difference of two measurements at one angle
+is pure noise, at the noise level of their average), otherwise from the spectrum of the fit
+residual (which assumes that most orders carry no signal). Orders the sampling cannot
+resolve are never kept; they are reported with the number of points that would resolve them.
 """
 
 from __future__ import annotations
@@ -19,8 +23,10 @@ from .points import Points
 from .spectrum import Sampling, amplitude_spectrum, noise_floor, rayleigh_threshold
 
 FALSE_ALARM = 1e-3
+REPEATED_FRACTION = 0.5  # share of points measured twice above which repeats give the noise floor
 EVIDENCE_ONLY = "evidence only (not predicted)"
-_MAX_ROUNDS = 8
+_MAX_ROUNDS = 30
+LEAKAGE = 0.1  # new orders weaker than this fraction of the strongest new one wait a round
 
 
 @dataclass(frozen=True)
@@ -53,6 +59,7 @@ class Selection:
     searched_order: int  # highest order tested
     unresolvable: dict[int, str]  # predicted orders the sampling cannot resolve -> why predicted
     aliases: dict[int, int]  # kept evidence-only order -> predicted unresolvable order it may alias
+    noise_source: str  # "repeat points" or "residual spectrum"
 
 
 def candidate_orders(slots: int, poles: int, max_order: int) -> dict[int, str]:
@@ -94,35 +101,64 @@ def residual(points: Points, fit: HarmonicFit) -> np.ndarray:
     return points.effort - fit.offset - friction - fit.evaluate(points.angle_rad)
 
 
+def _significant(amplitude: np.ndarray, floor: np.ndarray, tested: dict[int, str]) -> tuple[tuple[int, ...], np.ndarray]:
+    """Orders (index >= 1) whose amplitude is significant, and the amplitude each needed.
+
+    p-value of amplitude A over a Rayleigh floor s: exp(-A^2 / 2s^2). Predicted orders:
+    p < FALSE_ALARM each. The others: Benjamini-Hochberg at FALSE_ALARM over all of them.
+    """
+    orders = np.arange(1, amplitude.size)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        snr = np.where(floor[1:] > 0, amplitude[1:] / floor[1:], np.inf)
+    p = np.exp(-0.5 * snr**2)
+    predicted = np.isin(orders, list(tested))
+    others = np.sort(p[~predicted])
+    passing = np.flatnonzero(others <= FALSE_ALARM * np.arange(1, others.size + 1) / max(1, others.size))
+    cutoff = others[passing[-1]] if passing.size else -1.0
+    keep = np.where(predicted, p < FALSE_ALARM, p <= cutoff)
+    # the amplitude one more evidence-only order would need: the next Benjamini-Hochberg rank
+    next_rank = FALSE_ALARM * (passing.size + 1) / max(1, others.size)
+    threshold = np.zeros(amplitude.size)
+    threshold[1:] = floor[1:] * np.where(predicted, rayleigh_threshold(FALSE_ALARM), rayleigh_threshold(min(next_rank, 1.0)))
+    return tuple(int(k) for k in orders[keep]), threshold
+
+
 def select_orders(points: Points, sampling: Sampling, max_order: int, candidates: dict[int, str]) -> Selection:
     """Iterate fit -> residual spectrum -> noise floor -> keep significant orders until stable."""
     searched = min(max_order, sampling.resolvable_order)
     unresolvable = {k: why for k, why in sorted(candidates.items()) if k > sampling.resolvable_order}
     tested = {k: why for k, why in candidates.items() if k <= searched}
-    others = searched - len(tested)
-    strict = rayleigh_threshold(FALSE_ALARM / max(1, others))
-    relaxed = rayleigh_threshold(FALSE_ALARM)
     weights = points.weights()
+    repeat_floor = _repeat_floor(points, sampling, searched)
     kept: tuple[int, ...] = ()
+    seen: list[tuple[int, ...]] = [kept]
     for _ in range(_MAX_ROUNDS):
         fit = joint_fit(points, kept)
         spectrum = amplitude_spectrum(points.angle_rad, residual(points, fit), searched, weights)
-        floor = noise_floor(spectrum, exclude=set(kept))
+        floor = repeat_floor if repeat_floor is not None else noise_floor(spectrum, exclude=set(kept))
         amplitude = spectrum.copy()
         amplitude[list(fit.orders)] = fit.amplitudes
-        factor = np.array([relaxed if k in tested else strict for k in range(searched + 1)])
-        significant = tuple(k for k in range(1, searched + 1) if amplitude[k] > factor[k] * floor[k])
-        if significant == kept:
+        significant, _ = _significant(amplitude, floor, tested)
+        new = [k for k in significant if k not in kept]
+        if not new and set(significant) == set(kept):
             break
-        kept = significant
+        # on non-uniform angles a strong order leaks into others until it is fitted, and that
+        # leakage must not be taken for signal: add the strong new orders first
+        strongest = max((amplitude[k] for k in new), default=0.0) if sampling.uniform_points is None else 0.0
+        kept = tuple(sorted({k for k in kept if k in significant} | {k for k in new if amplitude[k] >= LEAKAGE * strongest}))
+        if kept in seen:  # an order on the edge flips in and out: keep what every state of the cycle keeps
+            cycle = seen[seen.index(kept):]
+            kept = tuple(sorted(set.intersection(*map(set, cycle))))
+            break
+        seen.append(kept)
     fit = joint_fit(points, kept)
     spectrum = amplitude_spectrum(points.angle_rad, residual(points, fit), searched, weights)
-    floor = noise_floor(spectrum, exclude=set(kept))
+    floor = repeat_floor if repeat_floor is not None else noise_floor(spectrum, exclude=set(kept))
     amplitude = spectrum.copy()
     amplitude[list(fit.orders)] = fit.amplitudes
+    _, threshold = _significant(amplitude, floor, tested)
     evidence = tuple(
-        OrderEvidence(k, tested.get(k, EVIDENCE_ONLY), float(amplitude[k]), float(floor[k]),
-                      float((relaxed if k in tested else strict) * floor[k]), k in kept)
+        OrderEvidence(k, tested.get(k, EVIDENCE_ONLY), float(amplitude[k]), float(floor[k]), float(threshold[k]), k in kept)
         for k in sorted(set(kept) | {k for k, why in tested.items() if not why.startswith("sideband")})
     )
     aliases = {}
@@ -134,4 +170,18 @@ def select_orders(points: Points, sampling: Sampling, max_order: int, candidates
             if abs(high - round(high / n) * n) == k:
                 aliases[k] = high
                 break
-    return Selection(tuple(kept), evidence, fit, spectrum, floor, searched, unresolvable, aliases)
+    source = "repeat points" if repeat_floor is not None else "residual spectrum"
+    return Selection(tuple(kept), evidence, fit, spectrum, floor, searched, unresolvable, aliases, source)
+
+
+def _repeat_floor(points: Points, sampling: Sampling, searched: int) -> np.ndarray | None:
+    """Noise floor from repeated measurements, or None if too few points were measured twice.
+
+    The spectrum of half the pair differences has the Rayleigh scale of noise in the pairs'
+    averages; scaled by sqrt(2 * pairs / points) to the whole data set."""
+    i, j = points.repeat_pairs(0.1 * sampling.spacing_rad)
+    if 2 * i.size < REPEATED_FRACTION * len(points) or searched < 1:
+        return None
+    half_difference = (points.effort[i] - points.effort[j]) / 2.0
+    spectrum = amplitude_spectrum(points.angle_rad[i], half_difference, searched)
+    return noise_floor(spectrum) * np.sqrt(2.0 * i.size / len(points))
