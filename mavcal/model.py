@@ -20,7 +20,7 @@ import numpy as np
 
 from .angles import AngleFrame
 from .errors import InputError
-from .fileio import atomic_write
+from .fileio import atomic_write, read_json
 
 SCHEMA = "mavcal.cogging-model"
 VERSION = 1
@@ -141,10 +141,5 @@ class CoggingModel:
     @classmethod
     def load(cls, path: str | Path) -> CoggingModel:
         path = Path(path)
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise InputError(f"{path}: no such file") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise InputError(f"{path}: not a readable JSON model ({exc})") from None
+        data = read_json(path, "JSON model")
         return cls.from_dict(data, source=str(path))

@@ -21,7 +21,6 @@ API (what ``export-table``, ``verify`` and ``calibrate`` call)::
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import zlib
 from dataclasses import asdict, dataclass, field
@@ -34,6 +33,7 @@ from . import __version__
 from .angles import AngleFrame
 from .device.base import CompensationTable
 from .errors import InputError
+from .fileio import read_json
 from .model import CoggingModel
 
 SCHEMA = "mavcal.cogging-table"
@@ -311,12 +311,7 @@ class LookupTable:
 def load_table(path: str | Path) -> LookupTable:
     """Read a table written with ``--format json``; checks schema, version, ranges and crc32."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not a readable JSON table ({exc})") from None
+    data = read_json(path, "JSON table")
     return LookupTable.from_dict(data, source=str(path))
 
 

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
+from ..fileio import read_json
 
 SCHEMA = "mavcal.verify-result"
 VERSION = 1
@@ -17,12 +17,7 @@ _SERIES = {"hold": ("angle_rad", "effort_off", "effort_on"), "sweep": ("time_s",
 def load_verify_result(path: str | Path) -> dict:
     """The verify result as a dict with numpy arrays for its series; InputError if malformed."""
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: not a readable verify result ({exc})") from None
+    doc = read_json(path, "verify result")
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
         raise InputError(f"{path}: not a mavcal verify result (schema {SCHEMA!r} expected)")
     if doc.get("version") != VERSION:
