@@ -24,7 +24,7 @@ from .profiles import Profile
 from .progress import Progress
 from .recording import read_recording
 from .report import load_verify_result, render_report
-from .table import build_table
+from .table import build_smallest_table, build_table
 from .verify import VerifyResult, VerifySettings, verify_table
 
 FORMATS = {"c": "table.h", "json": "table.json", "csv": "table.csv", "bin": "table.bin",
@@ -40,7 +40,7 @@ class CalibrateSettings:
     until_converged: bool = True
     formats: tuple[str, ...] = DEFAULT_FORMATS
     size: int | str = "auto"
-    dtype: str = "int16"  # half the bytes of float32, quantization error ~1e-5 of the range
+    dtype: str = "auto"  # "auto": the narrowest dtype within the table error target
     name: str = "mavcal_cogging"
     verify: bool = True
     verify_settings: VerifySettings = field(default_factory=VerifySettings)
@@ -110,11 +110,14 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     model.save(outdir / "model.json")
     files["model"] = "model.json"
 
-    table = build_table(model, size=settings.size, dtype=settings.dtype)
+    if settings.dtype == "auto":
+        table = build_smallest_table(model, size=settings.size)
+    else:
+        table = build_table(model, size=settings.size, dtype=settings.dtype)
     for fmt in settings.formats:
         write_table(table, outdir / FORMATS[fmt], fmt, name=settings.name)
         files[f"table_{fmt}"] = FORMATS[fmt]
-    table_info = {"size": table.size, "dtype": settings.dtype, "bytes": int(table.stored.nbytes),
+    table_info = {"size": table.size, "dtype": table.dtype, "bytes": int(table.stored.nbytes),
                   "crc32": f"0x{table.crc32:08x}", "budget": table.budget.summary_lines(table.units)}
 
     verified = None

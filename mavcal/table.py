@@ -481,3 +481,18 @@ def build_table(
     }
     return LookupTable(stored=stored, dtype=dtype, scale=scale, units=units, frame=model.frame, motor=motor,
                        budget=budget, quality=dict(model.quality), provenance=provenance)
+
+
+DEFAULT_MAX_TOTAL_ERROR = 0.02  # of cogging RMS: interpolation + quantization, worst case
+
+
+def build_smallest_table(model: CoggingModel, size: int | str = "auto", units: str | None = None,
+                         max_total_error: float = DEFAULT_MAX_TOTAL_ERROR, **options: Any) -> LookupTable:
+    """The table of fewest bytes whose total error (max over angle, interpolation plus
+    quantization) stays within ``max_total_error`` of the cogging RMS: the narrowest dtype
+    that meets it, at the auto (or given) size; float32 if none of the integers does."""
+    for dtype in sorted(DTYPES, key=lambda d: DTYPES[d].itemsize):
+        table = build_table(model, size=size, dtype=dtype, units=units, **options)
+        if dtype == "float32" or table.budget.total_max <= max_total_error * table.budget.cogging_rms:
+            return table
+    raise AssertionError("float32 always qualifies")  # pragma: no cover

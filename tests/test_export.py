@@ -276,3 +276,16 @@ def test_duty_export_with_bus_voltage_and_resistance(model_file, tmp_path):
     table = load_table(out)
     assert table.units == "duty" and table.motor.bus_voltage_v == 12.0
     assert math.isclose(table.to_compensation_table("A").values[3], load_table(out).values[3] * 12.0 / 10.0)
+
+
+def test_smallest_table_is_the_narrowest_dtype_within_the_error_target():
+    from mavcal.table import build_smallest_table
+
+    model = CoggingModel([ModelHarmonic(84, 0.02, 0.4), ModelHarmonic(168, 0.005, 1.0), ModelHarmonic(12, 0.004, -0.3)],
+                         "A", AngleFrame(cpr=16384))
+    loose = build_smallest_table(model, max_total_error=0.02)
+    assert loose.dtype == "int8" and loose.budget.total_max <= 0.02 * loose.budget.cogging_rms
+    tight = build_smallest_table(model, max_total_error=0.012)  # int8 rounding alone is ~0.8 %
+    assert tight.dtype == "int16" and tight.size == loose.size
+    assert tight.stored.nbytes == 2 * loose.stored.nbytes
+    assert build_smallest_table(model, max_total_error=1e-9).dtype == "float32"

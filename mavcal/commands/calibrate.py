@@ -26,7 +26,9 @@ from .verify import print_verify
               help="Stop collecting once the harmonic estimate stops changing between passes.")
 @click.option("--format", "formats", multiple=True, type=click.Choice(sorted(FORMATS)),
               help="Table formats to write (repeat; default c, json, csv, bin).")
-@click.option("--dtype", type=click.Choice(["float32", "int16", "int8"]), default="int16", show_default=True)
+@click.option("--dtype", type=click.Choice(["auto", "float32", "int16", "int8"]), default="auto", show_default=True,
+              help="Table entry type; auto: the narrowest whose interpolation + quantization error stays "
+                   "within 2 % of the cogging RMS.")
 @click.option("--size", default="auto", show_default=True, help="Table size (power of two) or auto.")
 @click.option("--name", default="mavcal_cogging", show_default=True, help="C identifier prefix.")
 @click.option("--verify/--no-verify", default=True, show_default=True, help="Verify the table on the device.")
