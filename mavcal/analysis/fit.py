@@ -42,7 +42,6 @@ class FitResult:
     selection: Selection
     friction: FrictionCurve | None
     offset: AngleOffset | None
-    candidates: dict[int, str]  # physics-predicted orders (empty without slots/poles)
 
 
 def profile_of(waveforms: list[Waveform]) -> Profile | None:
@@ -113,7 +112,7 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     model.warnings = quality.warnings_for(points, samp, selection, model.quality,
                                           profile.motor.magnet_temp_coeff_per_k if profile else None)
     model.provenance = json_ready(_provenance(waveforms, profile, slots, poles, max_order))
-    return FitResult(model, points, samp, selection, curve, offset, candidates)
+    return FitResult(model, points, samp, selection, curve, offset)
 
 
 def _correct_offset(offset: AngleOffset, mode: str, waveforms: list[Waveform]) -> bool:

@@ -30,7 +30,6 @@ class Points:
     effort: np.ndarray  # effort_unit; sweeps already corrected for inertia and drag
     effort_unit: str
     frame: AngleFrame
-    kinds: tuple[str, ...]  # kind of each input ("hold", "sweep", "map")
     temperature_c: np.ndarray  # nan where not recorded
     hold_sem: np.ndarray  # standard error of each hold's mean effort [effort_unit]; nan if unknown
     notes: list[str] = field(default_factory=list)
@@ -126,8 +125,7 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
             parts.append((wrap_angle(w.angle_rad), w.direction.astype(np.int8), w.effort, temperature, sem))
         notes += list(w.metadata.get("notes", []))
     angle, direction, effort, temperature, sem = (np.concatenate(column) for column in zip(*parts))
-    points = Points(angle, direction.astype(np.int8), effort, units.pop(), frame, tuple(w.kind for w in waveforms),
-                    temperature, sem, notes, sweep)
+    points = Points(angle, direction.astype(np.int8), effort, units.pop(), frame, temperature, sem, notes, sweep)
     distinct = np.unique(np.round(points.angle_rad, 9)).size
     if distinct < MIN_POINTS:
         names = ", ".join(w.source for w in waveforms)
