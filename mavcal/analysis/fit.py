@@ -89,7 +89,7 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     if corrected:
         points = points.shifted(offset.offset_rad)
         samp = sampling(points.angle_rad)
-        selection = select_orders(points, samp, max_order, candidates)
+        selection = select_orders(points, samp, max_order, candidates, start=selection.orders)
     fit = selection.fit
     curve = friction_curve(points, points.effort - fit.offset - fit.evaluate(points.angle_rad))
     model = CoggingModel(

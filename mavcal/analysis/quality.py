@@ -178,7 +178,8 @@ def describe(model: CoggingModel) -> list[str]:
                      f"{_g(f.get('spread'))} {u})")
         offset = f.get("angle_offset") or {}
         if offset:
-            state = "corrected" if offset.get("corrected") else "not significant"
+            state = ("corrected" if offset.get("corrected") else
+                     "significant, not corrected" if offset.get("significant") else "not significant")
             lines.append(f"forward/backward angle offset: {_g(offset.get('offset_rad'))} rad "
                          f"+/- {_g(offset.get('stderr_rad'))} ({state})")
     else:

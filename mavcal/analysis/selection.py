@@ -123,14 +123,16 @@ def _significant(amplitude: np.ndarray, floor: np.ndarray, tested: dict[int, str
     return tuple(int(k) for k in orders[keep]), threshold
 
 
-def select_orders(points: Points, sampling: Sampling, max_order: int, candidates: dict[int, str]) -> Selection:
-    """Iterate fit -> residual spectrum -> noise floor -> keep significant orders until stable."""
+def select_orders(points: Points, sampling: Sampling, max_order: int, candidates: dict[int, str],
+                  start: tuple[int, ...] = ()) -> Selection:
+    """Iterate fit -> residual spectrum -> noise floor -> keep significant orders until stable,
+    beginning with the orders ``start`` (e.g. a previous selection on nearly the same data)."""
     searched = min(max_order, sampling.resolvable_order)
     unresolvable = {k: why for k, why in sorted(candidates.items()) if k > sampling.resolvable_order}
     tested = {k: why for k, why in candidates.items() if k <= searched}
     weights = points.weights()
     repeat_floor = _repeat_floor(points, sampling, searched)
-    kept: tuple[int, ...] = ()
+    kept = tuple(k for k in start if k <= searched)
     seen: list[tuple[int, ...]] = [kept]
     for _ in range(_MAX_ROUNDS):
         fit = joint_fit(points, kept)
