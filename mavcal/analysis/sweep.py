@@ -98,9 +98,11 @@ def _segments(waveform: Waveform) -> list[slice]:
 def _velocity_and_acceleration(waveform: Waveform, max_order: int) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Velocity [rad/s] (recorded or differentiated) and acceleration [rad/s^2] per sample.
 
-    The acceleration is a Savitzky-Golay derivative of the velocity over a window of an
-    eighth of the period of ``max_order`` at the sweep speed: short enough to keep the
-    cogging-induced speed ripple, long enough to tame differentiated encoder noise.
+    The acceleration is the second Savitzky-Golay (cubic) derivative of the *measured angle*
+    over a window of a quarter of the period of ``max_order`` at the sweep speed. Not the
+    derivative of the recorded velocity: that is the device's estimate (a PLL or filter) and
+    lags the rotor at cogging frequencies, which leaves a share of the inertial term in the
+    effort (on joint24n22p at 0.5 rad/s: 9 % model error from the velocity, 2 % from the angle).
     """
     if waveform.time_s is None:
         return (waveform.velocity_rad_s, None) if waveform.velocity_rad_s is not None else (None, None)
@@ -112,13 +114,14 @@ def _velocity_and_acceleration(waveform: Waveform, max_order: int) -> tuple[np.n
         if ts.size < 7:
             continue
         dt = float(np.median(np.diff(ts)))
+        angle = np.unwrap(waveform.angle_rad[seg])
         if waveform.velocity_rad_s is None:
-            velocity[seg] = np.gradient(np.unwrap(waveform.angle_rad[seg]), ts)
+            velocity[seg] = np.gradient(angle, ts)
         speed = max(float(np.median(np.abs(velocity[seg]))), 1e-9)
         period_s = 2 * math.pi / (speed * max(1, max_order))
-        window = int(period_s / 8 / dt) | 1
+        window = int(period_s / 4 / dt) | 1
         window = min(max(window, 7), ts.size - (1 - ts.size % 2))
-        acceleration[seg] = savgol_filter(velocity[seg], window, 2, deriv=1, delta=dt)
+        acceleration[seg] = savgol_filter(angle, window, 3, deriv=2, delta=dt)
     return velocity, acceleration
 
 
