@@ -47,6 +47,16 @@ def _raise_terminated(signum, frame):
 
 
 class MavcalGroup(click.Group):
+    """Subcommands are imported only when used (numba, matplotlib... load only where needed)."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(COMMANDS)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in COMMANDS:
+            return None
+        return importlib.import_module(f"mavcal.commands.{COMMANDS[name]}").command
+
     def invoke(self, ctx: click.Context):
         previous = None
         try:
@@ -82,10 +92,6 @@ def cli() -> None:
 
     Shell completion: eval "$(_MAVCAL_COMPLETE=bash_source mavcal)" (zsh_source, fish_source).
     """
-
-
-for _name, _module in COMMANDS.items():
-    cli.add_command(importlib.import_module(f"mavcal.commands.{_module}").command, _name)
 
 
 def main() -> None:

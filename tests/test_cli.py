@@ -12,7 +12,9 @@ from mavcal.cli import cli
 
 
 def _all_commands(group: click.Group, prefix=()):
-    for name, command in group.commands.items():
+    ctx = click.Context(group)
+    for name in group.list_commands(ctx):
+        command = group.get_command(ctx, name)
         yield (*prefix, name)
         if isinstance(command, click.Group):
             yield from _all_commands(command, (*prefix, name))
@@ -32,7 +34,7 @@ def test_help_on_every_command(run_cli, path):
 
 def test_required_commands_are_registered():
     for name in ("collect", "fit", "export-table", "verify", "report", "calibrate", "sim", "profiles"):
-        assert name in cli.commands
+        assert name in cli.list_commands(click.Context(cli)) and cli.get_command(click.Context(cli), name)
 
 
 def test_sim_run_prints_holding_effort_near_the_truth(run_cli):
