@@ -129,8 +129,7 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
         files["verify"] = "verify.json"
 
     if settings.report:
-        motor = MotorConstants(profile.motor.kt_nm_per_a, profile.motor.inertia_kg_m2,
-                               profile.friction.viscous_nm_s_per_rad)
+        motor = MotorConstants.from_profile(profile)
         verify_doc = None if verified is None else load_verify_result(outdir / "verify.json")
         written = render_report(model, [waveform], verify_doc, outdir / "report.html", "html", motor)
         files["report"] = written[0].name

@@ -73,7 +73,7 @@ DTYPES = {
 
 
 @dataclass(frozen=True)
-class MotorConstants:
+class EffortConversion:
     """What converting between effort units needs.
 
     A <-> Nm: ``Nm = A * kt``. duty is the fraction of bus voltage a voltage-mode driver
@@ -168,7 +168,7 @@ class LookupTable:
     scale: float  # units per LSB: values = stored * scale (1.0 for float32)
     units: str
     frame: AngleFrame
-    motor: MotorConstants
+    motor: EffortConversion
     budget: ErrorBudget
     quality: dict[str, Any] = field(default_factory=dict)
     provenance: dict[str, Any] = field(default_factory=dict)
@@ -293,7 +293,7 @@ class LookupTable:
                 scale=scale,
                 units=units,
                 frame=AngleFrame.from_dict(data.get("angle_frame") or {}),
-                motor=MotorConstants(**(data.get("motor") or {})),
+                motor=EffortConversion(**(data.get("motor") or {})),
                 budget=ErrorBudget(**data["error_budget"]),
                 quality=dict(data.get("quality") or {}),
                 provenance=dict(data.get("provenance") or {}),
@@ -324,7 +324,7 @@ def check_size(size: int) -> int:
     return size
 
 
-def model_effort(model: CoggingModel, units: str, motor: MotorConstants) -> Callable[[np.ndarray], np.ndarray]:
+def model_effort(model: CoggingModel, units: str, motor: EffortConversion) -> Callable[[np.ndarray], np.ndarray]:
     """The model's cogging feedforward [units] as a function of angle [rad]."""
     factor = motor.factor(model.effort_unit, units)
     return lambda angle_rad: model.evaluate(angle_rad) * factor
@@ -459,7 +459,7 @@ def build_table(
         raise InputError(f"--max-interp-error must be a positive fraction, got {max_interp_error!r}")
     if not model.harmonics or model.rms() == 0.0:
         raise InputError("the model has no cogging harmonics: there is nothing to put in a table")
-    motor = MotorConstants(model.kt_nm_per_a, bus_voltage_v, phase_resistance_ohm)
+    motor = EffortConversion(model.kt_nm_per_a, bus_voltage_v, phase_resistance_ohm)
     effort = model_effort(model, units, motor)
     cogging_rms = model.rms() * motor.factor(model.effort_unit, units)
     target = max_interp_error * cogging_rms

@@ -14,6 +14,7 @@ import time
 import tty
 
 import can
+import numpy as np
 
 from mavcal.profiles import load_profile
 from mavcal.protocol.can_codec import CanCodec, DeviceAssembler
@@ -127,7 +128,7 @@ def test_mangled_pty_passes_traffic_unchanged_by_default():
     assert any(getattr(r, "command", None) is not None for r in transport.requests)
 
 
-def exercise(device) -> "np.ndarray":
+def exercise(device) -> np.ndarray:
     """A short session every transport must reproduce exactly: arm, ramp, hold, stream at two
     rates, read state. Returns every sample seen."""
     import numpy as np

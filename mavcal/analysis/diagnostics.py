@@ -46,9 +46,7 @@ class Diagnostics:
 def diagnose(model: CoggingModel, waveforms: list[Waveform], motor: MotorConstants | None = None) -> Diagnostics:
     """Compare ``model`` with ``waveforms`` (see the module docstring)."""
     if motor is None:
-        profile = profile_of(waveforms)
-        motor = MotorConstants(profile.motor.kt_nm_per_a, profile.motor.inertia_kg_m2,
-                               profile.friction.viscous_nm_s_per_rad) if profile else MotorConstants()
+        motor = MotorConstants.from_profile(profile_of(waveforms))
     top = max([h.order for h in model.harmonics] or [1])
     max_order = int(model.quality.get("max_order") or max(2 * top, 64))
     points = build_points(waveforms, motor, max_order)

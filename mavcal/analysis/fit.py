@@ -70,10 +70,7 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     profile = profile or profile_of(waveforms)
     if slots is None and profile is not None:
         slots, poles = profile.motor.slots, profile.motor.poles
-    motor = MotorConstants()
-    if profile is not None:
-        motor = MotorConstants(profile.motor.kt_nm_per_a, profile.motor.inertia_kg_m2,
-                               profile.friction.viscous_nm_s_per_rad)
+    motor = MotorConstants.from_profile(profile)
     physics = slots is not None
     sweep_order = max_order or (2 * math.lcm(slots, poles) if physics else 256)
     points = build_points(waveforms, motor, sweep_order)

@@ -17,6 +17,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from ..angles import wrap_angle
+from ..profiles import Profile
 from ..waveform import Waveform
 
 SWEEP_BINS = 16384  # bins per revolution when a long sweep is thinned
@@ -30,6 +31,13 @@ class MotorConstants:
     kt_nm_per_a: float | None = None
     inertia_kg_m2: float | None = None
     viscous_nm_s_per_rad: float | None = None
+
+    @classmethod
+    def from_profile(cls, profile: Profile | None) -> MotorConstants:
+        """The profile's torque constant, inertia and viscous drag (nothing known without one)."""
+        if profile is None:
+            return cls()
+        return cls(profile.motor.kt_nm_per_a, profile.motor.inertia_kg_m2, profile.friction.viscous_nm_s_per_rad)
 
     def effort_per_nm(self, effort_unit: str) -> float | None:
         """Effort [effort_unit] that makes one Nm, or None if the unit cannot be converted."""

@@ -11,7 +11,6 @@ from ..device import open_device
 from ..progress import make_progress
 from ..verify import DEFAULT_POINTS, VerificationFailed, VerifySettings
 from .options import profile_for_device
-from .verify import print_verify
 
 
 @click.command(name="calibrate")

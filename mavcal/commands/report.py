@@ -34,10 +34,7 @@ def command(model_path, recordings, output, fmt, verify_path, profile_name, angl
     model = CoggingModel.load(model_path)
     verify = load_verify_result(verify_path) if verify_path else None
     waveforms = [read_input(p, angle_unit=angle_unit, cpr=cpr, effort_unit=effort_unit) for p in recordings]
-    motor = None
-    if profile_name:
-        pr = load_profile(profile_name)
-        motor = MotorConstants(pr.motor.kt_nm_per_a, pr.motor.inertia_kg_m2, pr.friction.viscous_nm_s_per_rad)
+    motor = MotorConstants.from_profile(load_profile(profile_name)) if profile_name else None
     written = render_report(model, waveforms, verify, output, fmt, motor)
     for path in written:
         click.echo(f"wrote {path}")

@@ -297,7 +297,7 @@ class ODriveCanDevice(Device):
         start = time.monotonic()
         end = start + max(duration_s, period)
         tick = start
-        while (now := time.monotonic()) < end or not records:
+        while time.monotonic() < end or not records:
             tick += period
             while (left := min(tick, end) - time.monotonic()) > 0:
                 self._pump(left)

@@ -93,7 +93,7 @@ def _harmonic_rows(model: CoggingModel) -> list[list[str]]:
     return rows
 
 
-_HARMONIC_HEAD = ["order", f"amplitude", "stderr", "phase [rad]", "SNR", "why"]
+_HARMONIC_HEAD = ["order", "amplitude", "stderr", "phase [rad]", "SNR", "why"]
 
 
 def _sources(model: CoggingModel, recordings: list[Waveform]) -> list[str]:
