@@ -47,3 +47,12 @@ def read_json(path: str | Path, what: str):
         raise InputError(f"{path}: no such file") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"{path}: not a readable {what} ({exc})") from None
+
+
+def check_document(data, schema: str, version: int, source: str, what: str) -> None:
+    """A versioned mavcal JSON document: the right ``schema`` name and a ``version`` this
+    mavcal reads, or a one-line InputError naming ``source``."""
+    if not isinstance(data, dict) or data.get("schema") != schema:
+        raise InputError(f"{source}: not a mavcal {what} (schema {schema!r} expected)")
+    if data.get("version") != version:
+        raise InputError(f"{source}: {what} version {data.get('version')!r} is not supported (this mavcal reads {version})")

@@ -20,7 +20,7 @@ import numpy as np
 
 from .angles import AngleFrame
 from .errors import InputError
-from .fileio import atomic_write, read_json
+from .fileio import atomic_write, check_document, read_json
 
 SCHEMA = "mavcal.cogging-model"
 VERSION = 1
@@ -103,10 +103,7 @@ class CoggingModel:
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "model") -> CoggingModel:
-        if not isinstance(data, dict) or data.get("schema") != SCHEMA:
-            raise InputError(f"{source}: not a mavcal cogging model (schema {SCHEMA!r} expected)")
-        if data.get("version") != VERSION:
-            raise InputError(f"{source}: model version {data.get('version')!r} is not supported (this mavcal reads {VERSION})")
+        check_document(data, SCHEMA, VERSION, source, "cogging model")
         try:
             harmonics = [
                 ModelHarmonic(

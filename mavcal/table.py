@@ -33,7 +33,7 @@ from . import __version__
 from .angles import AngleFrame
 from .device.base import CompensationTable
 from .errors import InputError
-from .fileio import read_json
+from .fileio import check_document, read_json
 from .model import CoggingModel
 
 SCHEMA = "mavcal.cogging-table"
@@ -266,10 +266,7 @@ class LookupTable:
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "table") -> LookupTable:
-        if not isinstance(data, dict) or data.get("schema") != SCHEMA:
-            raise InputError(f"{source}: not a mavcal table (schema {SCHEMA!r} expected)")
-        if data.get("version") != VERSION:
-            raise InputError(f"{source}: table version {data.get('version')!r} is not supported (this mavcal reads {VERSION})")
+        check_document(data, SCHEMA, VERSION, source, "table")
         try:
             dtype = str(data["dtype"])
             if dtype not in DTYPES:

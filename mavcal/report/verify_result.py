@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..fileio import read_json
+from ..fileio import check_document, read_json
 
 SCHEMA = "mavcal.verify-result"
 VERSION = 1
@@ -18,10 +18,7 @@ def load_verify_result(path: str | Path) -> dict:
     """The verify result as a dict with numpy arrays for its series; InputError if malformed."""
     path = Path(path)
     doc = read_json(path, "verify result")
-    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
-        raise InputError(f"{path}: not a mavcal verify result (schema {SCHEMA!r} expected)")
-    if doc.get("version") != VERSION:
-        raise InputError(f"{path}: verify result version {doc.get('version')!r} is not supported (this mavcal reads {VERSION})")
+    check_document(doc, SCHEMA, VERSION, str(path), "verify result")
     for section, names in _SERIES.items():
         part = doc.get(section)
         if part is None:
