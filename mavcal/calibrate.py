@@ -15,7 +15,7 @@ from typing import Any
 
 from .analysis import fit_waveforms
 from .analysis.sweep import MotorConstants
-from .collect import HoldSettings, SweepSettings, collect, default_sweep_speed
+from .collect import HoldSettings, SweepSettings, collect
 from .device import Device
 from .export import write_table
 from .fileio import atomic_write
@@ -77,16 +77,18 @@ class CalibrationSummary:
         }
 
 
-# Calibration sweeps run at least this fast: two converging passes (four revolutions) then take
-# 53 s of device time. The inertial share of the effort this speed leaves (a few % raw, see
-# docs/collect.md) is what the fit removes with the measured acceleration.
+# Calibration sweeps run at this speed: two converging passes (four revolutions with run-ups)
+# take 53 s of device time, inside a one-minute budget. The inertial share of the effort it
+# leaves (a few % of the raw waveform, see bench/collect.py) is what the fit removes with the
+# measured acceleration. Faster is not better: the profile's raw-accuracy speed can be higher
+# (drone1306: 1.1 rad/s) and then measures 5-7 % raw error against 2 % at 0.5 rad/s.
 CALIBRATE_SWEEP_SPEED_RAD_S = 0.5
 
 
 def collect_settings(profile: Profile, settings: CalibrateSettings) -> HoldSettings | SweepSettings:
     overrides = dict(settings.collect_overrides)
     if settings.method == "sweep":
-        overrides.setdefault("speed_rad_s", max(default_sweep_speed(profile), CALIBRATE_SWEEP_SPEED_RAD_S))
+        overrides.setdefault("speed_rad_s", CALIBRATE_SWEEP_SPEED_RAD_S)
         return SweepSettings.for_profile(profile, until_converged=settings.until_converged, **overrides)
     return HoldSettings.for_profile(profile, until_converged=settings.until_converged, **overrides)
 
