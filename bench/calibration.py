@@ -9,8 +9,8 @@ holding effort with compensation on, divided by off.
 
     python bench/calibration.py [--quick] [--out bench/results/DIR]
 
-Also a fit-only run on the measured data in ../shared/data/real/ (see bench/fit_real.py for
-the full real-data benchmark): split-half prediction error of mavcal's model vs the raw map.
+Then a fit-only run on the measured data in ../shared/data/real/ (bench/fit_real.py): orders
+found, residual, and split-half prediction error of mavcal's model vs the raw map.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import fit_real  # noqa: E402
 from baselines import moteus_style, odrive_style  # noqa: E402
 
 from mavcal.calibrate import CalibrateSettings, calibrate  # noqa: E402
@@ -145,6 +146,8 @@ def main() -> None:
         (args.out / "results.json").write_text(json.dumps(
             {"date": datetime.date.today().isoformat(), "units": units, "verify_points": points,
              "rows": rows, "medians": summary}, indent=2) + "\n")
+    print("\nMeasured data from other people's motors (fit only; bench/fit_real.py):\n")
+    fit_real.main()
 
 
 if __name__ == "__main__":
