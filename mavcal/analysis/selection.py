@@ -123,6 +123,18 @@ def _significant(amplitude: np.ndarray, floor: np.ndarray, tested: dict[int, str
     return tuple(int(k) for k in orders[keep]), threshold
 
 
+def _evaluate(points: Points, kept: tuple[int, ...], searched: int, weights: np.ndarray,
+              repeat_floor: np.ndarray | None):
+    """Fit the ``kept`` orders; return the fit, the residual's amplitude spectrum, the noise
+    floor per order, and the amplitude per order (fitted where kept, residual elsewhere)."""
+    fit = joint_fit(points, kept)
+    spectrum = amplitude_spectrum(points.angle_rad, residual(points, fit), searched, weights)
+    floor = repeat_floor if repeat_floor is not None else noise_floor(spectrum, exclude=set(kept))
+    amplitude = spectrum.copy()
+    amplitude[list(fit.orders)] = fit.amplitudes
+    return fit, spectrum, floor, amplitude
+
+
 def select_orders(points: Points, sampling: Sampling, max_order: int, candidates: dict[int, str],
                   start: tuple[int, ...] = ()) -> Selection:
     """Iterate fit -> residual spectrum -> noise floor -> keep significant orders until stable,
@@ -135,11 +147,7 @@ def select_orders(points: Points, sampling: Sampling, max_order: int, candidates
     kept = tuple(k for k in start if k <= searched)
     seen: list[tuple[int, ...]] = [kept]
     for _ in range(_MAX_ROUNDS):
-        fit = joint_fit(points, kept)
-        spectrum = amplitude_spectrum(points.angle_rad, residual(points, fit), searched, weights)
-        floor = repeat_floor if repeat_floor is not None else noise_floor(spectrum, exclude=set(kept))
-        amplitude = spectrum.copy()
-        amplitude[list(fit.orders)] = fit.amplitudes
+        fit, spectrum, floor, amplitude = _evaluate(points, kept, searched, weights, repeat_floor)
         significant, _ = _significant(amplitude, floor, tested)
         new = [k for k in significant if k not in kept]
         if not new and set(significant) == set(kept):
@@ -153,11 +161,8 @@ def select_orders(points: Points, sampling: Sampling, max_order: int, candidates
             kept = tuple(sorted(set.intersection(*map(set, cycle))))
             break
         seen.append(kept)
-    fit = joint_fit(points, kept)
-    spectrum = amplitude_spectrum(points.angle_rad, residual(points, fit), searched, weights)
-    floor = repeat_floor if repeat_floor is not None else noise_floor(spectrum, exclude=set(kept))
-    amplitude = spectrum.copy()
-    amplitude[list(fit.orders)] = fit.amplitudes
+    if tuple(fit.orders) != kept:  # the loop ended on a changed set: evaluate that one
+        fit, spectrum, floor, amplitude = _evaluate(points, kept, searched, weights, repeat_floor)
     _, threshold = _significant(amplitude, floor, tested)
     evidence = tuple(
         OrderEvidence(k, tested.get(k, EVIDENCE_ONLY), float(amplitude[k]), float(floor[k]), float(threshold[k]), k in kept)
