@@ -9,7 +9,7 @@ holding effort with compensation on, divided by off.
 
     python bench/calibration.py [--quick] [--out bench/results/DIR]
 
-Then a fit-only run on the measured data in ../shared/data/real/ (bench/fit_real.py): orders
+Then a fit-only run on the measured data in fixtures/real/ (bench/fit_real.py): orders
 found, residual, and split-half prediction error of mavcal's model vs the raw map.
 """
 

@@ -1,6 +1,6 @@
 """Benchmark: mavcal fit on real measured cogging data from other people's motors.
 
-Reads ../shared/data/real/ (see its README; nothing is copied into the repo) and prints a
+Reads fixtures/real/ (see its README: source, license, attribution) and prints a
 Markdown table per data set: the orders found, the residual, and a split-half check -- fit on
 half the points, predict the other half -- next to what a raw lookup map built from the same
 half predicts (periodic linear interpolation of the direction-averaged, binned training data).
@@ -31,7 +31,7 @@ from mavcal.angles import wrap_angle
 from mavcal.importers import read_input
 from mavcal.waveform import Waveform
 
-REAL = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "real"
+REAL = Path(__file__).resolve().parent.parent / "fixtures" / "real"
 
 
 def subset(w: Waveform, mask: np.ndarray, tag: str) -> Waveform:

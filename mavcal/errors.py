@@ -37,9 +37,5 @@ class ProfileError(InputError):
     """A motor profile is missing, malformed or fails validation."""
 
 
-class NotImplementedYet(InputError):
-    """A command that a later release provides."""
-
-
 class Terminated(BaseException):
     """Raised by the SIGTERM handler so that every ``finally`` (disarm!) runs."""

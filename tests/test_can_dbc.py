@@ -16,9 +16,23 @@ import numpy as np
 import pytest
 
 from mavcal.device import SAMPLE_DTYPE
-from mavcal.protocol.can_codec import SAMPLE_FIELDS, CanCodec, encode_device, encode_host
+from mavcal.protocol.can_codec import (
+    SAMPLE_FIELDS,
+    CanCodec,
+    encode_device,
+    encode_host,
+)
 from mavcal.protocol.messages import (
-    REQUEST_ARGS, Boot, Command, ErrorReply, Heartbeat, Reply, Request, Sample, StreamEnd, StreamStatus,
+    REQUEST_ARGS,
+    Boot,
+    Command,
+    ErrorReply,
+    Heartbeat,
+    Reply,
+    Request,
+    Sample,
+    StreamEnd,
+    StreamStatus,
 )
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "protocol.md"

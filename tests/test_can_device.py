@@ -10,7 +10,12 @@ import can
 import numpy as np
 import pytest
 
-from mavcal.device import CompensationTable, DeviceDisconnected, DeviceProtocolError, open_device
+from mavcal.device import (
+    CompensationTable,
+    DeviceDisconnected,
+    DeviceProtocolError,
+    open_device,
+)
 from mavcal.device.can import CanDevice
 from mavcal.errors import InputError
 from mavcal.protocol.messages import Sample

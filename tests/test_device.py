@@ -8,7 +8,13 @@ import signal
 import numpy as np
 import pytest
 
-from mavcal.device import ControlMode, DeviceDisconnected, DeviceFault, Fault, open_device
+from mavcal.device import (
+    ControlMode,
+    DeviceDisconnected,
+    DeviceFault,
+    Fault,
+    open_device,
+)
 from mavcal.device.sim import SimDevice
 from mavcal.errors import InputError
 

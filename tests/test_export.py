@@ -15,8 +15,7 @@ from mavcal.angles import AngleFrame
 from mavcal.cli import cli
 from mavcal.device import CompensationTable
 from mavcal.errors import InputError
-from mavcal.export import render_table, write_table
-from mavcal.export import moteus, odrive
+from mavcal.export import moteus, odrive, render_table, write_table
 from mavcal.model import CoggingModel, ModelHarmonic
 from mavcal.sim.kernel import table_lookup
 from mavcal.table import MAX_SIZE, build_table, load_table

@@ -1,6 +1,6 @@
 """Importers: CSV (the public format), .npy maps, MCAP recordings; bad input is one line, exit 2.
 
-Also the real measured data in ../shared/data/real/ (see its README): imported and fitted
+Also the real measured data in fixtures/real/ (see its README): imported and fitted
 with the commands docs/fit.md documents.
 """
 
@@ -17,7 +17,7 @@ from mavcal.importers import read_csv, read_input, read_npy
 from .conftest import FIXTURES, REPO
 
 CSV = FIXTURES / "csv"
-REAL = REPO.parent / "shared" / "data" / "real"
+REAL = REPO / "fixtures" / "real"
 
 
 def _one_error_line(result) -> str:
@@ -198,7 +198,7 @@ def test_mcap_that_is_not_a_mavcal_recording_exit_2(run_cli, tmp_path):
 # --- real measured data -------------------------------------------------------------------
 def _real(*parts):
     path = REAL.joinpath(*parts)
-    assert path.exists(), f"{path} is missing: the real data set ../shared/data/real/ must sit beside the repo"
+    assert path.exists(), f"{path} is missing: the real data set fixtures/real/ is part of the repository"
     return path
 
 

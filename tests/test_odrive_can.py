@@ -13,7 +13,15 @@ import can
 import numpy as np
 import pytest
 
-from mavcal.device import CompensationTable, ControlMode, DeviceFault, DeviceTimeout, DeviceUnsupported, Fault, open_device
+from mavcal.device import (
+    CompensationTable,
+    ControlMode,
+    DeviceFault,
+    DeviceTimeout,
+    DeviceUnsupported,
+    Fault,
+    open_device,
+)
 from mavcal.errors import ExitCode, InputError
 from mavcal.motion import move_to
 from mavcal.profiles import load_profile

@@ -10,12 +10,18 @@ import numpy as np
 import pytest
 
 from mavcal.device import (
-    CompensationTable, ControlMode, DeviceDisconnected, DeviceFault, DeviceProtocolError, DeviceTimeout, Fault,
+    CompensationTable,
+    ControlMode,
+    DeviceDisconnected,
+    DeviceFault,
+    DeviceProtocolError,
+    DeviceTimeout,
+    Fault,
     open_device,
 )
+from mavcal.device.link import DeviceReset
 from mavcal.device.serial import SerialDevice
 from mavcal.errors import InputError
-from mavcal.protocol.client import DeviceReset
 from mavcal.protocol.framing import encode_frame
 from mavcal.protocol.messages import Command, Reply, Request, Sample
 from mavcal.protocol.serial_codec import encode_device, encode_host

@@ -6,11 +6,32 @@ import numpy as np
 import pytest
 
 from mavcal.device import SAMPLE_DTYPE
-from mavcal.protocol.framing import FrameReader, cobs_decode, cobs_encode, crc16, encode_frame
-from mavcal.protocol.messages import (
-    REQUEST_ARGS, Boot, Command, ErrorReply, Heartbeat, Reply, Request, Sample, StreamEnd, StreamStatus,
+from mavcal.protocol.framing import (
+    FrameReader,
+    cobs_decode,
+    cobs_encode,
+    crc16,
+    encode_frame,
 )
-from mavcal.protocol.serial_codec import DecodeError, decode_device, decode_host, encode_device, encode_host
+from mavcal.protocol.messages import (
+    REQUEST_ARGS,
+    Boot,
+    Command,
+    ErrorReply,
+    Heartbeat,
+    Reply,
+    Request,
+    Sample,
+    StreamEnd,
+    StreamStatus,
+)
+from mavcal.protocol.serial_codec import (
+    DecodeError,
+    decode_device,
+    decode_host,
+    encode_device,
+    encode_host,
+)
 
 
 @pytest.mark.parametrize("size", [0, 1, 253, 254, 255, 508, 700])

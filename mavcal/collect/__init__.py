@@ -13,7 +13,13 @@ path of every sample into the recording, with limit checks), ``session`` (:func:
 
 from .safety import SafetyAbort
 from .session import CollectSummary, collect, settings_from_recording
-from .settings import HoldSettings, SafetyLimits, SweepSettings, default_points, default_sweep_speed
+from .settings import (
+    HoldSettings,
+    SafetyLimits,
+    SweepSettings,
+    default_points,
+    default_sweep_speed,
+)
 
 __all__ = [
     "CollectSummary",

@@ -8,7 +8,13 @@ from pathlib import Path
 import click
 from click.core import ParameterSource
 
-from ..collect import HoldSettings, SafetyLimits, SweepSettings, collect, settings_from_recording
+from ..collect import (
+    HoldSettings,
+    SafetyLimits,
+    SweepSettings,
+    collect,
+    settings_from_recording,
+)
 from ..device import DeviceURL, open_device
 from ..errors import InputError
 from ..profiles import from_document, load_profile

@@ -12,7 +12,13 @@ import click
 from ..device import open_device
 from ..progress import make_progress
 from ..table import load_table
-from ..verify import DEFAULT_POINTS, VerificationFailed, VerifyResult, VerifySettings, verify_table
+from ..verify import (
+    DEFAULT_POINTS,
+    VerificationFailed,
+    VerifyResult,
+    VerifySettings,
+    verify_table,
+)
 from .options import profile_for_device
 
 

@@ -17,10 +17,18 @@ import time
 import can
 
 from ..errors import InputError
-from ..protocol.can_codec import MAX_STREAM_COUNT, NODE_MASK, TABLE_CHUNK_VALUES, CanCodec, HostAssembler, encode_host
-from ..protocol.client import Link, ProtocolDevice
+from ..protocol.can_codec import (
+    MAX_STREAM_COUNT,
+    NODE_MASK,
+    TABLE_CHUNK_VALUES,
+    CanCodec,
+    HostAssembler,
+    encode_host,
+)
 from ..protocol.messages import DeviceMessage, HostMessage
 from .base import DeviceDisconnected
+from .link import Link
+from .protocol_device import ProtocolDevice
 from .registry import DeviceURL
 
 OWN_PARAMS = {"node", "timeout", "retries"}

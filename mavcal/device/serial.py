@@ -14,11 +14,12 @@ import time
 import serial
 
 from ..errors import InputError
-from ..protocol.client import Link, ProtocolDevice
 from ..protocol.framing import FrameReader, encode_frame
 from ..protocol.messages import DeviceMessage, HostMessage
 from ..protocol.serial_codec import DecodeError, decode_device, encode_host
 from .base import DeviceDisconnected
+from .link import Link
+from .protocol_device import ProtocolDevice
 from .registry import DeviceURL
 
 DEFAULT_BAUD = 921600

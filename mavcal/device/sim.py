@@ -18,8 +18,8 @@ from ..errors import InputError
 from ..profiles import load_profile
 from ..sim import SimMotor
 from ..sim import kernel as k
+from ..sim.motor import samples_from_rows
 from .base import (
-    SAMPLE_DTYPE,
     Capability,
     CompensationTable,
     ControlMode,
@@ -39,22 +39,6 @@ _MODES = {
     ControlMode.EFFORT: k.MODE_EFFORT,
 }
 _INJECT = re.compile(r"^(overcurrent|disconnect)@cmd(\d+)$")
-
-
-def rows_to_samples(rows: np.ndarray) -> np.ndarray:
-    """Kernel output rows -> records of ``SAMPLE_DTYPE``."""
-    samples = np.empty(len(rows), SAMPLE_DTYPE)
-    samples["time_s"] = rows[:, k.O_TIME]
-    samples["angle_rad"] = rows[:, k.O_ANGLE]
-    samples["velocity_rad_s"] = rows[:, k.O_VELOCITY]
-    samples["effort"] = rows[:, k.O_EFFORT]
-    samples["current_a"] = rows[:, k.O_CURRENT]
-    samples["bus_voltage_v"] = rows[:, k.O_VBUS]
-    samples["temperature_c"] = rows[:, k.O_TEMP]
-    samples["faults"] = rows[:, k.O_FAULT].astype(np.uint32)
-    samples["setpoint_rad"] = rows[:, k.O_SETPOINT]
-    samples["feedforward"] = rows[:, k.O_FEEDFORWARD]
-    return samples
 
 
 class SimDevice(Device):
@@ -155,7 +139,7 @@ class SimDevice(Device):
         loop = motor.profile.controller.loop_rate_hz
         decimation = max(1, int(round(loop / rate_hz))) if rate_hz else 1
         steps = max(decimation, int(round(duration_s * loop / decimation)) * decimation)
-        samples = rows_to_samples(motor.run_steps(steps, decimation))
+        samples = samples_from_rows(motor.run_steps(steps, decimation))
         if motor.faults:
             raise DeviceFault(Fault(motor.faults), samples=samples)
         return samples

@@ -11,6 +11,7 @@ import struct
 
 import numpy as np
 
+from ..device.base import SAMPLE_DTYPE
 from .messages import (
     INFO_TEXT_FIELDS,
     WIRE_SAMPLE_DTYPE,
@@ -26,7 +27,6 @@ from .messages import (
     StreamEnd,
     StreamStatus,
 )
-from ..device.base import SAMPLE_DTYPE
 
 KIND_HEARTBEAT = 0x00
 KIND_REPLY = 0xA0

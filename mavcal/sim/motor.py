@@ -10,12 +10,29 @@ import math
 
 import numpy as np
 
+from ..device.base import SAMPLE_DTYPE
 from ..profiles import Profile
 from . import kernel as k
 from .unit import UnitTruth, draw_unit
 
-
 SETTLE_S = 3.0  # simulated seconds the unpowered rotor is left to come to rest before time zero
+
+
+def samples_from_rows(rows: np.ndarray) -> np.ndarray:
+    """Kernel output rows (``kernel.O_*``) -> device sample records of ``SAMPLE_DTYPE``:
+    the one conversion the in-process device and the protocol servers share."""
+    samples = np.empty(len(rows), SAMPLE_DTYPE)
+    samples["time_s"] = rows[:, k.O_TIME]
+    samples["angle_rad"] = rows[:, k.O_ANGLE]
+    samples["velocity_rad_s"] = rows[:, k.O_VELOCITY]
+    samples["effort"] = rows[:, k.O_EFFORT]
+    samples["current_a"] = rows[:, k.O_CURRENT]
+    samples["bus_voltage_v"] = rows[:, k.O_VBUS]
+    samples["temperature_c"] = rows[:, k.O_TEMP]
+    samples["faults"] = rows[:, k.O_FAULT].astype(np.uint32)
+    samples["setpoint_rad"] = rows[:, k.O_SETPOINT]
+    samples["feedforward"] = rows[:, k.O_FEEDFORWARD]
+    return samples
 
 
 class SimMotor:

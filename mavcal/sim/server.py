@@ -25,7 +25,6 @@ import numpy as np
 
 from .. import __version__
 from ..device.base import Fault
-from ..device.sim import rows_to_samples
 from ..protocol.messages import (
     CAPABILITY_BITS,
     PROTOCOL_VERSION,
@@ -45,7 +44,7 @@ from ..protocol.messages import (
     StreamStatus,
 )
 from . import kernel as k
-from .motor import SimMotor
+from .motor import SimMotor, samples_from_rows
 
 _KERNEL_MODES = {Mode.IDLE: k.MODE_IDLE, Mode.POSITION: k.MODE_POSITION, Mode.VELOCITY: k.MODE_VELOCITY,
                  Mode.EFFORT: k.MODE_EFFORT}
@@ -183,7 +182,7 @@ class SimFirmware:
         n = min(cycles // stream.decimation, stream.count - stream.sent)
         out: list[DeviceMessage] = []
         if n > 0:
-            samples = rows_to_samples(self.motor.run_steps(n * stream.decimation, stream.decimation))
+            samples = samples_from_rows(self.motor.run_steps(n * stream.decimation, stream.decimation))
             samples["faults"] |= self.firmware_faults
             for record in samples:
                 out.append(Sample(stream.tag, stream.sent, record))
@@ -251,7 +250,7 @@ class SimFirmware:
             m.set_effort(a["effort"])
         elif c is Command.GET_STATE:
             rows = m.run_steps(1) if self.speed is None else m.last_sample()[None, :]
-            record = rows_to_samples(rows)[-1]
+            record = samples_from_rows(rows)[-1]
             record["faults"] |= self.firmware_faults
             data = {"sample": record}
         elif c is Command.STREAM:

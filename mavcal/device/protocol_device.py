@@ -1,7 +1,7 @@
 """The host side of mavcal protocol v1, shared by the serial and CAN backends.
 
 :class:`ProtocolDevice` implements the whole :class:`~mavcal.device.base.Device` interface
-in terms of a :class:`Link` (send a host message, receive a device message with a timeout);
+in terms of a :class:`~mavcal.device.link.Link` (send a host message, receive a device message with a timeout);
 ``SerialLink`` and ``CanLink`` differ only in how messages become bytes or frames. Here
 live the behaviours every transport needs: tags and retries with backoff, the heartbeat
 that keeps the device's watchdog fed, stream reassembly with loss detection, table upload
@@ -18,7 +18,26 @@ from collections import Counter
 
 import numpy as np
 
-from ..device.base import (
+from ..errors import InputError
+from ..protocol.messages import (
+    CAPABILITY_BITS,
+    PROTOCOL_VERSION,
+    UNIT_CODES,
+    UNIT_NAMES,
+    Boot,
+    Command,
+    ErrorCode,
+    ErrorReply,
+    Heartbeat,
+    HostMessage,
+    Mode,
+    Reply,
+    Request,
+    Sample,
+    StreamEnd,
+    StreamStatus,
+)
+from .base import (
     SAMPLE_DTYPE,
     Capability,
     CompensationTable,
@@ -34,26 +53,7 @@ from ..device.base import (
     Fault,
     Gains,
 )
-from ..errors import InputError
-from .messages import (
-    CAPABILITY_BITS,
-    PROTOCOL_VERSION,
-    UNIT_CODES,
-    UNIT_NAMES,
-    Boot,
-    Command,
-    DeviceMessage,
-    ErrorCode,
-    ErrorReply,
-    Heartbeat,
-    HostMessage,
-    Mode,
-    Reply,
-    Request,
-    Sample,
-    StreamEnd,
-    StreamStatus,
-)
+from .link import DeviceReset, Link, TableCrcError
 
 _MODE_CODES = {
     ControlMode.IDLE: Mode.IDLE,
@@ -61,39 +61,6 @@ _MODE_CODES = {
     ControlMode.VELOCITY: Mode.VELOCITY,
     ControlMode.EFFORT: Mode.EFFORT,
 }
-
-
-class DeviceReset(DeviceDisconnected):
-    """The device restarted mid-run: its state (armed, mode, table) is gone. The link has
-    handshaken again, so the device can be used (and is disarmed), but the operation that
-    was running is aborted."""
-
-
-class TableCrcError(DeviceProtocolError):
-    """The device received a table chunk, or the whole table, whose CRC-32 did not match."""
-
-
-class Link(abc.ABC):
-    """A transport carrying protocol messages. ``send`` may be called from two threads."""
-
-    table_chunk_values: int  # float32 values per TABLE_CHUNK / TABLE_READ on this transport
-    max_stream_count: int = 2**32 - 1  # samples one STREAM request may ask for
-
-    @abc.abstractmethod
-    def send(self, message: HostMessage) -> None:
-        """Send one message; raise DeviceDisconnected if the link is gone."""
-
-    @abc.abstractmethod
-    def receive(self, timeout_s: float) -> DeviceMessage | None:
-        """The next device message, or None after ``timeout_s`` of silence (never blocks
-        longer). Raise DeviceDisconnected if the link is gone."""
-
-    @abc.abstractmethod
-    def close(self) -> None: ...
-
-    def noise(self) -> dict[str, int]:
-        """Counts of what the link dropped (corrupt frames, undecodable messages)."""
-        return {}
 
 
 class ProtocolDevice(Device):

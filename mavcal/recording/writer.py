@@ -1,0 +1,137 @@
+"""The incremental MCAP writer of a collection (layout: :mod:`mavcal.recording`)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, BinaryIO
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from .. import __version__
+from ..errors import InputError
+from .schema import (
+    _LOG_SCHEMA,
+    HOLD_FIELDS,
+    LOG_LEVELS,
+    PROFILE,
+    RECORD_DTYPE,
+    TRAVERSE_FIELDS,
+    _dumps,
+    _finite,
+    _object_schema,
+    _samples_schema,
+)
+
+if TYPE_CHECKING:
+    from .reader import Recording
+
+
+class RecordingWriter:
+    """Writes a recording incrementally; :meth:`close` (always call it, in a ``finally``)
+    writes the status record and the MCAP summary, so the file is valid after an abort."""
+
+    def __init__(self, path: str | Path, metadata: dict[str, Any], chunk_size: int = 1 << 20):
+        self.path = Path(path)
+        try:
+            self._file: BinaryIO = open(self.path, "wb")
+        except OSError as exc:
+            raise InputError(f"{self.path}: cannot write ({exc.strerror or exc})") from None
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile=PROFILE, library=f"mavcal {__version__}")
+        self._channels = {}
+        for topic, title, schema in (
+            ("/mavcal/samples", "mavcal.SampleBlock", _samples_schema()),
+            ("/mavcal/hold", "mavcal.HoldPoint", _object_schema("mavcal.HoldPoint", HOLD_FIELDS)),
+            ("/mavcal/sweep", "mavcal.SweepTraverse", _object_schema("mavcal.SweepTraverse", TRAVERSE_FIELDS)),
+            ("/mavcal/log", "foxglove.Log", _LOG_SCHEMA),
+        ):
+            schema_id = self._writer.register_schema(title, "jsonschema", _dumps(schema))
+            self._channels[topic] = self._writer.register_channel(topic, "json", schema_id)
+        self._writer.add_metadata("mavcal", {key: json.dumps(value) for key, value in metadata.items()})
+        self.time_offset_s = 0.0  # added to device time for MCAP log times (see begin_session)
+        self._last_log_ns = 0
+        self._closed = False
+
+    def add_plan(self, plan: dict[str, Any]) -> None:
+        """What the method derived from the start position (a ``mavcal.plan`` metadata record,
+        written once the motor is armed; the reader puts it under ``metadata["plan"]``)."""
+        self._writer.add_metadata("mavcal.plan", {"plan": json.dumps(plan)})
+
+    def begin_session(self, device_time_s: float) -> None:
+        """Make log times continue after what is already written, whatever the device clock says."""
+        if self._last_log_ns:
+            self.time_offset_s = self._last_log_ns / 1e9 + 1e-3 - device_time_s
+
+    def _add(self, topic: str, time_s: float, data: dict) -> None:
+        log_ns = max(0, int(round((time_s + self.time_offset_s) * 1e9)))
+        self._last_log_ns = max(self._last_log_ns, log_ns)
+        self._writer.add_message(self._channels[topic], log_time=log_ns, data=_dumps(data), publish_time=log_ns)
+
+    def write_samples(self, records: np.ndarray) -> None:
+        """One block message of ``RECORD_DTYPE`` records."""
+        if len(records) == 0:
+            return
+        block: dict[str, Any] = {"count": int(len(records))}
+        for name in RECORD_DTYPE.names:
+            column = records[name]
+            if column.dtype.kind == "f" and not np.isfinite(column).all():
+                # a device may not measure a value (an ODrive without thermistor: NaN temperature)
+                block[name] = [v if math.isfinite(v) else None for v in column.tolist()]
+            else:
+                block[name] = column.tolist()
+        self._add("/mavcal/samples", float(records["time_s"][0]), block)
+
+    def write_hold(self, summary: dict[str, Any]) -> None:
+        self._add("/mavcal/hold", float(summary["time_s"]), {k: _finite(v) for k, v in summary.items()})
+
+    def write_traverse(self, summary: dict[str, Any]) -> None:
+        self._add("/mavcal/sweep", float(summary["window_end_s"]), {k: _finite(v) for k, v in summary.items()})
+
+    def log(self, level: str, message: str, time_s: float) -> None:
+        """An event on ``/mavcal/log`` (``level``: debug, info, warning, error, fatal)."""
+        log_ns = max(0, int(round((time_s + self.time_offset_s) * 1e9)))
+        stamp = {"sec": log_ns // 1_000_000_000, "nsec": log_ns % 1_000_000_000}
+        self._add("/mavcal/log", time_s, {"timestamp": stamp, "level": LOG_LEVELS[level], "message": message,
+                                          "name": "mavcal", "file": "", "line": 0})
+
+    def copy_from(self, rec: "Recording") -> None:
+        """Re-write everything an earlier (interrupted) recording holds, for ``--resume``."""
+        sessions = np.unique(rec.samples["session"]) if len(rec.samples) else np.array([0])
+        for session in sessions:
+            part = rec.samples[rec.samples["session"] == session]
+            for start in range(0, len(part), 8192):
+                self.write_samples(part[start : start + 8192])
+        if rec.holds is not None:
+            for row in rec.holds.to_dict("records"):
+                self.write_hold({k: (v.item() if hasattr(v, "item") else v) for k, v in row.items()})
+        if rec.traverses is not None:
+            for row in rec.traverses.to_dict("records"):
+                self.write_traverse({k: (v.item() if hasattr(v, "item") else v) for k, v in row.items()})
+        for event in rec.events:
+            self._copy_event(event)
+        self._last_log_ns = max(self._last_log_ns, rec.last_log_ns)
+
+    def _copy_event(self, event: dict) -> None:
+        stamp = event.get("timestamp") or {"sec": 0, "nsec": 0}
+        log_ns = int(stamp["sec"]) * 1_000_000_000 + int(stamp["nsec"])
+        self._last_log_ns = max(self._last_log_ns, log_ns)
+        self._writer.add_message(self._channels["/mavcal/log"], log_time=log_ns, data=_dumps(event), publish_time=log_ns)
+
+    def close(self, status: dict[str, Any]) -> None:
+        """Write the status record (``complete`` true or false) and finish the file. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._writer.add_metadata("mavcal.status", {
+                "complete": "true" if status.get("complete") else "false",
+                "status": json.dumps(status, allow_nan=False, default=_finite),
+            })
+            self._writer.finish()
+        finally:
+            self._file.close()
+
+

@@ -1,0 +1,202 @@
+"""Building a :class:`~mavcal.table.lookup.LookupTable` from a cogging model: size, quantization
+and the error budget each choice costs."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from typing import Any, Callable
+
+import numpy as np
+
+from .. import __version__
+from ..device.base import CompensationTable
+from ..errors import InputError
+from ..model import CoggingModel
+from .lookup import (
+    DEFAULT_MAX_INTERP_ERROR,
+    DTYPES,
+    FLOAT32_EPS,
+    MAX_SIZE,
+    MIN_GRID_POINTS,
+    MIN_SIZE,
+    UNITS,
+    EffortConversion,
+    ErrorBudget,
+    LookupTable,
+    check_size,
+)
+
+
+def model_effort(model: CoggingModel, units: str, motor: EffortConversion) -> Callable[[np.ndarray], np.ndarray]:
+    """The model's cogging feedforward [units] as a function of angle [rad]."""
+    factor = motor.factor(model.effort_unit, units)
+    return lambda angle_rad: model.evaluate(angle_rad) * factor
+
+
+class _Grid:
+    """The model evaluated on dense grids of angles, each computed once."""
+
+    def __init__(self, effort: Callable[[np.ndarray], np.ndarray]):
+        self.effort = effort
+        self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def for_size(self, size: int) -> tuple[np.ndarray, np.ndarray, int]:
+        """(angles, model effort, points per table interval) with >= 8 points per interval."""
+        points = max(8 * size, MIN_GRID_POINTS)
+        if points not in self._cache:
+            angle = 2.0 * np.pi * np.arange(points) / points
+            self._cache[points] = (angle, self.effort(angle))
+        angle, effort = self._cache[points]
+        return angle, effort, points // size
+
+
+def _interpolation_error(grid: _Grid, size: int) -> tuple[float, float]:
+    """(max, rms) of linear interpolation between exact samples, against the model."""
+    angle, exact, step = grid.for_size(size)
+    err = CompensationTable(exact[::step]).evaluate(angle) - exact
+    return float(np.max(np.abs(err))), float(np.sqrt(np.mean(err**2)))
+
+
+def choose_size(grid: _Grid, target: float) -> int:
+    """The smallest power of two whose interpolation error stays within ``target``."""
+    size = MIN_SIZE
+    while size <= MAX_SIZE:
+        if _interpolation_error(grid, size)[0] <= target:
+            return size
+        size *= 2
+    worst = _interpolation_error(grid, MAX_SIZE)[0]
+    raise InputError(f"no table size up to {MAX_SIZE} meets the interpolation target {target:.3g} "
+                     f"(at {MAX_SIZE}: {worst:.3g}); raise --max-interp-error")
+
+
+def _float32_scale(scale: float) -> float:
+    """The scale as firmware holds it (float32), never smaller than asked (so the range fits)."""
+    s = np.float32(scale)
+    if float(s) < scale:
+        s = np.nextafter(s, np.float32(np.inf))
+    return float(s)
+
+
+def quantize(values: np.ndarray, dtype: str, scale: float | None = None) -> tuple[np.ndarray, float]:
+    """``values`` [units] -> (stored entries, scale [units/LSB]).
+
+    float32: stored as is, scale 1. Integers: symmetric range ``+-int_max``; ``scale=None``
+    picks the finest LSB that holds the range; a given ``scale`` that cannot hold it is an error.
+    """
+    storage = DTYPES[dtype]
+    peak = float(np.max(np.abs(values)))
+    if storage.int_max is None:
+        if scale is not None:
+            raise InputError("--scale applies to integer tables only (int16, int8)")
+        if peak > float(np.finfo(np.float32).max):
+            raise InputError(f"float32 cannot hold the table's range (+-{peak:.3g})")
+        return values.astype(storage.numpy), 1.0
+    if scale is None:
+        scale = _float32_scale(peak / storage.int_max)
+    elif not (math.isfinite(scale) and scale > 0.0):
+        raise InputError(f"--scale must be a positive number, got {scale!r}")
+    else:
+        scale = float(np.float32(scale))
+    counts = np.rint(values / scale)
+    if np.max(np.abs(counts)) > storage.int_max:
+        raise InputError(f"{dtype} with scale {scale:.6g} cannot hold the table's range +-{peak:.6g} "
+                         f"(largest entry {int(np.max(np.abs(counts)))} > {storage.int_max}; "
+                         f"needs scale >= {peak / storage.int_max:.6g})")
+    return counts.astype(storage.numpy), scale
+
+
+def _budget(table_values: np.ndarray, stored_values: np.ndarray, scale: float, dtype: str,
+            grid: _Grid, cogging_rms: float, target: float) -> ErrorBudget:
+    size = table_values.size
+    angle, exact, _ = grid.for_size(size)
+    interp_max, interp_rms = _interpolation_error(grid, size)
+    total = CompensationTable(stored_values).evaluate(angle) - exact
+    peak = float(np.max(np.abs(stored_values)))
+    max_step = float(np.max(np.abs(np.roll(stored_values, -1) - stored_values)))
+    # float path: angle -> turns -> index costs <= 3 float32 roundoffs of a turn (x size in
+    # index units, times the largest step between entries); interpolation and scaling <= 4 of the value.
+    float_eval = max_step * 3.0 * size * FLOAT32_EPS + 4.0 * FLOAT32_EPS * peak
+    return ErrorBudget(
+        cogging_rms=cogging_rms,
+        target=target,
+        interpolation_max=interp_max,
+        interpolation_rms=interp_rms,
+        quantization_max=float(np.max(np.abs(stored_values - table_values))),
+        float_evaluation_max=float_eval,
+        count_rounding_max=0.0 if DTYPES[dtype].int_max is None else 0.5 * scale,
+        total_max=float(np.max(np.abs(total))),
+        total_rms=float(np.sqrt(np.mean(total**2))),
+        grid_points=int(angle.size),
+    )
+
+
+def model_sha256(model: CoggingModel) -> str:
+    """Content hash of a model (its canonical JSON), independent of where the file lives."""
+    return hashlib.sha256(model.to_json().encode("utf-8")).hexdigest()
+
+
+def build_table(
+    model: CoggingModel,
+    size: int | str = "auto",
+    dtype: str = "float32",
+    units: str | None = None,
+    max_interp_error: float = DEFAULT_MAX_INTERP_ERROR,
+    scale: float | None = None,
+    bus_voltage_v: float | None = None,
+    phase_resistance_ohm: float | None = None,
+) -> LookupTable:
+    """Sample ``model`` into a firmware table.
+
+    ``size="auto"``: the smallest power of two whose linear-interpolation error (max over a
+    dense grid) is at most ``max_interp_error`` x the cogging RMS. ``units`` defaults to the
+    model's effort unit; converting needs kt (A <-> Nm) or bus voltage and phase resistance
+    (duty). ``scale`` fixes the LSB of an integer table [units]; by default the finest that
+    holds the range.
+    """
+    if dtype not in DTYPES:
+        raise InputError(f"dtype {dtype!r} is not one of {', '.join(DTYPES)}")
+    units = units or model.effort_unit
+    if units not in UNITS:
+        raise InputError(f"units {units!r} is not one of {', '.join(UNITS)}")
+    if not (math.isfinite(max_interp_error) and max_interp_error > 0.0):
+        raise InputError(f"--max-interp-error must be a positive fraction, got {max_interp_error!r}")
+    if not model.harmonics or model.rms() == 0.0:
+        raise InputError("the model has no cogging harmonics: there is nothing to put in a table")
+    motor = EffortConversion(model.kt_nm_per_a, bus_voltage_v, phase_resistance_ohm)
+    effort = model_effort(model, units, motor)
+    cogging_rms = model.rms() * motor.factor(model.effort_unit, units)
+    target = max_interp_error * cogging_rms
+    grid = _Grid(effort)
+    if size == "auto":
+        n = choose_size(grid, target)
+    else:
+        n = check_size(int(size))
+    _, exact, step = grid.for_size(n)
+    table_values = exact[::step]
+    stored, scale = quantize(table_values, dtype, scale)
+    budget = _budget(table_values, stored.astype(np.float64) * scale, scale, dtype, grid, cogging_rms, target)
+    provenance = {
+        "model_sha256": model_sha256(model),
+        "model": model.provenance,
+        "size_choice": "auto" if size == "auto" else "fixed",
+        "max_interp_error_fraction": max_interp_error,
+        "mavcal_version": __version__,
+    }
+    return LookupTable(stored=stored, dtype=dtype, scale=scale, units=units, frame=model.frame, motor=motor,
+                       budget=budget, quality=dict(model.quality), provenance=provenance)
+
+
+DEFAULT_MAX_TOTAL_ERROR = 0.02  # of cogging RMS: interpolation + quantization, worst case
+
+
+def build_smallest_table(model: CoggingModel, size: int | str = "auto", units: str | None = None,
+                         max_total_error: float = DEFAULT_MAX_TOTAL_ERROR, **options: Any) -> LookupTable:
+    """The table of fewest bytes whose total error (max over angle, interpolation plus
+    quantization) stays within ``max_total_error`` of the cogging RMS: the narrowest dtype
+    that meets it, at the auto (or given) size; float32 if none of the integers does."""
+    for dtype in sorted(DTYPES, key=lambda d: DTYPES[d].itemsize):
+        table = build_table(model, size=size, dtype=dtype, units=units, **options)
+        if dtype == "float32" or table.budget.total_max <= max_total_error * table.budget.cogging_rms:
+            return table
+    raise AssertionError("float32 always qualifies")  # pragma: no cover
