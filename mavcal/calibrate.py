@@ -20,6 +20,7 @@ from .device import Device
 from .export import write_table
 from .fileio import atomic_write
 from .model import CoggingModel
+from .preflight import preflight
 from .profiles import Profile
 from .progress import Progress
 from .recording import read_recording
@@ -45,6 +46,7 @@ class CalibrateSettings:
     verify: bool = True
     verify_settings: VerifySettings = field(default_factory=VerifySettings)
     report: bool = True
+    strict: bool = False  # pre-flight doubts (serial, frame cpr, effort limit) are errors, not warnings
     collect_overrides: dict[str, Any] = field(default_factory=dict)
 
 
@@ -125,8 +127,10 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     verified = None
     if settings.verify:
         progress.note("verify: compensation off, then on")
-        upload = table.to_compensation_table(device.info().effort_unit)
-        verified = verify_table(device, profile, upload, settings.verify_settings, outdir, progress)
+        checked = preflight(table, device.info(), profile, strict=settings.strict, source="calibration table")
+        for warning in checked.warnings:
+            progress.note(f"warning: {warning}")
+        verified = verify_table(device, profile, checked.upload, settings.verify_settings, outdir, progress)
         verified.save(outdir / "verify.json")
         files["verify"] = "verify.json"
 

@@ -19,9 +19,8 @@ import pandas as pd
 
 from .angles import AngleFrame
 from .errors import InputError
-from .waveform import Waveform
+from .waveform import EFFORT_UNITS, MAX_ABS_EFFORT, Waveform
 
-EFFORT_UNITS = ("A", "Nm", "duty")
 ANGLE_UNITS = ("rad", "deg", "rev", "counts")
 MAX_REVOLUTIONS = 1000.0  # |angle| beyond this many turns is not a plausible measurement
 MAX_SKIPPED_FRACTION = 0.5  # more rows with missing values than this and the file is rejected

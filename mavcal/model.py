@@ -12,6 +12,7 @@ in the recording's effort unit: the feedforward effort that cancels cogging at t
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ import numpy as np
 from .angles import AngleFrame
 from .errors import InputError
 from .fileio import atomic_write, check_document, read_json
+from .waveform import EFFORT_UNITS, MAX_ABS_EFFORT
 
 SCHEMA = "mavcal.cogging-model"
 VERSION = 1
@@ -42,6 +44,63 @@ class ModelHarmonic:
             "amplitude_stderr": _num(self.amplitude_stderr),
             "phase_stderr_rad": _num(self.phase_stderr_rad),
         }
+
+
+DIRECTIONS = ("both", "forward", "backward")
+# A table holds at most 65536 entries per revolution, so it represents orders below 32768.
+MAX_ORDER = 32768
+
+
+def _what(exc: Exception) -> str:
+    return f"missing field {exc}" if isinstance(exc, KeyError) else str(exc)
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _finite(value: Any, name: str) -> float:
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _effort(value: Any, name: str) -> float:
+    """An effort [effort unit]: finite and within +-MAX_ABS_EFFORT."""
+    x = _finite(value, name)
+    if abs(x) > MAX_ABS_EFFORT:
+        raise ValueError(f"{name} {x:g} is beyond +-{MAX_ABS_EFFORT:g} effort units")
+    return x
+
+
+def _optional(value: Any, name: str) -> float:
+    """A standard error: a finite number, or null for unknown (nan inside)."""
+    return float("nan") if value is None else _finite(value, name)
+
+
+def _count(value: Any, name: str) -> int | None:
+    if value is not None and not (_is_int(value) and value >= 1):
+        raise ValueError(f"{name} must be a positive integer or null, got {value!r}")
+    return value
+
+
+def _positive(value: Any, name: str) -> float | None:
+    if value is not None and _finite(value, name) <= 0:
+        raise ValueError(f"{name} must be positive or null, got {value!r}")
+    return None if value is None else float(value)
+
+
+def _harmonic(h: Any, i: int) -> ModelHarmonic:
+    name = f"harmonics[{i}]"
+    if not isinstance(h, dict):
+        raise ValueError(f"{name} must be an object")
+    order = h["order"]
+    if not (_is_int(order) and 1 <= order <= MAX_ORDER):
+        raise ValueError(f"{name}.order must be an integer in [1, {MAX_ORDER}], got {order!r}")
+    return ModelHarmonic(order=order, amplitude=_effort(h["amplitude"], f"{name}.amplitude"),
+                         phase_rad=_finite(h["phase_rad"], f"{name}.phase_rad"),
+                         amplitude_stderr=_optional(h.get("amplitude_stderr"), f"{name}.amplitude_stderr"),
+                         phase_stderr_rad=_optional(h.get("phase_stderr_rad"), f"{name}.phase_stderr_rad"))
 
 
 def _num(x: float) -> float | None:
@@ -103,37 +162,36 @@ class CoggingModel:
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "model") -> CoggingModel:
+        """A model from its JSON form; every field is checked (frame, units, integer orders,
+        finite values) and the first bad one is a one-line InputError naming it."""
         check_document(data, SCHEMA, VERSION, source, "cogging model")
         try:
-            harmonics = [
-                ModelHarmonic(
-                    order=int(h["order"]),
-                    amplitude=float(h["amplitude"]),
-                    phase_rad=float(h["phase_rad"]),
-                    amplitude_stderr=float("nan") if h.get("amplitude_stderr") is None else float(h["amplitude_stderr"]),
-                    phase_stderr_rad=float("nan") if h.get("phase_stderr_rad") is None else float(h["phase_stderr_rad"]),
-                )
-                for h in data["harmonics"]
-            ]
-            if any(h.order < 1 or not np.isfinite(h.amplitude) or not np.isfinite(h.phase_rad) for h in harmonics):
-                raise ValueError("harmonic orders must be >= 1 and values finite")
+            effort_unit = data["effort_unit"]
+            if effort_unit not in EFFORT_UNITS:
+                raise ValueError(f"effort_unit must be one of {', '.join(EFFORT_UNITS)}, got {effort_unit!r}")
+            if not isinstance(data["harmonics"], list):
+                raise ValueError("harmonics must be a list")
+            harmonics = [_harmonic(h, i) for i, h in enumerate(data["harmonics"])]
             motor = data.get("motor") or {}
+            directions = data.get("directions", "both")
+            if directions not in DIRECTIONS:
+                raise ValueError(f"directions must be one of {', '.join(DIRECTIONS)}, got {directions!r}")
             return cls(
                 harmonics=harmonics,
-                effort_unit=str(data["effort_unit"]),
+                effort_unit=effort_unit,
                 frame=AngleFrame.from_dict(data.get("angle_frame") or {}),
-                slots=motor.get("slots"),
-                poles=motor.get("poles"),
-                kt_nm_per_a=motor.get("kt_nm_per_a"),
-                mean_effort=float(data.get("mean_effort", 0.0)),
-                directions=str(data.get("directions", "both")),
+                slots=_count(motor.get("slots"), "motor.slots"),
+                poles=_count(motor.get("poles"), "motor.poles"),
+                kt_nm_per_a=_positive(motor.get("kt_nm_per_a"), "motor.kt_nm_per_a"),
+                mean_effort=_effort(data.get("mean_effort", 0.0), "mean_effort"),
+                directions=directions,
                 friction=dict(data.get("friction") or {}),
                 quality=dict(data.get("quality") or {}),
                 warnings=list(data.get("warnings") or []),
                 provenance=dict(data.get("provenance") or {}),
             )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise InputError(f"{source}: malformed model ({exc})") from None
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            raise InputError(f"{source}: malformed model ({_what(exc)})") from None
 
     @classmethod
     def load(cls, path: str | Path) -> CoggingModel:

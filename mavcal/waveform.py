@@ -12,6 +12,11 @@ import numpy as np
 
 from .angles import AngleFrame
 
+EFFORT_UNITS = ("A", "Nm", "duty")
+# |effort| beyond this in any effort unit (A, Nm, duty) is no measurement of a small motor: inputs
+# and models holding one are refused, so squares and sums of efforts stay finite.
+MAX_ABS_EFFORT = 1e6
+
 
 @dataclass
 class Waveform:

@@ -35,9 +35,11 @@ from .options import profile_for_device
 @click.option("--require-reduction", type=click.FloatRange(0, 100), default=80.0, show_default=True,
               help="Verification passes at this RMS ripple reduction [%].")
 @click.option("--report/--no-report", default=True, show_default=True, help="Write report.html with plots.")
+@click.option("--strict", is_flag=True, help="Before verification, refuse (not just warn about) a table whose "
+                                            "serial, frame or effort limit cannot be confirmed.")
 @click.option("--quiet", is_flag=True, help="No progress display.")
 def command(device_url, profile, outdir, method, until_converged, formats, dtype, size, name, verify,
-            verify_points, require_reduction, report, quiet) -> None:
+            verify_points, require_reduction, report, strict, quiet) -> None:
     """Calibrate a motor end to end and print a summary table.
 
     Writes OUTPUT/recording.mcap, model.json, table.h/.json/.csv/.bin, verify.json,
@@ -50,7 +52,7 @@ def command(device_url, profile, outdir, method, until_converged, formats, dtype
             raise click.BadParameter("must be a power of two or auto", param_hint="--size") from None
     settings = CalibrateSettings(
         method=method, until_converged=until_converged, formats=tuple(formats) or CalibrateSettings.formats,
-        size=size, dtype=dtype, name=name, verify=verify, report=report,
+        size=size, dtype=dtype, name=name, verify=verify, report=report, strict=strict,
         verify_settings=VerifySettings(points=verify_points, require_reduction_percent=require_reduction),
     )
     motor = profile_for_device(device_url, profile)

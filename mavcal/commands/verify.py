@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from ..device import open_device
+from ..preflight import preflight
 from ..progress import make_progress
 from ..table import load_table
 from ..verify import (
@@ -56,10 +57,12 @@ def print_verify(result: VerifyResult, echo=click.echo) -> None:
 @click.option("--keep/--restore", default=True, show_default=True,
               help="On a pass, leave the table enabled (--keep) or put the previous compensation back.")
 @click.option("--record-dir", type=click.Path(file_okay=False), help="Keep the verification recordings here.")
+@click.option("--strict", is_flag=True, help="Refuse a table fitted on another device (serial) or without a "
+                                            "checkable frame or effort limit, instead of warning.")
 @click.option("--quiet", is_flag=True, help="No progress display.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
 def command(table_path, device_url, profile, output, points, require_reduction, sweep, sweep_speed, keep,
-            record_dir, quiet, as_json) -> None:
+            record_dir, strict, quiet, as_json) -> None:
     """Upload TABLE.json to the device, measure ripple with compensation off and on, report.
 
     Exit 5 when the reduction misses --require-reduction; the device's previous compensation
@@ -74,9 +77,11 @@ def command(table_path, device_url, profile, output, points, require_reduction, 
         workdir = Path(record_dir) if record_dir else Path(scratch)
         workdir.mkdir(parents=True, exist_ok=True)
         with open_device(device_url) as device:
-            upload = table.to_compensation_table(device.info().effort_unit)
+            checked = preflight(table, device.info(), motor, strict=strict, source=table_path)
+            for warning in checked.warnings:
+                click.echo(f"warning: {warning}", err=True)
             try:
-                result = verify_table(device, motor, upload, settings, workdir, progress)
+                result = verify_table(device, motor, checked.upload, settings, workdir, progress)
             finally:
                 progress.close()
     if output:

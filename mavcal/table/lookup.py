@@ -28,6 +28,12 @@ MAX_SIZE = 65536  # 256 kB as float32: larger than any motor-driver table needs
 DEFAULT_MAX_INTERP_ERROR = 0.01  # of cogging RMS
 MIN_GRID_POINTS = 65536  # dense grid per revolution the errors are measured on
 FLOAT32_EPS = 2.0**-24  # unit roundoff of float32
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def _is_real(value: Any) -> bool:
+    """A JSON number (not a bool, not a string); NaN and inf included, checked separately."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -255,22 +261,33 @@ class LookupTable:
             if units not in UNITS:
                 raise ValueError(f"units {units!r} is not one of {', '.join(UNITS)}")
             storage = DTYPES[dtype]
-            raw = np.asarray(data["values"], dtype=np.float64)
+            values = data["values"]
+            if not isinstance(values, list) or not all(_is_real(v) for v in values):
+                raise ValueError("values must be a list of numbers")
+            raw = np.asarray(values, dtype=np.float64)
             check_size(raw.size)
-            if raw.ndim != 1 or raw.size != int(data["size"]):
+            if raw.size != data["size"]:
                 raise ValueError(f"size {data['size']} but {raw.size} values")
-            if storage.int_max is not None and (np.any(raw != np.rint(raw)) or np.any(np.abs(raw) > storage.int_max)):
+            bad = np.flatnonzero(~np.isfinite(raw) | (np.abs(raw) > (storage.int_max or FLOAT32_MAX)))
+            if bad.size:
+                raise ValueError(f"values[{bad[0]}] is {raw[bad[0]]!r}: not a finite {dtype} value")
+            if storage.int_max is not None and np.any(raw != np.rint(raw)):
                 raise ValueError(f"values are not {dtype} integers within +-{storage.int_max}")
-            scale = float(data["scale"])
-            if not (math.isfinite(scale) and scale > 0.0):
-                raise ValueError("scale must be a positive number")
+            scale = data["scale"]
+            if not (_is_real(scale) and 0.0 < scale and (storage.int_max or 1) * scale <= FLOAT32_MAX):
+                raise ValueError(f"scale must be a positive number within float32 range, got {scale!r}")
+            scale = float(scale)
+            motor = EffortConversion(**(data.get("motor") or {}))
+            for name, value in asdict(motor).items():
+                if value is not None and not (_is_real(value) and math.isfinite(value) and value > 0):
+                    raise ValueError(f"motor.{name} must be a positive number or null, got {value!r}")
             table = cls(
                 stored=raw.astype(storage.numpy),
                 dtype=dtype,
                 scale=scale,
                 units=units,
                 frame=AngleFrame.from_dict(data.get("angle_frame") or {}),
-                motor=EffortConversion(**(data.get("motor") or {})),
+                motor=motor,
                 budget=ErrorBudget(**data["error_budget"]),
                 quality=dict(data.get("quality") or {}),
                 provenance=dict(data.get("provenance") or {}),
@@ -278,8 +295,8 @@ class LookupTable:
             crc = int(data["crc32"])
         except InputError as exc:
             raise InputError(f"{source}: {exc}") from None
-        except (KeyError, TypeError, ValueError) as exc:
-            raise InputError(f"{source}: malformed table ({exc})") from None
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            raise InputError(f"{source}: malformed table ({f'missing field {exc}' if isinstance(exc, KeyError) else exc})") from None
         if crc != table.crc32:
             raise InputError(f"{source}: crc32 mismatch (file says 0x{crc:08x}, values give 0x{table.crc32:08x}): corrupt or edited table")
         return table
