@@ -18,7 +18,7 @@ from .analysis.sweep import MotorConstants
 from .collect import HoldSettings, SweepSettings, collect
 from .device import Device
 from .export import write_table
-from .fileio import atomic_write
+from .fileio import atomic_write, make_dir
 from .model import CoggingModel
 from .preflight import preflight
 from .profiles import Profile
@@ -100,8 +100,7 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     """Run the whole chain on an open device; returns what each stage produced."""
     progress = progress or Progress()
     started = time.monotonic()
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
+    outdir = make_dir(outdir)
     files: dict[str, str] = {}
 
     recording_path = outdir / "recording.mcap"

@@ -18,7 +18,7 @@ def atomic_write(path: str | Path, data: bytes | str) -> Path:
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
     except OSError as exc:
-        raise InputError(f"{path}: cannot write ({exc.strerror or exc})") from None
+        raise write_error(path, exc) from None
     try:
         umask = os.umask(0)
         os.umask(umask)
@@ -30,23 +30,57 @@ def atomic_write(path: str | Path, data: bytes | str) -> Path:
         os.replace(tmp, path)
     except OSError as exc:
         Path(tmp).unlink(missing_ok=True)
-        raise InputError(f"{path}: cannot write ({exc.strerror or exc})") from None
+        raise write_error(path, exc) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
 
 
-def read_json(path: str | Path, what: str):
-    """Parse the JSON file ``path``; a missing or unreadable file is a one-line InputError
-    naming the file and ``what`` it should have been."""
+MAX_JSON_DEPTH = 64  # mavcal's documents nest a few levels; far deeper is a hostile or broken file
+
+
+def write_error(path: str | Path, exc: OSError) -> InputError:
+    """The one-line error for a file or directory that cannot be written: path and OS reason."""
+    return InputError(f"{path}: cannot write ({exc.strerror or exc})")
+
+
+def make_dir(path: str | Path) -> Path:
+    """``mkdir -p`` with a one-line InputError (read-only file system, permission...)."""
     path = Path(path)
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise write_error(path, exc) from None
+    return path
+
+
+def read_json(path: str | Path, what: str):
+    """Parse the JSON file ``path``; a missing or unreadable file, or one nested deeper than
+    MAX_JSON_DEPTH, is a one-line InputError naming the file and ``what`` it should have been."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
+    except RecursionError:
+        raise InputError(f"{path}: not a readable {what} (nested deeper than {MAX_JSON_DEPTH} levels)") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"{path}: not a readable {what} ({exc})") from None
+    if json_depth(data) > MAX_JSON_DEPTH:
+        raise InputError(f"{path}: not a readable {what} (nested deeper than {MAX_JSON_DEPTH} levels)")
+    return data
+
+
+def json_depth(data) -> int:
+    """Nesting depth of parsed JSON (a scalar is 0, ``[1]`` is 1), without recursion."""
+    depth, level = 0, [data]
+    while True:
+        containers = [node for node in level if isinstance(node, (dict, list))]
+        if not containers:
+            return depth
+        depth += 1
+        level = [child for node in containers for child in (node.values() if isinstance(node, dict) else node)]
 
 
 def check_document(data, schema: str, version: int, source: str, what: str) -> None:

@@ -94,13 +94,21 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
         if previous.complete:
             return _summary(previous, path, device_time_s=0.0, reason="already complete")
     state = device.read_state()
-    if previous is None:
-        writer = RecordingWriter(path, _metadata(profile, info, settings, float(state["time_s"])))
-        session = 0
-    else:
-        writer = RecordingWriter(path.with_name(f".{path.name}.resume.tmp"), previous.metadata)
-        writer.copy_from(previous)
-        session = int(previous.samples["session"].max()) + 1 if len(previous.samples) else 1
+    # Written beside ``path`` and renamed over it at the end: a file already at ``path`` (--force,
+    # --resume) is replaced only by a finished recording, or an interrupted one that continues it.
+    scratch = path.with_name(f".{path.name}.tmp")
+    replaces = path.exists() and not (previous is not None and source.resolve() == path.resolve())
+    try:
+        if previous is None:
+            writer = RecordingWriter(scratch, _metadata(profile, info, settings, float(state["time_s"])))
+            session = 0
+        else:
+            writer = RecordingWriter(scratch, previous.metadata)
+            writer.copy_from(previous)
+            session = int(previous.samples["session"].max()) + 1 if len(previous.samples) else 1
+    except OSError as exc:
+        _discard(scratch)
+        raise _write_error(path, exc) from None
     writer.begin_session(float(state["time_s"]))
     rec = Recorder(device, writer, settings.limits, info.effort_unit, settings.sample_rate_hz, session)
     holds = [] if previous is None or previous.holds is None else previous.holds.to_dict("records")
@@ -121,6 +129,7 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
         rec.log("info", text)
         progress.note(text)
 
+    write_failure: OSError | None = None
     try:
         rec.log("info", f"{'resumed' if previous else 'started'} {settings.name} collection, session {session}: "
                         f"{info.vendor} {info.model} serial {info.serial_number}")
@@ -156,8 +165,13 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
         raise
     except MavcalError as exc:
         status = {"complete": False, "reason": f"{type(exc).__name__}: {exc}"}
-        exc.args = (f"{exc}; {path} kept, incomplete (continue with --resume)",)
+        kept = _incomplete_path(path) if replaces else path
+        exc.args = (f"{exc}; {kept} kept, incomplete (continue with --resume {kept})"
+                    + (f"; {path} is unchanged" if replaces else ""),)
         raise
+    except OSError as exc:  # the backends turn link errors into DeviceError: this is the recording's file
+        status = {"complete": False, "reason": f"cannot write the recording ({exc.strerror or exc})"}
+        write_failure = exc
     except BaseException as exc:
         status = {"complete": False, "reason": f"{type(exc).__name__}: {exc}"}
         raise
@@ -165,14 +179,22 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
         try:
             device.disarm()
         finally:
-            rec.flush()
-            if not status["complete"]:
-                rec.log("error", f"collection stopped: {status['reason']}; motor disarmed")
-            status.update(converged=converged, device_time_s=rec.device_time_s,
-                          convergence=convergence.changes if convergence else [])
-            writer.close(status)
-            if previous is not None:
-                os.replace(writer.path, path)
+            try:
+                rec.flush()
+                if not status["complete"]:
+                    rec.log("error", f"collection stopped: {status['reason']}; motor disarmed")
+                status.update(converged=converged, device_time_s=rec.device_time_s,
+                              convergence=convergence.changes if convergence else [])
+                writer.close(status)
+            except OSError as exc:
+                write_failure = write_failure or exc
+            if write_failure is not None:
+                writer.abandon()
+                _discard(scratch)
+            else:
+                os.replace(scratch, path if status["complete"] or not replaces else _incomplete_path(path))
+    if write_failure is not None:
+        raise _write_error(path, write_failure) from None
     bad = [{"point": int(h["point"]), "direction": int(h["direction"]), "pass": int(h["pass"]),
             "commanded_rad": float(h["commanded_rad"])} for h in holds if not h["ok"]]
     return CollectSummary(
@@ -181,6 +203,23 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
         total_device_time_s=rec.device_time_s + (previous.device_time_s if previous is not None else 0.0),
         planned=int(plan["planned"]), finished=len(holds) if settings.name == "hold" else len(traverses),
         bad_points=bad, convergence=list(convergence.changes if convergence else []), sessions=session + 1)
+
+
+def _incomplete_path(path: Path) -> Path:
+    """Where an interrupted collection goes when a finished recording at ``path`` must stay."""
+    return path.with_name(f"{path.stem}.incomplete{path.suffix}")
+
+
+def _discard(scratch: Path) -> None:
+    try:
+        scratch.unlink(missing_ok=True)
+    except OSError:
+        pass
+
+
+def _write_error(path: Path, exc: OSError) -> InputError:
+    kept = f"{path} is unchanged" if path.exists() else f"nothing was written to {path}"
+    return InputError(f"{path}: cannot write the recording ({exc.strerror or exc}); motor disarmed, {kept}")
 
 
 def _new_plan(settings: Settings, position_rad: float) -> dict[str, Any]:

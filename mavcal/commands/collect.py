@@ -67,7 +67,7 @@ COMMON_FLAGS = {"method": "--method", "directions": "--directions", "until_conve
 @click.option("--temperature-limit", type=float, default=None, help="Abort above this winding temperature, degC [the profile's].")
 @click.option("--resume", "resume_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Continue this interrupted recording (its own settings) without redoing finished points.")
-@click.option("--force", is_flag=True, help="Overwrite an existing output recording.")
+@click.option("--force", is_flag=True, help="Replace an existing output recording (only once the new one is complete).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress output.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout.")
 @click.pass_context

@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from ..device import open_device
+from ..fileio import make_dir
 from ..preflight import preflight
 from ..progress import make_progress
 from ..table import load_table
@@ -74,8 +75,7 @@ def command(table_path, device_url, profile, output, points, require_reduction, 
                               sweep_speed_rad_s=sweep_speed, sweep=sweep, keep=keep)
     progress = make_progress(quiet or as_json, sys.stderr)
     with tempfile.TemporaryDirectory(prefix="mavcal-verify-") as scratch:
-        workdir = Path(record_dir) if record_dir else Path(scratch)
-        workdir.mkdir(parents=True, exist_ok=True)
+        workdir = make_dir(record_dir) if record_dir else Path(scratch)
         with open_device(device_url) as device:
             checked = preflight(table, device.info(), motor, strict=strict, source=table_path)
             for warning in checked.warnings:

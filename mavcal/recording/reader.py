@@ -235,7 +235,7 @@ def read_recording(path: str | Path, *, recover: bool = False) -> Recording:
         metadata["method"]["name"]
         metadata["device"]
         metadata["profile"]["profile"]["name"]
-    except (KeyError, TypeError, json.JSONDecodeError) as exc:
+    except (KeyError, TypeError, RecursionError, json.JSONDecodeError) as exc:
         raise InputError(f"{path}: malformed mavcal metadata ({exc})") from None
     truncated = not ended or "mavcal.status" not in meta
     if truncated and not recover:

@@ -11,7 +11,6 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from .. import __version__
-from ..errors import InputError
 from .schema import (
     _LOG_SCHEMA,
     HOLD_FIELDS,
@@ -35,10 +34,7 @@ class RecordingWriter:
 
     def __init__(self, path: str | Path, metadata: dict[str, Any], chunk_size: int = 1 << 20):
         self.path = Path(path)
-        try:
-            self._file: BinaryIO = open(self.path, "wb")
-        except OSError as exc:
-            raise InputError(f"{self.path}: cannot write ({exc.strerror or exc})") from None
+        self._file: BinaryIO = open(self.path, "wb")  # an OSError is the caller's to report (it knows the target)
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile=PROFILE, library=f"mavcal {__version__}")
         self._channels = {}
@@ -119,6 +115,14 @@ class RecordingWriter:
         log_ns = int(stamp["sec"]) * 1_000_000_000 + int(stamp["nsec"])
         self._last_log_ns = max(self._last_log_ns, log_ns)
         self._writer.add_message(self._channels["/mavcal/log"], log_time=log_ns, data=_dumps(event), publish_time=log_ns)
+
+    def abandon(self) -> None:
+        """Close the file without finishing it (writing failed: the caller deletes it)."""
+        self._closed = True
+        try:
+            self._file.close()
+        except OSError:
+            pass
 
     def close(self, status: dict[str, Any]) -> None:
         """Write the status record (``complete`` true or false) and finish the file. Idempotent."""
