@@ -9,6 +9,7 @@ missing values are skipped and reported in ``waveform.metadata["notes"]``.
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import io
 import math
@@ -28,6 +29,11 @@ _MCAP_MAGIC = b"\x89MCAP0\r\n"
 _NPY_MAGIC = b"\x93NUMPY"
 _ANGLE_COLUMNS = {"angle_rad": "rad", "angle_deg": "deg", "angle_rev": "rev", "angle_counts": "counts", "angle": None}
 _OPTIONAL = ("time_s", "velocity_rad_s", "temperature_c", "effort_std", "n_samples")
+_MISSING_WORDS = ["", "nan", "NaN", "NAN", "na", "NA", "null", "NULL", "Null", "none", "None", "NONE"]
+# |value| beyond these is no measurement (and would overflow the fit's sums): an error naming the row.
+# Angles have their own, unit-dependent bound (MAX_REVOLUTIONS).
+_BOUNDS = {"effort": MAX_ABS_EFFORT, "effort_std": MAX_ABS_EFFORT, "time_s": 1e11, "velocity_rad_s": 1e5,
+           "temperature_c": 1e4, "n_samples": 1e12}
 
 
 def read_input(path: str | Path, *, angle_unit: str | None = None, cpr: int | None = None,
@@ -102,6 +108,7 @@ def read_npy(path: str | Path, *, cpr: int | None = None, effort_unit: str = "A"
     path = Path(path)
     _check_effort_unit(effort_unit)
     raw = _read_bytes(path)
+    _check_npy_header(path, raw)
     try:
         values = np.load(io.BytesIO(raw), allow_pickle=False)
     except ValueError as exc:
@@ -120,13 +127,38 @@ def read_npy(path: str | Path, *, cpr: int | None = None, effort_unit: str = "A"
     if cpr is not None and (cpr < n or cpr % n):
         raise InputError(f"{path}: --cpr {cpr} is not a multiple of the {n} map entries")
     values = values.astype(float)
-    if np.isinf(values).any():
-        raise InputError(f"{path}: entry {int(np.flatnonzero(np.isinf(values))[0])} is infinite")
+    extreme = np.flatnonzero(np.abs(values) > MAX_ABS_EFFORT)  # inf too; NaN is missing
+    if extreme.size:
+        value = values[extreme[0]]
+        reason = "infinite" if np.isinf(value) else f"{value:g}, beyond +-{MAX_ABS_EFFORT:g}"
+        raise InputError(f"{path}: entry {int(extreme[0])} is {reason}")
     angle = 2.0 * math.pi * np.arange(n) / n
     keep, notes = _drop_missing(path, np.isnan(values), "entries")
     return Waveform(angle_rad=angle[keep], direction=np.ones(int(keep.sum()), np.int8), effort=values[keep],
                     effort_unit=effort_unit, kind="map", source=str(path), frame=AngleFrame(cpr=cpr),
                     metadata={"sha256": _sha256(raw), "notes": notes, "method": "map"})
+
+
+def _check_npy_header(path: Path, raw: bytes) -> None:
+    """The header's shape and dtype must describe exactly the bytes that follow it: checked
+    before numpy allocates what a (damaged or hostile) header claims."""
+    handle = io.BytesIO(raw)
+    try:
+        version = np.lib.format.read_magic(handle)
+        read_header = {(1, 0): np.lib.format.read_array_header_1_0,
+                       (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+        if read_header is None:
+            raise ValueError(f"format version {version[0]}.{version[1]} is not supported")
+        shape, _fortran_order, dtype = read_header(handle)
+    except (ValueError, SyntaxError, TypeError, EOFError) as exc:
+        raise InputError(f"{path}: not a readable .npy file ({str(exc).splitlines()[0]})") from None
+    if dtype.hasobject:
+        raise InputError(f"{path}: holds Python objects, not a numeric array")
+    claimed = math.prod(shape) * dtype.itemsize
+    present = len(raw) - handle.tell()
+    if claimed != present:
+        raise InputError(f"{path}: the .npy header claims shape {shape} of {dtype} ({claimed} bytes) but the "
+                         f"file holds {present} bytes of data: truncated or corrupt")
 
 
 # --- CSV ----------------------------------------------------------------------------------
@@ -141,37 +173,35 @@ def read_csv(path: str | Path, *, angle_unit: str | None = None, cpr: int | None
     if angle_unit is not None and angle_unit not in ANGLE_UNITS:
         raise InputError(f"angle unit must be one of {', '.join(ANGLE_UNITS)} (got {angle_unit!r})")
     raw = _read_bytes(path)
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a text (CSV) file") from None
-    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
-    if not lines:
-        raise InputError(f"{path}: empty file (no header, no data)")
-    sep = next((s for s in (",", "\t", ";") if s in lines[0]), r"\s+")
-    try:
-        table = pd.read_csv(io.StringIO(text), sep=sep, comment="#", dtype=str, keep_default_na=False,
-                            skip_blank_lines=True, engine="python", skipinitialspace=True)
-    except (pd.errors.ParserError, ValueError) as exc:
-        raise InputError(f"{path}: not a readable CSV table ({str(exc).splitlines()[0]})") from None
-    table.columns = [str(c).strip().lower() for c in table.columns]
-    if all(_is_number(c) for c in table.columns):
+    header, sep = _header(path, raw)
+    if all(_is_number(c) for c in header):
         raise InputError(f"{path}: no header row (the first line is numbers); name the columns, "
                          "e.g. angle_rad,direction,effort")
-    angle_column, unit = _angle_column(path, table.columns, angle_unit)
+    angle_column, unit = _angle_column(path, header, angle_unit)
     for required in ("direction", "effort"):
-        if required not in table.columns:
-            raise InputError(f"{path}: missing column {required!r} (found: {', '.join(table.columns)})")
+        if required not in header:
+            raise InputError(f"{path}: missing column {required!r} (found: {', '.join(header)})")
+    used = [angle_column, "direction", "effort", *[c for c in _OPTIONAL if c in header]]
+    try:  # pandas' C parser: numeric columns come back as float64 at once; the rest is checked below
+        table = pd.read_csv(io.BytesIO(raw), sep=sep, comment="#", header=0, names=header, usecols=used,
+                            encoding="utf-8-sig", skip_blank_lines=True, skipinitialspace=True,
+                            keep_default_na=False, na_values=_MISSING_WORDS, index_col=False, engine="c")
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a text (CSV) file") from None
+    except (pd.errors.ParserError, ValueError) as exc:
+        raise InputError(f"{path}: not a readable CSV table ({str(exc).splitlines()[0]})") from None
     if table.empty:
         raise InputError(f"{path}: header only, no data rows")
-    used = [angle_column, "direction", "effort", *[c for c in _OPTIONAL if c in table.columns]]
     data = {c: _numbers(path, table[c], c) for c in used}
     missing = np.zeros(len(table), bool)
     for c, column in data.items():
         missing |= np.isnan(column)
-        if np.isinf(column).any():
-            raise InputError(f"{path}: data row {int(np.flatnonzero(np.isinf(column))[0]) + 1}: "
-                             f"{c} is infinite")
+        bound = _BOUNDS.get(c)
+        outside = np.flatnonzero(np.isinf(column) if bound is None else (np.abs(column) > bound))
+        if outside.size:
+            value = column[outside[0]]
+            reason = "is infinite" if np.isinf(value) else f"{value:g} is beyond +-{bound:g}"
+            raise InputError(f"{path}: data row {int(outside[0]) + 1}: {c} {reason}")
     keep, notes = _drop_missing(path, missing, "rows")
     data = {c: v[keep] for c, v in data.items()}
     direction = data["direction"]
@@ -219,11 +249,44 @@ def _angle_column(path: Path, columns, angle_unit: str | None) -> tuple[str, str
     return column, unit
 
 
+def _header(path: Path, raw: bytes) -> tuple[list[str], str]:
+    """The column names (stripped, lower case) and the separator, from the first line that is
+    neither blank nor a comment. Names are case-insensitive, so a repeated one is an error."""
+    start = 0
+    while start < len(raw):
+        end = raw.find(b"\n", start)
+        end = len(raw) if end < 0 else end
+        line = raw[start:end]
+        if line.strip() and not line.lstrip().startswith(b"#"):
+            break
+        start = end + 1
+    else:
+        raise InputError(f"{path}: empty file (no header, no data)")
+    try:
+        text = line.decode("utf-8-sig").strip()
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a text (CSV) file") from None
+    sep = next((s for s in (",", "\t", ";") if s in text), None)
+    cells = next(csv.reader([text], delimiter=sep, skipinitialspace=True)) if sep else text.split()
+    names = [c.strip().lower() for c in cells]
+    seen: set[str] = set()
+    for name in names:
+        if name in seen:
+            raise InputError(f"{path}: column {name!r} appears twice (column names are case-insensitive)")
+        seen.add(name)
+    return names, sep or r"\s+"
+
+
 def _numbers(path: Path, column: pd.Series, name: str) -> np.ndarray:
-    """Floats of a text column; empty cells and NaN are missing (nan), anything else is an error."""
-    text = column.str.strip()
+    """Floats of a column: a numeric column as it is; in a text column empty cells and NaN are
+    missing (nan) and anything else that is not a number is an error naming the row."""
+    if column.dtype.kind in "fiu":
+        return column.to_numpy(dtype=float)
+    if column.dtype.kind == "b":
+        raise InputError(f"{path}: data row 1: {name} {column.iloc[0]!r} is not a number")
+    text = column.astype(object).where(column.notna(), "").astype(str).str.strip()
     values = pd.to_numeric(text, errors="coerce").to_numpy(dtype=float)
-    missing_words = text.str.lower().isin(["", "nan", "na", "null", "none"])
+    missing_words = text.str.lower().isin(["", *{w.lower() for w in _MISSING_WORDS}])
     bad = np.flatnonzero(np.isnan(values) & ~missing_words.to_numpy())
     if bad.size:
         raise InputError(f"{path}: data row {bad[0] + 1}: {name} {text.iloc[bad[0]]!r} is not a number")
