@@ -87,7 +87,11 @@ def read_recording_waveform(path: str | Path) -> Waveform:
         raise InputError(message if str(path) in message or path.name in message else f"{path}: {message}") from None
     except Exception as exc:  # a damaged file can fail anywhere inside the MCAP library
         raise InputError(f"{path}: not a readable mavcal recording ({type(exc).__name__}: {exc})") from None
-    notes = list(waveform.metadata.get("notes", []))
+    # docs/recording.md: a value the device could not measure is null (NaN here); such points are skipped
+    unmeasured = ~(np.isfinite(waveform.angle_rad) & np.isfinite(waveform.effort))
+    keep, skipped = _drop_missing(path, unmeasured, "points" if waveform.kind == "hold" else "samples")
+    waveform = waveform.subset(keep)
+    notes = list(waveform.metadata.get("notes", [])) + skipped
     if not rec.complete:
         notes.append(f"{path.name}: recording is incomplete (collection was interrupted): fitting the "
                      f"{len(waveform)} points it has")

@@ -6,7 +6,7 @@ Every source (mavcal MCAP recordings of holds or sweeps, CSV from a torque senso
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -47,7 +47,7 @@ class Waveform:
         self.direction = np.asarray(self.direction, dtype=np.int8)
         self.effort = np.asarray(self.effort, dtype=float)
         n = self.angle_rad.size
-        for name in ("direction", "effort", "time_s", "velocity_rad_s", "effort_std", "n_samples", "temperature_c"):
+        for name in _PER_SAMPLE[1:]:
             value = getattr(self, name)
             if value is not None and np.asarray(value).shape != (n,):
                 raise ValueError(f"waveform {name} has {np.asarray(value).size} entries, angle has {n}")
@@ -58,3 +58,13 @@ class Waveform:
     @property
     def directions(self) -> set[int]:
         return set(np.unique(self.direction).tolist())
+
+    def subset(self, keep: np.ndarray) -> Waveform:
+        """The samples where the boolean mask ``keep`` is true (every per-sample array cut alike)."""
+        arrays = {name: None if getattr(self, name) is None else np.asarray(getattr(self, name))[keep]
+                  for name in _PER_SAMPLE}
+        return replace(self, **arrays)
+
+
+_PER_SAMPLE = ("angle_rad", "direction", "effort", "time_s", "velocity_rad_s", "effort_std", "n_samples",
+               "temperature_c")

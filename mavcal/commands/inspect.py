@@ -16,14 +16,16 @@ from ..recording import read_recording
 def command(recording: Path, as_json: bool) -> None:
     """Summarize an MCAP recording: points, directions, coverage, bad points, times.
 
-    A truncated recording (the collecting process was killed) is shown with what it holds.
+    A truncated recording (the collecting process was killed) is shown with what it holds; a
+    corrupt one (damaged inside a finished file) with what was skipped.
     """
     rec = read_recording(recording, recover=True)
     info = rec.summary()
     if as_json:
         click.echo(json.dumps(info, indent=2))
         return
-    state = "complete" if info["complete"] else ("TRUNCATED" if rec.truncated else "INCOMPLETE")
+    state = ("CORRUPT" if rec.damage else "complete" if info["complete"]
+             else "TRUNCATED" if rec.truncated else "INCOMPLETE")
     dev = info["device"]
     lines = [
         f"{info['file']}: {info['method']} recording, {state} ({info['status']})",
@@ -31,9 +33,12 @@ def command(recording: Path, as_json: bool) -> None:
         f"  device       {dev['vendor']} {dev['model']}, serial {dev['serial_number']}, firmware {dev['firmware']}, "
         f"cpr {dev['cpr']}",
     ]
+    if rec.damage:
+        lines.append(f"  damage       {info['damage']['description']}")
     if info["method"] == "hold":
         p = info["points"]
-        lines.append(f"  points       {p['recorded']} of {p['planned']} planned on a {p['grid']}-point grid, {p['good']} good")
+        lines.append(f"  points       {p['recorded']} of {p['planned']} planned on a {p['grid']}-point grid, {p['good']} good"
+                     + (f", {p['unmeasured']} without a measured effort or angle" if p["unmeasured"] else ""))
         for name, d in info["directions"].items():
             lines.append(f"  {name:<12} {d['points']} points, {d['good']} good, coverage {100 * d['coverage']:.1f}% of the grid")
     else:

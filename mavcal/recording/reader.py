@@ -9,13 +9,78 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from mcap.records import Channel, DataEnd, Footer, Message, Metadata
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, DataEnd, Footer, Message, MessageIndex, Metadata
+from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 
 from ..angles import AngleFrame
 from ..errors import InputError
 from ..waveform import Waveform
-from .schema import HOLD_FIELDS, LOG_LEVELS, RECORD_DTYPE, TRAVERSE_FIELDS, TWO_PI
+from .schema import FORMAT_VERSION, HOLD_FIELDS, LOG_LEVELS, RECORD_DTYPE, TRAVERSE_FIELDS, TWO_PI
+
+
+@dataclass
+class Damage:
+    """What reading skipped in a damaged recording: chunks whose CRC or compression failed
+    (with their messages per channel, from the chunk's message index), a data-section CRC
+    mismatch outside any chunk, or a broken record structure inside a finished file."""
+
+    chunks: int = 0
+    messages: dict[int, int] = field(default_factory=dict)  # channel id -> messages skipped
+    data_crc: bool = False
+    structure: bool = False
+
+    def __bool__(self) -> bool:
+        return bool(self.chunks or self.data_crc or self.structure)
+
+    def skipped(self, topics: dict[int, str]) -> dict[str, int]:
+        """Messages skipped per topic."""
+        return {topics.get(c, f"channel {c}"): n for c, n in sorted(self.messages.items())}
+
+    def describe(self, topics: dict[int, str]) -> str:
+        parts = []
+        if self.chunks:
+            lost = ", ".join(f"{n} {t}" for t, n in self.skipped(topics).items()) or "no indexed messages"
+            parts.append(f"{self.chunks} damaged chunk(s) skipped ({lost})")
+        if self.data_crc and not self.chunks:
+            parts.append("data-section CRC mismatch outside the chunks (metadata may be altered)")
+        if self.structure:
+            parts.append("record structure broken inside the file: the records after it are lost")
+        return "; ".join(parts)
+
+
+def _records(handle, damage: Damage):
+    """The MCAP records in file order, chunks opened one by one: a chunk that fails its CRC or
+    decompression is counted in ``damage`` and skipped, and reading goes on after it."""
+    skipping = False
+    try:
+        for record in StreamReader(handle, emit_chunks=True, validate_crcs=True).records:
+            if isinstance(record, Chunk):
+                try:
+                    inner = breakup_chunk(record, validate_crc=True)
+                except Exception:  # CRC mismatch, zstd error, a cut record inside
+                    damage.chunks += 1
+                    skipping = True
+                    continue
+                skipping = False
+                yield from inner
+            elif isinstance(record, MessageIndex):
+                if skipping:
+                    damage.messages[record.channel_id] = damage.messages.get(record.channel_id, 0) + len(record.records)
+            else:
+                yield record
+    except CRCValidationError as exc:
+        if not isinstance(exc.record, DataEnd):
+            raise
+        damage.data_crc = True  # explained by the chunks skipped, or damage outside them
+        yield exc.record
+
+
+def _ends_with_magic(handle) -> bool:
+    handle.seek(0, 2)
+    if handle.tell() < 8:
+        return False
+    handle.seek(-8, 2)
+    return handle.read(8) == b"\x89MCAP0\r\n"
 
 
 @dataclass
@@ -30,12 +95,14 @@ class Recording:
     traverses: pd.DataFrame | None  # per-traverse sweep summaries (None for holds)
     events: list[dict] = field(default_factory=list)
     truncated: bool = False  # the file ended early (read with recover=True)
+    damage: Damage = field(default_factory=Damage)  # corruption found (read with recover=True)
+    topics: dict[int, str] = field(default_factory=dict)  # MCAP channel id -> topic
     first_log_ns: int = 0
     last_log_ns: int = 0
 
     @property
     def complete(self) -> bool:
-        return bool(self.status.get("complete")) and not self.truncated
+        return bool(self.status.get("complete")) and not self.truncated and not self.damage
 
     @property
     def method(self) -> str:
@@ -141,8 +208,10 @@ class Recording:
                         "good": int(mine["ok"].sum()),
                         "coverage": round(len(set(mine[mine["ok"]]["point"].tolist())) / n, 6),
                     }
+            unusable = holds["ok"] & ~(np.isfinite(holds["effort_mean"]) & np.isfinite(holds["angle_rad"]))
             out["points"] = {"grid": n, "planned": int(self.metadata.get("plan", {}).get("planned", 0)),
-                             "recorded": int(len(holds)), "good": int(holds["ok"].sum()) if len(holds) else 0}
+                             "recorded": int(len(holds)), "good": int((holds["ok"] & ~unusable).sum()),
+                             "unmeasured": int(unusable.sum())}
             out["directions"] = per_direction
             bad = holds[~holds["ok"].astype(bool)] if len(holds) else holds
             out["bad_points"] = [{"point": int(p), "direction": int(d), "pass": int(k), "commanded_rad": float(a)}
@@ -161,6 +230,10 @@ class Recording:
                              "finished": 0 if self.traverses is None else int(self.traverses["pass"].nunique())}
             out["directions"] = per_direction
             out["bad_points"] = []
+        if self.damage:
+            out["damage"] = {"chunks_skipped": self.damage.chunks, "messages_skipped": self.damage.skipped(self.topics),
+                             "data_crc_mismatch": self.damage.data_crc, "structure_broken": self.damage.structure,
+                             "description": self.damage.describe(self.topics)}
         return out
 
     def _duration_s(self) -> float:
@@ -195,9 +268,10 @@ def read_recording(path: str | Path, *, recover: bool = False) -> Recording:
     meta: dict[str, dict[str, str]] = {}
     log_times: list[int] = []
     ended = False
+    damage = Damage()
     with handle:
         try:
-            for record in StreamReader(handle, validate_crcs=True).records:
+            for record in _records(handle, damage):
                 if isinstance(record, Channel):
                     topics[record.id] = record.topic
                 elif isinstance(record, Message):
@@ -222,9 +296,14 @@ def read_recording(path: str | Path, *, recover: bool = False) -> Recording:
         except Exception as exc:  # the mcap package raises many kinds on damaged input
             if "mavcal" not in meta:
                 raise InputError(f"{path}: not a readable MCAP recording ({type(exc).__name__}: {exc})") from None
+            # a file that still ends with the MCAP magic was finished: it is damaged inside, not cut short
+            damage.structure = _ends_with_magic(handle)
             if not recover:
-                raise InputError(f"{path}: truncated or corrupt recording ({type(exc).__name__}); "
-                                 "mavcal collect --resume can recover it") from None
+                what = "corrupt recording (damaged inside a finished file)" if damage.structure else "truncated recording"
+                raise InputError(f"{path}: {what} ({type(exc).__name__}); mavcal collect --resume can recover "
+                                 "what it holds") from None
+    if damage and not recover:
+        raise InputError(f"{path}: corrupt recording: {damage.describe(topics)}")
     if "mavcal" not in meta:
         raise InputError(f"{path}: not a mavcal recording (no 'mavcal' metadata record)")
     try:
@@ -235,8 +314,11 @@ def read_recording(path: str | Path, *, recover: bool = False) -> Recording:
         metadata["method"]["name"]
         metadata["device"]
         metadata["profile"]["profile"]["name"]
-    except (KeyError, TypeError, RecursionError, json.JSONDecodeError) as exc:
+        fmt = metadata["mavcal"].get("recording_format")
+    except (KeyError, TypeError, AttributeError, RecursionError, json.JSONDecodeError) as exc:
         raise InputError(f"{path}: malformed mavcal metadata ({exc})") from None
+    if fmt != FORMAT_VERSION:
+        raise InputError(f"{path}: recording format {fmt!r} is not supported (this mavcal reads {FORMAT_VERSION})")
     truncated = not ended or "mavcal.status" not in meta
     if truncated and not recover:
         raise InputError(f"{path}: truncated recording (no status record); mavcal collect --resume can recover it")
@@ -249,7 +331,9 @@ def read_recording(path: str | Path, *, recover: bool = False) -> Recording:
         holds=_table(holds, HOLD_FIELDS) if method == "hold" else None,
         traverses=_table(traverses, TRAVERSE_FIELDS) if method == "sweep" else None,
         events=events,
-        truncated=truncated,
+        truncated=truncated and not damage.structure,
+        damage=damage,
+        topics=topics,
         first_log_ns=min(log_times, default=0),
         last_log_ns=max(log_times, default=0),
     )
@@ -273,5 +357,8 @@ def _table(rows: list[dict], fields: dict[str, tuple[str, str]]) -> pd.DataFrame
         if kind == "number":
             frame[name] = pd.to_numeric(frame[name], errors="coerce").astype("float64")
         else:
-            frame[name] = frame[name].astype(kinds[kind])
+            try:
+                frame[name] = frame[name].astype(kinds[kind])
+            except (TypeError, ValueError):
+                raise InputError(f"malformed summary records: field {name!r} is not always {kind}") from None
     return frame
