@@ -62,8 +62,9 @@ class SimDevice(Device):
         inject = None
         if "inject" in url.params:
             match = _INJECT.match(url.params["inject"])
-            if not match:
-                raise InputError(f"device URL {url.text!r}: inject must look like overcurrent@cmd40 or disconnect@cmd40")
+            if not match or int(match.group(2)) < 1:  # commands count from 1: @cmd0 would never fire
+                raise InputError(f"device URL {url.text!r}: inject must look like overcurrent@cmd40 or disconnect@cmd40 "
+                                 "(the N-th position command, N >= 1)")
             inject = (match.group(1), int(match.group(2)))
         return cls(SimMotor(load_profile(url.target), unit=unit, seed=seed), inject)
 

@@ -270,7 +270,7 @@ class LookupTable:
                 raise ValueError(f"size {data['size']} but {raw.size} values")
             bad = np.flatnonzero(~np.isfinite(raw) | (np.abs(raw) > (storage.int_max or FLOAT32_MAX)))
             if bad.size:
-                raise ValueError(f"values[{bad[0]}] is {raw[bad[0]]!r}: not a finite {dtype} value")
+                raise ValueError(f"values[{bad[0]}] is {float(raw[bad[0]])!r}: not a finite {dtype} value")
             if storage.int_max is not None and np.any(raw != np.rint(raw)):
                 raise ValueError(f"values are not {dtype} integers within +-{storage.int_max}")
             scale = data["scale"]
