@@ -171,9 +171,11 @@ def test_sigterm_disarms_and_finishes_the_recording(tmp_path):
     out = tmp_path / "term.mcap"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen([sys.executable, "-m", "mavcal.cli", "collect", "--device", "sim://gbm2804?seed=1",
-                             "-o", str(out), "--points", "128"], stderr=subprocess.PIPE, text=True, env=env)
+                             "-o", str(out), "--points", "2048"], stderr=subprocess.PIPE, text=True, env=env)
     try:
-        proc.stderr.readline()  # the first finished phase: collection is under way
+        # the first finished phase: collection is under way, with minutes of holds still ahead, so
+        # the signal lands mid-run however the machine schedules the two processes
+        proc.stderr.readline()
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
     finally:

@@ -80,6 +80,7 @@ def test_disarm_on_keyboard_interrupt():
 
 def test_ctrl_c_and_sigterm_in_the_cli_disarm(run_cli, monkeypatch):
     """The CLI maps Ctrl-C to exit 130 and SIGTERM to 143, and the motor ends disarmed."""
+    before = signal.getsignal(signal.SIGTERM)
     seen = []
     real_stream = SimDevice.stream
 
@@ -103,7 +104,7 @@ def test_ctrl_c_and_sigterm_in_the_cli_disarm(run_cli, monkeypatch):
     result = run_cli("sim", "run", "--points", "4")
     assert result.exit_code == 143 and "terminated" in result.output
     assert not seen[-1].motor.armed
-    assert signal.getsignal(signal.SIGTERM) is not None
+    assert signal.getsignal(signal.SIGTERM) is before  # the CLI put the caller's handler back
 
 
 def test_injected_overcurrent_faults_and_disarms():

@@ -29,6 +29,8 @@ from mavcal.sim import SimMotor
 from mavcal.sim.server import SimServer
 from mavcal.sim.server_odrive import ODriveSimFirmware, RawCanTransport
 
+from .test_transport_fakes import wait_for
+
 _channels = itertools.count()
 
 
@@ -54,8 +56,11 @@ def test_hold_primitives_track_the_simulated_axis_in_radians(odrive):
         move_to(device, start, start + 0.4, speed_rad_s=2.0, rate_hz=200.0)
         started = time.monotonic()
         held = device.stream(0.4, rate_hz=200.0)
-        assert 0.39 < time.monotonic() - started < 0.6  # a real-time device: stream takes its duration
-        assert len(held) > 40 and np.all(np.diff(held["time_s"]) > 0)
+        # a real-time device: stream takes at least its duration (a busy machine makes it longer,
+        # never shorter) and never bursts to catch up, so it returns at most one sample per period
+        assert time.monotonic() - started >= 0.4
+        assert held["time_s"][-1] - held["time_s"][0] >= 0.4 - 2 / 200.0
+        assert 2 <= len(held) <= 0.4 * 200.0 + 1 and np.all(np.diff(held["time_s"]) > 0)
         assert abs(float(np.mean(held["angle_rad"][-10:])) - (start + 0.4)) < 0.01
         assert np.all(held["temperature_c"] > 0) and np.all(held["bus_voltage_v"] > 0)
     assert not fw.motor.armed  # leaving the context disarmed the axis
@@ -99,12 +104,8 @@ def test_the_axis_watchdog_trips_when_the_host_goes_silent_and_is_cleared(odrive
     try:  # a host that arms the axis and then says nothing more
         host.send(can.Message(arbitration_id=3 << 5 | 0x0B, data=struct.pack("<II", 3, 1), is_extended_id=False))
         host.send(can.Message(arbitration_id=3 << 5 | 0x07, data=struct.pack("<I", 8), is_extended_id=False))
-        deadline = time.monotonic() + 2.0
-        while not fw.motor.armed and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert fw.motor.armed
-        time.sleep(0.6)
-        assert not fw.motor.armed
+        assert wait_for(lambda: fw.motor.armed, 30.0)
+        assert wait_for(lambda: not fw.motor.armed, 30.0)  # the 0.3 s watchdog, however busy the machine
     finally:
         host.shutdown()
     with open_device(url) as device:

@@ -5,6 +5,7 @@ stale replies, lost samples, a device reset, a vanished port)."""
 from __future__ import annotations
 
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -19,15 +20,16 @@ from mavcal.device import (
     Fault,
     open_device,
 )
+from mavcal.device import protocol_device
 from mavcal.device.link import DeviceReset
 from mavcal.device.serial import SerialDevice
 from mavcal.errors import InputError
 from mavcal.protocol.framing import encode_frame
-from mavcal.protocol.messages import Command, Reply, Request, Sample
+from mavcal.protocol.messages import Command, Heartbeat, Reply, Request, Sample
 from mavcal.protocol.serial_codec import encode_device, encode_host
 from mavcal.sim.server_serial import PtyTransport, SocketTransport
 
-from .test_transport_fakes import MangledPty, exercise, firmware, serve, wait_for
+from .test_transport_fakes import ManualClock, MangledPty, exercise, firmware, serve, wait_for
 
 FAST = "timeout=0.05&retries=2"
 
@@ -95,7 +97,8 @@ def test_a_fault_mid_stream_raises_with_the_samples_and_blocks_arming():
 
 def test_the_device_disarms_itself_when_the_host_goes_silent():
     transport = PtyTransport()
-    fw = firmware(watchdog_s=0.2)
+    clock = ManualClock()
+    fw = firmware(watchdog_s=0.2, clock=clock)
     with serve(fw, transport, "pty"):
         import serial
 
@@ -103,21 +106,27 @@ def test_the_device_disarms_itself_when_the_host_goes_silent():
         for tag, request in enumerate([Request(Command.HELLO, 1, {"protocol_version": 1}),
                                        Request(Command.SET_MODE, 2, {"mode": 1}), Request(Command.ARM, 3)]):
             port.write(encode_frame(encode_host(request)))
-        assert wait_for(lambda: fw.motor.armed, 2.0)
-        armed_at = time.monotonic()
-        assert wait_for(lambda: not fw.motor.armed, 2.0)  # no heartbeat from here on
-        assert 0.15 < time.monotonic() - armed_at < 1.0
-        assert fw.faults & Fault.WATCHDOG
+        assert wait_for(lambda: fw.motor.armed, 30.0)
+        clock.advance(0.19)  # silent, but not yet for a whole watchdog period
+        time.sleep(0.1)  # serve-loop polls happen meanwhile (on a busy machine perhaps none: still no trip)
+        assert fw.motor.armed and fw.watchdog_trips == 0
+        clock.advance(0.02)  # now 0.21 s without a word from the host
+        assert wait_for(lambda: not fw.motor.armed, 30.0)
+        assert fw.faults & Fault.WATCHDOG and fw.watchdog_trips == 1
         port.close()
 
 
 def test_heartbeats_keep_an_idle_host_armed():
-    transport = PtyTransport()
-    fw = firmware(watchdog_s=0.2)
+    transport = MangledPty()
+    clock = ManualClock()
+    fw = firmware(watchdog_s=0.2, clock=clock)
     with serve(fw, transport, "pty"), open_device(f"serial://{transport.path}") as device:
         device.set_mode(ControlMode.POSITION)
         device.arm()
-        time.sleep(0.6)  # three watchdog periods without a request
+        for _ in range(6):  # 0.6 s of device time, three watchdog periods, with no request but heartbeats
+            heard = sum(isinstance(m, Heartbeat) for m in transport.requests)
+            clock.advance(0.1)
+            assert wait_for(lambda: sum(isinstance(m, Heartbeat) for m in transport.requests) > heard, 30.0)
         assert fw.motor.armed and fw.watchdog_trips == 0
 
 
@@ -157,14 +166,26 @@ def test_a_bad_checksum_is_dropped_and_the_request_retried_once():
         assert device.link_noise()["bad_crc"] == 1
 
 
-def test_no_reply_retries_with_backoff_then_times_out():
+def test_no_reply_retries_with_backoff_then_times_out(monkeypatch):
     transport = MangledPty(lambda message, frame: b"" if getattr(message, "command", None) is Command.GET_GAINS else frame)
     with serve(firmware(), transport, "pty"), open_device(f"serial://{transport.path}?{FAST}") as device:
-        started = time.monotonic()
-        with pytest.raises(DeviceTimeout, match="GET_GAINS after 3 attempts"):
+        # the request loop's clock moves by exactly what each wait asked for: the schedule, not the machine's speed
+        clock, waits = ManualClock(), []
+        receive = device._link.receive
+
+        def timed_receive(timeout_s):
+            waits.append(timeout_s)
+            message = receive(timeout_s)
+            if message is None:
+                clock.advance(timeout_s)
+            return message
+
+        monkeypatch.setattr(protocol_device, "time", SimpleNamespace(monotonic=clock))
+        monkeypatch.setattr(device._link, "receive", timed_receive)
+        with pytest.raises(DeviceTimeout, match=r"GET_GAINS after 3 attempts \(0.35 s\)"):
             device.gains()
-        elapsed = time.monotonic() - started
-    assert 0.05 + 0.1 + 0.2 <= elapsed < 1.5  # 50, 100, 200 ms: doubling timeouts
+        assert waits == pytest.approx([0.05, 0.1, 0.2], abs=1e-12)  # 50, 100, 200 ms: doubling timeouts
+        assert clock.now == pytest.approx(0.35)
     tries = [r for r in transport.requests if getattr(r, "command", None) is Command.GET_GAINS]
     assert len(tries) == 3 and len({r.tag for r in tries}) == 1
 

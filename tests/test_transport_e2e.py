@@ -10,7 +10,6 @@ import select
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -44,6 +43,7 @@ class ServedSimulator:
 
     def kill(self) -> None:
         self.process.kill()
+        self.process.wait(timeout=30)  # gone before the host's next request
 
 
 def _collect(run_cli, url: str, out: Path, *options: str):
@@ -89,28 +89,27 @@ def test_collect_over_slcan_in_another_process_equals_in_process(run_cli, tmp_pa
     assert (tmp_path / "slcan.mcap").read_bytes() == in_process["slcan"].read_bytes()
 
 
-def test_a_server_killed_mid_collection_leaves_a_valid_incomplete_recording(run_cli, tmp_path):
-    import threading
+def test_a_server_killed_mid_collection_leaves_a_valid_incomplete_recording(run_cli, tmp_path, monkeypatch):
+    from mavcal.device.serial import SerialDevice
 
     server = ServedSimulator("--serial", "--seed", str(SEED))
     out = tmp_path / "cut.mcap"
-    done = threading.Event()
+    real_stream = SerialDevice.stream
+    streams = []
 
-    def unplug():  # the device vanishes mid-run (USB unplugged), once samples are being recorded
-        deadline = time.monotonic() + 60
-        while not done.is_set() and time.monotonic() < deadline:
-            if out.exists() and out.stat().st_size > 200_000:
-                server.kill()
-                return
-            time.sleep(0.01)
+    def stream_then_unplug(self, duration_s, rate_hz=None):
+        """The device vanishes (USB unplugged) once samples are being recorded: after the 20th
+        stream, whatever the machine's speed, and before the collection can finish."""
+        samples = real_stream(self, duration_s, rate_hz)
+        streams.append(len(samples))
+        if len(streams) == 20:
+            server.kill()
+        return samples
 
-    killer = threading.Thread(target=unplug, daemon=True)
-    killer.start()
+    monkeypatch.setattr(SerialDevice, "stream", stream_then_unplug)
     try:
         result = _collect(run_cli, server.url + "?timeout=0.1&retries=2", out, "--points", "128")
     finally:
-        done.set()
-        killer.join(timeout=5)
         server.stop()
     assert result.exit_code == ExitCode.DEVICE, result.output
     recording = read_recording(out)

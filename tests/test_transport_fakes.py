@@ -105,6 +105,19 @@ class MangledCan(FirmwareTransport):
         self.bus.shutdown()
 
 
+class ManualClock:
+    """A firmware clock that moves only when a test says: watchdog timing without wall-clock windows."""
+
+    def __init__(self, now: float = 0.0):
+        self.now = now
+
+    def __call__(self) -> float:
+        return self.now
+
+    def advance(self, seconds: float) -> None:
+        self.now += seconds
+
+
 def serve(fw, transport, url) -> SimServer:
     return SimServer(fw, transport, url).start()
 
