@@ -201,8 +201,8 @@ def build_cases(root: Path, mounts: dict[str, Path | None]) -> list[Case]:
         path.write_text(text)
         add(Case("verify", name, ["verify", "--device", SIM, str(path), "--quiet"], 2))
     add(Case("verify", "missing table file", ["verify", "--device", SIM, "nope.json", "--quiet"], 2))
-    add(Case("verify", "ODrive cannot take a table", ["verify", "--device", "odrive-can://x?interface=virtual",
-                                                      str(base / "table.json"), "--quiet"], 3))
+    add(Case("verify", "ODrive URL, no axis on the bus", ["verify", "--device", "odrive-can://x?interface=virtual",
+                                                          "--profile", "gbm2804", str(base / "table.json"), "--quiet"], 3))
 
     # export-table: the model's fields
     def model_case(name, edit, fmt="c"):
@@ -246,7 +246,7 @@ def build_cases(root: Path, mounts: dict[str, Path | None]) -> list[Case]:
         path.write_bytes(text if isinstance(text, bytes) else text.encode())
         add(Case("csv", name, ["fit", str(path), "-o", f"m_{len(cases)}_out.json"], expected))
 
-    rows = "\n".join(f"{i * 0.01!r},{1 if i % 2 else -1},{0.01 * np.cos(84 * i * 0.01)!r}" for i in range(400))
+    rows = "\n".join(f"{i * 0.01!r},{1 if i % 2 else -1},{float(0.01 * np.cos(84 * i * 0.01))!r}" for i in range(400))
     ok = "angle_rad,direction,effort\n" + rows + "\n"
     csv_case("a good file", ok, expected=0)
     csv_case("effort 1e308", ok.replace("\n0.05,", "\n0.05,").replace(rows.splitlines()[5], "0.05,1,1e308"))

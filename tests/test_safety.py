@@ -397,3 +397,14 @@ def test_calibrate_checks_the_table_before_verification(tmp_path):
         with pytest.raises(InputError, match="calibration table: entries reach .* beyond the device's effort limit"):
             calibrate(device, profile, tmp_path, settings)
     assert uploads == [] and (tmp_path / "table.json").exists() and not (tmp_path / "verify.json").exists()
+
+
+def test_a_device_with_an_unusable_encoder_is_refused_before_it_moves(tmp_path, run_cli):
+    """cpr 2**40 does not fit any export's int32 frame field: refused before arming (exit 2)."""
+    source = (REPO / "profiles" / "gbm2804.toml").read_text()
+    profile = tmp_path / "huge_cpr.toml"
+    profile.write_text(source.replace("cpr = 16384", "cpr = 1099511627776").replace('name = "gbm2804"', 'name = "x"'))
+    result = run_cli("collect", "--device", f"sim://{profile}", "-o", tmp_path / "r.mcap", *FAST_HOLD, "-q")
+    assert result.exit_code == 2
+    assert "cpr" in _error_line(result)
+    assert not (tmp_path / "r.mcap").exists()

@@ -86,6 +86,10 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
     info = device.info()
     for capability in (Capability.POSITION, Capability.STREAM):
         device.require(capability)
+    try:  # the frame every sample will be recorded in: checked before the motor moves
+        AngleFrame.from_dict({"cpr": info.cpr})
+    except ValueError as exc:
+        raise InputError(f"{info.vendor} {info.model}: the device reports an unusable encoder ({exc})") from None
     previous = None
     if resume:
         source = path if resume is True else Path(resume)
@@ -188,11 +192,12 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
                 writer.close(status)
             except OSError as exc:
                 write_failure = write_failure or exc
-            if write_failure is not None:
-                writer.abandon()
-                _discard(scratch)
-            else:
-                os.replace(scratch, path if status["complete"] or not replaces else _incomplete_path(path))
+            finally:  # even if finishing failed otherwise: an unfinished file is a truncated one, resumable
+                if write_failure is not None:
+                    writer.abandon()
+                    _discard(scratch)
+                else:
+                    os.replace(scratch, path if status["complete"] or not replaces else _incomplete_path(path))
     if write_failure is not None:
         raise _write_error(path, write_failure) from None
     bad = [{"point": int(h["point"]), "direction": int(h["direction"]), "pass": int(h["pass"]),

@@ -123,7 +123,10 @@ class Recording:
 
     def waveform(self) -> Waveform:
         """Hold: one entry per good point; sweep: every sample of each finished traverse."""
-        frame = AngleFrame.from_dict(self.metadata.get("angle_frame") or {})
+        try:
+            frame = AngleFrame.from_dict(self.metadata.get("angle_frame") or {})
+        except ValueError as exc:
+            raise InputError(f"{self.path}: {exc}") from None
         common = dict(effort_unit=self.effort_unit, kind=self.method, source=str(self.path), frame=frame,
                       metadata=self.metadata)
         if self.method == "hold":
