@@ -95,11 +95,12 @@ def main() -> int:
         path = tmp / "compare.csv"
         write_csv(path, args.compare_rows)
         parsers = _child(_PARSERS, str(path))
-    print("| rows | file MB | read s | fit s | peak RSS MB | `mavcal fit` wall s | <= 15 s and <= 1.5 GB |")
-    print("|---|---|---|---|---|---|---|")
+    print("| rows | file MB | read s | RSS after read MB | fit s | peak RSS MB | `mavcal fit` wall s | <= 15 s and <= 1.5 GB |")
+    print("|---|---|---|---|---|---|---|---|")
     for rows, mb, s, wall in results:
         ok = "yes" if wall <= 15.0 and s["rss_mb"] <= 1536 else "no"
-        print(f"| {rows:.0e} | {mb:.0f} | {s['read_s']:.2f} | {s['fit_s']:.2f} | {s['rss_mb']:.0f} | {wall:.1f} | {ok} |")
+        print(f"| {rows:.0e} | {mb:.0f} | {s['read_s']:.2f} | {s['rss_read_mb']:.0f} | {s['fit_s']:.2f} | "
+              f"{s['rss_mb']:.0f} | {wall:.1f} | {ok} |")
     print(f"\nparser, {args.compare_rows:.0e} rows, same file, same run: old (python engine, text cells) "
           f"{parsers['old_s']:.2f} s, new (C parser) {parsers['new_s']:.2f} s: "
           f"{parsers['old_s'] / parsers['new_s']:.0f}x faster")

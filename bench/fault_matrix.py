@@ -381,6 +381,21 @@ def build_cases(root: Path, mounts: dict[str, Path | None]) -> list[Case]:
                       "seed -1": f"{SIM}?seed=-1", "unknown parameter": f"{SIM}?speed=9"}.items():
         add(Case("device", name, ["collect", "--device", url, "-o", "u.mcap", "-q"], 2))
 
+    # load: inputs that are valid but large or degenerate (the fit must stay fast)
+    flat = root / "flat.npy"
+    np.save(flat, np.full(4096, 0.25))
+    add(Case("load", "flat map, 4096 equal values", ["fit", str(flat), "--cpr", "32768", "-o", "flat.json"], 0))
+    counts = root / "sweep_counts.csv"
+    n = 1_000_000
+    t = np.arange(n) / 1000.0
+    angle = np.where(t < t[n // 2], 0.5 * t, 0.5 * (2 * t[n // 2] - t)) * 16384 / (2 * np.pi)
+    direction = np.where(t < t[n // 2], 1, -1)
+    effort = 0.01 * np.cos(84 * angle * 2 * np.pi / 16384) + 0.002 * direction
+    np.savetxt(counts, np.column_stack([t, angle, direction, effort]), delimiter=",", fmt=["%.4f", "%.3f", "%d", "%.6f"],
+               header="time_s,angle_counts,direction,effort", comments="")
+    add(Case("load", "1e6-sample sweep CSV in encoder counts", ["fit", str(counts), "--cpr", "16384", "-o",
+                                                                "counts.json"], 0))
+
     # profiles: bounds that keep the work finite (issue 13 owns profiles.py)
     source = (REPO / "profiles" / "gbm2804.toml").read_text()
     for name, (pattern, replacement) in {
@@ -431,7 +446,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--all", action="store_true", help="list every case, not only the ones that misbehaved")
     parser.add_argument("--only", help="run one group (verify, model, csv, npy, recording, collect, calibrate, "
-                                       "device, profile)")
+                                       "device, load, profile)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="mavcal-faults-") as tmp:
         root = Path(tmp)
