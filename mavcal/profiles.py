@@ -140,6 +140,18 @@ class Spread:
 
 
 @dataclass(frozen=True)
+class Broadband:
+    """Simulator only: small cogging content at every order 1..``max_order``, as measured motors
+    carry (magnet-to-magnet spread, eccentricities, sidebands). Amplitudes fall as
+    ``order**-decay`` with a random factor and phase per unit; together they are ``share`` of
+    the RMS of all cogging (the listed harmonics plus this part)."""
+
+    share: float = _q("share", "fraction", 0.0, default=0.0)
+    decay: float = _n("decay", float, 0.0, default=1.0)
+    max_order: int = _n("max_order", int, 1, default=300)
+
+
+@dataclass(frozen=True)
 class Profile:
     name: str
     description: str
@@ -153,6 +165,7 @@ class Profile:
     cogging: tuple[Harmonic, ...]
     load: Load
     spread: Spread
+    broadband: Broadband = field(default_factory=Broadband)
     source: str = ""
 
     def to_document(self) -> dict[str, Any]:
@@ -174,8 +187,9 @@ _SECTIONS: dict[str, type] = {
     "friction": Friction,
     "load": Load,
     "spread": Spread,
+    "broadband": Broadband,
 }
-_OPTIONAL_SECTIONS = {"thermal", "load", "spread"}
+_OPTIONAL_SECTIONS = {"thermal", "load", "spread", "broadband"}
 
 
 def _dump(obj: Any) -> dict[str, Any]:
@@ -213,6 +227,8 @@ def _build(cls: type, table: Any, where: str) -> Any:
                 raise ProfileError(f"{name}: expected a whole number, got {raw!r}")
             if kind is str and not isinstance(raw, str):
                 raise ProfileError(f"{name}: expected a string, got {raw!r}")
+            if kind is float and not kind_is_number(raw):
+                raise ProfileError(f"{name}: expected a number, got {raw!r}")
             value = raw
         minimum = f.metadata.get("min")
         if minimum is not None and kind_is_number(value):
@@ -253,6 +269,8 @@ def from_document(doc: dict[str, Any], source: str = "") -> Profile:
         raise ProfileError(f"motor.poles: must be even (pole pairs), got {motor.poles}")
     if sections["limits"].overcurrent_trip_a < sections["limits"].current_a:
         raise ProfileError("limits.overcurrent_trip: must be >= limits.current")
+    if sections["broadband"].share >= 1.0:
+        raise ProfileError("broadband.share: must be < 1 (a fraction of the whole cogging RMS)")
     if sections["controller"].effort_unit not in ("A", "Nm", "duty"):
         raise ProfileError("controller.effort_unit: must be one of A, Nm, duty")
     return Profile(

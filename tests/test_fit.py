@@ -60,8 +60,12 @@ def relative_error(model, truth=TRUTH):
 def test_physics_selection_recovers_the_orders_amplitudes_and_friction():
     result = analyze([hold_waveform()], slots=12, poles=14)
     model = result.model
-    assert sorted(h.order for h in model.harmonics) == sorted(TRUTH)
+    assert sorted(result.selection.orders) == sorted(TRUTH)
+    # white noise and no small orders: cross-validation adds (almost) nothing beyond the selection
+    assert model.quality["broadband"]["rms"] < 0.01 * model.quality["cogging_rms"]
     for h in model.harmonics:
+        if h.order not in TRUTH:
+            continue
         amplitude, phase = TRUTH[h.order]
         assert abs(h.amplitude - amplitude) < 5 * h.amplitude_stderr
         assert abs(np.angle(np.exp(1j * (h.phase_rad - phase)))) < 5 * h.phase_stderr_rad
@@ -264,15 +268,29 @@ def test_cli_bad_options_exit_2_with_one_line(run_cli, tmp_path, args, message):
 
 def test_repeated_measurements_give_the_noise_floor_and_keep_dense_small_orders():
     """Many small real orders fool a floor read from the residual spectrum; a second
-    measurement of the same angles tells signal (repeats) from noise (does not)."""
+    measurement of the same angles tells signal (repeats) from noise (does not). From one
+    measurement alone the cross-validated broadband stage still keeps most of them, and both
+    models predict their own error against the truth within 35 %."""
     rng = np.random.default_rng(9)
     dense = {**TRUTH, **{k: (0.0002, float(rng.uniform(-3, 3))) for k in range(30, 80) if k not in TRUTH}}
     first = hold_waveform(truth=dense, uniform=True, seed=21, noise=0.001)
     second = hold_waveform(truth=dense, uniform=True, seed=22, noise=0.001)
-    single = fit_waveforms([first], slots=12, poles=14)
+    single = analyze([first], slots=12, poles=14)
     repeated = fit_waveforms([first, second], slots=12, poles=14)
-    assert single.quality["noise"]["source"] == "residual spectrum"
+    assert single.model.quality["noise"]["source"] == "residual spectrum"
     assert repeated.quality["noise"]["source"] == "repeat points"
     assert repeated.quality["noise"]["per_point_sigma"]["repeat_points"] == pytest.approx(0.001, rel=0.1)
-    assert len(repeated.harmonics) > len(single.harmonics) + 10
-    assert relative_error(repeated, dense) < relative_error(single, dense)
+    assert len(repeated.harmonics) > len(single.selection.orders) + 10
+    assert relative_error(repeated, dense) < relative_error(single.model, dense)
+    # the selection alone misses the small orders; the broadband stage recovers most of them
+    selection_only = dataclasses.replace(single.model, harmonics=[h for h in single.model.harmonics
+                                                                  if h.order in single.selection.orders])
+    assert relative_error(single.model, dense) < 0.6 * relative_error(selection_only, dense)
+    theta = np.linspace(0, 2 * math.pi, 8192, endpoint=False)
+    for model in (single.model, repeated):
+        actual = np.sqrt(np.mean((model.evaluate(theta) - cogging(theta, dense)) ** 2))
+        assert model.quality["remaining_ripple_rms_predicted"] == pytest.approx(actual, rel=0.35)
+        low, high = model.quality["remaining_ripple_rms_interval"]
+        assert low <= model.quality["remaining_ripple_rms_predicted"] <= high
+
+

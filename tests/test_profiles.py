@@ -15,16 +15,19 @@ from mavcal.profiles import from_document, load_profile, shipped_profiles
 
 from .conftest import REPO
 
-SHIPPED = ["arm5208", "drone1306", "gbm2804", "joint24n22p"]
+SHIPPED = ["arm5208", "cm12n14p", "drone1306", "gbm2804", "joint24n22p"]
 
 
-def test_four_realistic_profiles_ship():
+def test_realistic_profiles_ship():
     assert sorted(shipped_profiles()) == SHIPPED
     gimbal = load_profile("gbm2804")
     assert (gimbal.motor.slots, gimbal.motor.poles, gimbal.motor.cogging_fundamental) == (12, 14, 84)
     assert load_profile("drone1306").motor.cogging_fundamental == 36
     assert load_profile("joint24n22p").motor.cogging_fundamental == 264
     assert load_profile("arm5208").load.gravity_moment_kg_m > 0
+    measured = load_profile("cm12n14p")  # cogging taken from a measured ODrive map, plus broadband content
+    assert measured.motor.cogging_fundamental == 84 and len(measured.cogging) > 100
+    assert measured.broadband.share == pytest.approx(0.036) and measured.broadband.max_order == 300
 
 
 def test_units_are_converted_to_si():

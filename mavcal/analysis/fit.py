@@ -20,10 +20,11 @@ from ..model import CoggingModel, ModelHarmonic
 from ..profiles import Profile, ProfileError, from_document
 from ..waveform import Waveform
 from . import quality
+from .broadband import Broadband, cell_grid, fit_broadband
 from .document import json_ready
 from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
 from .points import Points, build_points
-from .selection import Selection, candidate_orders, select_orders
+from .selection import Selection, candidate_orders, residual, select_orders
 from .spectrum import Sampling, sampling
 from .sweep import MotorConstants
 
@@ -42,6 +43,7 @@ class FitResult:
     selection: Selection
     friction: FrictionCurve | None
     offset: AngleOffset | None
+    broadband: Broadband | None  # the many small orders kept after selection (None: data on no uniform grid)
 
 
 def profile_of(waveforms: list[Waveform]) -> Profile | None:
@@ -88,10 +90,18 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
         samp = sampling(points.angle_rad)
         selection = select_orders(points, samp, max_order, candidates, start=selection.orders)
     fit = selection.fit
-    curve = friction_curve(points, points.effort - fit.offset - fit.evaluate(points.angle_rad))
+    broadband = broadband_stage(points, samp, selection)
+    cogging = fit.evaluate(points.angle_rad) + (broadband.evaluate(points.angle_rad) if broadband else 0.0)
+    curve = friction_curve(points, points.effort - fit.offset - cogging)
+    harmonics = [ModelHarmonic(int(k), float(a), float(p), float(se), float(pse)) for k, a, p, se, pse in
+                 zip(fit.orders, fit.amplitudes, fit.phases_rad, fit.amplitude_stderr, fit.phase_stderr_rad)]
+    if broadband is not None:
+        harmonics += [ModelHarmonic(int(k), float(abs(c)), float(np.angle(c)), float(se),
+                                    float(se / abs(c)) if abs(c) > 0 else float("nan"))
+                      for k, c, se in zip(broadband.orders, broadband.coefficients, broadband.coefficient_stderr)]
+        harmonics.sort(key=lambda h: h.order)
     model = CoggingModel(
-        harmonics=[ModelHarmonic(int(k), float(a), float(p), float(se), float(pse)) for k, a, p, se, pse in
-                   zip(fit.orders, fit.amplitudes, fit.phases_rad, fit.amplitude_stderr, fit.phase_stderr_rad)],
+        harmonics=harmonics,
         effort_unit=points.effort_unit,
         frame=points.frame,
         slots=slots,
@@ -104,12 +114,13 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     if not physics and max_order > samp.resolvable_order:
         points.notes.append(f"orders above {samp.resolvable_order} cannot be resolved with "
                             f"{samp.n_distinct} distinct angles: searched up to {samp.resolvable_order}")
-    model.quality = json_ready(quality.figures(points, samp, selection, model, curve, _reference(profile, points.effort_unit)))
+    model.quality = json_ready(quality.figures(points, samp, selection, model, curve,
+                                               _reference(profile, points.effort_unit), broadband))
     model.quality["max_order"] = max_order
     model.warnings = quality.warnings_for(points, samp, selection, model.quality,
                                           profile.motor.magnet_temp_coeff_per_k if profile else None)
     model.provenance = json_ready(_provenance(waveforms, profile, slots, poles, max_order))
-    return FitResult(model, points, samp, selection, curve, offset)
+    return FitResult(model, points, samp, selection, curve, offset, broadband)
 
 
 def _correct_offset(offset: AngleOffset, mode: str, waveforms: list[Waveform]) -> bool:
@@ -133,6 +144,18 @@ def default_max_order(samp: Sampling, slots: int | None, poles: int | None) -> i
         return min(MAX_DATA_DRIVEN_ORDER, samp.resolvable_order)
     fundamental = math.lcm(slots, poles)
     return max(2 * fundamental, min(samp.resolvable_order, max(4 * fundamental, MIN_PHYSICS_ORDER)))
+
+
+def broadband_stage(points: Points, samp: Sampling, selection: Selection) -> Broadband | None:
+    """The residual of the selected orders (and friction terms), averaged into uniform angle
+    cells, with its small orders kept where cross-validation says they predict (:mod:`.broadband`)."""
+    grid = cell_grid(points.angle_rad, residual(points, selection.fit), points.direction, samp,
+                     selection.searched_order)
+    if grid is None:
+        points.notes.append("the angles fill no uniform grid of 64 or more cells: only the orders selected "
+                            "by evidence are modelled")
+        return None
+    return fit_broadband(grid, selection.searched_order, exclude=selection.orders)
 
 
 def fit_waveforms(waveforms: list[Waveform], **options) -> CoggingModel:

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..model import CoggingModel
 from .friction import FrictionCurve
+from .broadband import Broadband
 from .points import Points
 from .selection import Selection, residual
 from .spectrum import Sampling, noise_floor
@@ -62,8 +63,11 @@ def noise_estimates(points: Points, sampling: Sampling, selection: Selection, fr
 
 
 def figures(points: Points, sampling: Sampling, selection: Selection, model: CoggingModel,
-            friction: FrictionCurve | None, reference: Reference) -> dict:
-    """The quality section of the model file."""
+            friction: FrictionCurve | None, reference: Reference, broadband: Broadband | None = None) -> dict:
+    """The quality section of the model file. With a broadband stage the predicted remaining
+    ripple is its cross-validated error (held-out error minus held-out noise) combined with the
+    selected orders' own uncertainty; without, the structure the residual spectrum shows above
+    its floor plus that uncertainty."""
     fit = selection.fit
     w = points.weights()
     grid = np.linspace(0.0, 2 * math.pi, max(4096, 16 * (selection.searched_order + 1)), endpoint=False)
@@ -71,13 +75,26 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
     cogging_rms = model.rms()
     cogging_p2p = float(cogging.max() - cogging.min()) if model.harmonics else 0.0
     resid = residual(points, fit)
+    if broadband is not None:
+        resid = resid - broadband.evaluate(points.angle_rad)
     residual_rms = _rms(resid, w)
     free = np.array([k for k in range(1, selection.searched_order + 1) if k not in selection.orders], dtype=int)
-    # E[A^2] = 2 s^2 for a no-signal order; what is above that is structure the model leaves out
+    # E[A^2] = 2 s^2 for a no-signal order; what is above that is structure the selection leaves out
     excess = float(np.sum(selection.residual_spectrum[free] ** 2 - 2.0 * selection.floor[free] ** 2) / 2.0) if free.size else 0.0
     unmodelled_rms = math.sqrt(max(0.0, excess))
+    selected = {int(k) for k in selection.orders}
     model_unc = math.sqrt(sum((h.amplitude_stderr**2 + (h.amplitude * h.phase_stderr_rad) ** 2) / 2.0
-                              for h in model.harmonics if np.isfinite(h.amplitude_stderr) and np.isfinite(h.phase_stderr_rad)))
+                              for h in model.harmonics if h.order in selected
+                              and np.isfinite(h.amplitude_stderr) and np.isfinite(h.phase_stderr_rad)))
+    if broadband is not None:
+        unmodelled_rms = broadband.predicted_error_rms
+        lo, hi = broadband.predicted_error_interval
+        interval = [math.hypot(lo, model_unc), math.hypot(hi, model_unc)]
+        method = ("cross-validated: held-out error of the broadband stage minus the held-out noise, combined with "
+                  "the selected orders' standard errors")
+    else:
+        interval = None
+        method = "structure the residual spectrum shows above its noise floor, combined with the model's standard errors"
     remaining = math.hypot(unmodelled_rms, model_unc)
     sine_p2p = 2.0 * math.sqrt(2.0)
     ratio = None
@@ -104,9 +121,15 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
         "model_uncertainty_rms": model_unc,
         "remaining_ripple_rms_predicted": remaining,
         "remaining_ripple_p2p_predicted": remaining * sine_p2p,
-        "remaining_ripple_note": "structure the model leaves out plus model uncertainty; p2p is sine-equivalent "
+        "remaining_ripple_rms_interval": interval,
+        "remaining_ripple_method": method,
+        "remaining_ripple_note": "expected RMS of model minus the true waveform; p2p is sine-equivalent "
                                  "(2*sqrt(2)*RMS); table interpolation error not included",
         "ripple_reduction_predicted_percent": 100.0 * (1.0 - remaining / cogging_rms) if cogging_rms > 0 else None,
+        "ripple_reduction_predicted_interval_percent": (None if interval is None or cogging_rms <= 0 else
+                                                        [100.0 * (1.0 - interval[1] / cogging_rms),
+                                                         100.0 * (1.0 - interval[0] / cogging_rms)]),
+        "broadband": broadband.as_dict() if broadband is not None else None,
         "torque_ripple_ratio": ratio,
         "orders": [e.as_dict() for e in selection.evidence],
         "unresolvable_orders": sorted(selection.unresolvable),

@@ -1,8 +1,8 @@
 """Harmonic amplitude spectra of effort vs angle, the noise floor, and what sampling resolves.
 
-The spectrum is how order selection sees the data: an FFT where the angles lie on a uniform
-grid, otherwise a per-order least-squares projection on the actual angles (a Lomb-Scargle
-periodogram in angle). The noise floor is read off the residual spectrum itself: for white
+The spectrum is how order selection sees the data: an exact FFT where the angles lie on a
+uniform grid or are many enough to bin, otherwise a per-order least-squares projection on the
+actual angles (a Lomb-Scargle periodogram in angle). The noise floor is read off the residual spectrum itself: for white
 noise the amplitude found at an order with no signal is Rayleigh distributed, so a local
 median of the spectrum estimates its scale without knowing the noise in advance.
 """
@@ -65,32 +65,35 @@ def _uniform_grid_size(theta: np.ndarray) -> int | None:
     return n if np.all(np.abs(offset - np.round(offset)) < _GRID_TOLERANCE) else None
 
 
-def amplitude_spectrum(angle_rad: np.ndarray, values: np.ndarray, max_order: int,
-                       weights: np.ndarray | None = None) -> np.ndarray:
-    """Amplitude [unit of ``values``] of orders 0..max_order (index = order; entry 0 unused).
+def harmonic_coefficients(angle_rad: np.ndarray, values: np.ndarray, max_order: int,
+                          weights: np.ndarray | None = None) -> np.ndarray:
+    """Complex coefficients ``c_k`` of orders 0..max_order [unit of ``values``] with
+    ``values ~ mean + sum_k Re(c_k exp(i k angle))``, i.e. amplitude ``|c_k|`` and phase
+    ``arg(c_k)`` of ``|c_k| cos(k angle + arg c_k)``; entry 0 is unused (0).
 
-    FFT of the per-angle means when the angles lie on a uniform grid; otherwise, for each
-    order on its own, the weighted least-squares amplitude of ``cos``/``sin`` at the actual
-    angles after removing the weighted mean.
+    Exact FFT of the per-angle means when the angles lie on a uniform grid, or of uniform
+    bin means (divided by the bins' sinc attenuation) when there are many more points than
+    the orders need; otherwise, order by order, the weighted least-squares projection on
+    ``cos``/``sin`` at the actual angles after removing the weighted mean.
     """
     theta = wrap_angle(np.asarray(angle_rad, dtype=float))
     y = np.asarray(values, dtype=float)
     w = np.ones_like(y) if weights is None else np.asarray(weights, dtype=float)
     y = y - np.sum(w * y) / np.sum(w)
-    out = np.zeros(max_order + 1)
-    if max_order < 1:
+    out = np.zeros(max_order + 1, dtype=complex)
+    if max_order < 1 or theta.size == 0:
         return out
     cells = 1 << math.ceil(math.log2(8 * max_order))
     if theta.size > cells:
-        return _binned_spectrum(theta, y, w, max_order, cells)
+        return _binned_coefficients(theta, y, w, max_order, cells)
     grid = sampling(theta).uniform_points
     if grid is not None and max_order < grid / 2:
-        index = np.round((theta - theta.min()) / (2 * math.pi / grid)).astype(np.int64) % grid
-        sums = np.bincount(index, weights=w * y, minlength=grid)
-        cell_weight = np.bincount(index, weights=w, minlength=grid)
-        cell_mean = sums / cell_weight
-        # the grid may be rotated: shift phases, amplitudes are unaffected
-        out[1:] = 2.0 * np.abs(np.fft.rfft(cell_mean)[1 : max_order + 1]) / grid
+        start = float(theta.min())
+        index = np.round((theta - start) / (2 * math.pi / grid)).astype(np.int64) % grid
+        cell_mean = np.bincount(index, weights=w * y, minlength=grid) / np.bincount(index, weights=w, minlength=grid)
+        # cell i sits at start + 2*pi*i/grid: rotate each order's phase by k*start
+        k = np.arange(1, max_order + 1)
+        out[1:] = 2.0 * np.fft.rfft(cell_mean)[1 : max_order + 1] / grid * np.exp(-1j * k * start)
         return out
     # Per order, the weighted LS fit of a*cos + b*sin needs Z_k = sum w*y*e^{ik θ} and the
     # normal matrix, which follows from S_2k = sum w*e^{i2k θ}: a11 = (W + Re S)/2,
@@ -107,20 +110,27 @@ def amplitude_spectrum(angle_rad: np.ndarray, values: np.ndarray, max_order: int
         if det > 1e-12 * total * total:
             cc = (a22 * z.real - a12 * z.imag) / det
             ss = (a11 * z.imag - a12 * z.real) / det
-            out[k] = math.hypot(cc, ss)
+            out[k] = complex(cc, -ss)  # cc cos + ss sin = Re((cc - i ss) e^{ik θ})
     return out
 
 
-def _binned_spectrum(theta, y, w, max_order: int, cells: int) -> np.ndarray:
-    """Spectrum of many points through ``cells`` uniform angle bins (at least 8 per period of
-    ``max_order``): weighted bin means, FFT if every bin has data (else the projection on
-    the bin centres), amplitudes divided by the bins' sinc attenuation."""
+def amplitude_spectrum(angle_rad: np.ndarray, values: np.ndarray, max_order: int,
+                       weights: np.ndarray | None = None) -> np.ndarray:
+    """Amplitude [unit of ``values``] of orders 0..max_order (index = order; entry 0 unused):
+    the magnitude of :func:`harmonic_coefficients`."""
+    return np.abs(harmonic_coefficients(angle_rad, values, max_order, weights))
+
+
+def _binned_coefficients(theta, y, w, max_order: int, cells: int) -> np.ndarray:
+    """Coefficients of many points through ``cells`` uniform angle bins (at least 8 per period
+    of ``max_order``): weighted bin means, exact FFT if every bin has data (else the projection
+    on the bin centres), divided by the bins' sinc attenuation."""
     index = np.minimum((theta / (2 * math.pi) * cells).astype(np.int64), cells - 1)
     weight = np.bincount(index, weights=w, minlength=cells)
     full = weight > 0
     mean = np.bincount(index, weights=w * y, minlength=cells)[full] / weight[full]
     centres = (np.flatnonzero(full) + 0.5) * 2 * math.pi / cells
-    out = amplitude_spectrum(centres, mean, max_order, weight[full])
+    out = harmonic_coefficients(centres, mean, max_order, weight[full])
     out[1:] /= np.sinc(np.arange(1, max_order + 1) / cells)
     return out
 

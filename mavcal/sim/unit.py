@@ -71,6 +71,23 @@ class UnitTruth:
         return self.cogging_nm(self.true_angle(encoder_rad)) / self.kt_nm_per_a
 
 
+def _with_broadband(profile: Profile, orders, amps, phases, rng):
+    """Add the profile's broadband content (every order up to ``max_order``, amplitude falling
+    as ``order**-decay`` times a Rayleigh factor, uniform phase) scaled to its share of the RMS
+    of all cogging. Drawn after everything else, so profiles without it keep their units."""
+    bb = profile.broadband
+    if bb.share <= 0.0:
+        return orders, amps, phases
+    extra = np.arange(1, bb.max_order + 1, dtype=np.int64)
+    shape = extra.astype(float) ** -bb.decay * rng.rayleigh(1.0, extra.size)
+    extra_phases = rng.uniform(-math.pi, math.pi, extra.size)
+    listed_power = float(np.sum(amps**2)) / 2.0
+    # share^2 = P_bb / (P_listed + P_bb)  =>  P_bb = listed * share^2 / (1 - share^2)
+    target = listed_power * bb.share**2 / (1.0 - bb.share**2)
+    shape *= math.sqrt(target / (float(np.sum(shape**2)) / 2.0))
+    return (np.concatenate([orders, extra]), np.concatenate([amps, shape]), np.concatenate([phases, extra_phases]))
+
+
 def draw_unit(profile: Profile, unit: int = 0) -> UnitTruth:
     """Draw unit number ``unit`` of ``profile``: the same unit number always gives the same motor."""
     if unit < 0:
@@ -88,6 +105,7 @@ def draw_unit(profile: Profile, unit: int = 0) -> UnitTruth:
     ecc_phase = rng.uniform(-math.pi, math.pi)
     kt = profile.motor.kt_nm_per_a * (1.0 + spread.kt_fraction * rng.standard_normal())
     ripple_phases = (float(rng.uniform(-math.pi, math.pi)), float(rng.uniform(-math.pi, math.pi)))
+    orders, amps, phases = _with_broadband(profile, orders, amps, phases, rng)
     f = profile.friction
     return UnitTruth(
         profile=profile,

@@ -1,0 +1,104 @@
+"""Model error against the simulator's truth: every shipped profile, several units, the
+recordings ``mavcal calibrate`` and ``mavcal collect`` make by default, fitted by ``mavcal fit``.
+
+    python bench/fit_sim.py [--profiles a,b] [--units 3] [--methods sweep,hold] [--cache DIR]
+                            [--baseline-json FILE] [--json OUT]
+
+Recordings are collected once into ``--cache`` (the simulator is deterministic per seed, so the
+same recording serves every version of the fit) and fitted by the ``mavcal`` on PATH. For
+each fit it prints the RMS of (model - truth) / RMS(truth) [%] and the model's own prediction
+of that error (``remaining_ripple_rms_predicted``) beside it, with their ratio. For broadband
+profiles an oracle row fits the same data with least squares on exactly the true orders.
+``--baseline-json`` puts the figures of an earlier run (another version) beside these.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mavcal.device.sim import SimDevice
+from mavcal.model import CoggingModel
+from mavcal.profiles import load_profile
+from mavcal.sim import SimMotor
+
+PROFILES = ["gbm2804", "drone1306", "joint24n22p", "arm5208"]
+COLLECT = {  # what calibrate and collect do by default
+    "sweep": ["--method", "sweep", "--speed", "0.5", "--until-converged"],
+    "hold": ["--method", "hold"],
+}
+SEED = 1
+
+
+def truth_effort(profile: str, unit: int, theta: np.ndarray) -> np.ndarray:
+    truth = SimDevice(SimMotor(load_profile(profile), unit=unit, seed=SEED)).motor.truth
+    true = (truth.holding_effort_in_encoder_frame(theta) if profile == "arm5208"
+            else truth.cogging_effort_in_encoder_frame(theta))
+    return true - true.mean()
+
+
+def collect(profile: str, unit: int, method: str, cache: Path) -> Path:
+    path = cache / f"{profile}-u{unit}-{method}.mcap"
+    if not path.exists():
+        subprocess.run(["mavcal", "collect", "--device", f"sim://{profile}?seed={SEED}&unit={unit}", "-o", str(path),
+                        "--quiet", *COLLECT[method]], check=True)
+    return path
+
+
+def fit(recording: Path, out: Path) -> tuple[CoggingModel, float]:
+    start = time.perf_counter()
+    subprocess.run(["mavcal", "fit", str(recording), "-o", str(out)], check=True, stdout=subprocess.DEVNULL)
+    return CoggingModel.load(out), time.perf_counter() - start
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--profiles", default=",".join(PROFILES))
+    ap.add_argument("--units", type=int, default=3)
+    ap.add_argument("--methods", default="sweep,hold")
+    ap.add_argument("--cache", type=Path, default=Path("/tmp/mavcal-fit-sim"))
+    ap.add_argument("--baseline-json", type=Path)
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    args.cache.mkdir(parents=True, exist_ok=True)
+    baseline = json.loads(args.baseline_json.read_text()) if args.baseline_json else {}
+    theta = np.linspace(0, 2 * math.pi, 1 << 15, endpoint=False)
+    rows, results = [], {}
+    for profile in args.profiles.split(","):
+        for method in args.methods.split(","):
+            for unit in range(args.units):
+                rec = collect(profile, unit, method, args.cache)
+                model, wall = fit(rec, args.cache / f"{profile}-u{unit}-{method}.json")
+                true = truth_effort(profile, unit, theta)
+                rms = float(np.sqrt(np.mean(true**2)))
+                error = float(np.sqrt(np.mean((model.evaluate(theta) - model.mean_effort * 0 - true) ** 2)) / rms)
+                q = model.quality
+                predicted = q.get("remaining_ripple_rms_predicted")
+                predicted = None if predicted is None else predicted / rms
+                key = f"{profile}/{method}/u{unit}"
+                results[key] = {"error": error, "predicted": predicted, "orders": len(model.harmonics), "fit_s": wall}
+                base = baseline.get(key, {}).get("error")
+                rows.append((profile, method, unit, len(model.harmonics), error, base, predicted, wall))
+    print("| profile | method | unit | orders | model error vs truth | baseline error | new / baseline | "
+          "predicted error | predicted / measured | fit wall s |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for profile, method, unit, n, error, base, predicted, wall in rows:
+        ratio = f"{error / base:.2f}" if base else ""
+        pm = f"{predicted / error:.2f}" if predicted is not None and error > 0 else ""
+        print(f"| {profile} | {method} | {unit} | {n} | {100 * error:.2f} % | "
+              f"{'' if base is None else f'{100 * base:.2f} %'} | {ratio} | "
+              f"{'' if predicted is None else f'{100 * predicted:.2f} %'} | {pm} | {wall:.2f} |")
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,276 @@
+"""The many small orders a measured motor carries, kept where they predict a repeat run.
+
+Order selection (:mod:`.selection`) keeps the orders whose evidence is strong. Real motors
+also carry hundreds of small, repeatable orders (magnet-to-magnet spread, eccentricities,
+sidebands), each near the noise. Testing them one by one asks "is this order real?"; the
+table needs "which model predicts the next revolution best?". So after selection the
+residual is averaged into uniform angle cells and every remaining order is given a weight
+from a taper: full weight up to order ``k1``, falling linearly to zero at ``k2``, chosen by
+cross-validation and never beyond what the sampling resolves.
+
+The cross-validation fits on one sub-grid (every ``m``-th cell) and predicts the cells in
+between. Neighbouring points of a measured map often share their noise (a slow integrator
+or estimator), so a model fitted to a cell's neighbours predicts it unusually well; leaving
+out ``m - 1`` cells between training cells weakens that bias (``m`` = 4 where a quarter of the
+cells still resolve 256 orders, else 2). The chosen model's expected error against the true
+waveform follows from the same folds: held-out error = noise of the held-out cells + bias^2 +
+m x the full-data estimation variance, so the full-data error is what is left after the noise
+and (m - 1) estimation variances are taken away.
+
+Pure functions on arrays; no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..angles import wrap_angle
+from .spectrum import Sampling
+
+MIN_CELLS = 64  # fewer uniform cells give too coarse a view for this stage
+WIDE_FOLD_CELLS = 2048  # from this many cells on, train on every 4th cell (else every 2nd)
+TAPER_RATIOS = (1.5, 2.0, 3.0)  # k2 / k1 of the candidate tapers
+TAPER_STARTS = 32  # candidate k1 values, geometric from 1 to the fold's limit
+
+
+@dataclass(frozen=True)
+class Broadband:
+    """Orders added after selection, with their shrunk coefficients and the cross-validation
+    that chose them. Efforts are in the data's effort unit."""
+
+    orders: np.ndarray  # int, ascending, weight > 0
+    coefficients: np.ndarray  # complex: amplitude * exp(i phase) after the taper weight
+    coefficient_stderr: np.ndarray  # standard error of each coefficient's amplitude, after weighting
+    taper: tuple[float, float]  # (k1, k2): weight 1 up to order k1, 0 from k2; (0, 0): none kept
+    cells: int  # uniform angle cells the residual was averaged into
+    folds: int  # m: training sub-grid is every m-th cell
+    cell_noise_rms: float  # noise of one cell mean, from the residual spectrum above k2
+    cv_error_rms: float  # held-out RMS error of the chosen taper (trained on 1/m of the cells)
+    cv_error_rms_none: float  # the same without any broadband order
+    predicted_error_rms: float  # expected RMS of (this stage's part of the model - truth), full data
+    predicted_error_interval: tuple[float, float]  # about 95 %, from the uncertainty of the noise level
+
+    def evaluate(self, angle_rad: np.ndarray) -> np.ndarray:
+        """The broadband part of the model at ``angle_rad`` [effort unit]."""
+        theta = np.asarray(angle_rad, dtype=float)
+        out = np.zeros(theta.shape)
+        for k, c in zip(self.orders, self.coefficients):
+            out += np.real(c * np.exp(1j * k * theta))
+        return out
+
+    def as_dict(self) -> dict:
+        lo, hi = self.predicted_error_interval
+        return {
+            "orders": int(self.orders.size),
+            "highest_order": int(self.orders.max()) if self.orders.size else None,
+            "taper_full_weight_to_order": self.taper[0],
+            "taper_zero_from_order": self.taper[1],
+            "rms": float(np.sqrt(np.sum(np.abs(self.coefficients) ** 2) / 2.0)),
+            "cells": self.cells,
+            "cv_training_every_nth_cell": self.folds,
+            "cell_noise_rms": self.cell_noise_rms,
+            "cv_error_rms": self.cv_error_rms,
+            "cv_error_rms_without": self.cv_error_rms_none,
+            "predicted_error_rms": self.predicted_error_rms,
+            "predicted_error_interval": [lo, hi],
+            "method": "taper over all orders chosen by sub-grid cross-validation (fit every m-th angle cell, "
+                      "predict the cells between)",
+        }
+
+
+@dataclass(frozen=True)
+class CellGrid:
+    """Weighted means of values in ``size`` uniform angle cells; cell i is centred at
+    ``start + 2 pi i / size`` [rad]. ``binned``: cells average a spread of angles (their
+    width attenuates order k by sinc(k / size)); otherwise each holds points of one grid angle."""
+
+    mean: np.ndarray
+    weight: np.ndarray
+    start_rad: float
+    binned: bool
+
+    @property
+    def size(self) -> int:
+        return int(self.mean.size)
+
+
+def cell_grid(angle_rad: np.ndarray, values: np.ndarray, direction: np.ndarray, sampling: Sampling,
+              max_order: int) -> CellGrid | None:
+    """Average ``values`` into uniform cells: the data's own grid where the angles lie on one,
+    else the most power-of-two bins (at most 8 per period of ``max_order``) in which every bin
+    has data. Each direction is averaged on its own and the cell is the mean of its
+    directions, so what differs between directions cancels as in the model. None if no such
+    grid of at least MIN_CELLS exists."""
+    theta = wrap_angle(np.asarray(angle_rad, dtype=float))
+    if sampling.uniform_points is not None and sampling.uniform_points >= MIN_CELLS:
+        n = sampling.uniform_points
+        start = float(theta.min())
+        index = np.round((theta - start) / (2 * math.pi / n)).astype(np.int64) % n
+        return _grid(index, values, direction, n, start, binned=False)
+    size = 1 << max(0, int(math.floor(math.log2(max(1, sampling.n_distinct // 2)))))
+    size = min(size, 1 << math.ceil(math.log2(max(MIN_CELLS, 8 * max_order))))
+    while size >= MIN_CELLS:
+        index = np.minimum((theta / (2 * math.pi) * size).astype(np.int64), size - 1)
+        if np.bincount(index, minlength=size).min() > 0:
+            return _grid(index, values, direction, size, math.pi / size, binned=True)
+        size //= 2
+    return None
+
+
+def _grid(index: np.ndarray, values: np.ndarray, direction: np.ndarray, size: int, start: float,
+          binned: bool) -> CellGrid:
+    means, counts = [], []
+    for d in np.unique(direction):
+        mask = direction == d
+        count = np.bincount(index[mask], minlength=size).astype(float)
+        total = np.bincount(index[mask], weights=values[mask], minlength=size)
+        means.append(np.where(count > 0, total / np.where(count > 0, count, 1.0), 0.0))
+        counts.append(count)
+    present = np.array([c > 0 for c in counts], dtype=float)
+    mean = np.sum(np.array(means) * present, axis=0) / present.sum(axis=0)
+    # the weight of a cell: how many points its direction average rests on (harmonic for two)
+    weight = present.sum(axis=0) ** 2 / np.sum(present / np.where(np.array(counts) > 0, np.array(counts), 1.0), axis=0)
+    return CellGrid(mean, weight, start, binned)
+
+
+def fit_broadband(grid: CellGrid, max_order: int, exclude=()) -> Broadband:
+    """Choose and fit the broadband part of the model from the residual ``grid`` (the data
+    minus the selected orders, offset and friction terms). ``exclude``: orders the model
+    already holds (they get no broadband weight)."""
+    m = 4 if grid.size >= WIDE_FOLD_CELLS else 2
+    limit = min(max_order, grid.size // (2 * m) - 1)  # highest order one training sub-grid resolves
+    r = grid.mean - np.average(grid.mean, weights=grid.weight)
+    cell_w = grid.weight / grid.weight.sum()
+    excluded = np.zeros(grid.size // 2 + 1, dtype=bool)
+    excluded[[k for k in exclude if k < excluded.size]] = True
+    excluded[0] = True
+    tapers = _candidate_tapers(limit)
+    errors = _cell_errors(r, m, tapers, excluded)  # (cells, candidates) squared held-out error
+    mean_error = cell_w @ errors
+    best = _one_standard_error(errors, cell_w, tapers)
+    k1, k2 = tapers[best]
+
+    # the full-data coefficients of the residual, weighted by the chosen taper
+    coeff = 2.0 * np.fft.rfft(r) / grid.size
+    orders = np.arange(coeff.size)
+    weight = _taper(orders, k1, k2) * ~excluded
+    noise, n_band = _coefficient_noise(coeff, k2, excluded)
+    # expected error of the tapered coefficients against the true ones (order by order, /2 for RMS):
+    # their noise where kept, the signal (power above the noise) where shrunk or left out
+    # signal power = observed minus noise, unbiased order by order (clipping each at 0 would count
+    # every noise excursion as signal); only the sum is kept non-negative
+    signal = np.abs(coeff) ** 2 - noise
+    free = ~excluded & (orders < grid.size // 2)
+    variance2 = float(np.sum((weight**2 * noise)[free])) / 2.0
+    bias2 = max(float(np.sum(((1.0 - weight) ** 2 * signal)[free])) / 2.0, 0.0)
+    predicted = math.sqrt(variance2 + bias2)
+    # the noise level is a mean of about n_band exponential powers: relative standard error 1/sqrt(n_band)
+    rel = 2.0 / math.sqrt(max(n_band, 1))
+    interval = (math.sqrt(max(variance2 * (1 - rel), 0.0) + bias2 * max(1 - rel, 0.0)),
+                math.sqrt(variance2 * (1 + rel) + bias2 * (1 + rel)))
+    cell_noise2 = grid.size / 4.0 * float(np.mean(noise[free]))
+
+    keep = weight > 0
+    shift = np.exp(-1j * orders * grid.start_rad)  # cell 0 sits at start_rad
+    attenuation = np.sinc(orders / grid.size) if grid.binned else np.ones(orders.size)
+    kept_coeff = (coeff * weight * shift / attenuation)[keep]
+    stderr = weight[keep] * np.sqrt(noise[keep] / 2.0)
+    return Broadband(
+        orders=orders[keep].astype(np.int64),
+        coefficients=kept_coeff,
+        coefficient_stderr=stderr,
+        taper=(float(k1), float(k2)),
+        cells=grid.size,
+        folds=m,
+        cell_noise_rms=math.sqrt(cell_noise2),
+        cv_error_rms=math.sqrt(mean_error[best]),
+        cv_error_rms_none=math.sqrt(mean_error[0]),
+        predicted_error_rms=predicted,
+        predicted_error_interval=interval,
+    )
+
+
+def _coefficient_noise(coeff: np.ndarray, k2: float, excluded: np.ndarray) -> tuple[np.ndarray, int]:
+    """Noise power E|c_k|^2 of each coefficient, and how many orders its level near ``k2`` rests on.
+
+    Above the taper: a running median of the residual's power over nearby orders (signal there
+    is sparse). At and below ``k2``, where signal fills the spectrum, the noise cannot be seen:
+    it is taken as the level just above the taper (orders k2..2 k2), assuming, as in measured
+    maps, that noise does not fall toward low orders (a slow integrator or estimator makes
+    neighbouring points share their noise, which raises it there). Median / ln 2 is the mean of
+    an exponential distribution, the power of complex Gaussian noise.
+    """
+    power = np.abs(coeff) ** 2
+    top = power.size - 1
+    usable = ~excluded
+    usable[top] = False
+    orders = np.flatnonzero(usable)
+    half = max(24, top // 32)
+    noise = np.empty(power.size)
+    lo = np.searchsorted(orders, np.arange(power.size) - half)
+    hi = np.searchsorted(orders, np.arange(power.size) + half + 1)
+    values = power[orders]
+    for k in range(power.size):
+        noise[k] = np.median(values[lo[k] : max(hi[k], lo[k] + 1)]) if orders.size else 0.0
+    noise /= math.log(2.0)
+    if k2 <= 0:
+        return noise, 2 * half
+    band = orders[(orders > k2) & (orders <= min(2 * k2, top))]
+    if band.size:
+        level = float(np.median(power[band])) / math.log(2.0)
+        noise[: int(k2) + 1] = level
+    return noise, int(band.size)
+
+
+def _one_standard_error(errors: np.ndarray, cell_w: np.ndarray, tapers) -> int:
+    """The candidate to use: the shortest taper (smallest k2; no broadband order at all is the
+    shortest) whose held-out error is within one standard error of the best one's (the usual
+    one-standard-error rule: among models the data cannot tell apart, take the simplest). The
+    standard error is that of the cell-by-cell difference to the best."""
+    mean_error = cell_w @ errors
+    best = int(np.argmin(mean_error))
+    difference = errors - errors[:, [best]]
+    n_eff = 1.0 / float(np.sum(cell_w**2))
+    se = np.sqrt(np.maximum(cell_w @ difference**2 - (cell_w @ difference) ** 2, 0.0) / n_eff)
+    close = np.flatnonzero(mean_error <= mean_error[best] + se)
+    return int(min(close, key=lambda c: (tapers[c][1], tapers[c][0])))
+
+
+def _taper(orders: np.ndarray, k1: float, k2: float) -> np.ndarray:
+    if k2 <= 0:
+        return np.zeros(orders.shape)
+    return np.clip((k2 - orders) / (k2 - k1), 0.0, 1.0)
+
+
+def _candidate_tapers(limit: int) -> list[tuple[float, float]]:
+    """(0, 0) (no broadband order) first, then tapers whose zero lies within ``limit``."""
+    out: list[tuple[float, float]] = [(0.0, 0.0)]
+    if limit < 2:
+        return out
+    for k1 in np.unique(np.geomspace(1, limit, TAPER_STARTS).astype(int)):
+        for ratio in TAPER_RATIOS:
+            if k1 * ratio <= limit + 1:
+                out.append((float(k1), float(k1 * ratio)))
+    return out
+
+
+def _cell_errors(r: np.ndarray, m: int, tapers, excluded: np.ndarray) -> np.ndarray:
+    """Squared held-out error per cell and candidate taper, averaged over the folds that hold the
+    cell out: fit on cells j, j+m, ... (an exact FFT on that sub-grid), predict every other cell."""
+    n = r.size
+    sub = n // m
+    errors = np.zeros((n, len(tapers)))
+    orders = np.arange(sub // 2 + 1)
+    weights = np.stack([_taper(orders, k1, k2) for k1, k2 in tapers]) * ~excluded[: orders.size]
+    for j in range(m):
+        coeff = np.fft.rfft(r[j::m]) / sub * np.exp(-2j * np.pi * orders * j / n)  # the sub-grid starts at cell j
+        spectra = np.zeros((len(tapers), n // 2 + 1), dtype=complex)
+        spectra[:, : orders.size] = weights * coeff
+        predicted = np.fft.irfft(spectra * n, n)
+        held = np.ones(n, dtype=bool)
+        held[j::m] = False
+        errors[held] += ((r[held] - predicted[:, held]) ** 2).T
+    return errors / (m - 1)
