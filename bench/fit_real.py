@@ -1,7 +1,16 @@
 """Benchmark: mavcal fit on real measured cogging data from other people's motors.
 
-Reads fixtures/real/ (see its README: source, license, attribution) and prints a
-Markdown table per data set: the orders found, the residual, and a split-half check -- fit on
+Reads fixtures/real/ (see its README: source, license, attribution). First, the figure that
+matters: fit one ODrive map, predict its REPEAT (``cm.npy`` and ``cm1.npy`` are two
+measurements of one motor), as RMS of (repeat - prediction) / RMS of the repeat, means
+removed, next to the raw map used as the table, a plain least-squares Fourier series of
+orders 1..200 and the same with per-order shrinkage (amplitude x max(0, 1 - 2 var/|c|^2)),
+and, with ``--baseline-mavcal PATH``, an earlier mavcal's ``fit`` + ``export-table`` (4096
+entries, as a user would). Beside them: the model's predicted remaining ripple and what the
+repeat shows (RMS difference to the repeat with the repeat's own noise taken out: half the
+variance of the difference of the two runs), both as a fraction of the cogging RMS.
+
+Then a Markdown table per data set: the orders found, the residual, and a split-half check -- fit on
 half the points, predict the other half -- next to what a raw lookup map built from the same
 half predicts (periodic linear interpolation of the direction-averaged, binned training data).
 The ratio model/raw is measured side by side in one run.
@@ -12,13 +21,16 @@ samples, so the halves are independent in time. ``cm.npy -> cm1.npy`` predicts a
 measurement of the same motor; ``cm.npy + cm1.npy`` fits both (each angle measured twice, so
 the noise floor comes from the repeats) and is split into even and odd entries.
 
-Run: python bench/fit_real.py
+Run: python bench/fit_real.py [--baseline-mavcal /path/to/old/venv/bin/mavcal]
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import json
 import math
+import subprocess
 import sys
 import tempfile
 import time
@@ -100,10 +112,98 @@ def row(name: str, options: dict, train: Waveform, test: Waveform, full: Wavefor
     ]
 
 
+def fourier_prediction(train: np.ndarray, n: int, top: int, shrink: bool) -> np.ndarray:
+    """Least-squares Fourier series of orders 1..top of a uniform map (its FFT), optionally each
+    coefficient shrunk by max(0, 1 - 2 var/|c|^2) with var from the orders above ``top``; at n points."""
+    c = np.fft.rfft(train - train.mean()) * 2 / train.size
+    if shrink:
+        var = float(np.mean(np.abs(c[top + 1 :]) ** 2)) / 2 if c.size > top + 1 else 0.0
+        c = c * np.maximum(0.0, 1 - 2 * var / np.maximum(np.abs(c) ** 2, 1e-300))
+    c[top + 1 :] = 0
+    c[0] = 0
+    full = np.zeros(n // 2 + 1, dtype=complex)
+    full[: min(c.size, full.size)] = c[: full.size]
+    return np.fft.irfft(full * n / 2, n)
+
+
+def repeat_error(prediction: np.ndarray, repeat: np.ndarray) -> float:
+    r = repeat - prediction
+    return float(np.std(r) / np.std(repeat))
+
+
+def baseline_prediction(mavcal: str, path: Path, every: int, n: int) -> np.ndarray:
+    """An earlier mavcal's fit + export-table (JSON, 4096 entries), evaluated as a table."""
+    with tempfile.TemporaryDirectory() as tmp:
+        src = path
+        if every > 1:
+            src = Path(tmp) / path.name.replace(".npy", f"-every{every}.csv")
+            values = np.load(path)[::every]
+            with src.open("w") as handle:
+                handle.write("angle_counts,direction,effort\n")
+                for i, v in enumerate(values):
+                    handle.write(f"{i * every * 8},1,{float(v)!r}\n")
+        subprocess.run([mavcal, "fit", str(src), "--cpr", "32768", "--slots", "12", "--poles", "14", "-o",
+                        f"{tmp}/m.json"], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        subprocess.run([mavcal, "export-table", f"{tmp}/m.json", "--format", "json", "--size", "4096", "-o",
+                        f"{tmp}/t.json"], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        t = json.loads(Path(f"{tmp}/t.json").read_text())
+    values = np.asarray(t["values"], float) * (float(t.get("scale", 1)) if str(t.get("dtype", "")).startswith("int") else 1)
+    theta = np.arange(n) * 2 * math.pi / n
+    return np.interp(theta, np.arange(values.size) * 2 * math.pi / values.size, values, period=2 * math.pi)
+
+
+def repeat_table(baseline: str | None) -> list[str]:
+    """Fit one map (or every 8th point of it), predict the repeat."""
+    odrive = REAL / "siteks-odrive"
+    maps = {s: np.load(odrive / f"{s}.npy") for s in ("cm", "cm1")}
+    head = ["fit on -> predict", "points", "mavcal: repeat error", "raw map", "LS 1..200", "LS 1..200 shrunk",
+            *(["previous mavcal"] if baseline else []), "mavcal / raw map", "orders kept",
+            "predicted remaining", "repeat shows", "predicted / shown", "fit s"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for src, dst, every in (("cm", "cm1", 1), ("cm1", "cm", 1), ("cm", "cm1", 8), ("cm1", "cm", 8)):
+        train_full, repeat = maps[src], maps[dst]
+        n = repeat.size
+        w = read_input(odrive / f"{src}.npy", cpr=32768)
+        if every > 1:
+            w = subset(w, np.arange(len(w)) % every == 0, f"every {every}")
+        t0 = time.perf_counter()
+        model = analyze([w], slots=12, poles=14).model
+        seconds = time.perf_counter() - t0
+        theta = np.arange(n) * 2 * math.pi / n
+        ours = repeat_error(model.evaluate(theta), repeat)
+        train = train_full[::every]
+        raw = repeat_error(np.interp(theta, np.arange(train.size) * 2 * math.pi / train.size, train, period=2 * math.pi),
+                           repeat)
+        top = min(200, train.size // 2 - 1)
+        plain = repeat_error(fourier_prediction(train, n, top, False), repeat)
+        shrunk = repeat_error(fourier_prediction(train, n, top, True), repeat)
+        old = [f"{repeat_error(baseline_prediction(baseline, odrive / f'{src}.npy', every, n), repeat):.3f}"] if baseline else []
+        cog = model.quality["cogging_rms"]
+        mse = float(np.var(repeat - model.evaluate(theta)))
+        shown = math.sqrt(max(mse - np.var(train_full - repeat) / 2.0, 0.0)) / cog
+        predicted = model.quality["remaining_ripple_rms_predicted"] / cog
+        lo, hi = (x / cog for x in model.quality["remaining_ripple_rms_interval"])
+        name = f"{src}.npy{'' if every == 1 else f' every {every}th point'} -> {dst}.npy"
+        lines.append("| " + " | ".join([
+            name, str(len(w)), f"**{ours:.3f}**", f"{raw:.3f}", f"{plain:.3f}", f"{shrunk:.3f}", *old,
+            f"{ours / raw:.2f}", str(len(model.harmonics)), f"{predicted:.3f} ({lo:.3f}-{hi:.3f})", f"{shown:.3f}",
+            f"{predicted / shown:.2f}", f"{seconds:.2f}"]) + " |")
+    return lines
+
+
 def main() -> int:
+    ap = argparse.ArgumentParser(description="mavcal fit on measured cogging maps")
+    ap.add_argument("--baseline-mavcal", help="an earlier mavcal executable, for its column")
+    args = ap.parse_args()
     if not REAL.is_dir():
         print(f"no real data at {REAL} (see the project README)", file=sys.stderr)
         return 1
+    print("\n".join(repeat_table(args.baseline_mavcal)))
+    print()
+    print("Repeat error: RMS(repeat - prediction) / RMS(repeat), means removed (lower is better; the repeat's own")
+    print("noise is in every column). Predicted remaining / repeat shows: model error against the motor's true map,")
+    print("as a fraction of the cogging RMS (the repeat's noise, half the variance of the runs' difference, taken out).")
+    print()
     rows = []
     odrive = REAL / "siteks-odrive"
     for stem in ("cm", "cm1", "cm0_raw_v2", "cm2_raw"):

@@ -34,6 +34,7 @@ MIN_CELLS = 64  # fewer uniform cells give too coarse a view for this stage
 WIDE_FOLD_CELLS = 2048  # from this many cells on, train on every 4th cell (else every 2nd)
 TAPER_RATIOS = (1.5, 2.0, 3.0)  # k2 / k1 of the candidate tapers
 TAPER_STARTS = 32  # candidate k1 values, geometric from 1 to the fold's limit
+EDGE = 0.9  # a chosen taper ending above this fraction of what the sub-grid resolves wants more orders
 
 
 @dataclass(frozen=True)
@@ -152,6 +153,8 @@ def fit_broadband(grid: CellGrid, max_order: int, exclude=()) -> Broadband:
     mean_error = cell_w @ errors
     best = _one_standard_error(errors, cell_w, tapers)
     k1, k2 = tapers[best]
+    if k2 >= EDGE * limit:
+        k1, k2 = _beyond_the_sub_grid(r, excluded, (k1, k2), limit)
 
     # the full-data coefficients of the residual, weighted by the chosen taper
     coeff = 2.0 * np.fft.rfft(r) / grid.size
@@ -237,6 +240,30 @@ def _one_standard_error(errors: np.ndarray, cell_w: np.ndarray, tapers) -> int:
     se = np.sqrt(np.maximum(cell_w @ difference**2 - (cell_w @ difference) ** 2, 0.0) / n_eff)
     close = np.flatnonzero(mean_error <= mean_error[best] + se)
     return int(min(close, key=lambda c: (tapers[c][1], tapers[c][0])))
+
+
+def _beyond_the_sub_grid(r: np.ndarray, excluded: np.ndarray, chosen: tuple[float, float],
+                         limit: int) -> tuple[float, float]:
+    """When sparse data want more orders than a sub-grid resolves (the chosen taper ends at the
+    limit), let the full grid's leave-one-out error decide how far beyond it to go: exact for
+    this linear, circulant smoother (held-out residual = residual / (1 - h0), h0 its diagonal),
+    but blind to noise that neighbours share, which is why it only extends the sub-grid choice."""
+    n = r.size
+    coeff = np.fft.rfft(r)
+    orders = np.arange(coeff.size)
+    fitted = excluded.astype(float)  # the offset and the selected orders are fitted too
+    candidates = [chosen] + [(float(k1), float(k1 * ratio)) for k1 in np.unique(np.geomspace(limit / 3, n / 2, TAPER_STARTS).astype(int))
+                             for ratio in TAPER_RATIOS if limit < k1 * ratio <= n / 2]
+    best, best_error = chosen, math.inf
+    for k1, k2 in candidates:
+        w = _taper(orders, k1, k2) * ~excluded
+        smooth = np.fft.irfft(coeff * w, n)
+        diagonal = np.maximum(w, fitted)
+        h0 = (diagonal[0] + 2.0 * diagonal[1 : (n + 1) // 2].sum() + (diagonal[n // 2] if n % 2 == 0 else 0.0)) / n
+        error = float(np.mean(((r - smooth) / (1.0 - h0)) ** 2)) if h0 < 1 else math.inf
+        if error < best_error:
+            best, best_error = (k1, k2), error
+    return best
 
 
 def _taper(orders: np.ndarray, k1: float, k2: float) -> np.ndarray:

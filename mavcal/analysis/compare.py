@@ -15,9 +15,9 @@ import numpy as np
 
 from ..errors import InputError
 from ..model import CoggingModel
+from .align import SAME_MOTOR, FrameShift, frame_shift
 from .document import json_ready
 
-SAME_MOTOR = 0.25  # relative RMS difference after alignment below which two maps agree
 SCHEMA = "mavcal.model-comparison"
 VERSION = 1
 
@@ -33,63 +33,20 @@ def _stderr(model: CoggingModel, orders: np.ndarray) -> np.ndarray:
     return np.array([by_order.get(int(k), np.nan) for k in orders])
 
 
-def best_shift(a: CoggingModel, b: CoggingModel) -> tuple[float, float, float, bool]:
-    """Shift ``s`` [rad] maximizing the correlation of ``b(θ)`` with ``a(θ + s)``; its standard
-    error [rad] (from the harmonics' standard errors); the correlation coefficient there; and
-    whether another local maximum (e.g. one period of a dominant order away) aligns the maps
-    almost as well (less than twice the best difference, and within SAME_MOTOR), so that the
-    shift is ambiguous."""
-    orders = np.array(sorted({h.order for h in a.harmonics} | {h.order for h in b.harmonics}), dtype=float)
-    ca, cb = _coefficients(a, orders), _coefficients(b, orders)
-    norm = math.sqrt(np.sum(np.abs(ca) ** 2) * np.sum(np.abs(cb) ** 2))
-    if not orders.size or norm == 0:
-        return 0.0, float("nan"), float("nan"), False
-    # <a(θ+s), b(θ)> ∝ Re sum_k ca_k conj(cb_k) exp(i k s)
-    cross = ca * np.conj(cb)
-
-    def corr(s: np.ndarray) -> np.ndarray:
-        return np.real(np.exp(1j * np.outer(s, orders)) @ cross) / norm
-
-    grid = np.linspace(-math.pi, math.pi, int(32 * orders.max()) + 1)[:-1]
-    values = corr(grid)
-    best = int(np.argmax(values))
-    s = float(grid[best])
-    for _ in range(4):  # Newton on d corr / ds = 0
-        e = np.exp(1j * orders * s)
-        d1 = -np.sum(np.imag(e * cross) * orders)
-        d2 = -np.sum(np.real(e * cross) * orders**2)
-        if d2 >= 0:
-            break
-        s -= d1 / d2
-    s = float(np.angle(np.exp(1j * s)))
-    peak = float(corr(np.array([s]))[0])
-    is_max = (values > np.roll(values, 1)) & (values >= np.roll(values, -1))
-    is_max[best] = False
-    alternative = float(grid[is_max][np.argmax(values[is_max])]) if is_max.any() else None
-    # relative RMS difference |b - a_s| / |a| follows from the correlation and the norms
-    na, nb = math.sqrt(np.sum(np.abs(ca) ** 2)), math.sqrt(np.sum(np.abs(cb) ** 2))
-
-    def difference(c: float) -> float:
-        return math.sqrt(max(0.0, na**2 + nb**2 - 2 * na * nb * c)) / na
-
-    ambiguous = False
-    if alternative is not None:
-        alt = difference(float(values[is_max].max()))
-        ambiguous = alt <= SAME_MOTOR and alt < 2.0 * difference(peak)
-    # phase of order k differs by k*s; its variance is (se_a^2 + se_b^2) / |c|^2
+def best_shift(a: CoggingModel, b: CoggingModel) -> FrameShift:
+    """The shift that best aligns model ``b`` with ``a`` (:func:`~.align.frame_shift` on their
+    harmonics, with their standard errors)."""
+    orders = np.array(sorted({h.order for h in a.harmonics} | {h.order for h in b.harmonics}), dtype=int)
     se = np.hypot(_stderr(a, orders), _stderr(b, orders))
-    magnitude = np.sqrt(np.abs(ca) * np.abs(cb))
-    usable = np.isfinite(se) & (se > 0) & (magnitude > 0)
-    info = np.sum((orders[usable] * magnitude[usable] / se[usable]) ** 2)
-    stderr = float(1.0 / math.sqrt(info)) if info > 0 else float("nan")
-    return s, stderr, peak, ambiguous
+    return frame_shift(orders, _coefficients(a, orders), _coefficients(b, orders), se)
 
 
 def compare_models(a: CoggingModel, b: CoggingModel, label_a: str = "A", label_b: str = "B") -> dict:
     """The comparison document (JSON-ready): shift, differences, per-order table, verdict."""
     if a.effort_unit != b.effort_unit:
         raise InputError(f"cannot compare {label_a} ({a.effort_unit}) with {label_b} ({b.effort_unit}): effort units differ")
-    shift, shift_se, correlation, ambiguous = best_shift(a, b)
+    found = best_shift(a, b)
+    shift, shift_se, correlation, ambiguous = found.shift_rad, found.stderr_rad, found.correlation, found.ambiguous
     top = max([h.order for h in a.harmonics + b.harmonics] or [1])
     theta = np.linspace(0, 2 * math.pi, max(4096, 16 * top), endpoint=False)
     ya, yb = a.evaluate(theta), b.evaluate(theta)

@@ -20,6 +20,7 @@ from ..model import CoggingModel, ModelHarmonic
 from ..profiles import Profile, ProfileError, from_document
 from ..waveform import Waveform
 from . import quality
+from .align import align_inputs
 from .broadband import Broadband, cell_grid, fit_broadband
 from .document import json_ready
 from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
@@ -60,9 +61,10 @@ def profile_of(waveforms: list[Waveform]) -> Profile | None:
 
 def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int | None = None,
             max_order: int | None = None, profile: Profile | None = None,
-            offset_correction: str = "auto") -> FitResult:
+            offset_correction: str = "auto", align: str = "auto") -> FitResult:
     """Fit a cogging model to ``waveforms``. ``slots``/``poles`` override the profile's (given,
-    or recorded in the inputs); without either, order selection is purely data-driven."""
+    or recorded in the inputs); without either, order selection is purely data-driven.
+    ``align``: line several inputs up in angle before combining them (:mod:`.align`)."""
     if (slots is None) != (poles is None):
         raise InputError("give both --slots and --poles, or neither")
     if slots is not None and (slots < 1 or poles < 2 or poles % 2):
@@ -73,9 +75,11 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     if slots is None and profile is not None:
         slots, poles = profile.motor.slots, profile.motor.poles
     motor = MotorConstants.from_profile(profile)
+    waveforms, alignments = align_inputs(waveforms, align)
     physics = slots is not None
     sweep_order = max_order or (2 * math.lcm(slots, poles) if physics else 256)
     points = build_points(waveforms, motor, sweep_order)
+    points.notes.extend(a.note(points.frame.cpr) for a in alignments if a.corrected)
     samp = sampling(points.angle_rad)
     if max_order is None:
         max_order = default_max_order(samp, slots, poles)
@@ -120,6 +124,8 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     model.warnings = quality.warnings_for(points, samp, selection, model.quality,
                                           profile.motor.magnet_temp_coeff_per_k if profile else None)
     model.provenance = json_ready(_provenance(waveforms, profile, slots, poles, max_order))
+    if alignments:
+        model.provenance["alignment"] = [a.as_dict() for a in alignments]
     return FitResult(model, points, samp, selection, curve, offset, broadband)
 
 

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model import CoggingModel
-from .friction import FrictionCurve
 from .broadband import Broadband
+from .friction import FrictionCurve
 from .points import Points
 from .selection import Selection, residual
 from .spectrum import Sampling, noise_floor

@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from ..analysis import analyze
+from ..analysis.align import ALIGN_MODES
 from ..analysis.compare import compare_models, describe_comparison
 from ..analysis.fit import OFFSET_MODES
 from ..analysis.quality import describe
@@ -31,11 +32,14 @@ from ..profiles import load_profile
 @click.option("--effort-unit", type=click.Choice(EFFORT_UNITS), help="Effort unit of CSV / .npy inputs (default A).")
 @click.option("--offset-correction", type=click.Choice(OFFSET_MODES), default="auto", show_default=True,
               help="Correct a forward/backward angle offset: auto = for sweeps, when significant.")
+@click.option("--align", type=click.Choice(ALIGN_MODES), default="auto", show_default=True,
+              help="Line several inputs up in angle before combining them (runs from different sessions: a "
+                   "re-indexed encoder); off = take their frames as one.")
 @click.option("--compare", is_flag=True, help="Fit two inputs separately (or load two model JSONs) and compare them.")
 @click.option("--json", "as_json", is_flag=True, help="Print the model (or comparison) JSON instead of the summary.")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
 def command(inputs, output, profile_name, slots, poles, max_order, angle_unit, cpr, effort_unit,
-            offset_correction, compare, as_json, quiet) -> None:
+            offset_correction, align, compare, as_json, quiet) -> None:
     """Fit a harmonic cogging model to recordings, CSV files or .npy maps.
 
     Several INPUTS are combined (e.g. a forward and a backward file). Friction is separated
@@ -43,7 +47,8 @@ def command(inputs, output, profile_name, slots, poles, max_order, angle_unit, c
     the data's own noise floor. Bad input exits 2 with a one-line error.
     """
     profile = load_profile(profile_name) if profile_name else None
-    options = dict(slots=slots, poles=poles, max_order=max_order, profile=profile, offset_correction=offset_correction)
+    options = dict(slots=slots, poles=poles, max_order=max_order, profile=profile, offset_correction=offset_correction,
+                   align=align)
     units = dict(angle_unit=angle_unit, cpr=cpr, effort_unit=effort_unit)
     if compare:
         _compare(inputs, output, options, units, as_json, quiet)
