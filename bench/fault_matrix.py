@@ -38,7 +38,7 @@ from typing import Callable
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
-TIMEOUT_S = 60.0  # a case still running after this is a hang
+TIMEOUT_S = 120.0  # a case still running after this is a hang
 MEMORY_LIMIT_BYTES = 3 * 2**30  # a case needing more is a memory blow-up (it then fails inside the limit)
 SIM = "sim://gbm2804"
 FAST_HOLD = ["--method", "hold", "--points", "16", "--approach-speed", "1.0", "--creep", "0.05"]

@@ -13,6 +13,7 @@ import csv
 import hashlib
 import io
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -187,13 +188,15 @@ def read_csv(path: str | Path, *, angle_unit: str | None = None, cpr: int | None
             raise InputError(f"{path}: missing column {required!r} (found: {', '.join(header)})")
     used = [angle_column, "direction", "effort", *[c for c in _OPTIONAL if c in header]]
     try:  # pandas' C parser: numeric columns come back as float64 at once; the rest is checked below
-        table = pd.read_csv(io.BytesIO(raw), sep=sep, comment="#", header=0, names=header, usecols=used,
-                            encoding="utf-8-sig", skip_blank_lines=True, skipinitialspace=True,
-                            keep_default_na=False, na_values=_MISSING_WORDS, index_col=False, engine="c")
+        with warnings.catch_warnings():  # a row longer than the header is an error, not data silently cut
+            warnings.simplefilter("error", pd.errors.ParserWarning)
+            table = pd.read_csv(io.BytesIO(raw), sep=sep, comment="#", header=0, names=header,
+                                encoding="utf-8-sig", skip_blank_lines=True, skipinitialspace=True,
+                                keep_default_na=False, na_values=_MISSING_WORDS, index_col=False, engine="c")
     except UnicodeDecodeError:
         raise InputError(f"{path}: not a text (CSV) file") from None
-    except (pd.errors.ParserError, ValueError) as exc:
-        raise InputError(f"{path}: not a readable CSV table ({str(exc).splitlines()[0]})") from None
+    except (pd.errors.ParserError, pd.errors.ParserWarning, ValueError) as exc:
+        raise InputError(f"{path}: not a readable CSV table ({str(exc).strip().splitlines()[0]})") from None
     if table.empty:
         raise InputError(f"{path}: header only, no data rows")
     data = {c: _numbers(path, table[c], c) for c in used}

@@ -184,6 +184,8 @@ def test_bad_table_fields_exit_2_with_a_valid_crc(tmp_path, run_cli, device_call
     ("angle_rad,direction,effort,time_s\n0,1,0.1,0\n1,-1,0.2,1e300\n", "data row 2: time_s"),
     ("angle_rad,direction,effort\n0,1,0.1\n1,-1,abc\n", "data row 2: effort 'abc' is not a number"),
     ("angle_rad,direction,effort\n0,1,0.1\n1,-1,inf\n", "data row 2: effort is infinite"),
+    ("angle_rad,direction,effort\n0,1,0.1\n1,-1,0.2,7,8\n", "Expected 3 fields in line 3, saw 5"),
+    ("angle_rad,direction,effort\n0,1,0.1,9\n1,-1,0.2\n", "not a readable CSV table"),
 ])
 def test_bad_csv_values_exit_2_naming_the_row(tmp_path, run_cli, text, message):
     path = tmp_path / "bad.csv"

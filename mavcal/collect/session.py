@@ -97,6 +97,7 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
         _check_resumable(previous, profile, settings, info)
         if previous.complete:
             return _summary(previous, path, device_time_s=0.0, reason="already complete")
+    convergence = _convergence(profile, settings, previous)  # before the file exists: nothing to clean up
     state = device.read_state()
     # Written beside ``path`` and renamed over it at the end: a file already at ``path`` (--force,
     # --resume) is replaced only by a finished recording, or an interrupted one that continues it.
@@ -119,7 +120,6 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
     traverses = [] if previous is None or previous.traverses is None else previous.traverses.to_dict("records")
     status: dict[str, Any] = {"complete": False, "reason": "not started"}
     converged = None
-    convergence = _convergence(profile, settings, previous)
 
     def keep_hold(summary: dict) -> None:
         writer.write_hold(summary)
