@@ -150,6 +150,9 @@ def test_stream_rate_and_simulated_clock():
     with open_device("sim://drone1306") as device:
         t0 = float(device.read_state()["time_s"])
         samples = device.stream(0.5, rate_hz=1000.0)
+        cycles = device.decimation(1000.0).cycles
+        dt = 1.0 / device.info().loop_rate_hz
     assert samples.size == 500
     assert np.allclose(np.diff(samples["time_s"]), 1e-3)
-    assert samples["time_s"][-1] == pytest.approx(t0 + 0.5, abs=1e-9)
+    # a sample is the mean of its cycles: its time is the middle of its window
+    assert samples["time_s"][-1] == pytest.approx(t0 + 0.5 - (cycles - 1) / 2 * dt, abs=1e-9)

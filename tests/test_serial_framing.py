@@ -75,7 +75,8 @@ def _example_args(command):
     values = {"protocol_version": 1, "mode": 2, "pos_gain_per_s": 60.0, "vel_gain": 0.02, "vel_integrator_gain": 1.0,
               "angle_rad": 1.2345678901234567, "velocity_rad_s": -2.0, "effort": 0.125, "decimation": 8, "count": 1000,
               "size": 1024, "units": 0, "offset": 64, "crc32": 0xDEADBEEF, "enabled": 1,
-              "values": np.array([0.5, -0.25, 1.0])}
+              "values": np.array([0.5, -0.25, 1.0]), "average": 1, "target_rad": 4.5, "speed_rad_s": 0.25,
+              "accel_rad_s2": 12.5}
     args = {name: values[name] for name in REQUEST_ARGS[command]}
     if command is Command.TABLE_READ:
         args["count"] = 32
@@ -91,6 +92,14 @@ def test_every_request_round_trips(command):
         assert np.array_equal(decoded.args[name], value), name
 
 
+def test_a_v1_stream_request_has_v1_bytes_and_decodes_without_averaging():
+    v1 = Request(Command.STREAM, 3, {"decimation": 8, "count": 1000})
+    assert len(encode_host(v1)) == 2 + 6  # kind, tag, decimation u16, count u32: what a v1 device expects
+    assert decode_host(encode_host(v1)).args == {"decimation": 8, "count": 1000}
+    v2 = decode_host(encode_host(Request(Command.STREAM, 3, {"decimation": 8, "count": 1000, "average": 1})))
+    assert v2.args["average"] == 1
+
+
 def test_device_messages_round_trip():
     record = np.zeros((), SAMPLE_DTYPE)
     record["time_s"], record["angle_rad"], record["faults"] = 0.125, 3.0000000000000004, 5
@@ -100,6 +109,8 @@ def test_device_messages_round_trip():
         ErrorReply(int(Command.ARM), 3, 4, 1, "cannot arm"),
         Boot(1),
         Reply(Command.HELLO, 1, {"protocol_version": 1, "capabilities": 63, "watchdog_ms": 1000, "max_table_size": 4096}),
+        Reply(Command.STREAM, 2, {"cycles": 9, "average": 1}),
+        Reply(Command.STREAM, 2),  # a v1 device answers STREAM with no data
         Reply(Command.GET_INFO, 2, {"cpr": 16384, "effort_unit": 0, "loop_rate_hz": 8000.0, "effort_limit": 1.5,
                                     "vendor": "mavcal", "model": "simulator/gbm2804", "firmware": "é 1",
                                     "serial_number": ""}),

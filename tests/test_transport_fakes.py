@@ -130,7 +130,8 @@ def test_mangled_pty_passes_traffic_unchanged_by_default():
 
 def exercise(device) -> np.ndarray:
     """A short session every transport must reproduce exactly: arm, ramp, hold, stream at two
-    rates, read state. Returns every sample seen."""
+    rates (both within what every link carries, slcan at 1 Mbit/s included), read state.
+    Returns every sample seen."""
     import numpy as np
 
     from mavcal.device import ControlMode
@@ -140,9 +141,9 @@ def exercise(device) -> np.ndarray:
         device.set_mode(ControlMode.POSITION)
         device.arm()
         start = float(device.read_state()["angle_rad"])
-        ramp = move_to(device, start, start + 0.3, speed_rad_s=2.0)
-        held = device.stream(0.05, rate_hz=1000.0)
-        full = device.stream(0.01)
+        ramp = move_to(device, start, start + 0.3, speed_rad_s=2.0, rate_hz=500.0)
+        held = device.stream(0.05, rate_hz=500.0)
+        full = device.stream(0.01, rate_hz=250.0)
         last = device.read_state()
         device.disarm()
     return np.concatenate([ramp, held, full, np.array([last])])

@@ -95,7 +95,9 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
             return _summary(previous, path, device_time_s=0.0, reason="already complete")
     state = device.read_state()
     if previous is None:
-        writer = RecordingWriter(path, _metadata(profile, info, settings, float(state["time_s"])))
+        metadata = _metadata(profile, info, settings, float(state["time_s"]))
+        metadata["stream"] = device.decimation(settings.sample_rate_hz).as_dict()  # for the fit's boxcar bound
+        writer = RecordingWriter(path, metadata)
         session = 0
     else:
         writer = RecordingWriter(path.with_name(f".{path.name}.resume.tmp"), previous.metadata)

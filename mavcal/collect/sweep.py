@@ -1,4 +1,4 @@
-"""Constant-velocity sweep collection: one revolution forward then back, every control sample.
+"""Constant-velocity sweep collection: one revolution forward then back, every sample the link carries.
 
 The position setpoint moves at the sweep speed (position mode with velocity feedforward, so
 the rotor is held on the moving setpoint rather than left to stall on cogging), over the
@@ -82,27 +82,31 @@ def run_sweep(rec: Recorder, settings: SweepSettings, traverses: Iterable[Traver
 
 def _traverse(rec: Recorder, settings: SweepSettings, trav: Traverse, start: float, end: float, lower: float,
               upper: float, progress: Progress, title: str, convergence: HarmonicConvergence | None) -> dict:
-    """Move the setpoint from ``start`` to ``end`` at the sweep speed, in chunks; the traverse's summary."""
-    velocity = trav.direction * settings.speed_rad_s
-    duration = abs(end - start) / settings.speed_rad_s
+    """Move the setpoint from ``start`` to ``end`` at the sweep speed (on the device's clock
+    where it can: :meth:`Device.start_move`), streamed in chunks until the device's clock
+    says the ramp is over (streams need not be contiguous); the traverse's summary."""
+    duration = rec.device.start_move(start, end, settings.speed_rad_s)
     chunks = max(1, math.ceil(duration / settings.chunk_s - 1e-9))
     progress.begin(title, chunks)
-    rec.device.command_position(start, velocity)
+
     def in_revolution(samples: np.ndarray) -> np.ndarray:
         return (samples["setpoint_rad"] >= lower) & (samples["setpoint_rad"] <= upper)
 
     measured = []
-    elapsed = 0.0
-    for c in range(chunks):
-        length = min(settings.chunk_s, duration - elapsed)
-        samples = rec.stream(length, direction=trav.direction, pass_index=trav.pass_index, measure=in_revolution)
-        elapsed += length
+    began = rec.last_time_s
+    left = duration
+    c = 0
+    while left > 1e-9:
+        samples = rec.stream(min(settings.chunk_s, left), direction=trav.direction, pass_index=trav.pass_index,
+                             measure=in_revolution)
+        left = min(left - settings.chunk_s, duration - (rec.last_time_s - began))
         inside = in_revolution(samples)
         measured.append(samples[inside])
         if convergence is not None:
             convergence.add(samples["angle_rad"][inside], samples["effort"][inside], trav.direction)
-        progress.advance(c + 1, f"effort {rec.last_effort:+.4f} {rec.effort_unit}")
-    rec.device.command_position(end)
+        c += 1
+        progress.advance(min(c, chunks), f"effort {rec.last_effort:+.4f} {rec.effort_unit}")
+    rec.device.end_move(end)
     window = np.concatenate(measured)
     return {
         "pass": trav.pass_index,

@@ -63,16 +63,23 @@ def run(profile: str, unit: int, seed: int, points: int, dwell: float) -> None:
               help="Serve CAN protocol v1 on a python-can interface; 'slcan' without --channel emulates "
                    "an slcan adapter on a new pseudo-terminal.")
 @click.option("--channel", default=None, help="With --can: the python-can channel.")
-@click.option("--bitrate", default=1_000_000, show_default=True, type=click.IntRange(min=1), help="With --can: bit/s.")
+@click.option("--bitrate", default=1_000_000, show_default=True, type=click.IntRange(min=1),
+              help="With --can: bit/s (with --speed, the modelled bus rate).")
+@click.option("--baud", default=921600, show_default=True, type=click.IntRange(min=300),
+              help="With --serial: the line rate modelled with --speed (8N1: baud/10 bytes/s).")
+@click.option("--protocol", "protocol_version", default=2, show_default=True, type=click.IntRange(1, 2),
+              help="Newest protocol revision the simulated device speaks (1: no MOVE, no averaging).")
 @click.option("--node", default=1, show_default=True, type=click.IntRange(1, 31), help="With --can: node id.")
 @click.option("--odrive", is_flag=True, help="With --can: speak ODrive CAN Simple instead of mavcal CAN v1.")
 @click.option("--speed", type=click.FloatRange(min=0.0, min_open=True), default=None,
-              help="Run the simulated clock continuously at SPEED x real time (1 = real time). "
+              help="Run the simulated clock continuously at SPEED x real time (1 = real time), with the "
+                   "line's rate and a bounded TX queue modelled (samples that do not fit are dropped). "
                    "Default: lockstep, the clock runs only while a stream or state request does.")
 @click.option("--watchdog", default=1.0, show_default=True, type=click.FloatRange(min=0.05),
               help="Seconds of host silence after which the device disarms itself.")
 def serve(profile: str, unit: int, seed: int, serial_line: bool, socket_port: int | None, can_interface: str | None,
-          channel: str | None, bitrate: int, node: int, odrive: bool, speed: float | None, watchdog: float) -> None:
+          channel: str | None, bitrate: int, baud: int, protocol_version: int, node: int, odrive: bool,
+          speed: float | None, watchdog: float) -> None:
     """Run the simulator behind a real transport until Ctrl-C.
 
     Prints the device URL to use (e.g. serial:///dev/pts/4) on the first line of stdout.
@@ -87,7 +94,7 @@ def serve(profile: str, unit: int, seed: int, serial_line: bool, socket_port: in
         raise InputError("--odrive goes with --can")
     with open_server(profile, unit=unit, seed=seed, serial=serial_line, socket_port=socket_port,
                      can_interface=can_interface, channel=channel, bitrate=bitrate, node=node, odrive=odrive,
-                     speed=speed, watchdog_s=watchdog) as server:
+                     speed=speed, watchdog_s=watchdog, baud=baud, protocol_version=protocol_version) as server:
         click.echo(server.url)
         pacing = "lockstep" if speed is None else f"{speed:g}x real time"
         click.echo(f"mavcal sim serve: {profile} unit {unit} seed {seed}, {pacing}; Ctrl-C stops", err=True)

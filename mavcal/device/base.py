@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import abc
 import enum
+import math
 import zlib
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -92,6 +93,45 @@ class DeviceInfo:
             "capabilities": sorted(c.value for c in self.capabilities),
             "effort_limit": self.effort_limit,
         }
+
+
+@dataclass(frozen=True)
+class Decimation:
+    """How a stream turns control cycles into samples: one sample per ``cycles`` cycles,
+    either their mean (``boxcar``: an anti-aliasing filter, its gain at frequency f is
+    sinc(f * cycles / loop_rate)) or the last of them."""
+
+    cycles: int  # control cycles per sample, >= 1
+    boxcar: bool
+    loop_rate_hz: float
+
+    @property
+    def rate_hz(self) -> float:
+        return self.loop_rate_hz / self.cycles
+
+    def as_dict(self) -> dict:
+        return {"cycles_per_sample": self.cycles, "boxcar": self.boxcar, "loop_rate_hz": self.loop_rate_hz}
+
+
+def cycles_for_rate(loop_rate_hz: float, rate_hz: float | None, max_rate_hz: float | None = None) -> int:
+    """Control cycles per sample for a requested rate (None: every cycle), never faster than
+    ``max_rate_hz`` (what the link carries)."""
+    cycles = max(1, int(round(loop_rate_hz / rate_hz))) if rate_hz else 1
+    if max_rate_hz:
+        cycles = max(cycles, math.ceil(loop_rate_hz / max_rate_hz - 1e-9))
+    return cycles
+
+
+def ramp_duration_s(distance_rad: float, speed_rad_s: float, accel_rad_s2: float = 0.0) -> float:
+    """Duration [s] of a move over ``distance_rad`` cruising at ``speed_rad_s`` with
+    acceleration limit ``accel_rad_s2`` (0 = none), from rest to rest: trapezoidal, or
+    triangular when the distance is too short to reach the speed."""
+    d = abs(distance_rad)
+    if not accel_rad_s2:
+        return d / speed_rad_s
+    if d >= speed_rad_s**2 / accel_rad_s2:
+        return d / speed_rad_s + speed_rad_s / accel_rad_s2
+    return 2.0 * math.sqrt(d / accel_rad_s2)
 
 
 @dataclass(frozen=True)
@@ -233,8 +273,44 @@ class Device(abc.ABC):
     @abc.abstractmethod
     def stream(self, duration_s: float, rate_hz: float | None = None) -> np.ndarray:
         """Let the device run ``duration_s`` and return its samples at ``rate_hz``
-        (default: every control cycle). Raises :class:`DeviceFault` (with the samples up
+        (default: every control cycle; :meth:`decimation` says what is delivered). Raises :class:`DeviceFault` (with the samples up
         to the fault) if the device faults meanwhile."""
+
+    def decimation(self, rate_hz: float | None) -> Decimation:
+        """What :meth:`stream` at ``rate_hz`` delivers. Default: the nearest whole number of
+        control cycles per sample, the last cycle of each (no averaging)."""
+        loop = self.info().loop_rate_hz
+        return Decimation(cycles_for_rate(loop, rate_hz), False, loop)
+
+    def start_move(self, start_rad: float, target_rad: float, speed_rad_s: float, accel_rad_s2: float = 0.0) -> float:
+        """Start ramping the position setpoint from ``start_rad`` (where it is) to ``target_rad``
+        at ``speed_rad_s`` (acceleration limit ``accel_rad_s2``, 0 = none); returns the ramp's
+        duration [s]. Stream it, then call :meth:`end_move`.
+
+        Default: host-side stepping: a setpoint moving at the speed, stopped by
+        :meth:`end_move`. It ends exactly on target only if the host's stream is contiguous
+        with the device's clock (a lock-stepped simulator); devices that run the ramp on
+        their own clock override this."""
+        if accel_rad_s2:
+            raise DeviceUnsupported(f"{self.info().model}: no acceleration-limited moves (host-side stepping)")
+        self.command_position(start_rad, math.copysign(speed_rad_s, target_rad - start_rad))
+        return abs(target_rad - start_rad) / speed_rad_s
+
+    def end_move(self, target_rad: float) -> None:
+        """Make sure the setpoint rests on ``target_rad`` once a move's stream is done."""
+        self.command_position(target_rad)
+
+    def move(self, start_rad: float, target_rad: float, speed_rad_s: float, accel_rad_s2: float = 0.0,
+             rate_hz: float | None = None) -> np.ndarray:
+        """Ramp from ``start_rad`` to ``target_rad`` and return the samples of the ramp; the
+        setpoint then holds ``target_rad``."""
+        if target_rad == start_rad:
+            self.command_position(target_rad)
+            return np.empty(0, SAMPLE_DTYPE)
+        duration = self.start_move(start_rad, target_rad, speed_rad_s, accel_rad_s2)
+        samples = self.stream(duration, rate_hz)
+        self.end_move(target_rad)
+        return samples
 
     @abc.abstractmethod
     def upload_table(self, table: CompensationTable) -> None: ...

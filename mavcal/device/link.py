@@ -24,6 +24,8 @@ class Link(abc.ABC):
 
     table_chunk_values: int  # float32 values per TABLE_CHUNK / TABLE_READ on this transport
     max_stream_count: int = 2**32 - 1  # samples one STREAM request may ask for
+    # Samples per second the link carries (None: no known limit); the host never asks for more.
+    max_sample_rate_hz: float | None = None
 
     @abc.abstractmethod
     def send(self, message: HostMessage) -> None:

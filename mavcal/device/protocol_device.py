@@ -1,11 +1,13 @@
-"""The host side of mavcal protocol v1, shared by the serial and CAN backends.
+"""The host side of mavcal protocol v2 (and v1 devices), shared by the serial and CAN backends.
 
 :class:`ProtocolDevice` implements the whole :class:`~mavcal.device.base.Device` interface
 in terms of a :class:`~mavcal.device.link.Link` (send a host message, receive a device message with a timeout);
 ``SerialLink`` and ``CanLink`` differ only in how messages become bytes or frames. Here
 live the behaviours every transport needs: tags and retries with backoff, the heartbeat
 that keeps the device's watchdog fed, stream reassembly with loss detection, table upload
-in CRC-checked chunks, and recovery from a device reset.
+in CRC-checked chunks, and recovery from a device reset. HELLO negotiates the revision: a
+v2 device runs moves on its own clock (MOVE) and averages decimated samples (boxcar); with a
+v1 device the host steps moves itself and samples are every k-th cycle.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np
 from ..errors import InputError
 from ..protocol.messages import (
     CAPABILITY_BITS,
+    MIN_PROTOCOL_VERSION,
     PROTOCOL_VERSION,
     UNIT_CODES,
     UNIT_NAMES,
@@ -42,6 +45,7 @@ from .base import (
     Capability,
     CompensationTable,
     ControlMode,
+    Decimation,
     Device,
     DeviceDisconnected,
     DeviceError,
@@ -52,6 +56,8 @@ from .base import (
     DeviceUnsupported,
     Fault,
     Gains,
+    cycles_for_rate,
+    ramp_duration_s,
 )
 from .link import DeviceReset, Link, TableCrcError
 
@@ -63,8 +69,12 @@ _MODE_CODES = {
 }
 
 
+# The host fills at most this share of the link's sample capacity (heartbeats and replies share it).
+LINK_HEADROOM = 0.95
+
+
 class ProtocolDevice(Device):
-    """A Device spoken to over mavcal protocol v1. Subclasses build the link in ``_connect``."""
+    """A Device spoken to over mavcal protocol v1 or v2. Subclasses build the link in ``_connect``."""
 
     def __init__(self, description: str, timeout_s: float = 0.5, retries: int = 3):
         self.description = description  # for messages: the URL
@@ -77,6 +87,7 @@ class ProtocolDevice(Device):
         self._info: DeviceInfo | None = None
         self._watchdog_s = 1.0
         self._max_table_size = 0
+        self.protocol_version = 0  # negotiated in HELLO
         self._send_lock = threading.Lock()
         self._heartbeat_stop = threading.Event()
         self._heartbeat: threading.Thread | None = None
@@ -124,10 +135,17 @@ class ProtocolDevice(Device):
                 return  # the main thread sees the broken link on its next request
 
     def _handshake(self) -> None:
-        hello = self._request(Command.HELLO, protocol_version=PROTOCOL_VERSION, handshake=True)
-        if hello.data["protocol_version"] != PROTOCOL_VERSION:
-            raise DeviceProtocolError(f"{self.description}: device speaks protocol v{hello.data['protocol_version']}, "
-                                      f"mavcal speaks v{PROTOCOL_VERSION}")
+        """HELLO with the newest revision; the device answers the revision it will speak (at
+        most that). A strict v1 device refuses a version it does not know: ask again for v1."""
+        try:
+            hello = self._request(Command.HELLO, protocol_version=PROTOCOL_VERSION, handshake=True)
+        except (InputError, DeviceProtocolError):
+            hello = self._request(Command.HELLO, protocol_version=MIN_PROTOCOL_VERSION, handshake=True)
+        version = hello.data["protocol_version"]
+        if not MIN_PROTOCOL_VERSION <= version <= PROTOCOL_VERSION:
+            raise DeviceProtocolError(f"{self.description}: device speaks protocol v{version}, "
+                                      f"mavcal speaks v{MIN_PROTOCOL_VERSION}..v{PROTOCOL_VERSION}")
+        self.protocol_version = version
         self._watchdog_s = hello.data["watchdog_ms"] / 1000.0
         self._max_table_size = hello.data["max_table_size"]
         bits = hello.data["capabilities"]
@@ -266,24 +284,48 @@ class ProtocolDevice(Device):
             raise DeviceFault(Fault(int(sample["faults"])), samples=np.array([sample], SAMPLE_DTYPE))
         return sample
 
-    def stream(self, duration_s: float, rate_hz: float | None = None) -> np.ndarray:
-        """Ask for ``count`` samples every ``decimation`` control cycles (the same cycle
-        arithmetic as the in-process simulator) and collect them until the end frame."""
+    def decimation(self, rate_hz: float | None) -> Decimation:
+        """At most the rate the link carries (:attr:`Link.max_sample_rate_hz`, with headroom),
+        so a stream never overflows a real line; boxcar-averaged on a v2 device."""
         loop = self.info().loop_rate_hz
-        decimation = max(1, int(round(loop / rate_hz))) if rate_hz else 1
+        limit = self._live().max_sample_rate_hz
+        cycles = cycles_for_rate(loop, rate_hz, limit * LINK_HEADROOM if limit else None)
+        return Decimation(cycles, self.protocol_version >= 2, loop)
+
+    def start_move(self, start_rad: float, target_rad: float, speed_rad_s: float, accel_rad_s2: float = 0.0) -> float:
+        """v2: MOVE, run on the device's clock from its setpoint, ending exactly on target;
+        v1: host-side stepping (:meth:`Device.start_move`)."""
+        if self.protocol_version < 2:
+            return super().start_move(start_rad, target_rad, speed_rad_s, accel_rad_s2)
+        self._request(Command.MOVE, target_rad=float(target_rad), speed_rad_s=float(speed_rad_s),
+                      accel_rad_s2=float(accel_rad_s2))
+        return ramp_duration_s(target_rad - start_rad, speed_rad_s, accel_rad_s2)
+
+    def end_move(self, target_rad: float) -> None:
+        if self.protocol_version < 2:
+            super().end_move(target_rad)  # v2: the device ends on target by itself
+
+    def stream(self, duration_s: float, rate_hz: float | None = None) -> np.ndarray:
+        """Ask for ``count`` samples of ``decimation`` control cycles each (the same cycle
+        arithmetic as the in-process simulator) and collect them until the end frame."""
+        plan = self.decimation(rate_hz)
+        loop, decimation = plan.loop_rate_hz, plan.cycles
         count = max(1, int(round(duration_s * loop / decimation)))
         parts: list[np.ndarray] = []
-        while count > 0:  # back-to-back requests are contiguous control cycles on the device
+        while count > 0:  # back-to-back requests: contiguous in lockstep, not on a real-time device
             n = min(count, self._live().max_stream_count)
             try:
-                parts.append(self._stream(decimation, n, period_s=decimation / loop))
+                parts.append(self._stream(decimation, n, period_s=decimation / loop, average=plan.boxcar))
             except DeviceFault as fault:
                 raise DeviceFault(fault.faults, samples=np.concatenate(parts + [fault.samples])) from None
             count -= n
         return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
-    def _stream(self, decimation: int, count: int, period_s: float) -> np.ndarray:
-        request = Request(Command.STREAM, self._next_tag(), {"decimation": decimation, "count": count})
+    def _stream(self, decimation: int, count: int, period_s: float, average: bool) -> np.ndarray:
+        args = {"decimation": decimation, "count": count}
+        if self.protocol_version >= 2:
+            args["average"] = int(average)
+        request = Request(Command.STREAM, self._next_tag(), args)
         records: list[np.void] = []
         lost = 0
         end: StreamEnd | None = None
@@ -320,6 +362,10 @@ class ProtocolDevice(Device):
                     self._raise_error(Command.STREAM, message, False)
                 elif message.command is Command.STREAM:
                     heard = True
+                    if self.protocol_version >= 2 and (message.data.get("cycles"), message.data.get("average")) \
+                            != (decimation, int(average)):
+                        raise DeviceProtocolError(f"{self.description}: STREAM of {decimation} cycles (average "
+                                                  f"{int(average)}) answered with {message.data}")
                 else:
                     self.ignored[type(message).__name__] += 1
         finally:

@@ -3,7 +3,7 @@
 PROFILE is a shipped profile name or a path to a profile file. ``unit`` picks which motor
 of the profile's population (its serial number); ``seed`` picks the noise sequence.
 ``inject=KIND@cmdN`` (KIND: overcurrent, disconnect) makes the N-th position command
-trigger that failure, for testing how callers cope. The simulated clock only advances
+trigger that failure, for testing how callers cope (a move counts as a position command). The simulated clock only advances
 inside :meth:`SimDevice.stream` and :meth:`SimDevice.read_state`.
 """
 
@@ -23,12 +23,15 @@ from .base import (
     Capability,
     CompensationTable,
     ControlMode,
+    Decimation,
     Device,
     DeviceDisconnected,
     DeviceFault,
     DeviceInfo,
     Fault,
     Gains,
+    cycles_for_rate,
+    ramp_duration_s,
 )
 from .registry import DeviceURL
 
@@ -115,6 +118,11 @@ class SimDevice(Device):
         return Gains(*self._link().gains)
 
     def command_position(self, angle_rad: float, velocity_rad_s: float = 0.0, effort_ff: float = 0.0) -> None:
+        self._count_position_command()
+        self._link().set_position(angle_rad, velocity_rad_s, effort_ff)
+
+    def _count_position_command(self) -> None:
+        """Position commands and moves count for ``inject=KIND@cmdN``."""
         motor = self._link()
         self._position_commands += 1
         if self._inject and self._inject[1] == self._position_commands:
@@ -123,7 +131,6 @@ class SimDevice(Device):
                 self._connected = False
                 raise DeviceDisconnected(f"simulated {motor.profile.name}: link lost (injected)")
             motor.inject_overcurrent()
-        motor.set_position(angle_rad, velocity_rad_s, effort_ff)
 
     def command_velocity(self, velocity_rad_s: float) -> None:
         self._link().set_velocity(velocity_rad_s)
@@ -131,15 +138,28 @@ class SimDevice(Device):
     def command_effort(self, effort: float) -> None:
         self._link().set_effort(effort)
 
+    def start_move(self, start_rad: float, target_rad: float, speed_rad_s: float, accel_rad_s2: float = 0.0) -> float:
+        """The firmware runs the ramp (from its setpoint, ending exactly on target)."""
+        self._count_position_command()
+        self._link().move(target_rad, speed_rad_s, accel_rad_s2)
+        return ramp_duration_s(target_rad - start_rad, speed_rad_s, accel_rad_s2)
+
+    def end_move(self, target_rad: float) -> None:
+        pass  # the firmware ends the move on target by itself
+
     def read_state(self) -> np.void:
         return self.stream(self.motor.dt_s)[-1]
 
+    def decimation(self, rate_hz: float | None) -> Decimation:
+        loop = self._link().profile.controller.loop_rate_hz
+        return Decimation(cycles_for_rate(loop, rate_hz), True, loop)
+
     def stream(self, duration_s: float, rate_hz: float | None = None) -> np.ndarray:
+        """Boxcar-averaged samples (:meth:`decimation`) over ``duration_s`` of simulated time."""
         motor = self._link()
-        loop = motor.profile.controller.loop_rate_hz
-        decimation = max(1, int(round(loop / rate_hz))) if rate_hz else 1
-        steps = max(decimation, int(round(duration_s * loop / decimation)) * decimation)
-        samples = samples_from_rows(motor.run_steps(steps, decimation))
+        decimation = self.decimation(rate_hz).cycles
+        steps = max(decimation, int(round(duration_s * motor.profile.controller.loop_rate_hz / decimation)) * decimation)
+        samples = samples_from_rows(motor.run_steps(steps, decimation, average=True))
         if motor.faults:
             raise DeviceFault(Fault(motor.faults), samples=samples)
         return samples

@@ -1,4 +1,4 @@
-"""CAN protocol v1: protocol messages <-> classic CAN frames, through ``mavcal_v1.dbc``.
+"""CAN protocol v2 (and its subset v1): protocol messages <-> classic CAN frames, through ``mavcal_v1.dbc``.
 
 Frame id = ``(code << 5) | node`` (11 bits: 6-bit message code, node 1..31); the DBC lists
 every message for node 0. A request is a ``Command`` frame, preceded by the ``Set*`` /
@@ -38,6 +38,14 @@ NODE_MASK = (1 << NODE_BITS) - 1
 MAX_STREAM_COUNT = (1 << 20) - 1  # StreamEnd.Count is 20 bits: longer streams are split
 TABLE_CHUNK_VALUES = 32  # 16 TableWrite frames per TABLE_CHUNK
 TEXT_BYTES = 6
+SAMPLE_FRAMES = 10  # SampleHead + nine Sample* frames
+
+
+def frame_bits(data_bytes: int = 8) -> int:
+    """Bits a classic CAN data frame with an 11-bit id occupies on the bus, worst-case bit
+    stuffing and the 3-bit interframe space included (135 for 8 data bytes)."""
+    stuffed = 34 + 8 * data_bytes  # SOF..CRC: the bits stuffing applies to
+    return stuffed + (stuffed - 1) // 4 + 13  # + stuff bits + CRC delimiter, ACK, EOF, IFS
 
 # Sample frames after SampleHead, in order: (DBC message, signal, SAMPLE_DTYPE field).
 SAMPLE_FIELDS = (
@@ -59,6 +67,8 @@ STAGED = {
                            ("SetAngle", "AngleRad", "angle_rad")),
     Command.SET_VELOCITY: (("SetVelocity", "VelocityRadS", "velocity_rad_s"),),
     Command.SET_EFFORT: (("SetEffort", "Effort", "effort"),),
+    Command.MOVE: (("SetVelocity", "VelocityRadS", "speed_rad_s"), ("SetAccel", "AccelRadS2", "accel_rad_s2"),
+                   ("SetAngle", "AngleRad", "target_rad")),
 }
 GAIN_FRAMES = (("GainPos", "PosGainPerS", "pos_gain_per_s"), ("GainVel", "VelGain", "vel_gain"),
                ("GainVelInt", "VelIntegratorGain", "vel_integrator_gain"))
@@ -66,7 +76,7 @@ GAIN_FRAMES = (("GainPos", "PosGainPerS", "pos_gain_per_s"), ("GainVel", "VelGai
 COMMAND_SIGNALS = {
     Command.HELLO: {"ProtocolVersion": "protocol_version"},
     Command.SET_MODE: {"Mode": "mode"},
-    Command.STREAM: {"StreamDecimation": "decimation", "StreamCount": "count"},
+    Command.STREAM: {"StreamDecimation": "decimation", "StreamCount": "count", "StreamAverage": "average"},
     Command.TABLE_BEGIN: {"TableSize": "size", "TableUnits": "units"},
     Command.TABLE_CHUNK: {"ChunkOffset": "offset", "ChunkCrc": "crc32"},
     Command.TABLE_COMMIT: {"TableCrc": "crc32"},
@@ -78,6 +88,7 @@ REPLY_SIGNALS = {
                     "WatchdogMs": "watchdog_ms", "MaxTableSize": "max_table_size"},
     Command.GET_INFO: {"Cpr": "cpr", "EffortUnit": "effort_unit", "TextFrames": "text_frames"},
     Command.TABLE_READ: {"ReadCrc": "crc32"},
+    Command.STREAM: {"StreamCycles": "cycles", "StreamAverage": "average"},  # v2 (0 from a v1 device)
     Command.GET_COMPENSATION: {"TableSize": "size", "Enabled": "enabled", "TableCrc": "crc32"},
 }
 
@@ -140,7 +151,8 @@ def encode_host(codec: CanCodec, message: HostMessage) -> list[tuple[int, bytes]
     if message.command is Command.TABLE_CHUNK:
         frames += [codec.frame("TableWrite", pair) for pair in _pairs(np.asarray(message.args["values"], "<f4"))]
     signals = {"Command": int(message.command), "Tag": message.tag & 0xFF}
-    signals.update({signal: message.args[arg] for signal, arg in COMMAND_SIGNALS.get(message.command, {}).items()})
+    # (a v1 request has no "average": its bytes are v1's)
+    signals.update({signal: message.args.get(arg, 0) for signal, arg in COMMAND_SIGNALS.get(message.command, {}).items()})
     return frames + [codec.frame("Command", signals)]
 
 
@@ -339,7 +351,7 @@ def encode_device(codec: CanCodec, message: DeviceMessage) -> list[tuple[int, by
     elif c is Command.TABLE_READ:
         frames += [f("TableRead", pair) for pair in _pairs(np.asarray(data["values"], "<f4"))]
     signals = {"Command": int(c), "Tag": message.tag}
-    signals.update({signal: data[arg] for signal, arg in REPLY_SIGNALS.get(c, {}).items()})
+    signals.update({signal: data.get(arg, 0) for signal, arg in REPLY_SIGNALS.get(c, {}).items()})
     return frames + [f("Reply", signals)]
 
 

@@ -1,4 +1,4 @@
-"""The mavcal protocol v1 vocabulary, independent of transport (serial or CAN).
+"""The mavcal protocol v2 vocabulary (v1 is its subset), independent of transport (serial or CAN).
 
 A host sends :class:`Request` messages (a :class:`Command` with a tag and arguments); the
 device answers each with one :class:`Reply` or :class:`ErrorReply` carrying the same tag,
@@ -16,7 +16,8 @@ import numpy as np
 
 from ..device.base import SAMPLE_DTYPE, Capability
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2  # the newest revision mavcal speaks; HELLO negotiates down to what the device speaks
+MIN_PROTOCOL_VERSION = 1
 
 
 class Command(enum.IntEnum):
@@ -42,6 +43,7 @@ class Command(enum.IntEnum):
     SET_COMPENSATION = 18
     GET_COMPENSATION = 19
     CLEAR_FAULTS = 20
+    MOVE = 24  # v2: ramp the position setpoint to a target on the device's clock
 
 
 class ErrorCode(enum.IntEnum):
@@ -104,7 +106,7 @@ REQUEST_ARGS: dict[Command, tuple[str, ...]] = {
     Command.SET_VELOCITY: ("velocity_rad_s",),
     Command.SET_EFFORT: ("effort",),
     Command.GET_STATE: (),
-    Command.STREAM: ("decimation", "count"),
+    Command.STREAM: ("decimation", "count", "average"),  # average: v2 only (absent = 0)
     Command.STREAM_STOP: (),
     Command.TABLE_BEGIN: ("size", "units"),
     Command.TABLE_CHUNK: ("offset", "crc32", "values"),
@@ -113,6 +115,7 @@ REQUEST_ARGS: dict[Command, tuple[str, ...]] = {
     Command.SET_COMPENSATION: ("enabled",),
     Command.GET_COMPENSATION: (),
     Command.CLEAR_FAULTS: (),
+    Command.MOVE: ("target_rad", "speed_rad_s", "accel_rad_s2"),
 }
 
 # Data each successful reply carries, by name.
@@ -121,6 +124,7 @@ REPLY_DATA: dict[Command, tuple[str, ...]] = {
     Command.GET_INFO: ("cpr", "effort_unit", "loop_rate_hz", "effort_limit", *INFO_TEXT_FIELDS),
     Command.GET_GAINS: ("pos_gain_per_s", "vel_gain", "vel_integrator_gain"),
     Command.GET_STATE: ("sample",),
+    Command.STREAM: ("cycles", "average"),  # v2 only: what each sample is (v1 replies carry nothing)
     Command.TABLE_READ: ("crc32", "values"),
     Command.GET_COMPENSATION: ("size", "enabled", "crc32"),
 }

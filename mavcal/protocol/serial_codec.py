@@ -1,4 +1,4 @@
-"""Serial protocol v1: protocol messages <-> frame payloads (``[kind u8][tag u8][body]``).
+"""Serial protocol v2 (and its subset v1): protocol messages <-> frame payloads (``[kind u8][tag u8][body]``).
 
 Framing (COBS + CRC-16) is :mod:`mavcal.protocol.framing`; this module lays out the body of
 each message, little-endian throughout. Kinds 1-20 are the :class:`Command` requests,
@@ -54,6 +54,7 @@ _REQUEST_BODY = {
     Command.TABLE_COMMIT: "<I",
     Command.TABLE_READ: "<HB",
     Command.SET_COMPENSATION: "<B",
+    Command.MOVE: "<3d",
 }
 _REQUEST_FIELDS = {
     Command.HELLO: ("protocol_version",),
@@ -68,14 +69,20 @@ _REQUEST_FIELDS = {
     Command.TABLE_COMMIT: ("crc32",),
     Command.TABLE_READ: ("offset", "count"),
     Command.SET_COMPENSATION: ("enabled",),
+    Command.MOVE: ("target_rad", "speed_rad_s", "accel_rad_s2"),
 }
+_STREAM_AVERAGE = struct.Struct("<B")  # v2: STREAM's optional last byte
 _REPLY_BODY = {
     Command.HELLO: ("<BBHH", ("protocol_version", "capabilities", "watchdog_ms", "max_table_size")),
     Command.GET_INFO: ("<IBdd", ("cpr", "effort_unit", "loop_rate_hz", "effort_limit")),
     Command.GET_GAINS: ("<3d", ("pos_gain_per_s", "vel_gain", "vel_integrator_gain")),
     Command.TABLE_READ: ("<I", ("crc32",)),
     Command.GET_COMPENSATION: ("<HBI", ("size", "enabled", "crc32")),
+    Command.STREAM: ("<HB", ("cycles", "average")),  # v2; a v1 reply is empty
 }
+# Bytes a sample occupies on the line: kind, tag, seq and the fields, CRC-16, one COBS code
+# byte (the payload is under 254 bytes) and the delimiter.
+SAMPLE_LINE_BYTES = 2 + WIRE_SAMPLE_DTYPE.itemsize + 2 + 1 + 1  # 86
 _ERROR = struct.Struct("<BBI")
 _STREAM_END = struct.Struct("<BII")
 
@@ -113,6 +120,8 @@ def encode_host(message: HostMessage) -> bytes:
     if fmt is None:
         return head
     body = struct.pack(fmt, *(message.args[name] for name in _REQUEST_FIELDS[message.command]))
+    if message.command is Command.STREAM and "average" in message.args:
+        body += _STREAM_AVERAGE.pack(message.args["average"])
     if message.command is Command.TABLE_CHUNK:
         body += np.asarray(message.args["values"], dtype="<f4").tobytes()
     return head + body
@@ -134,9 +143,12 @@ def decode_host(payload: bytes) -> HostMessage:
             raise DecodeError(f"{command.name} takes no arguments")
         return Request(command, tag)
     size = struct.calcsize(fmt)
-    if len(body) < size or (len(body) != size and command is not Command.TABLE_CHUNK):
-        raise DecodeError(f"{command.name} body is {len(body)} bytes, expected {size}")
+    sizes = (size, size + _STREAM_AVERAGE.size) if command is Command.STREAM else (size,)
+    if len(body) < size or (len(body) not in sizes and command is not Command.TABLE_CHUNK):
+        raise DecodeError(f"{command.name} body is {len(body)} bytes, expected {' or '.join(map(str, sizes))}")
     args = dict(zip(_REQUEST_FIELDS[command], struct.unpack(fmt, body[:size])))
+    if command is Command.STREAM and len(body) > size:
+        (args["average"],) = _STREAM_AVERAGE.unpack(body[size:])
     if command is Command.TABLE_CHUNK:
         args["values"] = _values(body[size:])
     return Request(command, tag, args)
@@ -163,7 +175,7 @@ def encode_device(message: DeviceMessage) -> bytes:
     if message.command is Command.GET_STATE:
         return head + sample_bytes(0, data["sample"])
     layout = _REPLY_BODY.get(message.command)
-    if layout is None:
+    if layout is None or (message.command is Command.STREAM and not data):
         return head
     fmt, names = layout
     body = struct.pack(fmt, *(data[name] for name in names))
@@ -208,7 +220,7 @@ def decode_device(payload: bytes) -> DeviceMessage:
     if command is Command.GET_STATE:
         return Reply(command, tag, {"sample": _sample(body)[1]})
     layout = _REPLY_BODY.get(command)
-    if layout is None:
+    if layout is None or (command is Command.STREAM and not body):
         if body:
             raise DecodeError(f"reply to {command.name} carries no data")
         return Reply(command, tag)

@@ -38,7 +38,11 @@ S_ARMED = 13
 S_FAULT = 14  # fault bit mask
 S_COMP_ON = 15  # feedforward table enabled
 S_INJECT_OC = 16  # test hook: make the next current reading exceed the trip level
-N_STATE = 17
+S_MOVE_ON = 17  # 1 while a MOVE runs the position setpoint toward S_MOVE_TARGET
+S_MOVE_TARGET = 18  # where the move ends, exactly [rad]
+S_MOVE_SPEED = 19  # cruise speed of the move [rad/s], > 0
+S_MOVE_ACCEL = 20  # acceleration limit of the move [rad/s^2]; 0 = none (a speed step)
+N_STATE = 21
 
 MODE_IDLE, MODE_POSITION, MODE_VELOCITY, MODE_EFFORT = 0, 1, 2, 3
 
@@ -97,15 +101,19 @@ def table_lookup(table, angle_rad):
 
 
 @numba.njit(cache=True)
-def run(state, p, cog_orders, cog_amps, cog_phases, table, rng, n_steps, decimation, out):
-    """Advance ``n_steps`` cycles; write every ``decimation``-th cycle to ``out``.
+def run(state, p, cog_orders, cog_amps, cog_phases, table, rng, n_steps, decimation, average, out):
+    """Advance ``n_steps`` cycles; write one row per ``decimation`` cycles to ``out``.
 
     Returns the number of rows written. The loop does not stop at a fault: like a real
-    driver, it disarms and keeps reporting (the rotor coasts).
+    driver, it disarms and keeps reporting (the rotor coasts). With ``average`` each row is
+    the mean of its ``decimation`` cycles (a boxcar anti-aliasing filter; the fault mask is
+    the last cycle's, faults being sticky), else the last cycle of each group.
     """
     dt = p[P_DT]
     n_cog = cog_orders.shape[0]
     rows = 0
+    acc = np.zeros(N_OUT)
+    row = np.zeros(N_OUT)
     for step in range(n_steps):
         theta = state[S_THETA]
         omega = state[S_OMEGA]
@@ -131,7 +139,10 @@ def run(state, p, cog_orders, cog_amps, cog_phases, table, rng, n_steps, decimat
                 feedback = state[S_EFFORT_SP]
             else:
                 if mode == MODE_POSITION:
-                    state[S_POS_SP] += state[S_VEL_SP] * dt
+                    if state[S_MOVE_ON] > 0.5:
+                        _move_step(state, dt)
+                    else:
+                        state[S_POS_SP] += state[S_VEL_SP] * dt
                     vel_cmd = p[P_POS_GAIN] * (state[S_POS_SP] - state[S_POS_EST]) + state[S_VEL_SP]
                     if abs(state[S_POS_SP] - angle) > p[P_POS_ERR_LIMIT]:
                         state[S_FAULT] = float(int(state[S_FAULT]) | FAULT_POSITION_ERROR)
@@ -218,16 +229,44 @@ def run(state, p, cog_orders, cog_amps, cog_phases, table, rng, n_steps, decimat
         state[S_FAULT] = float(fault)
 
         state[S_TIME] += dt
+        row[O_TIME] = state[S_TIME]
+        row[O_ANGLE] = angle
+        row[O_VELOCITY] = state[S_VEL_EST]
+        row[O_EFFORT] = feedback if state[S_ARMED] > 0.5 else 0.0
+        row[O_CURRENT] = i_meas
+        row[O_VBUS] = p[P_VBUS]
+        row[O_TEMP] = state[S_TEMP]
+        row[O_FAULT] = state[S_FAULT]
+        row[O_SETPOINT] = state[S_POS_SP]
+        row[O_FEEDFORWARD] = feedforward
+        if average:
+            acc += row
         if (step + 1) % decimation == 0 and rows < out.shape[0]:
-            out[rows, O_TIME] = state[S_TIME]
-            out[rows, O_ANGLE] = angle
-            out[rows, O_VELOCITY] = state[S_VEL_EST]
-            out[rows, O_EFFORT] = feedback if state[S_ARMED] > 0.5 else 0.0
-            out[rows, O_CURRENT] = i_meas
-            out[rows, O_VBUS] = p[P_VBUS]
-            out[rows, O_TEMP] = state[S_TEMP]
-            out[rows, O_FAULT] = state[S_FAULT]
-            out[rows, O_SETPOINT] = state[S_POS_SP]
-            out[rows, O_FEEDFORWARD] = feedforward
+            if average:
+                out[rows, :] = acc / decimation
+                out[rows, O_FAULT] = state[S_FAULT]
+                acc[:] = 0.0
+            else:
+                out[rows, :] = row
             rows += 1
     return rows
+
+
+@numba.njit(cache=True)
+def _move_step(state, dt):
+    """One cycle of a MOVE: the setpoint speeds up (at most S_MOVE_ACCEL, 0 = at once) to
+    S_MOVE_SPEED toward S_MOVE_TARGET, slows so that it can stop there, and lands exactly on
+    it in the cycle it would reach or pass it (then the move ends, velocity feedforward 0)."""
+    remaining = state[S_MOVE_TARGET] - state[S_POS_SP]
+    sign = 1.0 if remaining >= 0.0 else -1.0
+    accel = state[S_MOVE_ACCEL]
+    speed = state[S_MOVE_SPEED]
+    if accel > 0.0:
+        speed = min(state[S_VEL_SP] * sign + accel * dt, speed, math.sqrt(2.0 * accel * abs(remaining)))
+    if abs(remaining) <= speed * dt:
+        state[S_POS_SP] = state[S_MOVE_TARGET]
+        state[S_VEL_SP] = 0.0
+        state[S_MOVE_ON] = 0.0
+    else:
+        state[S_VEL_SP] = sign * speed
+        state[S_POS_SP] += state[S_VEL_SP] * dt

@@ -154,6 +154,7 @@ class SimMotor:
         s[k.S_VEL_SP] = 0.0
         s[k.S_EFFORT_SP] = 0.0
         s[k.S_VEL_INT] = 0.0
+        s[k.S_MOVE_ON] = 0.0
         s[k.S_ARMED] = 1.0
 
     def disarm(self) -> None:
@@ -169,8 +170,19 @@ class SimMotor:
     def set_position(self, angle_rad: float, velocity_rad_s: float = 0.0, effort_ff: float = 0.0) -> None:
         s = self._state
         s[k.S_POS_SP], s[k.S_VEL_SP], s[k.S_EFFORT_SP] = angle_rad, velocity_rad_s, effort_ff
+        s[k.S_MOVE_ON] = 0.0
+
+    def move(self, target_rad: float, speed_rad_s: float, accel_rad_s2: float = 0.0) -> None:
+        """Run the position setpoint from where it is to ``target_rad`` on the firmware's clock
+        (cruise ``speed_rad_s`` > 0, acceleration limit ``accel_rad_s2``, 0 = none), ending
+        exactly on the target; a later position command cancels it."""
+        s = self._state
+        s[k.S_MOVE_TARGET], s[k.S_MOVE_SPEED], s[k.S_MOVE_ACCEL] = target_rad, speed_rad_s, accel_rad_s2
+        s[k.S_EFFORT_SP] = 0.0
+        s[k.S_MOVE_ON] = 1.0
 
     def set_velocity(self, velocity_rad_s: float) -> None:
+        self._state[k.S_MOVE_ON] = 0.0
         self._state[k.S_VEL_SP] = velocity_rad_s
         self._state[k.S_EFFORT_SP] = 0.0
 
@@ -195,10 +207,11 @@ class SimMotor:
         self._state[k.S_INJECT_OC] = 1.0
 
     # --- running ----------------------------------------------------------------------
-    def run_steps(self, n_steps: int, decimation: int = 1) -> np.ndarray:
-        """Run ``n_steps`` control cycles; return every ``decimation``-th as rows of ``kernel.O_*``."""
+    def run_steps(self, n_steps: int, decimation: int = 1, average: bool = False) -> np.ndarray:
+        """Run ``n_steps`` control cycles; return one row of ``kernel.O_*`` per ``decimation``
+        cycles: the last of them, or with ``average`` their mean (a boxcar)."""
         out = np.empty((n_steps // decimation, k.N_OUT))
-        rows = k.run(self._state, self._params, *self._cog, self._table, self._rng, n_steps, decimation, out)
+        rows = k.run(self._state, self._params, *self._cog, self._table, self._rng, n_steps, decimation, average, out)
         if rows:
             self._last = out[rows - 1 : rows]
         return out[:rows]

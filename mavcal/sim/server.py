@@ -1,4 +1,4 @@
-"""The simulator firmware behind mavcal protocol v1: what a real board would run.
+"""The simulator firmware behind mavcal protocol v2 (or v1): what a real board would run.
 
 :class:`SimFirmware` answers protocol requests for one :class:`~mavcal.sim.SimMotor`, keeps
 the host session, runs the watchdog, streams samples, and paces simulated time:
@@ -9,6 +9,9 @@ the host session, runs the watchdog, streams samples, and paces simulated time:
   records what ``sim://`` records for the same seed.
 * paced (``speed=1.0`` real time, ``speed=N`` N times real time): the motor runs
   continuously against the wall clock, like hardware; commands land whenever they arrive.
+  The transports then also model the line (:class:`LineModel`): what the device sends
+  leaves at the baud rate or CAN bitrate through a bounded TX queue, and samples that do
+  not fit are dropped, as on hardware.
 
 :func:`serve` runs a firmware over any :class:`FirmwareTransport` (serial, CAN) until stopped.
 """
@@ -27,6 +30,7 @@ from .. import __version__
 from ..device.base import Fault
 from ..protocol.messages import (
     CAPABILITY_BITS,
+    MIN_PROTOCOL_VERSION,
     PROTOCOL_VERSION,
     UNIT_CODES,
     Boot,
@@ -70,8 +74,46 @@ class FirmwareTransport(abc.ABC):
     @abc.abstractmethod
     def send(self, messages: list[DeviceMessage]) -> None: ...
 
+    def pump(self) -> None:
+        """Put on the line what its rate lets go by now (transports with a :class:`LineModel`)."""
+
     def close(self) -> None:
         pass
+
+
+class LineModel:
+    """A line of ``units_per_s`` (bytes/s of a UART, bits/s of a CAN bus) behind a TX queue
+    of ``queue_units``: :meth:`offer` queues an item that costs ``units``, :meth:`due` returns
+    the items whose transmission has ended by now. A sample that does not fit in the queue is
+    dropped (counted in :attr:`dropped`); replies always queue, so they are late, never lost."""
+
+    def __init__(self, units_per_s: float, queue_units: float, clock=time.monotonic):
+        self.units_per_s = units_per_s
+        self.queue_units = queue_units
+        self.dropped = 0
+        self._clock = clock
+        self._queue: list[tuple[float, float, object]] = []  # (leaves at, units, item)
+        self._line_free_s = 0.0  # when the line finishes what is queued
+
+    def queued_units(self, now: float) -> float:
+        return max(0.0, self._line_free_s - now) * self.units_per_s
+
+    def offer(self, item, units: float, droppable: bool) -> None:
+        now = self._clock()
+        if droppable and self.queued_units(now) + units > self.queue_units:
+            self.dropped += 1
+            return
+        self._line_free_s = max(self._line_free_s, now) + units / self.units_per_s
+        self._queue.append((self._line_free_s, units, item))
+
+    def due(self) -> list:
+        now = self._clock()
+        n = 0
+        while n < len(self._queue) and self._queue[n][0] <= now:
+            n += 1
+        out = [item for _, _, item in self._queue[:n]]
+        del self._queue[:n]
+        return out
 
 
 class Pacer:
@@ -98,7 +140,16 @@ class _Stream:
     tag: int
     decimation: int  # control cycles per sample
     count: int  # samples requested
+    average: bool = False  # v2: each sample is the mean of its cycles (boxcar)
     sent: int = 0
+
+
+def _request_key(request: Request) -> tuple:
+    """What identifies a retry: tag, command and every argument (a table chunk re-sent with
+    the same tag but other values is a new request, not a retry)."""
+    args = tuple((name, value.tobytes() if isinstance(value, np.ndarray) else value)
+                 for name, value in sorted(request.args.items()))
+    return (request.tag, int(request.command), args)
 
 
 class SimFirmware:
@@ -106,11 +157,14 @@ class SimFirmware:
     (other threads may call :meth:`request_reset`)."""
 
     def __init__(self, motor: SimMotor, speed: float | None = None, watchdog_s: float = 1.0,
-                 clock=time.monotonic):
+                 clock=time.monotonic, protocol_version: int = PROTOCOL_VERSION):
         if speed is not None and speed <= 0:
             raise ValueError("speed must be > 0 (or None for lockstep)")
+        if not MIN_PROTOCOL_VERSION <= protocol_version <= PROTOCOL_VERSION:
+            raise ValueError(f"protocol_version must be {MIN_PROTOCOL_VERSION}..{PROTOCOL_VERSION}")
         self.motor = motor
         self.speed = speed
+        self.protocol_version = protocol_version  # the newest revision this firmware speaks
         self.watchdog_s = watchdog_s
         self._clock = clock
         self._reset_requested = threading.Event()
@@ -125,9 +179,10 @@ class SimFirmware:
         self.motor.set_table(None)
         self.motor.clear_faults()
         self.session = False
+        self.version = self.protocol_version  # negotiated in HELLO
         self.firmware_faults = 0  # faults the firmware raises itself (watchdog)
         self._mode = Mode.IDLE
-        self._last: tuple[int, int, list[DeviceMessage]] | None = None  # (tag, command, replies)
+        self._last: tuple[tuple, list[DeviceMessage]] | None = None  # (request key, replies)
         self._stream: _Stream | None = None
         self._table: np.ndarray | None = None  # committed values, float32
         self._staging: np.ndarray | None = None  # a table being uploaded
@@ -142,7 +197,7 @@ class SimFirmware:
 
     def startup(self) -> list[DeviceMessage]:
         """What the firmware announces when it starts."""
-        return [Boot(PROTOCOL_VERSION)]
+        return [Boot(self.protocol_version)]
 
     def request_reset(self) -> None:
         """Simulate a firmware restart (from any thread); the serve loop performs it."""
@@ -154,7 +209,7 @@ class SimFirmware:
         if self._reset_requested.is_set():
             self._reset_requested.clear()
             self._boot()
-            return [Boot(PROTOCOL_VERSION)]
+            return [Boot(self.protocol_version)]
         now = self._clock()
         if self.session and self.motor.armed and now - self._heard > self.watchdog_s:
             self.motor.disarm()  # the host went silent: never leave the motor energized
@@ -182,7 +237,7 @@ class SimFirmware:
         n = min(cycles // stream.decimation, stream.count - stream.sent)
         out: list[DeviceMessage] = []
         if n > 0:
-            samples = samples_from_rows(self.motor.run_steps(n * stream.decimation, stream.decimation))
+            samples = samples_from_rows(self.motor.run_steps(n * stream.decimation, stream.decimation, stream.average))
             samples["faults"] |= self.firmware_faults
             for record in samples:
                 out.append(Sample(stream.tag, stream.sent, record))
@@ -199,23 +254,29 @@ class SimFirmware:
             return []
         if isinstance(message, Malformed):
             return [ErrorReply(message.command, message.tag, ErrorCode.BAD_REQUEST, 0, message.reason)]
-        if self._last and self._last[:2] == (message.tag, int(message.command)):
-            return list(self._last[2])  # a retry: answer again, do not act twice
+        key = _request_key(message)
+        if self._last and self._last[0] == key:
+            return list(self._last[1])  # a retry: answer again, do not act twice
         if not self.session and message.command is not Command.HELLO:
             return [ErrorReply(message.command, message.tag, ErrorCode.NO_SESSION, 0, "no session: send HELLO")]
         try:
             replies = self._execute(message)
         except _Refused as refused:
             replies = [ErrorReply(message.command, message.tag, refused.code, refused.detail, refused.text)]
-        self._last = (message.tag, int(message.command), [r for r in replies if not isinstance(r, (Sample, StreamEnd))])
+        self._last = (key, [r for r in replies if not isinstance(r, (Sample, StreamEnd))])
         return replies
 
     def _execute(self, request: Request) -> list[DeviceMessage]:
         c, a, m = request.command, request.args, self.motor
         data: dict = {}
+        if c is Command.MOVE and self.version < 2:
+            raise _Refused(ErrorCode.UNKNOWN_COMMAND, f"{c.name} is protocol v2")
         if c is Command.HELLO:
+            if a["protocol_version"] < MIN_PROTOCOL_VERSION:
+                raise _Refused(ErrorCode.BAD_ARGUMENT, f"protocol v{a['protocol_version']} is not spoken here")
+            self.version = min(a["protocol_version"], self.protocol_version)
             self.session = True
-            data = {"protocol_version": PROTOCOL_VERSION,
+            data = {"protocol_version": self.version,
                     "capabilities": sum(CAPABILITY_BITS.values()),
                     "watchdog_ms": int(round(self.watchdog_s * 1000)),
                     "max_table_size": MAX_TABLE_SIZE}
@@ -253,10 +314,24 @@ class SimFirmware:
             record = samples_from_rows(rows)[-1]
             record["faults"] |= self.firmware_faults
             data = {"sample": record}
+        elif c is Command.MOVE:
+            speed, accel = a["speed_rad_s"], a["accel_rad_s2"]
+            if not (np.isfinite(a["target_rad"]) and np.isfinite(speed) and speed > 0 and np.isfinite(accel) and accel >= 0):
+                raise _Refused(ErrorCode.BAD_ARGUMENT, "MOVE needs a finite target, speed > 0 and acceleration >= 0")
+            if not m.armed or m.mode != k.MODE_POSITION:
+                raise _Refused(ErrorCode.BAD_STATE, "MOVE needs the motor armed in position mode")
+            m.move(a["target_rad"], speed, accel)
         elif c is Command.STREAM:
             if a["decimation"] < 1 or a["count"] < 1:
                 raise _Refused(ErrorCode.BAD_ARGUMENT, "decimation and count must be >= 1")
-            self._stream = _Stream(request.tag, a["decimation"], a["count"])
+            average = bool(a.get("average", 0)) and self.version >= 2
+            replies: list[DeviceMessage] = []
+            if self._stream is not None:  # a new STREAM ends the running one
+                old = self._stream
+                replies.append(StreamEnd(old.tag, StreamStatus.STOPPED, self.faults, old.sent))
+            self._stream = _Stream(request.tag, a["decimation"], a["count"], average)
+            data = {"cycles": a["decimation"], "average": int(average)} if self.version >= 2 else {}
+            return replies + [Reply(c, request.tag, data)]
         elif c is Command.STREAM_STOP:
             if self._stream is not None:
                 stream, self._stream = self._stream, None
@@ -321,6 +396,7 @@ def serve(firmware, transport: FirmwareTransport, stop: threading.Event) -> None
         out += firmware.poll()
         if out:
             transport.send(out)
+        transport.pump()
 
 
 class SimServer:

@@ -18,21 +18,28 @@ import tty
 
 import can
 
-from ..protocol.can_codec import CanCodec, DeviceAssembler, encode_device
-from ..protocol.messages import DeviceMessage, HostMessage
-from .server import FirmwareTransport, Malformed
+from ..protocol.can_codec import CanCodec, DeviceAssembler, encode_device, frame_bits
+from ..protocol.messages import DeviceMessage, HostMessage, Sample
+from .server import FirmwareTransport, LineModel, Malformed
 
 WRITE_STALL_S = 1.0
+TX_QUEUE_S = 0.1  # the modelled CAN TX queue holds this much bus time
+
+
+def can_line(bitrate: int) -> LineModel:
+    """A CAN bus at ``bitrate`` (frames cost :func:`frame_bits`) behind a TX queue of :data:`TX_QUEUE_S`."""
+    return LineModel(float(bitrate), bitrate * TX_QUEUE_S)
 
 
 class CanTransport(FirmwareTransport):
     """Firmware frames on ``bus`` as node ``node``."""
 
-    def __init__(self, bus, node: int = 1, own_bus: bool = True):
+    def __init__(self, bus, node: int = 1, own_bus: bool = True, line: LineModel | None = None):
         self.bus = bus
         self.codec = CanCodec(node)
         self.assembler = DeviceAssembler(self.codec)
         self._own_bus = own_bus
+        self.line = line  # None: frames go out as fast as the bus takes them (lockstep)
 
     def receive(self, timeout_s: float) -> HostMessage | Malformed | None:
         frame = self.bus.recv(timeout_s)
@@ -48,8 +55,20 @@ class CanTransport(FirmwareTransport):
 
     def send(self, messages: list[DeviceMessage]) -> None:
         for message in messages:
-            for frame_id, data in encode_device(self.codec, message):
-                self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+            frames = [can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
+                      for frame_id, data in encode_device(self.codec, message)]
+            if self.line is None:
+                for frame in frames:
+                    self.bus.send(frame)
+            else:  # a sample's ten frames are queued, or dropped, together
+                self.line.offer(frames, sum(frame_bits(len(f.data)) for f in frames), isinstance(message, Sample))
+        self.pump()
+
+    def pump(self) -> None:
+        if self.line is not None:
+            for frames in self.line.due():
+                for frame in frames:
+                    self.bus.send(frame)
 
     def close(self) -> None:
         if self._own_bus:
@@ -60,7 +79,8 @@ class SlcanPty:
     """A pseudo-terminal acting as an slcan adapter whose CAN side is this object.
 
     The host opens :attr:`path` with python-can (``can://slcan/<path>``); what it transmits
-    (``tIIILDD..``) comes out of :meth:`recv`, and what :meth:`send` is given it receives.
+    (data frames ``tIIILDD..`` and remote requests ``rIIIL``) comes out of :meth:`recv`, and
+    what :meth:`send` is given it receives.
     Adapter commands (open, close, bitrate, version...) are acknowledged.
     """
 
@@ -91,12 +111,15 @@ class SlcanPty:
         while (end := self._buffer.find(b"\r")) >= 0:
             line = bytes(self._buffer[:end]).decode("ascii", "replace")
             del self._buffer[: end + 1]
-            if line[:1] == "t" and len(line) >= 5:
+            if line[:1] in ("t", "r") and len(line) >= 5:  # a data frame, or a remote (RTR) request
                 try:
                     dlc = int(line[4])
-                    data = bytes.fromhex(line[5 : 5 + 2 * dlc])
-                    self._frames.append(can.Message(arbitration_id=int(line[1:4], 16), data=data,
-                                                    is_extended_id=False))
+                    remote = line[0] == "r"
+                    data = b"" if remote else bytes.fromhex(line[5 : 5 + 2 * dlc])
+                    if dlc > 8 or (not remote and len(data) != dlc):
+                        raise ValueError(line)
+                    self._frames.append(can.Message(arbitration_id=int(line[1:4], 16), data=data, dlc=dlc,
+                                                    is_remote_frame=remote, is_extended_id=False))
                     replies += b"z\r"
                 except ValueError:
                     replies += b"\a"
@@ -108,7 +131,10 @@ class SlcanPty:
             self._write(bytes(replies))
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self._write(f"t{msg.arbitration_id:03X}{msg.dlc:d}{bytes(msg.data).hex().upper()}\r".encode("ascii"))
+        if msg.is_remote_frame:
+            self._write(f"r{msg.arbitration_id:03X}{msg.dlc:d}\r".encode("ascii"))
+        else:
+            self._write(f"t{msg.arbitration_id:03X}{msg.dlc:d}{bytes(msg.data).hex().upper()}\r".encode("ascii"))
 
     def _write(self, data: bytes) -> None:
         view = memoryview(data)

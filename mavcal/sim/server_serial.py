@@ -17,18 +17,26 @@ import tty
 from ..protocol.framing import FrameReader, encode_frame
 from ..protocol.messages import DeviceMessage, HostMessage
 from ..protocol.serial_codec import DecodeError, decode_host, encode_device
-from .server import FirmwareTransport, Malformed
+from ..protocol.messages import Sample
+from .server import FirmwareTransport, LineModel, Malformed
 
 WRITE_STALL_S = 1.0  # a host that reads nothing for this long is gone: drop what we had to send
+TX_QUEUE_S = 0.1  # the modelled UART TX queue holds this much line time
+
+
+def serial_line(baud: int) -> LineModel:
+    """A UART at ``baud`` 8N1 (10 bits a byte) behind a TX queue of :data:`TX_QUEUE_S`."""
+    return LineModel(baud / 10.0, baud / 10.0 * TX_QUEUE_S)
 
 
 class _FramedTransport(FirmwareTransport):
     """Frames over a byte stream given by a file descriptor (``_fd()``, None = no host yet)."""
 
-    def __init__(self):
+    def __init__(self, line: LineModel | None = None):
         self._reader = FrameReader()
         self._inbox: collections.deque = collections.deque()
         self.dropped_bytes = 0
+        self.line = line  # None: bytes go out as fast as the fd takes them (lockstep)
 
     def _fd(self) -> int | None:
         raise NotImplementedError
@@ -64,10 +72,25 @@ class _FramedTransport(FirmwareTransport):
                 self._inbox.append(Malformed(payload[1] if len(payload) > 1 else 0, payload[0], str(exc)))
 
     def send(self, messages: list[DeviceMessage]) -> None:
+        if self.line is None:
+            self._write(b"".join(encode_frame(encode_device(m)) for m in messages))
+            return
+        for m in messages:
+            frame = encode_frame(encode_device(m))
+            self.line.offer(frame, len(frame), droppable=isinstance(m, Sample))
+        self.pump()
+
+    def pump(self) -> None:
+        if self.line is not None:
+            due = self.line.due()
+            if due:
+                self._write(b"".join(due))
+
+    def _write(self, data: bytes) -> None:
         fd = self._fd()
         if fd is None:
             return
-        data = memoryview(b"".join(encode_frame(encode_device(m)) for m in messages))
+        data = memoryview(data)
         while data:
             _, ready, _ = select.select([], [fd], [], WRITE_STALL_S)
             if not ready:
@@ -86,8 +109,8 @@ class _FramedTransport(FirmwareTransport):
 class PtyTransport(_FramedTransport):
     """A new pseudo-terminal; the host opens :attr:`path` (``/dev/pts/N``) as its serial port."""
 
-    def __init__(self):
-        super().__init__()
+    def __init__(self, line: LineModel | None = None):
+        super().__init__(line)
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave, termios.TCSANOW)  # no echo, no line editing: a binary line
         os.set_blocking(self._master, False)
@@ -109,8 +132,8 @@ class PtyTransport(_FramedTransport):
 class SocketTransport(_FramedTransport):
     """Listens on ``127.0.0.1:port`` (0 = any free port); one host connection at a time."""
 
-    def __init__(self, port: int = 0, host: str = "127.0.0.1"):
-        super().__init__()
+    def __init__(self, port: int = 0, host: str = "127.0.0.1", line: LineModel | None = None):
+        super().__init__(line)
         self._listener = socket.create_server((host, port))
         self._listener.setblocking(False)
         self.port = self._listener.getsockname()[1]

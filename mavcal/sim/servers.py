@@ -9,6 +9,9 @@ from __future__ import annotations
 
 from ..errors import InputError
 from ..profiles import load_profile
+from ..protocol.messages import PROTOCOL_VERSION
+
+DEFAULT_BAUD = 921600
 from .motor import SimMotor
 from .server import SimFirmware, SimServer
 
@@ -16,23 +19,27 @@ from .server import SimFirmware, SimServer
 def open_server(profile: str = "gbm2804", unit: int = 0, seed: int = 0, *, serial: bool = False,
                 socket_port: int | None = None, can_interface: str | None = None, channel: str | None = None,
                 bitrate: int = 1_000_000, node: int = 1, odrive: bool = False, speed: float | None = None,
-                watchdog_s: float = 1.0) -> SimServer:
+                watchdog_s: float = 1.0, baud: int = DEFAULT_BAUD, protocol_version: int = PROTOCOL_VERSION) -> SimServer:
     """A server (not yet running: call ``start()`` or ``serve_forever()``) for one simulated unit.
 
     ``speed=None`` is lockstep (deterministic; see :mod:`mavcal.sim.server`), else the clock
-    runs at ``speed`` x real time.
+    runs at ``speed`` x real time and the line is modelled at ``baud`` (serial) or
+    ``bitrate`` (CAN). ``protocol_version=1`` serves a v1 device (no MOVE, no boxcar).
     """
     motor = SimMotor(load_profile(profile), unit=unit, seed=seed)
+    firmware = SimFirmware(motor, speed=speed, watchdog_s=watchdog_s, protocol_version=protocol_version)
     if serial:
-        from .server_serial import PtyTransport, SocketTransport
+        from .server_serial import PtyTransport, SocketTransport, serial_line
 
+        line = None if speed is None else serial_line(baud)
+        query = "" if baud == DEFAULT_BAUD else f"?baud={baud}"
         if socket_port is None:
-            transport = PtyTransport()
-            url = f"serial://{transport.path}"
+            transport = PtyTransport(line)
+            url = f"serial://{transport.path}{query}"
         else:
-            transport = SocketTransport(socket_port)
-            url = f"serial://{transport.url}"
-        return SimServer(SimFirmware(motor, speed=speed, watchdog_s=watchdog_s), transport, url)
+            transport = SocketTransport(socket_port, line=line)
+            url = f"serial://{transport.url}{query}"
+        return SimServer(firmware, transport, url)
     if can_interface is None:
         raise InputError("choose a transport: serial or a CAN interface")
     from ..device.can import open_bus
@@ -54,7 +61,8 @@ def open_server(profile: str = "gbm2804", unit: int = 0, seed: int = 0, *, seria
         url = f"odrive-can://{channel or ''}?node={node}&interface={can_interface}&{options}"
         return SimServer(ODriveSimFirmware(motor, node=node, speed=speed, watchdog_s=watchdog_s),
                          RawCanTransport(bus), url)
-    from .server_can import CanTransport
+    from .server_can import CanTransport, can_line
 
     url = f"can://{can_interface}/{channel or ''}?node={node}&{options}"
-    return SimServer(SimFirmware(motor, speed=speed, watchdog_s=watchdog_s), CanTransport(bus, node), url)
+    line = None if speed is None else can_line(bitrate)
+    return SimServer(firmware, CanTransport(bus, node, line=line), url)
