@@ -9,7 +9,7 @@ recording shows what led to the fault.
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 
@@ -55,6 +55,17 @@ class Recorder:
         mask = measure(samples) if callable(measure) else measure
         self.record(samples, direction=direction, pass_index=pass_index, point=point, measure=mask)
         return samples
+
+    def stream_chunks(self, duration_s: float, chunk_s: float, *, direction: int, pass_index: int,
+                      measure: Callable[[np.ndarray], np.ndarray]) -> Iterator[np.ndarray]:
+        """:meth:`stream` over ``duration_s`` as one device stream, recorded and checked each ``chunk_s``."""
+        try:
+            for samples in self.device.stream_chunks(duration_s, self.rate_hz, chunk_s):
+                self.record(samples, direction=direction, pass_index=pass_index, measure=measure(samples))
+                yield samples
+        except DeviceFault as exc:
+            self.record(exc.samples, direction=direction, pass_index=pass_index)
+            raise
 
     def move(self, start_rad: float, target_rad: float, speed_rad_s: float, *, direction: int, pass_index: int,
              point: int = -1) -> np.ndarray:

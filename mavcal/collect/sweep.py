@@ -83,8 +83,8 @@ def run_sweep(rec: Recorder, settings: SweepSettings, traverses: Iterable[Traver
 def _traverse(rec: Recorder, settings: SweepSettings, trav: Traverse, start: float, end: float, lower: float,
               upper: float, progress: Progress, title: str, convergence: HarmonicConvergence | None) -> dict:
     """Move the setpoint from ``start`` to ``end`` at the sweep speed (on the device's clock
-    where it can: :meth:`Device.start_move`), streamed in chunks until the device's clock
-    says the ramp is over (streams need not be contiguous); the traverse's summary."""
+    where it can: :meth:`Device.start_move`) as one stream, checked and recorded in chunks;
+    the traverse's summary."""
     duration = rec.device.start_move(start, end, settings.speed_rad_s)
     chunks = max(1, math.ceil(duration / settings.chunk_s - 1e-9))
     progress.begin(title, chunks)
@@ -93,19 +93,14 @@ def _traverse(rec: Recorder, settings: SweepSettings, trav: Traverse, start: flo
         return (samples["setpoint_rad"] >= lower) & (samples["setpoint_rad"] <= upper)
 
     measured = []
-    began = rec.last_time_s
-    left = duration
-    c = 0
-    while left > 1e-9:
-        samples = rec.stream(min(settings.chunk_s, left), direction=trav.direction, pass_index=trav.pass_index,
-                             measure=in_revolution)
-        left = min(left - settings.chunk_s, duration - (rec.last_time_s - began))
+    chunk_samples = rec.stream_chunks(duration, settings.chunk_s, direction=trav.direction, pass_index=trav.pass_index,
+                                      measure=in_revolution)
+    for c, samples in enumerate(chunk_samples):
         inside = in_revolution(samples)
         measured.append(samples[inside])
         if convergence is not None:
             convergence.add(samples["angle_rad"][inside], samples["effort"][inside], trav.direction)
-        c += 1
-        progress.advance(min(c, chunks), f"effort {rec.last_effort:+.4f} {rec.effort_unit}")
+        progress.advance(min(c + 1, chunks), f"effort {rec.last_effort:+.4f} {rec.effort_unit}")
     rec.device.end_move(end)
     window = np.concatenate(measured)
     return {

@@ -14,7 +14,7 @@ import enum
 import math
 import zlib
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import ClassVar, Iterator
 
 import numpy as np
 
@@ -275,6 +275,17 @@ class Device(abc.ABC):
         """Let the device run ``duration_s`` and return its samples at ``rate_hz``
         (default: every control cycle; :meth:`decimation` says what is delivered). Raises :class:`DeviceFault` (with the samples up
         to the fault) if the device faults meanwhile."""
+
+    def stream_chunks(self, duration_s: float, rate_hz: float | None, chunk_s: float) -> Iterator[np.ndarray]:
+        """:meth:`stream` ``duration_s``, handed over ``chunk_s`` at a time (to check and
+        record while the device runs). Default: consecutive streams (contiguous only where
+        the device waits for the host); a device that streams in real time overrides it
+        with one stream."""
+        left = duration_s
+        while left > 1e-9:
+            part = self.stream(min(chunk_s, left), rate_hz)
+            left -= chunk_s
+            yield part
 
     def decimation(self, rate_hz: float | None) -> Decimation:
         """What :meth:`stream` at ``rate_hz`` delivers. Default: the nearest whole number of

@@ -17,6 +17,7 @@ import threading
 import time
 import zlib
 from collections import Counter
+from typing import Iterator
 
 import numpy as np
 
@@ -308,25 +309,36 @@ class ProtocolDevice(Device):
     def stream(self, duration_s: float, rate_hz: float | None = None) -> np.ndarray:
         """Ask for ``count`` samples of ``decimation`` control cycles each (the same cycle
         arithmetic as the in-process simulator) and collect them until the end frame."""
+        parts: list[np.ndarray] = []
+        try:
+            for part in self.stream_chunks(duration_s, rate_hz, chunk_s=duration_s + 1.0):
+                parts.append(part)
+        except DeviceFault as fault:
+            raise DeviceFault(fault.faults, samples=np.concatenate(parts + [fault.samples])) from None
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+    def stream_chunks(self, duration_s: float, rate_hz: float | None, chunk_s: float) -> Iterator[np.ndarray]:
+        """One STREAM (several only beyond the link's count limit), handed over every
+        ``chunk_s`` of samples as they arrive: no gaps between chunks, even in real time."""
         plan = self.decimation(rate_hz)
         loop, decimation = plan.loop_rate_hz, plan.cycles
         count = max(1, int(round(duration_s * loop / decimation)))
-        parts: list[np.ndarray] = []
+        per_chunk = max(1, int(round(chunk_s * loop / decimation)))
         while count > 0:  # back-to-back requests: contiguous in lockstep, not on a real-time device
             n = min(count, self._live().max_stream_count)
-            try:
-                parts.append(self._stream(decimation, n, period_s=decimation / loop, average=plan.boxcar))
-            except DeviceFault as fault:
-                raise DeviceFault(fault.faults, samples=np.concatenate(parts + [fault.samples])) from None
+            yield from self._stream(decimation, n, decimation / loop, plan.boxcar, per_chunk)
             count -= n
-        return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
-    def _stream(self, decimation: int, count: int, period_s: float, average: bool) -> np.ndarray:
+    def _stream(self, decimation: int, count: int, period_s: float, average: bool,
+                per_chunk: int) -> Iterator[np.ndarray]:
+        """The samples of one STREAM request, ``per_chunk`` at a time; loss, a short count or
+        a fault raise once the stream has ended (the fault with the samples not yet handed over)."""
         args = {"decimation": decimation, "count": count}
         if self.protocol_version >= 2:
             args["average"] = int(average)
         request = Request(Command.STREAM, self._next_tag(), args)
         records: list[np.void] = []
+        handed = 0  # records already yielded
         lost = 0
         end: StreamEnd | None = None
         heard = False  # any frame of this stream: the request arrived, stop resending it
@@ -356,6 +368,9 @@ class ProtocolDevice(Device):
                         continue
                     lost += message.seq - (len(records) + lost)
                     records.append(message.record)
+                    if len(records) - handed >= per_chunk:
+                        yield np.array(records[handed:], SAMPLE_DTYPE)
+                        handed = len(records)
                 elif isinstance(message, StreamEnd):
                     end = message
                 elif isinstance(message, ErrorReply):
@@ -374,15 +389,16 @@ class ProtocolDevice(Device):
                     self._send(Request(Command.STREAM_STOP, self._next_tag()))
                 except DeviceError:
                     pass
-        samples = np.array(records, SAMPLE_DTYPE) if records else np.empty(0, SAMPLE_DTYPE)
+        rest = np.array(records[handed:], SAMPLE_DTYPE) if len(records) > handed else np.empty(0, SAMPLE_DTYPE)
         if end.faults:
-            raise DeviceFault(Fault(end.faults), samples=samples)
+            raise DeviceFault(Fault(end.faults), samples=rest)
         missing = end.count - len(records)
         if lost or missing or end.status is not StreamStatus.COMPLETE or end.count != count:
             raise DeviceProtocolError(
                 f"{self.description}: stream incomplete: received {len(records)} of {count} samples "
                 f"(device sent {end.count}, {lost} lost in sequence, status {end.status.name.lower()})")
-        return samples
+        if len(rest):
+            yield rest
 
     # --- compensation -----------------------------------------------------------------
     def upload_table(self, table: CompensationTable) -> None:
