@@ -77,8 +77,8 @@ def test_frames_follow_the_can_simple_layout(odrive):
         assert not frame.is_extended_id and frame.arbitration_id >> 5 == 3  # node_id << 5 | cmd_id
         by_cmd.setdefault(frame.arbitration_id & 0x1F, []).append(bytes(frame.data))
     assert struct.unpack("<II", by_cmd[0x0B][0]) == (3, 1)  # Set_Controller_Mode: position, passthrough
-    assert struct.unpack("<I", by_cmd[0x07][0]) == (8,)  # Set_Axis_State: closed loop
-    assert struct.unpack("<I", by_cmd[0x07][-1]) == (1,)  # ... then idle on exit
+    assert struct.unpack("<I4x", by_cmd[0x07][0]) == (8,)  # Set_Axis_State (8 bytes, as the DBC): closed loop
+    assert struct.unpack("<I4x", by_cmd[0x07][-1]) == (1,)  # ... then idle on exit
     assert struct.unpack("<fhh", by_cmd[0x0C][-1])[0] == pytest.approx(1.5)  # Set_Input_Pos in turns
     heartbeat = struct.unpack("<IBBBx", by_cmd[0x01][-1])
     assert heartbeat[1] in (1, 8)
@@ -98,7 +98,7 @@ def test_the_axis_watchdog_trips_when_the_host_goes_silent_and_is_cleared(odrive
     host = can.Bus(interface="virtual", channel=channel)
     try:  # a host that arms the axis and then says nothing more
         host.send(can.Message(arbitration_id=3 << 5 | 0x0B, data=struct.pack("<II", 3, 1), is_extended_id=False))
-        host.send(can.Message(arbitration_id=3 << 5 | 0x07, data=struct.pack("<I", 8), is_extended_id=False))
+        host.send(can.Message(arbitration_id=3 << 5 | 0x07, data=struct.pack("<I4x", 8), is_extended_id=False))
         deadline = time.monotonic() + 2.0
         while not fw.motor.armed and time.monotonic() < deadline:
             time.sleep(0.01)

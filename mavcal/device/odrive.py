@@ -10,9 +10,14 @@ at every poll. It has no way to upload a table: ``upload_table`` raises DeviceUn
 Options: ``node`` (0..63, default 0), ``interface`` / ``bitrate`` and any other python-can
 keyword as for ``can://``; ``cpr`` (the encoder's counts per turn, default 8192) and
 ``kt`` (Nm/A, needed only for torque commands and feedforward); ``current_limit`` (A,
-default 10, what DeviceInfo reports); ``timeout`` (s, default 0.5); ``temperature=0`` for
-firmware 0.5, which lacks Get_Temperature (the motor temperature is then NaN: unknown).
-Effort is Iq in A (``Iq_Setpoint``); angles are converted from turns to radians.
+default 10, what DeviceInfo reports); ``timeout`` (s, default 0.5); ``firmware=0.5|0.6``
+to skip detection. Frames follow ODrive's DBC for the detected firmware line: an axis that
+answers Get_Version is 0.6 (its version is what DeviceInfo reports), one that does not is
+0.5 (no Get_Temperature: the motor temperature is NaN, unknown); error bits are read as
+that line defines them. Effort is Iq in A (``Iq_Setpoint``); angles are converted from
+turns to radians. A torque feedforward outside Set_Input_Pos's int16 range (±32.767 Nm in
+0.001 Nm steps) is an input error, never clamped; note that 0.001 Nm steps are coarse for
+a gimbal motor's cogging (order 84 of a 2804 is about 0.002 Nm).
 """
 
 from __future__ import annotations
@@ -45,9 +50,11 @@ from .base import (
 from .can import bus_kwargs, open_bus
 from .registry import DeviceURL
 
-OWN_PARAMS = {"node", "cpr", "kt", "current_limit", "timeout", "temperature"}
+OWN_PARAMS = {"node", "cpr", "kt", "current_limit", "timeout", "firmware"}
 MAX_POLL_HZ = 1000.0  # each poll is two RTR round trips
 DEFAULT_POLL_HZ = 200.0
+VERSION_WAIT_S = 0.2  # a 0.6 axis answers Get_Version at once; silence means 0.5
+ARM_WAIT_S = 2.0  # entering closed-loop control may take a while (calibration checks)
 _CONTROL = {ControlMode.POSITION: cs.ControlMode.POSITION, ControlMode.VELOCITY: cs.ControlMode.VELOCITY,
             ControlMode.EFFORT: cs.ControlMode.TORQUE}
 
@@ -56,7 +63,7 @@ class ODriveCanDevice(Device):
     scheme = "odrive-can"
 
     def __init__(self, bus_options: dict, node: int = 0, cpr: int = 8192, kt_nm_per_a: float | None = None,
-                 current_limit_a: float = 10.0, timeout_s: float = 0.5, temperature: bool = True,
+                 current_limit_a: float = 10.0, timeout_s: float = 0.5, firmware: str | None = None,
                  description: str | None = None):
         self.bus_options = bus_options
         self.node = node
@@ -64,7 +71,8 @@ class ODriveCanDevice(Device):
         self.kt_nm_per_a = kt_nm_per_a
         self.current_limit_a = current_limit_a
         self.timeout_s = timeout_s
-        self.temperature = temperature  # query Get_Temperature (firmware 0.6)
+        self.firmware = firmware  # "0.5" or "0.6": which DBC the frames follow (None: detect on open)
+        self.firmware_version = "unknown"
         self.description = description or f"odrive-can node {node}"
         self._bus: can.BusABC | None = None
         self._lock = threading.Lock()
@@ -74,6 +82,7 @@ class ODriveCanDevice(Device):
         self._gains: Gains | None = None
         self._latest: dict[Cmd, tuple] = {}
         self._fresh: set[Cmd] = set()
+        self._states_seen: set[int] = set()  # axis states in the heartbeats since arm() asked for closed loop
         self._setpoint = (0.0, 0.0, 0.0, 0.0)  # (angle rad, velocity rad/s, effort ff A, since monotonic s)
         self._t0 = 0.0
 
@@ -89,10 +98,13 @@ class ODriveCanDevice(Device):
         kwargs = bus_kwargs(target, OWN_PARAMS)
         kwargs.setdefault("can_filters", [{"can_id": node << 5, "can_mask": 0x7E0, "extended": False}])
         kt = url.number("kt", float, None, minimum=0.0)
+        firmware = url.params.get("firmware")
+        if firmware is not None and firmware not in cs.FIRMWARES:
+            raise InputError(f"device URL {url.text!r}: firmware must be one of {', '.join(cs.FIRMWARES)}")
         return cls(kwargs, node=node, cpr=url.number("cpr", int, 8192, minimum=4), kt_nm_per_a=kt,
                    current_limit_a=url.number("current_limit", float, 10.0, minimum=0.0),
-                   timeout_s=url.number("timeout", float, 0.5, minimum=0.001),
-                   temperature=bool(url.number("temperature", int, 1, minimum=0)), description=url.text)
+                   timeout_s=url.number("timeout", float, 0.5, minimum=0.001), firmware=firmware,
+                   description=url.text)
 
     # --- link -------------------------------------------------------------------------
     def open(self) -> None:
@@ -102,6 +114,7 @@ class ODriveCanDevice(Device):
         try:
             self._t0 = time.monotonic()
             self._query(Cmd.HEARTBEAT)  # is the axis there at all?
+            self._detect_firmware()
         except BaseException:
             self.close()
             raise
@@ -121,6 +134,23 @@ class ODriveCanDevice(Device):
             except (can.CanError, OSError):
                 pass
 
+    def _detect_firmware(self) -> None:
+        """Get_Version answers on 0.6 (the version it reports is DeviceInfo's firmware); 0.5 has none."""
+        if self.firmware == "0.5":
+            return
+        try:
+            self._query(Cmd.GET_VERSION, timeout_s=self.timeout_s if self.firmware else VERSION_WAIT_S)
+        except DeviceTimeout:
+            if self.firmware == "0.6":
+                raise
+            self.firmware = "0.5"
+            self.firmware_version = "0.5 (no Get_Version)"
+            return
+        self.firmware = "0.6"
+        protocol, hw_major, hw_minor, hw_variant, major, minor, revision, unreleased = self._latest[Cmd.GET_VERSION]
+        self.firmware_version = (f"{major}.{minor}.{revision}{'-dev' if unreleased else ''} "
+                                 f"(hardware {hw_major}.{hw_minor}-{hw_variant}, CAN protocol {protocol})")
+
     def _feed(self) -> None:
         """Keep the axis watchdog fed while the host is alive: ask for a heartbeat every 100 ms."""
         while not self._stop.wait(0.1):
@@ -136,9 +166,10 @@ class ODriveCanDevice(Device):
 
     def _send(self, cmd: Cmd, *values, remote: bool = False) -> None:
         bus = self._live()
-        data = b"" if remote else cs.pack(cmd, *values)
+        shape = cs.layout(cmd, self.firmware or "0.6")
+        data = b"" if remote else shape.pack(*values)
         frame = can.Message(arbitration_id=cs.frame_id(self.node, cmd), data=data, is_extended_id=False,
-                            is_remote_frame=remote, dlc=cs.LAYOUT[cmd].size if remote else len(data))
+                            is_remote_frame=remote, dlc=shape.size)
         try:
             with self._lock:
                 bus.send(frame, timeout=1.0)
@@ -154,38 +185,38 @@ class ODriveCanDevice(Device):
             raise DeviceDisconnected(f"{self.description}: CAN bus error ({exc})") from None
         while frame is not None:
             node, cmd_id = cs.split_id(frame.arbitration_id)
+            shapes = cs.LAYOUTS[self.firmware or "0.6"]
             if node == self.node and not frame.is_remote_frame and not frame.is_extended_id \
-                    and cmd_id in cs.Cmd._value2member_map_:
+                    and cmd_id in cs.Cmd._value2member_map_ and Cmd(cmd_id) in shapes:
                 cmd = Cmd(cmd_id)
-                if len(frame.data) >= cs.LAYOUT[cmd].size:
-                    self._latest[cmd] = cs.unpack(cmd, frame.data)
+                if len(frame.data) >= shapes[cmd].size:
+                    self._latest[cmd] = shapes[cmd].unpack(bytes(frame.data[: shapes[cmd].size]))
                     self._fresh.add(cmd)
+                    if cmd is Cmd.HEARTBEAT:
+                        self._states_seen.add(self._latest[cmd][1])
             frame = self._live().recv(0)
 
-    def _query(self, *cmds: Cmd) -> None:
+    def _query(self, *cmds: Cmd, timeout_s: float | None = None) -> None:
         """RTR-request ``cmds`` and wait until each has answered (or DeviceTimeout)."""
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
         for cmd in cmds:
             self._fresh.discard(cmd)
             self._send(cmd, remote=True)
-        deadline = time.monotonic() + self.timeout_s
+        deadline = time.monotonic() + timeout_s
         while not all(cmd in self._fresh for cmd in cmds):
             left = deadline - time.monotonic()
             if left <= 0:
                 missing = ", ".join(c.name for c in cmds if c not in self._fresh)
-                raise DeviceTimeout(f"{self.description}: no answer to {missing} within {self.timeout_s:g} s")
+                raise DeviceTimeout(f"{self.description}: no answer to {missing} within {timeout_s:g} s")
             self._pump(left)
 
     def _axis_faults(self) -> Fault:
-        error = self._latest.get(Cmd.HEARTBEAT, (0,))[0]
-        if not error:
-            return Fault.NONE
-        fault = Fault.WATCHDOG if error & cs.AXIS_ERROR_WATCHDOG_TIMER_EXPIRED else Fault.NONE
-        return fault | (Fault.OTHER if error & ~cs.AXIS_ERROR_WATCHDOG_TIMER_EXPIRED else Fault.NONE)
+        return cs.axis_faults(self._latest.get(Cmd.HEARTBEAT, (0,))[0], self.firmware or "0.6")
 
     # --- Device interface -------------------------------------------------------------
     def info(self) -> DeviceInfo:
         self._live()
-        return DeviceInfo(vendor="ODrive Robotics", model="ODrive axis (CAN Simple)", firmware="unknown (CAN Simple)",
+        return DeviceInfo(vendor="ODrive Robotics", model="ODrive axis (CAN Simple)", firmware=self.firmware_version,
                           serial_number=f"can-node-{self.node}", cpr=self.cpr, effort_unit="A", loop_rate_hz=8000.0,
                           capabilities=frozenset({Capability.POSITION, Capability.VELOCITY, Capability.EFFORT,
                                                   Capability.GAINS, Capability.STREAM}),
@@ -199,14 +230,13 @@ class ODriveCanDevice(Device):
             here = self._latest[Cmd.GET_ENCODER_ESTIMATES][0] * TURN_RAD
             self._setpoint = (here, 0.0, 0.0, time.monotonic())
             self._send(Cmd.SET_INPUT_POS, here / TURN_RAD, 0, 0)
+        self._states_seen.clear()
         self._send(Cmd.SET_AXIS_STATE, int(cs.AxisState.CLOSED_LOOP_CONTROL))
-        deadline = time.monotonic() + self.timeout_s
-        while True:
+        deadline = time.monotonic() + max(self.timeout_s, ARM_WAIT_S)
+        while cs.AxisState.CLOSED_LOOP_CONTROL not in self._states_seen:  # in any heartbeat since
             self._query(Cmd.HEARTBEAT)
             if self._axis_faults():
                 raise DeviceFault(self._axis_faults(), "the axis refused closed-loop control")
-            if self._latest[Cmd.HEARTBEAT][1] == cs.AxisState.CLOSED_LOOP_CONTROL:
-                return
             if time.monotonic() > deadline:
                 raise DeviceTimeout(f"{self.description}: the axis did not enter closed-loop control")
 
@@ -245,14 +275,19 @@ class ODriveCanDevice(Device):
 
     def command_position(self, angle_rad: float, velocity_rad_s: float = 0.0, effort_ff: float = 0.0) -> None:
         torque_ff = effort_ff * self._kt("effort feedforward") if effort_ff else 0.0
+        try:  # checked before anything is sent
+            cs.feedforward_i16(velocity_rad_s / TURN_RAD, "velocity feedforward [turns/s]")
+            cs.feedforward_i16(torque_ff, "torque feedforward [Nm]")
+        except ValueError as exc:
+            raise InputError(f"{self.description}: {exc}") from None
         self._setpoint = (float(angle_rad), float(velocity_rad_s), torque_ff, time.monotonic())
         self._send_setpoint(time.monotonic())
 
     def _send_setpoint(self, now: float) -> float:
         angle, velocity, torque_ff, since = self._setpoint
         target = angle + velocity * (now - since)
-        self._send(Cmd.SET_INPUT_POS, target / TURN_RAD, cs.clamp_i16(velocity / TURN_RAD * 1000),
-                   cs.clamp_i16(torque_ff * 1000))
+        self._send(Cmd.SET_INPUT_POS, target / TURN_RAD, cs.feedforward_i16(velocity / TURN_RAD, "velocity feedforward"),
+                   cs.feedforward_i16(torque_ff, "torque feedforward"))
         return target
 
     def command_velocity(self, velocity_rad_s: float) -> None:
@@ -263,7 +298,7 @@ class ODriveCanDevice(Device):
 
     def _slow_readings(self) -> None:
         """Bus voltage and motor temperature: read once per call, not per sample."""
-        self._query(Cmd.GET_BUS_VOLTAGE_CURRENT, *((Cmd.GET_TEMPERATURE,) if self.temperature else ()))
+        self._query(Cmd.GET_BUS_VOLTAGE_CURRENT, *((Cmd.GET_TEMPERATURE,) if self.firmware == "0.6" else ()))
 
     def read_state(self) -> np.void:
         self._slow_readings()
@@ -322,5 +357,5 @@ class ODriveCanDevice(Device):
         return None, False
 
     def clear_faults(self) -> None:
-        self._send(Cmd.CLEAR_ERRORS)
+        self._send(Cmd.CLEAR_ERRORS, *((0,) if self.firmware == "0.6" else ()))
         self._latest.pop(Cmd.HEARTBEAT, None)

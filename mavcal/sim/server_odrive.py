@@ -44,13 +44,26 @@ class RawCanTransport(FirmwareTransport):
         self.bus.shutdown()
 
 
+# Kernel faults -> axis error bits, per firmware line (0.5: MOTOR_FAILED, OVER_TEMP, CONTROLLER_FAILED;
+# 0.6: CURRENT_LIMIT_VIOLATION, MOTOR_OVER_TEMP, POSITION_LIMIT_VIOLATION).
+_KERNEL_FAULT_BITS = {
+    "0.5": {k.FAULT_OVERCURRENT: 0x40, k.FAULT_OVERTEMPERATURE: 0x40000, k.FAULT_POSITION_ERROR: 0x200},
+    "0.6": {k.FAULT_OVERCURRENT: 0x1000, k.FAULT_OVERTEMPERATURE: 0x2000, k.FAULT_POSITION_ERROR: 0x10000},
+}
+SIM_VERSION = (0, 6, 10)  # what Get_Version reports on the 0.6 line
+
+
 class ODriveSimFirmware:
-    """One simulated ODrive axis; the same handle/poll/idle_timeout_s shape as SimFirmware."""
+    """One simulated ODrive axis; the same handle/poll/idle_timeout_s shape as SimFirmware.
+    ``firmware`` picks the CAN Simple line it speaks ("0.5": no Get_Version, no Get_Temperature,
+    0.5's error bits)."""
 
     def __init__(self, motor: SimMotor, node: int = 0, speed: float | None = 1.0, watchdog_s: float = 1.0,
-                 clock=time.monotonic):
+                 clock=time.monotonic, firmware: str = "0.6"):
         self.motor = motor
         self.node = node
+        self.firmware = firmware
+        self._layouts = cs.LAYOUTS[firmware]
         self.speed = 1.0 if speed is None else speed  # no lockstep in CAN Simple
         self.watchdog_s = watchdog_s
         self._clock = clock
@@ -67,19 +80,28 @@ class ODriveSimFirmware:
         return 0.002
 
     def _frame(self, cmd: Cmd, *values) -> can.Message:
-        return can.Message(arbitration_id=cs.frame_id(self.node, cmd), data=cs.pack(cmd, *values), is_extended_id=False)
+        return can.Message(arbitration_id=cs.frame_id(self.node, cmd), data=self._layouts[cmd].pack(*values),
+                           is_extended_id=False)
 
     def _state(self) -> int:
         return int(cs.AxisState.CLOSED_LOOP_CONTROL if self.motor.armed else cs.AxisState.IDLE)
 
     def _heartbeat(self) -> can.Message:
-        error = self.axis_error | (cs.AXIS_ERROR_MOTOR_FAILED if self.motor.faults else 0)
-        return self._frame(Cmd.HEARTBEAT, error, self._state(), 0, 1)
+        error = self.axis_error
+        for fault, bit in _KERNEL_FAULT_BITS[self.firmware].items():
+            error |= bit if self.motor.faults & fault else 0
+        # then 0.6: procedure result 0, trajectory done (bit 0); 0.5: no error flags, trajectory done (bit 7)
+        flags = (0, 1, 0) if self.firmware == "0.6" else (0, 0, 0x80)
+        return self._frame(Cmd.HEARTBEAT, error, self._state(), *flags)
 
     def _read(self, cmd: Cmd) -> can.Message | None:
         last = self.motor.last_sample()
+        if cmd not in self._layouts:
+            return None  # not a command of this firmware line: no answer
         if cmd is Cmd.HEARTBEAT:
             return self._heartbeat()
+        if cmd is Cmd.GET_VERSION:
+            return self._frame(cmd, 2, 3, 6, 56, *SIM_VERSION, 0)
         if cmd is Cmd.GET_ENCODER_ESTIMATES:
             return self._frame(cmd, last[k.O_ANGLE] / TURN_RAD, last[k.O_VELOCITY] / TURN_RAD)
         if cmd is Cmd.GET_IQ:
@@ -99,9 +121,9 @@ class ODriveSimFirmware:
         if frame.is_remote_frame:
             reply = self._read(cmd)
             return [reply] if reply is not None else []
-        if len(frame.data) < cs.LAYOUT[cmd].size:
-            return []
-        values = cs.unpack(cmd, frame.data)
+        if cmd not in self._layouts or len(frame.data) != self._layouts[cmd].size:
+            return []  # ODrive ignores a frame whose length is not its DBC length
+        values = self._layouts[cmd].unpack(bytes(frame.data))
         kt = m.truth.kt_nm_per_a
         if cmd is Cmd.SET_AXIS_STATE:
             if values[0] == cs.AxisState.CLOSED_LOOP_CONTROL and not (m.faults or self.axis_error):
@@ -131,7 +153,7 @@ class ODriveSimFirmware:
         now = self._clock()
         if self.motor.armed and now - self._heard > self.watchdog_s:
             self.motor.disarm()
-            self.axis_error |= cs.AXIS_ERROR_WATCHDOG_TIMER_EXPIRED
+            self.axis_error |= cs.WATCHDOG_BIT[self.firmware]
         due = self._pacer.due(now)
         if due > 0:
             self.motor.run_steps(due, due)
