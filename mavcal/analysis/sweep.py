@@ -22,6 +22,7 @@ from ..waveform import Waveform
 
 SWEEP_BINS = 16384  # bins per revolution when a long sweep is thinned
 _THIN_ABOVE = SWEEP_BINS  # samples per direction beyond which a sweep is thinned
+BOXCAR_NOTE_ABOVE = 0.001  # boxcar attenuation of the highest order worth a note (0.1 %)
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,13 @@ class SweepPoints:
 def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int) -> SweepPoints:
     """Subtract ``J*α`` and ``b*ω`` from a sweep's effort and thin it to angle bins."""
     notes: list[str] = []
+    stream = waveform.metadata.get("stream") or {}
+    if stream.get("boxcar") and stream.get("cycles_per_sample", 1) > 1 and waveform.velocity_rad_s is not None:
+        loss = 1.0 - float(boxcar_gain(max_order, float(np.median(np.abs(waveform.velocity_rad_s))),
+                                       stream["cycles_per_sample"], stream["loop_rate_hz"]))
+        if loss > BOXCAR_NOTE_ABOVE:
+            notes.append(f"{waveform.source}: samples are means of {stream['cycles_per_sample']} control cycles; at "
+                         f"the sweep speed that attenuates order {max_order} by {100 * loss:.2g} % at most (not corrected)")
     effort = waveform.effort.astype(float).copy()
     scale = motor.effort_per_nm(waveform.effort_unit)
     velocity, acceleration = _velocity_and_acceleration(waveform, max_order)
@@ -89,6 +97,15 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int) -> 
     temperature = waveform.temperature_c if waveform.temperature_c is not None else np.full(len(waveform), np.nan)
     angle, direction, effort, temperature = _thin(wrap_angle(waveform.angle_rad), waveform.direction, effort, temperature)
     return SweepPoints(angle, direction, effort, temperature, notes, inertial_rms, viscous)
+
+
+def boxcar_gain(order: float | np.ndarray, speed_rad_s: float, cycles: int, loop_rate_hz: float) -> np.ndarray:
+    """Amplitude gain of a boxcar mean over ``cycles`` control cycles at harmonic ``order`` of
+    a sweep at ``speed_rad_s``: order n is a sine of n*speed rad/s, and the mean over a window
+    T = cycles/loop_rate passes it with gain sinc(n*speed*T/2) (no phase shift: the window is
+    centred on the sample's time)."""
+    half_phase = np.asarray(order, dtype=float) * speed_rad_s * cycles / loop_rate_hz / 2.0
+    return np.sinc(half_phase / np.pi)
 
 
 def _segments(waveform: Waveform) -> list[slice]:

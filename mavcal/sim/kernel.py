@@ -262,7 +262,10 @@ def _move_step(state, dt):
     accel = state[S_MOVE_ACCEL]
     speed = state[S_MOVE_SPEED]
     if accel > 0.0:
-        speed = min(state[S_VEL_SP] * sign + accel * dt, speed, math.sqrt(2.0 * accel * abs(remaining)))
+        # the fastest speed from which braking at `accel`, cycle by cycle, stops within `remaining`
+        half = 0.5 * accel * dt
+        stop = math.sqrt(half * half + 2.0 * accel * abs(remaining)) - half
+        speed = min(state[S_VEL_SP] * sign + accel * dt, speed, stop)
     if abs(remaining) <= speed * dt:
         state[S_POS_SP] = state[S_MOVE_TARGET]
         state[S_VEL_SP] = 0.0

@@ -1,0 +1,90 @@
+"""Collections against the simulator running in real time (``mavcal sim serve --speed 1``) with
+the line modelled (921600 baud on a pty; slcan at 1 Mbit/s), compared with the same collection
+against the lock-stepped simulator on the same transport: the device runs the moves on its own
+clock, the host asks only for what the line carries, and nothing is lost.
+
+Short runs (one sweep pass at 2 rad/s, a 16-point hold: a few seconds of device time each) and
+loose bounds, so a loaded machine cannot make them flaky; bench/transport.py measures the full
+defaults.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mavcal.errors import ExitCode
+from mavcal.model import CoggingModel
+from mavcal.recording import read_recording
+
+from .test_transport_e2e import ServedSimulator
+
+SEED = 1
+SWEEP = ("--method", "sweep", "--speed", "2")
+HOLD = ("--points", "16", "--approach-speed", "2", "--move-speed", "2")
+
+
+def _collect_and_fit(run_cli, url, out, options):
+    result = run_cli("collect", "--device", url, "--profile", "gbm2804", "-o", out / "rec.mcap", "--quiet", *options)
+    assert result.exit_code == 0, result.output
+    assert run_cli("fit", out / "rec.mcap", "-o", out / "model.json").exit_code == 0
+    return read_recording(out / "rec.mcap"), json.loads((out / "model.json").read_text())
+
+
+def _served(*args):
+    server = ServedSimulator(*args, "--seed", str(SEED))
+    return server
+
+
+@pytest.mark.parametrize("transport", [("--serial",), ("--can", "slcan")], ids=["serial-921600", "slcan-1Mbit"])
+def test_a_real_time_sweep_loses_nothing_and_matches_lockstep(run_cli, tmp_path, transport):
+    fits = {}
+    for pacing in ("lockstep", "real time"):
+        server = _served(*transport, *(("--speed", "1") if pacing == "real time" else ()))
+        try:
+            (tmp_path / pacing).mkdir()
+            fits[pacing] = _collect_and_fit(run_cli, server.url, tmp_path / pacing, SWEEP)
+        finally:
+            server.stop()
+    (rec, model), (ref, ref_model) = fits["real time"], fits["lockstep"]
+    assert rec.complete and len(rec.traverses) == 2
+    stream = rec.metadata["stream"]
+    assert stream["boxcar"] and stream["loop_rate_hz"] / stream["cycles_per_sample"] <= {
+        "--serial": 921600 / 10 / 86, "--can": 1e6 / 1350}[transport[0]]  # what the line carries
+    t = rec.samples["time_s"][rec.samples["measure"].astype(bool)]
+    for d in (1, -1):  # one stream per traverse: no gaps inside the measured revolution
+        td = t[rec.samples["direction"][rec.samples["measure"].astype(bool)] == d]
+        assert np.max(np.diff(td)) < 1.5 * np.median(np.diff(td))
+    x = np.linspace(0, 2 * np.pi, 4096, endpoint=False)
+    a, b = CoggingModel.from_dict(model), CoggingModel.from_dict(ref_model)
+    assert np.sqrt(np.mean((a.evaluate(x) - b.evaluate(x)) ** 2)) < 0.06 * b.rms()
+    assert model["friction"]["scalar"] == pytest.approx(ref_model["friction"]["scalar"], rel=0.2)
+
+
+def test_a_real_time_hold_recovers_the_lockstep_friction(run_cli, tmp_path):
+    fits = {}
+    for pacing in ("lockstep", "real time"):
+        server = _served("--serial", *(("--speed", "1") if pacing == "real time" else ()))
+        try:
+            (tmp_path / pacing).mkdir()
+            fits[pacing] = _collect_and_fit(run_cli, server.url, tmp_path / pacing, HOLD)
+        finally:
+            server.stop()
+    (rec, model), (_, ref_model) = fits["real time"], fits["lockstep"]
+    assert rec.complete and rec.holds["ok"].all()
+    assert model["friction"]["scalar"] == pytest.approx(ref_model["friction"]["scalar"], rel=0.2)
+
+
+def test_a_host_asking_for_more_than_the_line_carries_sees_the_loss(run_cli, tmp_path):
+    """The line model drops what does not fit, as hardware does: a host told the line is ten
+    times faster asks for every cycle, and the loss is reported (exit 3), never hidden."""
+    server = _served("--serial", "--speed", "1")
+    try:
+        result = run_cli("collect", "--device", server.url + "?baud=9216000", "--profile", "gbm2804",
+                         "-o", tmp_path / "x.mcap", "--quiet", *SWEEP)
+    finally:
+        server.stop()
+    assert result.exit_code == ExitCode.DEVICE
+    assert "lost in sequence" in result.output
