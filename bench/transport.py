@@ -1,18 +1,24 @@
 """Transport benchmark: round-trip latency, sustained sample-stream rate, and what a hold
-collection costs over each transport against in-process (``sim://``).
+collection costs over each transport against in-process (``sim://``); then collections and
+``calibrate`` against the simulator running in real time with the line modelled.
 
-Every transport runs the lockstep simulator firmware on a thread of this process (so the
+The first tables run the lockstep simulator firmware on a thread of this process (so the
 host and the device share the GIL and the 2 cores: the numbers are a floor for a real
-link, where the device is another computer). Prints Markdown tables.
+link, where the device is another computer). The real-time tables run ``mavcal sim serve
+--speed 1`` in its own process (a device with its own clock), each collection beside the
+same one against the lock-stepped server on the same transport. Prints Markdown tables.
 
-    python bench/transport.py [--quick]
+    python bench/transport.py [--quick] [--realtime-only]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import select
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -23,6 +29,7 @@ from click.testing import CliRunner
 
 from mavcal.cli import cli
 from mavcal.device import SAMPLE_DTYPE, open_device
+from mavcal.model import CoggingModel
 from mavcal.profiles import load_profile
 from mavcal.protocol.framing import encode_frame
 from mavcal.protocol.messages import Sample
@@ -84,18 +91,19 @@ def latency(kind: str, n: int) -> tuple[float, float]:
 
 
 def stream_rate(kind: str, device_s: float) -> tuple[int, float, int]:
-    """Samples received, samples per wall second, samples lost (every control cycle, lockstep)."""
+    """Samples received, samples per wall second, samples lost (as fast as the link carries, lockstep)."""
     server, url = serve(kind) if kind != "in-process" else (None, f"sim://gbm2804?seed={SEED}")
     try:
         with open_device(url) as device:
             device.stream(0.01)  # warm up
+            cycles = device.decimation(None).cycles  # the link's cap (in-process and virtual CAN: none)
             t = time.perf_counter()
             samples = device.stream(device_s)
             wall = time.perf_counter() - t
     finally:
         if server:
             server.stop()
-    expected = int(round(device_s * 8000))
+    expected = int(round(device_s * 8000 / cycles))
     return len(samples), len(samples) / wall, expected - len(samples)
 
 
@@ -116,10 +124,105 @@ def collection(kind: str, points: int, tmp: Path) -> tuple[float, float, bytes]:
     return wall, json.loads(result.output)["device_time_s"], out.read_bytes()
 
 
+class Served:
+    """``mavcal sim serve ARGS`` in its own process; ``url`` is the first line it prints."""
+
+    def __init__(self, *args: str):
+        self.process = subprocess.Popen([sys.executable, "-m", "mavcal.cli", "sim", "serve", "--seed", str(SEED), *args],
+                                        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        if not select.select([self.process.stdout], [], [], 60.0)[0]:
+            self.stop()
+            raise RuntimeError("mavcal sim serve printed no URL")
+        self.url = self.process.stdout.readline().strip()
+
+    def stop(self) -> None:
+        self.process.terminate()
+        self.process.wait(timeout=10)
+        self.process.stdout.close()
+
+
+def _cli(*args) -> tuple[float, object]:
+    t = time.perf_counter()
+    result = CliRunner().invoke(cli, [str(a) for a in args])
+    return time.perf_counter() - t, result
+
+
+def served_collection(transport: tuple[str, ...], realtime: bool, options: tuple[str, ...], out: Path) -> dict:
+    """Collect and fit against a served simulator: wall and device time, the model, the outcome."""
+    server = Served(*transport, *(("--speed", "1") if realtime else ()))
+    try:
+        wall, result = _cli("collect", "--device", server.url, "--profile", "gbm2804", "-o", out / "rec.mcap",
+                            "--quiet", "--json", "--force", *options)
+    finally:
+        server.stop()
+    if result.exit_code != 0:
+        return {"ok": False, "error": result.output.strip().splitlines()[-1], "wall_s": wall}
+    _cli("fit", out / "rec.mcap", "-o", out / "model.json", "--quiet")
+    model = json.loads((out / "model.json").read_text())
+    return {"ok": True, "wall_s": wall, "device_s": json.loads(result.output)["device_time_s"], "model": model}
+
+
+def _model_difference(a: dict, b: dict) -> float:
+    """RMS of the difference of two models over a revolution, relative to the second's RMS."""
+    x = np.linspace(0, 2 * np.pi, 8192, endpoint=False)
+    ma, mb = CoggingModel.from_dict(a), CoggingModel.from_dict(b)
+    return float(np.sqrt(np.mean((ma.evaluate(x) - mb.evaluate(x)) ** 2)) / mb.rms())
+
+
+REALTIME_TRANSPORTS = {"serial pty 921600": ("--serial",), "slcan pty 1 Mbit/s": ("--can", "slcan")}
+REALTIME_METHODS = {"sweep (defaults)": ("--method", "sweep"),
+                    "hold (--points 256, approach 2 rad/s)": ("--points", "256", "--approach-speed", "2",
+                                                              "--move-speed", "2")}
+
+
+def realtime_tables() -> None:
+    print("\nReal time (`mavcal sim serve --speed 1`, line modelled: 921600 baud 8N1, or CAN 1 Mbit/s with "
+          "worst-case stuffing; 0.1 s TX queue) against lock-stepped, same transport, gbm2804 seed 1. "
+          "A lost sample ends a collection with exit 3, so a completed run lost none.\n")
+    print("| transport | method | outcome | lost samples | model vs lock-stepped [%] | friction vs lock-stepped [%] "
+          "| wall / device |")
+    print("|---|---|---|---:|---:|---:|---:|")
+    with tempfile.TemporaryDirectory() as tmp:
+        for tname, transport in REALTIME_TRANSPORTS.items():
+            for mname, options in REALTIME_METHODS.items():
+                runs = {}
+                for realtime in (False, True):
+                    out = Path(tmp) / f"{len(runs)}{tname[:3]}{mname[:3]}"
+                    out.mkdir()
+                    runs[realtime] = served_collection(transport, realtime, options, out)
+                rt, ls = runs[True], runs[False]
+                if not (rt["ok"] and ls["ok"]):
+                    print(f"| {tname} | {mname} | FAILED: {rt.get('error') or ls.get('error')} | — | — | — | — |")
+                    continue
+                f_rt, f_ls = rt["model"]["friction"]["scalar"], ls["model"]["friction"]["scalar"]
+                print(f"| {tname} | {mname} | complete | 0 | {100 * _model_difference(rt['model'], ls['model']):.2f} | "
+                      f"{100 * (f_rt - f_ls) / f_ls:+.1f} | {rt['wall_s'] / rt['device_s']:.3f} |")
+        server = Served("--serial", "--speed", "1")
+        try:
+            wall, result = _cli("calibrate", "--device", server.url, "--profile", "gbm2804", "-o", Path(tmp) / "cal",
+                                "--verify-points", "31", "--quiet")
+        finally:
+            server.stop()
+        summary = json.loads((Path(tmp) / "cal" / "summary.json").read_text()) if result.exit_code in (0, 5) else None
+    print("\n| calibrate, serial pty 921600, real time (--verify-points 31) | exit | device time [s] | wall [s] "
+          "| wall / device |")
+    print("|---|---:|---:|---:|---:|")
+    if summary is None:
+        print(f"| FAILED | {result.exit_code} | — | {wall:.1f} | — |")
+        return
+    device_s = summary["collect"]["device_time_s"] + summary["verify"]["device_time_s"]
+    print(f"| collect + fit + export + verify + report | {result.exit_code} | {device_s:.1f} | {wall:.1f} | "
+          f"{wall / device_s:.3f} |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
+    parser.add_argument("--realtime-only", action="store_true", help="only the real-time tables")
     args = parser.parse_args()
+    if args.realtime_only:
+        realtime_tables()
+        return
     n = 50 if args.quick else 300
     frame = len(encode_frame(encode_device(Sample(0, 0, np.zeros((), SAMPLE_DTYPE)))))
     print(f"Serial sample frame: {frame} bytes on the line; at {BAUD} baud 8N1 the line carries "
@@ -133,7 +236,7 @@ def main() -> None:
                         " (GET_GAINS)" if kind != "in-process" else " (gains())")
         print(f"| {label} | {med:.3f} | {p95:.3f} |")
 
-    print("\n| transport | samples (every cycle, 8 kHz) | sustained [samples/s wall] | lost |")
+    print("\n| transport | samples (rate: all the link carries) | sustained [samples/s wall] | lost |")
     print("|---|---:|---:|---:|")
     for kind in ["in-process", *KINDS]:
         device_s = 0.25 if kind == "can slcan pty" else (1.0 if args.quick else 2.0)
@@ -151,6 +254,7 @@ def main() -> None:
             wall, device_s, data = collection(kind, points, Path(tmp))
             print(f"| {kind} | {wall:.2f} | {device_s:.3f} | {device_s - base_device:+.3f} s | "
                   f"{wall / base_wall:.2f} | {'yes' if data == base_bytes else 'NO'} |")
+    realtime_tables()
 
 
 if __name__ == "__main__":
