@@ -307,7 +307,8 @@ class DeviceAssembler:
         except ValueError:
             return (s["Tag"], s["Command"], "unknown command")
         args = {arg: s[signal] for signal, arg in COMMAND_SIGNALS.get(command, {}).items()}
-        staged, self._staged = self._staged, {}
+        staged, self._staged = self._staged, {}  # every Command consumes what was staged before it
+        table, self._table = self._table, []
         for message_name, _, arg in STAGED.get(command, ()):
             if message_name not in staged:
                 return (s["Tag"], int(command), f"{command.name}: the {message_name} frame is missing")
@@ -315,7 +316,7 @@ class DeviceAssembler:
         if command is Command.TABLE_BEGIN:
             self._table_size = args["size"]
         elif command is Command.TABLE_CHUNK:
-            values, self._table = self._table, []
+            values = table
             if len(values) == self._table_size - args["offset"] + 1:
                 values = values[:-1]  # the padding of a final odd chunk
             args["values"] = np.asarray(values, "<f4")

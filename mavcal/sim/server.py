@@ -54,6 +54,7 @@ _KERNEL_MODES = {Mode.IDLE: k.MODE_IDLE, Mode.POSITION: k.MODE_POSITION, Mode.VE
                  Mode.EFFORT: k.MODE_EFFORT}
 LOCKSTEP_CHUNK_SAMPLES = 64  # samples simulated and sent per step while streaming in lockstep
 MAX_TABLE_SIZE = 16384
+MAX_READ_COUNT = 64  # values per TABLE_READ (a serial payload's limit; CAN asks for at most 32)
 
 
 @dataclass
@@ -363,6 +364,8 @@ class SimFirmware:
         elif c is Command.TABLE_READ:
             if self._table is None or a["offset"] + a["count"] > len(self._table) or not a["count"]:
                 raise _Refused(ErrorCode.BAD_ARGUMENT, "no table there")
+            if a["count"] > MAX_READ_COUNT:
+                raise _Refused(ErrorCode.BAD_ARGUMENT, f"at most {MAX_READ_COUNT} values per TABLE_READ")
             values = self._table[a["offset"] : a["offset"] + a["count"]]
             data = {"crc32": zlib.crc32(values.tobytes()), "values": values.astype(np.float64)}
         elif c is Command.SET_COMPENSATION:
