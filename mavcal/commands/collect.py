@@ -61,7 +61,7 @@ COMMON_FLAGS = {"method": "--method", "directions": "--directions", "until_conve
 @click.option("--timeout", type=float, default=None, help="Hold: seconds per attempt to settle (retried once, then marked bad).")
 @click.option("--average", type=float, default=None, help="Hold: averaging window, seconds.")
 @click.option("--move-speed", type=float, default=None, help="Speed of moves between measurements, rad/s.")
-@click.option("--sample-rate", type=float, default=None, help="Recorded sample rate, Hz [hold 1000; sweep every control cycle].")
+@click.option("--sample-rate", type=float, default=None, help="Recorded sample rate, Hz [hold 1000; sweep every control cycle, at most what the link carries].")
 @click.option("--effort-limit", type=float, default=None, help="Abort above this |effort| [the profile's current limit].")
 @click.option("--position-error-limit", type=float, default=None, help="Abort above this |position error|, rad [the profile's].")
 @click.option("--temperature-limit", type=float, default=None, help="Abort above this winding temperature, degC [the profile's].")
