@@ -20,6 +20,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
+from ..device.base import SAMPLE_DTYPE, DeviceFault
 from ..progress import Progress
 from .convergence import HarmonicConvergence
 from .recorder import Recorder
@@ -79,28 +80,6 @@ def plan_holds(settings: HoldSettings, start_index: int) -> list[HoldTarget]:
     return plan
 
 
-def _settle(rec: Recorder, settings: HoldSettings, target: HoldTarget) -> tuple[bool, float]:
-    """Stream until the last ``dwell_s`` is still and on target, or the timeout passes.
-
-    Returns (settled, seconds from arrival to settled or to the timeout)."""
-    need = max(1, math.ceil(settings.dwell_s / settings.check_s - 1e-9))
-    recent: deque[np.ndarray] = deque(maxlen=need)
-    arrival_s = rec.last_time_s
-    elapsed = 0.0
-    while elapsed < settings.timeout_s - 1e-9:
-        chunk = rec.stream(settings.check_s, direction=target.direction, pass_index=target.pass_index,
-                           point=target.point)
-        elapsed = float(chunk["time_s"][-1]) - arrival_s
-        recent.append(chunk)
-        if len(recent) == need:
-            dwell = np.concatenate(recent)
-            still = abs(float(np.mean(dwell["velocity_rad_s"]))) < settings.settle_velocity_rad_s
-            on_target = abs(float(np.mean(dwell["setpoint_rad"] - dwell["angle_rad"]))) < settings.settle_position_rad
-            if still and on_target:
-                return True, elapsed
-    return False, elapsed
-
-
 def run_holds(rec: Recorder, settings: HoldSettings, targets: Iterable[HoldTarget], *, position_rad: float,
               turn_offset: int, progress: Progress, convergence: HarmonicConvergence | None,
               on_point: Callable[[dict], None], say: Callable[[str], None]) -> bool | None:
@@ -157,21 +136,18 @@ def _hold_point(rec: Recorder, settings: HoldSettings, target: HoldTarget, posit
     """Move onto one point, settle (retry once), average; the point's summary."""
     tags = dict(direction=target.direction, pass_index=target.pass_index, point=target.point)
     step = TWO_PI * settings.passes / settings.points
-    _approach(rec, settings, position_rad, goal_rad, tags)
-    settled, settle_s = _settle(rec, settings, target)
+    settled, settle_s, window = _approach_and_hold(rec, settings, position_rad, goal_rad, tags)
     attempts = 1
     if not settled:
         rec.log("warning", f"point {target.point} ({_name(target.direction)}, pass {target.pass_index + 1}) "
                            f"did not settle in {settings.timeout_s:g} s: retrying")
         before = goal_rad - target.direction * step
         rec.move(goal_rad, before, settings.move_speed_rad_s, **tags)
-        _approach(rec, settings, before, goal_rad, tags)
-        settled, settle_s = _settle(rec, settings, target)
+        settled, settle_s, window = _approach_and_hold(rec, settings, before, goal_rad, tags)
         attempts = 2
         if not settled:
             rec.log("error", f"point {target.point} ({_name(target.direction)}, pass {target.pass_index + 1}) "
                              "did not settle twice: marked bad")
-    window = rec.stream(settings.average_s, measure=True, **tags)
     rec.flush()
     angle = window["angle_rad"]
     return {
@@ -197,15 +173,85 @@ def _hold_point(rec: Recorder, settings: HoldSettings, target: HoldTarget, posit
     }
 
 
-def _approach(rec: Recorder, settings: HoldSettings, start_rad: float, goal_rad: float, tags: dict) -> None:
-    """Ramp onto a point, creeping over the last stretch: the rotor arrives moving slowly in
+def _approach_and_hold(rec: Recorder, settings: HoldSettings, start_rad: float, goal_rad: float,
+                       tags: dict) -> tuple[bool, float, np.ndarray]:
+    """Ramp onto a point, creeping over the last stretch (the rotor arrives moving slowly in
     the approach direction and stops without overshooting, so the effort it rests at carries
-    the friction with the pass's sign."""
+    the friction with the pass's sign), then settle and average: "ramp to target, dwell,
+    report". The creep, the dwell and the averaging window are one device stream (no gaps
+    on a real-time device); the settle criterion is checked every ``check_s`` of it: the
+    last ``dwell_s`` still (|mean velocity|) and on target (|mean position error|).
+    Returns (settled, seconds from arrival to settled or to the timeout, the window)."""
     creep = min(abs(goal_rad - start_rad), settings.creep_speed_rad_s * settings.creep_s)
     before = goal_rad - np.copysign(creep, goal_rad - start_rad)
     if before != start_rad:
         rec.move(start_rad, before, settings.approach_speed_rad_s, **tags)
-    rec.move(before, goal_rad, settings.creep_speed_rad_s, **tags)
+    rate = rec.device.decimation(rec.rate_hz).rate_hz
+    ramp_s = rec.device.start_move(before, goal_rad, settings.creep_speed_rad_s) if goal_rad != before else 0.0
+
+    def count(seconds: float) -> int:  # samples in a stream of that length (as Device.stream counts)
+        return max(1, int(round(seconds * rate)))
+
+    n_ramp = int(round(ramp_s * rate))
+    n_check, n_window = count(settings.check_s), count(settings.average_s)
+    need = max(1, math.ceil(settings.dwell_s / settings.check_s - 1e-9))
+    recent: deque[np.ndarray] = deque(maxlen=need)
+    pending = np.empty(0, SAMPLE_DTYPE)
+    window: list[np.ndarray] = []
+    settled, arrival_s, elapsed = False, None, 0.0
+
+    def take(samples: np.ndarray) -> None:
+        """Cut what arrived into the ramp, check-sized pieces, then the window; record each."""
+        nonlocal pending, settled, arrival_s, elapsed
+        pending = np.concatenate([pending, samples])
+        while True:
+            if arrival_s is None:  # the ramp
+                if len(pending) < n_ramp:
+                    return
+                part, pending = pending[:n_ramp], pending[n_ramp:]
+                rec.record(part, **tags)
+                arrival_s = rec.last_time_s
+                continue
+            done = sum(map(len, window))
+            if settled or elapsed >= settings.timeout_s - 1e-9:  # the window
+                size = n_window - done
+                if size <= 0 or len(pending) < size:
+                    return
+                part, pending = pending[:size], pending[size:]
+                rec.record(part, measure=True, **tags)
+                window.append(part)
+                continue
+            if len(pending) < n_check:
+                return
+            part, pending = pending[:n_check], pending[n_check:]
+            rec.record(part, **tags)
+            elapsed = float(part["time_s"][-1]) - arrival_s
+            recent.append(part)
+            if len(recent) == need:
+                dwell = np.concatenate(recent)
+                still = abs(float(np.mean(dwell["velocity_rad_s"]))) < settings.settle_velocity_rad_s
+                on_target = abs(float(np.mean(dwell["setpoint_rad"] - dwell["angle_rad"]))) < settings.settle_position_rad
+                settled = still and on_target
+
+    def run(samples_s: float) -> None:
+        try:
+            for samples in rec.device.stream_chunks(samples_s, rec.rate_hz, settings.check_s):
+                take(samples)
+        except DeviceFault as exc:
+            rec.record(np.concatenate([pending, exc.samples]), **tags)
+            raise
+
+    if rec.device.runs_moves:  # ramp, dwell, window: the common case in one stream
+        run((n_ramp + need * n_check + n_window) / rate)
+    else:  # host-side stepping: the host stops the setpoint on the goal before the dwell
+        if n_ramp:
+            run(n_ramp / rate)
+        rec.device.end_move(goal_rad)
+        run((need * n_check + n_window) / rate)
+    while sum(map(len, window)) < n_window:  # not settled at the first check: go on piece by piece
+        due = n_check if not settled and elapsed < settings.timeout_s - 1e-9 else n_window - sum(map(len, window))
+        run((due - len(pending)) / rate)
+    return settled, elapsed, np.concatenate(window)
 
 
 def _name(direction: int) -> str:

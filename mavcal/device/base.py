@@ -293,6 +293,12 @@ class Device(abc.ABC):
         loop = self.info().loop_rate_hz
         return Decimation(cycles_for_rate(loop, rate_hz), False, loop)
 
+    @property
+    def runs_moves(self) -> bool:
+        """Whether :meth:`start_move` ramps on the device's own clock, ending on target by itself
+        (else the host ends it with :meth:`end_move`, so the stream must stop with the ramp)."""
+        return False
+
     def start_move(self, start_rad: float, target_rad: float, speed_rad_s: float, accel_rad_s2: float = 0.0) -> float:
         """Start ramping the position setpoint from ``start_rad`` (where it is) to ``target_rad``
         at ``speed_rad_s`` (acceleration limit ``accel_rad_s2``, 0 = none); returns the ramp's

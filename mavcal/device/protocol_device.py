@@ -293,6 +293,10 @@ class ProtocolDevice(Device):
         cycles = cycles_for_rate(loop, rate_hz, limit * LINK_HEADROOM if limit else None)
         return Decimation(cycles, self.protocol_version >= 2, loop)
 
+    @property
+    def runs_moves(self) -> bool:
+        return self.protocol_version >= 2
+
     def start_move(self, start_rad: float, target_rad: float, speed_rad_s: float, accel_rad_s2: float = 0.0) -> float:
         """v2: MOVE, run on the device's clock from its setpoint, ending exactly on target;
         v1: host-side stepping (:meth:`Device.start_move`)."""

@@ -138,6 +138,8 @@ class SimDevice(Device):
     def command_effort(self, effort: float) -> None:
         self._link().set_effort(effort)
 
+    runs_moves = True
+
     def start_move(self, start_rad: float, target_rad: float, speed_rad_s: float, accel_rad_s2: float = 0.0) -> float:
         """The firmware runs the ramp (from its setpoint, ending exactly on target)."""
         self._count_position_command()
