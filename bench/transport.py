@@ -8,7 +8,7 @@ link, where the device is another computer). The real-time tables run ``mavcal s
 --speed 1`` in its own process (a device with its own clock), each collection beside the
 same one against the lock-stepped server on the same transport. Prints Markdown tables.
 
-    python bench/transport.py [--quick] [--realtime-only]
+    python bench/transport.py [--quick] [--realtime-only | --lockstep-only]
 """
 
 from __future__ import annotations
@@ -170,9 +170,8 @@ def _model_difference(a: dict, b: dict) -> float:
 
 
 REALTIME_TRANSPORTS = {"serial pty 921600": ("--serial",), "slcan pty 1 Mbit/s": ("--can", "slcan")}
-REALTIME_METHODS = {"sweep (defaults)": ("--method", "sweep"),
-                    "hold (--points 256, approach 2 rad/s)": ("--points", "256", "--approach-speed", "2",
-                                                              "--move-speed", "2")}
+REALTIME_METHODS = {"sweep (defaults: 1 revolution each way at 0.31 rad/s)": ("--method", "sweep"),
+                    "hold (defaults: 1024 points)": ()}
 
 
 def realtime_tables() -> None:
@@ -219,6 +218,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
     parser.add_argument("--realtime-only", action="store_true", help="only the real-time tables")
+    parser.add_argument("--lockstep-only", action="store_true", help="only the lock-stepped tables")
     args = parser.parse_args()
     if args.realtime_only:
         realtime_tables()
@@ -254,7 +254,8 @@ def main() -> None:
             wall, device_s, data = collection(kind, points, Path(tmp))
             print(f"| {kind} | {wall:.2f} | {device_s:.3f} | {device_s - base_device:+.3f} s | "
                   f"{wall / base_wall:.2f} | {'yes' if data == base_bytes else 'NO'} |")
-    realtime_tables()
+    if not args.lockstep_only:
+        realtime_tables()
 
 
 if __name__ == "__main__":
