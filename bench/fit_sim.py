@@ -8,7 +8,7 @@ Recordings are collected once into ``--cache`` (the simulator is deterministic p
 same recording serves every version of the fit) and fitted by the ``mavcal`` on PATH. For
 each fit it prints the RMS of (model - truth) / RMS(truth) [%] and the model's own prediction
 of that error (``remaining_ripple_rms_predicted``) beside it, with their ratio. For broadband
-profiles an oracle row fits the same data with least squares on exactly the true orders.
+profiles an oracle column fits the same data with least squares on exactly the true orders.
 ``--baseline-json`` puts the figures of an earlier run (another version) beside these.
 """
 
@@ -29,7 +29,7 @@ from mavcal.model import CoggingModel
 from mavcal.profiles import load_profile
 from mavcal.sim import SimMotor
 
-PROFILES = ["gbm2804", "drone1306", "joint24n22p", "arm5208"]
+PROFILES = ["gbm2804", "drone1306", "joint24n22p", "arm5208", "cm12n14p"]
 COLLECT = {  # what calibrate and collect do by default
     "sweep": ["--method", "sweep", "--speed", "0.5", "--until-converged"],
     "hold": ["--method", "hold"],
@@ -42,6 +42,25 @@ def truth_effort(profile: str, unit: int, theta: np.ndarray) -> np.ndarray:
     true = (truth.holding_effort_in_encoder_frame(theta) if profile == "arm5208"
             else truth.cogging_effort_in_encoder_frame(theta))
     return true - true.mean()
+
+
+def oracle_error(profile: str, unit: int, recording: Path, theta: np.ndarray, true: np.ndarray) -> float:
+    """RMS error / RMS truth of least squares on exactly the true orders, on the same corrected
+    points the fit uses: what a fit that knew the orders would get from these data."""
+    from mavcal.analysis.fit import profile_of
+    from mavcal.analysis.points import build_points
+    from mavcal.analysis.selection import joint_fit
+    from mavcal.analysis.sweep import MotorConstants
+    from mavcal.importers import read_input
+
+    waveform = read_input(recording)
+    truth = SimDevice(SimMotor(load_profile(profile), unit=unit, seed=SEED)).motor.truth
+    orders = sorted(set(int(k) for k in truth.cogging_orders) | ({1} if profile == "arm5208" else set()))
+    prof = profile_of([waveform])
+    # the same corrected points the fit works on (its sweep correction resolves up to 2 x LCM)
+    points = build_points([waveform], MotorConstants.from_profile(prof), 2 * prof.motor.cogging_fundamental)
+    fit = joint_fit(points, orders)
+    return float(np.sqrt(np.mean((fit.evaluate(theta) - true) ** 2)) / np.sqrt(np.mean(true**2)))
 
 
 def collect(profile: str, unit: int, method: str, cache: Path) -> Path:
@@ -83,18 +102,22 @@ def main() -> int:
                 predicted = q.get("remaining_ripple_rms_predicted")
                 predicted = None if predicted is None else predicted / rms
                 key = f"{profile}/{method}/u{unit}"
-                results[key] = {"error": error, "predicted": predicted, "orders": len(model.harmonics), "fit_s": wall}
+                oracle = oracle_error(profile, unit, rec, theta, true) if load_profile(profile).broadband.share > 0 else None
+                results[key] = {"error": error, "predicted": predicted, "orders": len(model.harmonics), "fit_s": wall,
+                                "oracle": oracle}
                 base = baseline.get(key, {}).get("error")
-                rows.append((profile, method, unit, len(model.harmonics), error, base, predicted, wall))
+                rows.append((profile, method, unit, len(model.harmonics), error, base, predicted, wall, oracle))
     print("| profile | method | unit | orders | model error vs truth | baseline error | new / baseline | "
-          "predicted error | predicted / measured | fit wall s |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for profile, method, unit, n, error, base, predicted, wall in rows:
+          "predicted error | predicted / measured | oracle (true orders) | model / oracle | fit wall s |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for profile, method, unit, n, error, base, predicted, wall, oracle in rows:
         ratio = f"{error / base:.2f}" if base else ""
         pm = f"{predicted / error:.2f}" if predicted is not None and error > 0 else ""
         print(f"| {profile} | {method} | {unit} | {n} | {100 * error:.2f} % | "
               f"{'' if base is None else f'{100 * base:.2f} %'} | {ratio} | "
-              f"{'' if predicted is None else f'{100 * predicted:.2f} %'} | {pm} | {wall:.2f} |")
+              f"{'' if predicted is None else f'{100 * predicted:.2f} %'} | {pm} | "
+              f"{'' if oracle is None else f'{100 * oracle:.2f} %'} | {'' if oracle is None else f'{error / oracle:.2f}'} | "
+              f"{wall:.2f} |")
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     return 0

@@ -172,6 +172,8 @@ class Profile:
         """The profile as a TOML-shaped dict in SI units; :func:`from_document` reads it back."""
         doc: dict[str, Any] = {"profile": {"name": self.name, "description": self.description}}
         for name, section in _SECTIONS.items():
+            if name == "broadband" and self.broadband.share == 0:
+                continue  # not part of most profiles; older readers do not know the section
             doc[name] = _dump(getattr(self, name))
         doc["cogging"] = [_dump(h) for h in self.cogging]
         return doc

@@ -12,7 +12,9 @@ The cross-validation fits on one sub-grid (every ``m``-th cell) and predicts the
 between. Neighbouring points of a measured map often share their noise (a slow integrator
 or estimator), so a model fitted to a cell's neighbours predicts it unusually well; leaving
 out ``m - 1`` cells between training cells weakens that bias (``m`` = 4 where a quarter of the
-cells still resolve 256 orders, else 2). The chosen model's expected error against the true
+cells still resolve 256 orders, else 2). Training on fewer cells also makes each coefficient
+noisier, which biases the choice toward short tapers; so where the held-out errors of
+neighbouring cells show no shared noise (simulators, holds, averaged sweeps), every 2nd cell is used. The chosen model's expected error against the true
 waveform follows from the same folds: held-out error = noise of the held-out cells + bias^2 +
 m x the full-data estimation variance, so the full-data error is what is left after the noise
 and (m - 1) estimation variances are taken away.
@@ -34,6 +36,7 @@ MIN_CELLS = 64  # fewer uniform cells give too coarse a view for this stage
 WIDE_FOLD_CELLS = 2048  # from this many cells on, train on every 4th cell (else every 2nd)
 TAPER_RATIOS = (1.5, 2.0, 3.0)  # k2 / k1 of the candidate tapers
 TAPER_STARTS = 32  # candidate k1 values, geometric from 1 to the fold's limit
+SHARED_NOISE = 0.25  # held-out errors of neighbouring cells correlating less than this share no noise
 EDGE = 0.9  # a chosen taper ending above this fraction of what the sub-grid resolves wants more orders
 
 
@@ -47,7 +50,8 @@ class Broadband:
     coefficient_stderr: np.ndarray  # standard error of each coefficient's amplitude, after weighting
     taper: tuple[float, float]  # (k1, k2): weight 1 up to order k1, 0 from k2; (0, 0): none kept
     cells: int  # uniform angle cells the residual was averaged into
-    folds: int  # m: training sub-grid is every m-th cell
+    folds: int  # m: training sub-grid is every m-th cell; 1: leave-one-out on the full grid
+    neighbour_noise_correlation: float  # of held-out errors of neighbouring cells (nan: not measured)
     cell_noise_rms: float  # noise of one cell mean, from the residual spectrum above k2
     cv_error_rms: float  # held-out RMS error of the chosen taper (trained on 1/m of the cells)
     cv_error_rms_none: float  # the same without any broadband order
@@ -72,6 +76,8 @@ class Broadband:
             "rms": float(np.sqrt(np.sum(np.abs(self.coefficients) ** 2) / 2.0)),
             "cells": self.cells,
             "cv_training_every_nth_cell": self.folds,
+            "neighbour_noise_correlation": None if math.isnan(self.neighbour_noise_correlation)
+            else self.neighbour_noise_correlation,
             "cell_noise_rms": self.cell_noise_rms,
             "cv_error_rms": self.cv_error_rms,
             "cv_error_rms_without": self.cv_error_rms_none,
@@ -141,20 +147,36 @@ def fit_broadband(grid: CellGrid, max_order: int, exclude=()) -> Broadband:
     """Choose and fit the broadband part of the model from the residual ``grid`` (the data
     minus the selected orders, offset and friction terms). ``exclude``: orders the model
     already holds (they get no broadband weight)."""
-    m = 4 if grid.size >= WIDE_FOLD_CELLS else 2
-    limit = min(max_order, grid.size // (2 * m) - 1)  # highest order one training sub-grid resolves
     r = grid.mean - np.average(grid.mean, weights=grid.weight)
     cell_w = grid.weight / grid.weight.sum()
     excluded = np.zeros(grid.size // 2 + 1, dtype=bool)
     excluded[[k for k in exclude if k < excluded.size]] = True
     excluded[0] = True
-    tapers = _candidate_tapers(limit)
-    errors = _cell_errors(r, m, tapers, excluded)  # (cells, candidates) squared held-out error
+    # are the cells' noises their own? ask the held-out errors of neighbouring cells (every 4th cell fitted)
+    tapers = _candidate_tapers(min(max_order, grid.size // 8 - 1))
+    probe = _one_standard_error(_cell_errors(r, 4, tapers, excluded), cell_w, tapers)
+    shared = _neighbour_correlation(r, 4, tapers[probe], excluded)
+    if shared < SHARED_NOISE:
+        # independent noise: the full grid's leave-one-out error is unbiased and sees every order
+        m = 1
+        tapers = _candidate_tapers(min(max_order, grid.size // 2 - 1))
+        errors = _loo_errors(r, tapers, excluded)
+        best = int(np.argmin(cell_w @ errors))
+    else:
+        # shared noise: fit every m-th cell, predict the ones between
+        m = 4 if grid.size >= WIDE_FOLD_CELLS else 2
+        limit = min(max_order, grid.size // (2 * m) - 1)  # highest order one training sub-grid resolves
+        tapers = _candidate_tapers(limit)
+        errors = _cell_errors(r, m, tapers, excluded)
+        best = _one_standard_error(errors, cell_w, tapers)
+        if tapers[best][1] >= EDGE * limit:  # sparse data want more orders than a sub-grid resolves
+            top = min(max_order, grid.size // 2 - 1)
+            wider = [tapers[best]] + [(float(k1), float(k1 * ratio)) for k1 in np.unique(np.geomspace(limit / 3, top, TAPER_STARTS).astype(int))
+                                      for ratio in TAPER_RATIOS if limit < k1 * ratio <= top + 1]
+            loo = _loo_errors(r, wider, excluded)
+            tapers, errors, best = wider, loo, int(np.argmin(cell_w @ loo))
     mean_error = cell_w @ errors
-    best = _one_standard_error(errors, cell_w, tapers)
     k1, k2 = tapers[best]
-    if k2 >= EDGE * limit:
-        k1, k2 = _beyond_the_sub_grid(r, excluded, (k1, k2), limit)
 
     # the full-data coefficients of the residual, weighted by the chosen taper
     coeff = 2.0 * np.fft.rfft(r) / grid.size
@@ -188,6 +210,7 @@ def fit_broadband(grid: CellGrid, max_order: int, exclude=()) -> Broadband:
         taper=(float(k1), float(k2)),
         cells=grid.size,
         folds=m,
+        neighbour_noise_correlation=shared,
         cell_noise_rms=math.sqrt(cell_noise2),
         cv_error_rms=math.sqrt(mean_error[best]),
         cv_error_rms_none=math.sqrt(mean_error[0]),
@@ -242,28 +265,22 @@ def _one_standard_error(errors: np.ndarray, cell_w: np.ndarray, tapers) -> int:
     return int(min(close, key=lambda c: (tapers[c][1], tapers[c][0])))
 
 
-def _beyond_the_sub_grid(r: np.ndarray, excluded: np.ndarray, chosen: tuple[float, float],
-                         limit: int) -> tuple[float, float]:
-    """When sparse data want more orders than a sub-grid resolves (the chosen taper ends at the
-    limit), let the full grid's leave-one-out error decide how far beyond it to go: exact for
-    this linear, circulant smoother (held-out residual = residual / (1 - h0), h0 its diagonal),
-    but blind to noise that neighbours share, which is why it only extends the sub-grid choice."""
+def _loo_errors(r: np.ndarray, tapers, excluded: np.ndarray) -> np.ndarray:
+    """Squared leave-one-out error per cell and candidate taper on the full grid: exact for this
+    linear, circulant smoother (held-out residual = residual / (1 - h0), h0 its diagonal), and
+    unbiased where each cell's noise is its own; flattering where neighbours share noise."""
     n = r.size
     coeff = np.fft.rfft(r)
     orders = np.arange(coeff.size)
     fitted = excluded.astype(float)  # the offset and the selected orders are fitted too
-    candidates = [chosen] + [(float(k1), float(k1 * ratio)) for k1 in np.unique(np.geomspace(limit / 3, n / 2, TAPER_STARTS).astype(int))
-                             for ratio in TAPER_RATIOS if limit < k1 * ratio <= n / 2]
-    best, best_error = chosen, math.inf
-    for k1, k2 in candidates:
+    errors = np.empty((n, len(tapers)))
+    for c, (k1, k2) in enumerate(tapers):
         w = _taper(orders, k1, k2) * ~excluded
         smooth = np.fft.irfft(coeff * w, n)
         diagonal = np.maximum(w, fitted)
         h0 = (diagonal[0] + 2.0 * diagonal[1 : (n + 1) // 2].sum() + (diagonal[n // 2] if n % 2 == 0 else 0.0)) / n
-        error = float(np.mean(((r - smooth) / (1.0 - h0)) ** 2)) if h0 < 1 else math.inf
-        if error < best_error:
-            best, best_error = (k1, k2), error
-    return best
+        errors[:, c] = ((r - smooth) / (1.0 - h0)) ** 2 if h0 < 1 else np.inf
+    return errors
 
 
 def _taper(orders: np.ndarray, k1: float, k2: float) -> np.ndarray:
@@ -282,6 +299,25 @@ def _candidate_tapers(limit: int) -> list[tuple[float, float]]:
             if k1 * ratio <= limit + 1:
                 out.append((float(k1), float(k1 * ratio)))
     return out
+
+
+def _neighbour_correlation(r: np.ndarray, m: int, taper: tuple[float, float], excluded: np.ndarray) -> float:
+    """Correlation of the held-out errors of neighbouring cells (both held out, m >= 3) for one
+    taper: near 0 when each cell's noise is its own, clearly positive when neighbours share it."""
+    n = r.size
+    sub = n // m
+    orders = np.arange(sub // 2 + 1)
+    weight = _taper(orders, *taper) * ~excluded[: orders.size]
+    first, second = [], []
+    for j in range(m):
+        coeff = np.fft.rfft(r[j::m]) / sub * np.exp(-2j * np.pi * orders * j / n)
+        spectrum = np.zeros(n // 2 + 1, dtype=complex)
+        spectrum[: orders.size] = weight * coeff
+        error = r - np.fft.irfft(spectrum * n, n)
+        first.append(np.roll(error, -(j + 1))[::m])
+        second.append(np.roll(error, -(j + 2))[::m])
+    a, b = np.concatenate(first), np.concatenate(second)
+    return float(np.corrcoef(a, b)[0, 1]) if a.std() > 0 and b.std() > 0 else 0.0
 
 
 def _cell_errors(r: np.ndarray, m: int, tapers, excluded: np.ndarray) -> np.ndarray:

@@ -8,6 +8,7 @@ warnings and provenance. Deterministic: the same inputs give the same model, byt
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 from dataclasses import dataclass
@@ -25,7 +26,7 @@ from .broadband import Broadband, cell_grid, fit_broadband
 from .document import json_ready
 from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
 from .points import Points, build_points
-from .selection import Selection, candidate_orders, residual, select_orders
+from .selection import Selection, candidate_orders, joint_fit, residual, select_orders
 from .spectrum import Sampling, sampling
 from .sweep import MotorConstants
 
@@ -93,8 +94,8 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
         points = points.shifted(offset.offset_rad)
         samp = sampling(points.angle_rad)
         selection = select_orders(points, samp, max_order, candidates, start=selection.orders)
+    selection, broadband = broadband_stage(points, samp, selection)
     fit = selection.fit
-    broadband = broadband_stage(points, samp, selection)
     cogging = fit.evaluate(points.angle_rad) + (broadband.evaluate(points.angle_rad) if broadband else 0.0)
     curve = friction_curve(points, points.effort - fit.offset - cogging)
     harmonics = [ModelHarmonic(int(k), float(a), float(p), float(se), float(pse)) for k, a, p, se, pse in
@@ -152,16 +153,26 @@ def default_max_order(samp: Sampling, slots: int | None, poles: int | None) -> i
     return max(2 * fundamental, min(samp.resolvable_order, max(4 * fundamental, MIN_PHYSICS_ORDER)))
 
 
-def broadband_stage(points: Points, samp: Sampling, selection: Selection) -> Broadband | None:
+def broadband_stage(points: Points, samp: Sampling, selection: Selection) -> tuple[Selection, Broadband | None]:
     """The residual of the selected orders (and friction terms), averaged into uniform angle
-    cells, with its small orders kept where cross-validation says they predict (:mod:`.broadband`)."""
+    cells, with its small orders kept where cross-validation says they predict (:mod:`.broadband`).
+
+    On non-uniform angles (sweeps) the orders left out leak into the fitted ones, so the selected
+    orders are fitted once more with the broadband part taken out of the data, and the broadband
+    part again from that fit's residual (backfitting: one round removes nearly all of the leak)."""
     grid = cell_grid(points.angle_rad, residual(points, selection.fit), points.direction, samp,
                      selection.searched_order)
     if grid is None:
         points.notes.append("the angles fill no uniform grid of 64 or more cells: only the orders selected "
                             "by evidence are modelled")
-        return None
-    return fit_broadband(grid, selection.searched_order, exclude=selection.orders)
+        return selection, None
+    broadband = fit_broadband(grid, selection.searched_order, exclude=selection.orders)
+    if samp.uniform_points is not None or not broadband.orders.size:
+        return selection, broadband  # on a uniform grid the two parts are orthogonal already
+    cleaned = dataclasses.replace(points, effort=points.effort - broadband.evaluate(points.angle_rad))
+    selection = dataclasses.replace(selection, fit=joint_fit(cleaned, selection.orders))
+    grid = cell_grid(points.angle_rad, residual(points, selection.fit), points.direction, samp, selection.searched_order)
+    return selection, fit_broadband(grid, selection.searched_order, exclude=selection.orders)
 
 
 def fit_waveforms(waveforms: list[Waveform], **options) -> CoggingModel:

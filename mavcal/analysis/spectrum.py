@@ -122,11 +122,16 @@ def amplitude_spectrum(angle_rad: np.ndarray, values: np.ndarray, max_order: int
 
 
 def _binned_coefficients(theta, y, w, max_order: int, cells: int) -> np.ndarray:
-    """Coefficients of many points through ``cells`` uniform angle bins (at least 8 per period
-    of ``max_order``): weighted bin means, exact FFT if every bin has data (else the projection
-    on the bin centres), divided by the bins' sinc attenuation."""
-    index = np.minimum((theta / (2 * math.pi) * cells).astype(np.int64), cells - 1)
-    weight = np.bincount(index, weights=w, minlength=cells)
+    """Coefficients of many points through uniform angle bins: ``cells`` of them (8 per period of
+    ``max_order``), or as many fewer (down to 2.5 per period) as it takes for every bin to hold
+    data; then the bin means' exact FFT, divided by the bins' sinc attenuation. Only where even
+    that leaves bins empty, the projection on the bin centres."""
+    while True:
+        index = np.minimum((theta / (2 * math.pi) * cells).astype(np.int64), cells - 1)
+        weight = np.bincount(index, weights=w, minlength=cells)
+        if weight.min() > 0 or cells // 2 <= 2.5 * max_order:
+            break
+        cells //= 2
     full = weight > 0
     mean = np.bincount(index, weights=w * y, minlength=cells)[full] / weight[full]
     centres = (np.flatnonzero(full) + 0.5) * 2 * math.pi / cells
