@@ -14,7 +14,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from ..angles import wrap_angle
 from ..profiles import Profile
@@ -114,6 +113,8 @@ def _velocity_and_acceleration(waveform: Waveform, max_order: int) -> tuple[np.n
     """
     if waveform.time_s is None:
         return (waveform.velocity_rad_s, None) if waveform.velocity_rad_s is not None else (None, None)
+    from scipy.signal import savgol_filter  # scipy.signal loads scipy.stats: only sweeps pay for it
+
     t = waveform.time_s
     velocity = np.zeros(len(waveform)) if waveform.velocity_rad_s is None else waveform.velocity_rad_s.astype(float)
     acceleration = np.zeros(len(waveform))
