@@ -161,7 +161,7 @@ def fit_broadband(grid: CellGrid, max_order: int, exclude=()) -> Broadband:
         m = 1
         tapers = _candidate_tapers(min(max_order, grid.size // 2 - 1))
         errors = _loo_errors(r, tapers, excluded)
-        best = int(np.argmin(cell_w @ errors))
+        best = _one_standard_error(errors, cell_w, tapers)
     else:
         # shared noise: fit every m-th cell, predict the ones between
         m = 4 if grid.size >= WIDE_FOLD_CELLS else 2
