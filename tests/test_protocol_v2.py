@@ -15,7 +15,8 @@ from mavcal.device import ControlMode, open_device
 from mavcal.device.base import ramp_duration_s
 from mavcal.protocol.messages import Command, ErrorCode, ErrorReply, Reply, Request, Sample, StreamEnd, StreamStatus
 from mavcal.sim import SimMotor
-from mavcal.sim.server import LineModel, SimFirmware
+from mavcal.sim.pacing import LineModel
+from mavcal.sim.server import SimFirmware
 from mavcal.sim.server_serial import PtyTransport
 
 from .test_transport_fakes import exercise, firmware, serve

@@ -5,7 +5,7 @@ in terms of a :class:`~mavcal.device.link.Link` (send a host message, receive a 
 ``SerialLink`` and ``CanLink`` differ only in how messages become bytes or frames. Here
 live the behaviours every transport needs: tags and retries with backoff, the heartbeat
 that keeps the device's watchdog fed, stream reassembly with loss detection, table upload
-in CRC-checked chunks, and recovery from a device reset. HELLO negotiates the revision: a
+in CRC-checked chunks (:mod:`.protocol_table`), and recovery from a device reset. HELLO negotiates the revision: a
 v2 device runs moves on its own clock (MOVE) and averages decimated samples (boxcar); with a
 v1 device the host steps moves itself and samples are every k-th cycle.
 """
@@ -15,7 +15,6 @@ from __future__ import annotations
 import abc
 import threading
 import time
-import zlib
 from collections import Counter
 from typing import Iterator
 
@@ -26,7 +25,6 @@ from ..protocol.messages import (
     CAPABILITY_BITS,
     MIN_PROTOCOL_VERSION,
     PROTOCOL_VERSION,
-    UNIT_CODES,
     UNIT_NAMES,
     Boot,
     Command,
@@ -43,8 +41,6 @@ from ..protocol.messages import (
 )
 from .base import (
     SAMPLE_DTYPE,
-    Capability,
-    CompensationTable,
     ControlMode,
     Decimation,
     Device,
@@ -61,6 +57,7 @@ from .base import (
     ramp_duration_s,
 )
 from .link import DeviceReset, Link, TableCrcError
+from .protocol_table import TableTransfer
 
 _MODE_CODES = {
     ControlMode.IDLE: Mode.IDLE,
@@ -74,7 +71,7 @@ _MODE_CODES = {
 LINK_HEADROOM = 0.95
 
 
-class ProtocolDevice(Device):
+class ProtocolDevice(TableTransfer, Device):
     """A Device spoken to over mavcal protocol v1 or v2. Subclasses build the link in ``_connect``."""
 
     def __init__(self, description: str, timeout_s: float = 0.5, retries: int = 3):
@@ -403,54 +400,6 @@ class ProtocolDevice(Device):
                 f"(device sent {end.count}, {lost} lost in sequence, status {end.status.name.lower()})")
         if len(rest):
             yield rest
-
-    # --- compensation -----------------------------------------------------------------
-    def upload_table(self, table: CompensationTable) -> None:
-        info = self.info()
-        if Capability.COMPENSATION not in info.capabilities:
-            raise DeviceUnsupported(f"{info.vendor} {info.model} does not support compensation")
-        if table.size > self._max_table_size:
-            raise InputError(f"compensation table has {table.size} values; the device holds at most {self._max_table_size}")
-        if table.units not in UNIT_CODES:
-            raise InputError(f"compensation table units {table.units!r}: expected one of {', '.join(UNIT_CODES)}")
-        self._request(Command.TABLE_BEGIN, size=table.size, units=UNIT_CODES[table.units])
-        step = self._live().table_chunk_values
-        values = table.values.astype("<f4")
-        for offset in range(0, table.size, step):
-            chunk = values[offset : offset + step]
-            crc = zlib.crc32(chunk.tobytes())
-            for attempt in range(self.retries + 1):
-                try:
-                    self._request(Command.TABLE_CHUNK, offset=offset, crc32=crc, values=chunk)
-                    break
-                except TableCrcError:
-                    if attempt == self.retries:
-                        raise
-                    self.ignored["table chunk resent"] += 1
-        self._request(Command.TABLE_COMMIT, crc32=table.crc32)
-
-    def set_compensation(self, enabled: bool) -> None:
-        self._request(Command.SET_COMPENSATION, enabled=int(bool(enabled)))
-
-    def compensation(self) -> tuple[CompensationTable | None, bool]:
-        """Read the table back from the device, chunk by chunk, checking every CRC."""
-        state = self._request(Command.GET_COMPENSATION).data
-        enabled = bool(state["enabled"])
-        if not state["size"]:
-            return None, enabled
-        step = self._live().table_chunk_values
-        chunks = []
-        for offset in range(0, state["size"], step):
-            count = min(step, state["size"] - offset)
-            data = self._request(Command.TABLE_READ, offset=offset, count=count).data
-            raw = np.asarray(data["values"], "<f4")
-            if len(raw) != count or zlib.crc32(raw.tobytes()) != data["crc32"]:
-                raise DeviceProtocolError(f"{self.description}: table read at {offset} failed its CRC")
-            chunks.append(raw)
-        values = np.concatenate(chunks)
-        if zlib.crc32(values.tobytes()) != state["crc32"]:
-            raise DeviceProtocolError(f"{self.description}: the table read back does not match the device's CRC")
-        return CompensationTable(values.astype(np.float64), units=self.info().effort_unit), enabled
 
     def clear_faults(self) -> None:
         self._request(Command.CLEAR_FAULTS)

@@ -9,7 +9,7 @@ the host session, runs the watchdog, streams samples, and paces simulated time:
   records what ``sim://`` records for the same seed.
 * paced (``speed=1.0`` real time, ``speed=N`` N times real time): the motor runs
   continuously against the wall clock, like hardware; commands land whenever they arrive.
-  The transports then also model the line (:class:`LineModel`): what the device sends
+  The transports then also model the line (:class:`~mavcal.sim.pacing.LineModel`): what the device sends
   leaves at the baud rate or CAN bitrate through a bounded TX queue, and samples that do
   not fit are dropped, as on hardware.
 
@@ -49,6 +49,7 @@ from ..protocol.messages import (
 )
 from . import kernel as k
 from .motor import SimMotor, samples_from_rows
+from .pacing import Pacer
 
 _KERNEL_MODES = {Mode.IDLE: k.MODE_IDLE, Mode.POSITION: k.MODE_POSITION, Mode.VELOCITY: k.MODE_VELOCITY,
                  Mode.EFFORT: k.MODE_EFFORT}
@@ -80,60 +81,6 @@ class FirmwareTransport(abc.ABC):
 
     def close(self) -> None:
         pass
-
-
-class LineModel:
-    """A line of ``units_per_s`` (bytes/s of a UART, bits/s of a CAN bus) behind a TX queue
-    of ``queue_units``: :meth:`offer` queues an item that costs ``units``, :meth:`due` returns
-    the items whose transmission has ended by now. A sample that does not fit in the queue is
-    dropped (counted in :attr:`dropped`); replies always queue, so they are late, never lost."""
-
-    def __init__(self, units_per_s: float, queue_units: float, clock=time.monotonic):
-        self.units_per_s = units_per_s
-        self.queue_units = queue_units
-        self.dropped = 0
-        self._clock = clock
-        self._queue: list[tuple[float, float, object]] = []  # (leaves at, units, item)
-        self._line_free_s = 0.0  # when the line finishes what is queued
-
-    def queued_units(self, now: float) -> float:
-        return max(0.0, self._line_free_s - now) * self.units_per_s
-
-    def offer(self, item, units: float, droppable: bool) -> None:
-        now = self._clock()
-        if droppable and self.queued_units(now) + units > self.queue_units:
-            self.dropped += 1
-            return
-        self._line_free_s = max(self._line_free_s, now) + units / self.units_per_s
-        self._queue.append((self._line_free_s, units, item))
-
-    def due(self) -> list:
-        now = self._clock()
-        n = 0
-        while n < len(self._queue) and self._queue[n][0] <= now:
-            n += 1
-        out = [item for _, _, item in self._queue[:n]]
-        del self._queue[:n]
-        return out
-
-
-class Pacer:
-    """Wall-clock time -> simulated control cycles due, at ``speed`` x real time."""
-
-    MAX_BURST_S = 0.05  # behind by more (a slow or busy CPU): let simulated time slip instead
-
-    def __init__(self, motor: SimMotor, speed: float, now: float):
-        self.motor = motor
-        self.speed = speed
-        self._anchor = (now, motor.time_s)
-
-    def due(self, now: float) -> int:
-        dt = self.motor.dt_s
-        due = int((now - self._anchor[0]) * self.speed / dt) - int(round((self.motor.time_s - self._anchor[1]) / dt))
-        if due > int(self.MAX_BURST_S / dt):
-            self._anchor = (now, self.motor.time_s)
-            due = int(self.MAX_BURST_S / dt)
-        return due
 
 
 @dataclass

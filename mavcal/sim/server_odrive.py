@@ -18,7 +18,8 @@ from ..protocol import odrive_can as cs
 from ..protocol.odrive_can import TURN_RAD, Cmd
 from . import kernel as k
 from .motor import SimMotor
-from .server import FirmwareTransport, Pacer
+from .pacing import Pacer
+from .server import FirmwareTransport
 
 HEARTBEAT_S = 0.1
 ENCODER_S = 0.01
