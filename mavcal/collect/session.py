@@ -105,7 +105,9 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
     replaces = path.exists() and not (previous is not None and source.resolve() == path.resolve())
     try:
         if previous is None:
-            writer = RecordingWriter(scratch, _metadata(profile, info, settings, float(state["time_s"])))
+            metadata = _metadata(profile, info, settings, float(state["time_s"]))
+            metadata["stream"] = device.decimation(settings.sample_rate_hz).as_dict()  # for the fit's boxcar bound
+            writer = RecordingWriter(scratch, metadata)
             session = 0
         else:
             writer = RecordingWriter(scratch, previous.metadata)
