@@ -389,7 +389,7 @@ def test_calibrate_checks_the_table_before_verification(tmp_path):
 
     profile = load_profile("gbm2804")
     settings = CalibrateSettings(method="hold", until_converged=False, report=False, formats=("json",),
-                                 collect_overrides={"points": 32, "approach_speed_rad_s": 1.0, "creep_s": 0.05},
+                                 collect_overrides={"points": 64, "approach_speed_rad_s": 1.0, "creep_s": 0.05},
                                  verify_settings=VerifySettings(points=8, sweep=False))
     with open_device(URL) as device:
         real = device.info()
