@@ -13,17 +13,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .analysis import fit_waveforms
+from .analysis.fit import analyze
 from .analysis.sweep import MotorConstants
 from .collect import HoldSettings, SweepSettings, collect
+from .collect.settings import calibration_sweep_speed, known_gains, velocity_bandwidth_rad_s
 from .device import Device
+from .device.base import Gains
 from .export import write_table
 from .fileio import atomic_write
 from .model import CoggingModel
 from .profiles import Profile
 from .progress import Progress
-from .recording import read_recording
-from .report import load_verify_result, render_report
+from .report import render_report
 from .table import build_smallest_table, build_table
 from .verify import VerifyResult, VerifySettings, verify_table
 
@@ -57,40 +58,57 @@ class CalibrationSummary:
     table: dict[str, Any]
     verify: VerifyResult | None
     wall_s: float
+    sweep_speed_rad_s: float | None = None  # the collection's sweep speed (None for holds)
+
+    @property
+    def device_time(self) -> dict[str, float]:
+        """Device time [s] of the collection, the verification and both."""
+        collect_s = float(self.collect["device_time_s"])
+        verify_s = 0.0 if self.verify is None else float(self.verify.device_time_s)
+        return {"collect_s": collect_s, "verify_s": verify_s, "total_s": collect_s + verify_s}
 
     def as_dict(self) -> dict[str, Any]:
         q = self.model.quality
         return {
             "files": self.files,
-            "collect": self.collect,
+            "device_time": self.device_time,
+            "collect": self.collect | {"sweep_speed_rad_s": self.sweep_speed_rad_s},
             "model": {"orders": [h.order for h in self.model.harmonics], "effort_unit": self.model.effort_unit,
                       "quality": q, "warnings": self.model.warnings},
             "table": self.table,
             "verify": None if self.verify is None else {
                 "pass": self.verify.passed,
                 "reduction_rms_percent": self.verify.reduction_rms_percent,
-                "reduction_p2p_percent": self.verify.hold["reduction_p2p_percent"],
-                "noise_floor": self.verify.hold["noise_floor"],
+                "reduction_p2p_percent": self.verify.ripple["reduction_p2p_percent"],
+                "noise_floor": self.verify.ripple["noise_floor"],
+                "measurement": self.verify.ripple["measurement"],
+                "reference": self.verify.ripple["reference"],
                 "device_time_s": self.verify.device_time_s,
             },
             "wall_s": self.wall_s,
         }
 
 
-# Calibration sweeps run at this speed: two converging passes (four revolutions with run-ups)
-# take 53 s of device time, inside a one-minute budget. The inertial share of the effort it
-# leaves (a few % of the raw waveform, see bench/collect.py) is what the fit removes with the
-# measured acceleration. Faster is not better: the profile's raw-accuracy speed can be higher
-# (drone1306: 1.1 rad/s) and then measures 5-7 % raw error against 2 % at 0.5 rad/s.
-CALIBRATE_SWEEP_SPEED_RAD_S = 0.5
-
-
-def collect_settings(profile: Profile, settings: CalibrateSettings) -> HoldSettings | SweepSettings:
+def collect_settings(profile: Profile, settings: CalibrateSettings,
+                     gains: Gains | None = None) -> HoldSettings | SweepSettings:
+    """The collection ``calibrate`` runs: sweeps at :func:`calibration_sweep_speed` (from the
+    velocity-loop bandwidth and the encoder; the fit corrects the dynamics) unless overridden."""
     overrides = dict(settings.collect_overrides)
     if settings.method == "sweep":
-        overrides.setdefault("speed_rad_s", CALIBRATE_SWEEP_SPEED_RAD_S)
-        return SweepSettings.for_profile(profile, until_converged=settings.until_converged, **overrides)
+        overrides.setdefault("speed_rad_s", calibration_sweep_speed(profile, gains))
+        return SweepSettings.for_profile(profile, gains=gains, until_converged=settings.until_converged, **overrides)
     return HoldSettings.for_profile(profile, until_converged=settings.until_converged, **overrides)
+
+
+def describe_collection(profile: Profile, chosen: HoldSettings | SweepSettings, gains: Gains | None) -> str:
+    """One line saying what the collection does and why (printed before it starts)."""
+    if chosen.name != "sweep":
+        return f"collect: holds at {chosen.points} points"
+    return (f"collect: sweep at {chosen.speed_rad_s:g} rad/s (velocity-loop bandwidth "
+            f"{velocity_bandwidth_rad_s(profile, gains):.0f} rad/s, {profile.encoder.cpr}-count encoder), "
+            f"until the estimate's noise is within {100 * chosen.noise_budget:g} % (at most "
+            f"{chosen.revolutions} passes)" if chosen.until_converged else
+            f"collect: sweep at {chosen.speed_rad_s:g} rad/s, {chosen.revolutions} pass(es)")
 
 
 def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: CalibrateSettings,
@@ -103,12 +121,16 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     files: dict[str, str] = {}
 
     recording_path = outdir / "recording.mcap"
-    collected = collect(device, profile, collect_settings(profile, settings), recording_path, progress)
+    gains = known_gains(device)
+    chosen = collect_settings(profile, settings, gains)
+    progress.note(describe_collection(profile, chosen, gains))
+    collected = collect(device, profile, chosen, recording_path, progress)
     files["recording"] = recording_path.name
 
     progress.note("fit: harmonic model")
-    waveform = read_recording(recording_path).waveform()
-    model = fit_waveforms([waveform], profile=profile)
+    waveform = collected.recording.waveform()
+    fit = analyze([waveform], profile=profile)
+    model = fit.model
     model.save(outdir / "model.json")
     files["model"] = "model.json"
 
@@ -124,20 +146,20 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
 
     verified = None
     if settings.verify:
-        progress.note("verify: compensation off, then on")
         upload = table.to_compensation_table(device.info().effort_unit)
-        verified = verify_table(device, profile, upload, settings.verify_settings, outdir, progress)
+        verified = verify_table(device, profile, upload, settings.verify_settings, outdir, progress,
+                                reference=collected.recording)
         verified.save(outdir / "verify.json")
         files["verify"] = "verify.json"
 
     if settings.report:
         motor = MotorConstants.from_profile(profile)
-        verify_doc = None if verified is None else load_verify_result(outdir / "verify.json")
-        written = render_report(model, [waveform], verify_doc, outdir / "report.html", "html", motor)
+        verify_doc = None if verified is None else verified.as_document()
+        written = render_report(model, [waveform], verify_doc, outdir / "report.html", "html", motor, fit=fit)
         files["report"] = written[0].name
 
     summary = CalibrationSummary(outdir, files, collected.as_dict(), model, table_info, verified,
-                                 time.monotonic() - started)
+                                 time.monotonic() - started, getattr(chosen, "speed_rad_s", None))
     atomic_write(outdir / "summary.json", json.dumps(summary.as_dict(), indent=2, default=float) + "\n")
     files["summary"] = "summary.json"
     return summary

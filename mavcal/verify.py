@@ -1,15 +1,23 @@
 """Closed-loop verification: does the table remove the ripple on the device itself?
 
-With compensation off and then on, on the same device: a hold collection (both directions,
-so friction cancels in the direction average) and a slow constant-velocity run. Reports the
-ripple of the holding effort before/after (RMS, peak-to-peak, reduction, and the noise floor
-measured from the data, beside it), and the velocity ripple and position-tracking error of
-the slow run. The device's previous compensation state is restored on failure or interruption.
+The default measurement is short: one revolution forward at constant velocity with
+compensation on, against the same run with compensation off. When the caller hands over the
+calibration's own sweep (``reference``: same device, compensation off, forward traverse) that
+is the "off" run and is not measured again; otherwise it is measured first. The feedback
+effort is averaged into angle bins (friction is constant at constant speed) and its ripple
+before/after reported (RMS, peak-to-peak, reduction, noise floor from the data).
+
+``thorough`` keeps the long procedure: with compensation off and then on, a hold collection
+(both directions, so friction cancels in the direction average) and a slow constant-velocity
+run each way, adding the velocity ripple and position-tracking error of the slow run.
+
+The device's previous compensation state is restored on failure or interruption.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,20 +25,22 @@ from typing import Any
 import numpy as np
 
 from .collect import HoldSettings, SweepSettings, collect
+from .collect.settings import calibration_sweep_speed, known_gains
 from .device import Capability, CompensationTable, Device
 from .errors import ExitCode, MavcalError
 from .fileio import atomic_write
 from .profiles import Profile
 from .progress import Progress
-from .recording import read_recording
-from .verify_metrics import hold_ripple, reduction_percent, tracking_ripple
+from .recording import Recording
+from .verify_metrics import Ripple, hold_ripple, reduction_percent, sweep_ripple, tracking_ripple
 
 SCHEMA = "mavcal.verify-result"
-VERSION = 1
+VERSION = 2  # 2: the ripple section is "ripple" (hold or sweep measurement), was "hold"
 # A prime number of hold points: its grid is not commensurate with any cogging order, so the
 # points sample every harmonic's phase evenly (a power of two could sit on a detent pattern).
 DEFAULT_POINTS = 127
 SWEEP_SAMPLE_RATE_HZ = 1000.0
+RIPPLE_BINS = 1024  # angle bins of the short (sweep) measurement's ripple average
 
 
 class VerificationFailed(MavcalError):
@@ -41,10 +51,11 @@ class VerificationFailed(MavcalError):
 
 @dataclass(frozen=True)
 class VerifySettings:
-    points: int = DEFAULT_POINTS  # hold points per direction
-    require_reduction_percent: float = 80.0  # of the RMS holding-effort ripple
-    sweep_speed_rad_s: float | None = None  # None: the profile's default sweep speed
-    sweep: bool = True  # also run the slow constant-velocity check
+    thorough: bool = False  # holds + slow sweeps, off and on (the long procedure)
+    points: int = DEFAULT_POINTS  # thorough: hold points per direction
+    require_reduction_percent: float = 80.0  # of the RMS effort ripple
+    sweep_speed_rad_s: float | None = None  # None: the reference's speed, or calibrate's; thorough: the profile's slow one
+    sweep: bool = True  # thorough: also run the slow constant-velocity check
     keep: bool = True  # leave the verified table enabled when it passes
 
 
@@ -53,7 +64,7 @@ class VerifyResult:
     passed: bool
     effort_unit: str
     require_reduction_percent: float
-    hold: dict[str, Any]
+    ripple: dict[str, Any]  # effort ripple off/on: "measurement" says hold or sweep, "reference" where "off" came from
     sweep: dict[str, Any] | None
     device_time_s: float
     table: dict[str, Any]
@@ -62,7 +73,7 @@ class VerifyResult:
 
     @property
     def reduction_rms_percent(self) -> float:
-        return float(self.hold["reduction_rms_percent"])
+        return float(self.ripple["reduction_rms_percent"])
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -71,13 +82,22 @@ class VerifyResult:
             "pass": self.passed,
             "effort_unit": self.effort_unit,
             "require_reduction_percent": self.require_reduction_percent,
-            "hold": self.hold,
+            "ripple": self.ripple,
             "sweep": self.sweep,
             "device_time_s": self.device_time_s,
             "table": self.table,
             "device": self.device,
             "recordings": self.recordings,
         }
+
+    def as_document(self) -> dict[str, Any]:
+        """The result as :func:`mavcal.report.load_verify_result` reads it back (series as arrays)."""
+        doc = _jsonable(self.as_dict())
+        for section, names in (("ripple", ("angle_rad", "effort_off", "effort_on")),
+                               ("sweep", ("time_s", "velocity_off", "velocity_on"))):
+            if doc.get(section):
+                doc[section].update({n: np.asarray(doc[section][n], dtype=float) for n in names})
+        return doc
 
     def save(self, path: str | Path) -> Path:
         return atomic_write(path, json.dumps(_jsonable(self.as_dict()), indent=2) + "\n")
@@ -96,61 +116,30 @@ def _jsonable(value: Any) -> Any:
 
 
 def verify_table(device: Device, profile: Profile, table: CompensationTable, settings: VerifySettings,
-                 workdir: str | Path, progress: Progress | None = None) -> VerifyResult:
+                 workdir: str | Path, progress: Progress | None = None, reference: Recording | None = None) -> VerifyResult:
     """Upload ``table`` to the open ``device`` and measure ripple with compensation off and on.
 
-    Recordings of every run are kept in ``workdir``. Returns the result whether or not it
-    passes; the caller decides what a failure means (``mavcal verify`` exits 5).
+    ``reference``: a sweep collected on this device with compensation off (``calibrate``'s),
+    used as the "off" run of the short measurement. Recordings of every run are kept in
+    ``workdir``. Returns the result whether or not it passes; the caller decides what a
+    failure means (``mavcal verify`` exits 5).
     """
     progress = progress or Progress()
     device.require(Capability.COMPENSATION)
     info = device.info()
     workdir = Path(workdir)
     previous_table, previous_enabled = device.compensation()
-    hold_settings = HoldSettings.for_profile(profile, points=settings.points)
-    # The slow run's figures are ripple statistics: 1 kHz samples are plenty and keep it light.
-    sweep_settings = SweepSettings.for_profile(profile, speed_rad_s=settings.sweep_speed_rad_s,
-                                               sample_rate_hz=SWEEP_SAMPLE_RATE_HZ)
     runs: dict[str, str] = {}
-    device_time = 0.0
     passed = False
     try:
         device.upload_table(table)
-        measured = {}
-        for state in ("off", "on"):
-            device.set_compensation(state == "on")
-            progress.note(f"verify: compensation {state}")
-            path = workdir / f"verify-hold-{state}.mcap"
-            device_time += collect(device, profile, hold_settings, path, progress).device_time_s
-            runs[f"hold_{state}"] = path.name
-            measured[f"hold_{state}"] = hold_ripple(read_recording(path).forward_backward())
-            if settings.sweep:
-                path = workdir / f"verify-sweep-{state}.mcap"
-                device_time += collect(device, profile, sweep_settings, path, progress).device_time_s
-                runs[f"sweep_{state}"] = path.name
-                measured[f"sweep_{state}"] = read_recording(path).sweep_samples()
-        off, on = measured["hold_off"], measured["hold_on"]
-        hold = {
-            "points": int(len(off.angle_rad)),
-            "angle_rad": off.angle_rad,
-            "effort_off": off.effort,
-            "effort_on": _on_the_same_points(off.angle_rad, on),
-            "rms_off": off.rms,
-            "rms_on": on.rms,
-            "p2p_off": off.p2p,
-            "p2p_on": on.p2p,
-            "reduction_rms_percent": reduction_percent(off.rms, on.rms),
-            "reduction_p2p_percent": reduction_percent(off.p2p, on.p2p),
-            "noise_floor": float(np.hypot(off.noise_floor, on.noise_floor) / np.sqrt(2)),
-            # The same reduction with the noise floor taken out of both RMS values in quadrature:
-            # the part of the ripple that is cogging, not noise or friction left in the average.
-            "reduction_rms_above_floor_percent": reduction_percent(_above(off.rms, off.noise_floor),
-                                                                   _above(on.rms, on.noise_floor)),
-            "noise_floor_off": off.noise_floor,
-            "noise_floor_on": on.noise_floor,
-        }
-        sweep = _sweep_figures(measured, sweep_settings.speed_rad_s) if settings.sweep else None
-        passed = hold["reduction_rms_percent"] >= settings.require_reduction_percent
+        if settings.thorough:
+            ripple, sweep, device_time = _thorough(device, profile, settings, workdir, progress, runs)
+        else:
+            ripple, device_time = _short(device, profile, settings, workdir, progress, runs,
+                                         _usable_reference(reference, info, settings.sweep_speed_rad_s))
+            sweep = None
+        passed = ripple["reduction_rms_percent"] >= settings.require_reduction_percent
     finally:
         if not (passed and settings.keep):
             _restore(device, previous_table, previous_enabled)
@@ -158,13 +147,113 @@ def verify_table(device: Device, profile: Profile, table: CompensationTable, set
         passed=passed,
         effort_unit=info.effort_unit,
         require_reduction_percent=settings.require_reduction_percent,
-        hold=hold,
+        ripple=ripple,
         sweep=sweep,
         device_time_s=device_time,
         table={"size": table.size, "units": table.units, "crc32_float32": table.crc32},
         device=info.as_dict(),
         recordings=runs,
     )
+
+
+def _usable_reference(reference: Recording | None, info, speed_rad_s: float | None) -> Recording | None:
+    """``reference`` if it is a compensation-off sweep of this very device (same serial, no
+    feedforward in any sample) with forward samples, at ``speed_rad_s`` if that is given."""
+    if reference is None or reference.method != "sweep":
+        return None
+    method = reference.metadata["method"]
+    if reference.metadata["device"].get("serial_number") != info.serial_number:
+        return None
+    if speed_rad_s is not None and not math.isclose(method["speed_rad_s"], speed_rad_s):
+        return None
+    samples = reference.sweep_samples()
+    forward = samples[samples["direction"] == 1]
+    if len(forward) == 0 or np.any(samples["feedforward"] != 0):
+        return None
+    return reference
+
+
+def _short(device: Device, profile: Profile, settings: VerifySettings, workdir: Path, progress: Progress,
+           runs: dict[str, str], reference: Recording | None) -> tuple[dict[str, Any], float]:
+    """One forward revolution on (and off, without a reference) at the reference's speed."""
+    if reference is not None:
+        speed = float(reference.metadata["method"]["speed_rad_s"])
+    else:
+        speed = settings.sweep_speed_rad_s or calibration_sweep_speed(profile, known_gains(device))
+    sweep_settings = SweepSettings.for_profile(profile, speed_rad_s=speed, directions="fwd", revolutions=1)
+    device_time = 0.0
+    measured = {}
+    if reference is not None:
+        samples = reference.sweep_samples()
+        forward = samples[samples["direction"] == 1]
+        measured["off"] = forward[forward["pass"] == forward["pass"].min()]  # one revolution, like "on"
+    for state in ("off", "on"):
+        if state in measured:
+            continue
+        device.set_compensation(state == "on")
+        progress.note(f"verify: compensation {state}, one revolution at {speed:g} rad/s")
+        path = workdir / f"verify-sweep-{state}.mcap"
+        collected = collect(device, profile, sweep_settings, path, progress)
+        device_time += collected.device_time_s
+        runs[f"sweep_{state}"] = path.name
+        measured[state] = collected.recording.sweep_samples()
+    off, on = (sweep_ripple(measured[state], RIPPLE_BINS) for state in ("off", "on"))
+    ripple = _ripple_figures(off, on)
+    ripple.update(measurement=f"sweep forward at {speed:g} rad/s, {RIPPLE_BINS} angle bins",
+                  reference="the calibration's own sweep" if reference is not None else "measured")
+    return ripple, device_time
+
+
+def _thorough(device: Device, profile: Profile, settings: VerifySettings, workdir: Path, progress: Progress,
+              runs: dict[str, str]) -> tuple[dict[str, Any], dict[str, Any] | None, float]:
+    """Holds in both directions and slow sweeps each way, compensation off then on."""
+    hold_settings = HoldSettings.for_profile(profile, points=settings.points)
+    # The slow run's figures are ripple statistics: 1 kHz samples are plenty and keep it light.
+    sweep_settings = SweepSettings.for_profile(profile, speed_rad_s=settings.sweep_speed_rad_s,
+                                               sample_rate_hz=SWEEP_SAMPLE_RATE_HZ)
+    device_time = 0.0
+    measured = {}
+    for state in ("off", "on"):
+        device.set_compensation(state == "on")
+        progress.note(f"verify: compensation {state}")
+        path = workdir / f"verify-hold-{state}.mcap"
+        collected = collect(device, profile, hold_settings, path, progress)
+        device_time += collected.device_time_s
+        runs[f"hold_{state}"] = path.name
+        measured[f"hold_{state}"] = hold_ripple(collected.recording.forward_backward())
+        if settings.sweep:
+            path = workdir / f"verify-sweep-{state}.mcap"
+            collected = collect(device, profile, sweep_settings, path, progress)
+            device_time += collected.device_time_s
+            runs[f"sweep_{state}"] = path.name
+            measured[f"sweep_{state}"] = collected.recording.sweep_samples()
+    ripple = _ripple_figures(measured["hold_off"], measured["hold_on"])
+    ripple.update(measurement=f"holds, {settings.points} points x 2 directions", reference="measured")
+    sweep = _sweep_figures(measured, sweep_settings.speed_rad_s) if settings.sweep else None
+    return ripple, sweep, device_time
+
+
+def _ripple_figures(off: Ripple, on: Ripple) -> dict[str, Any]:
+    """Before/after figures on the "off" run's angles."""
+    return {
+        "points": int(len(off.angle_rad)),
+        "angle_rad": off.angle_rad,
+        "effort_off": off.effort,
+        "effort_on": _on_the_same_points(off.angle_rad, on),
+        "rms_off": off.rms,
+        "rms_on": on.rms,
+        "p2p_off": off.p2p,
+        "p2p_on": on.p2p,
+        "reduction_rms_percent": reduction_percent(off.rms, on.rms),
+        "reduction_p2p_percent": reduction_percent(off.p2p, on.p2p),
+        "noise_floor": float(np.hypot(off.noise_floor, on.noise_floor) / np.sqrt(2)),
+        # The same reduction with the noise floor taken out of both RMS values in quadrature:
+        # the part of the ripple that is cogging, not noise or friction left in the average.
+        "reduction_rms_above_floor_percent": reduction_percent(_above(off.rms, off.noise_floor),
+                                                               _above(on.rms, on.noise_floor)),
+        "noise_floor_off": off.noise_floor,
+        "noise_floor_on": on.noise_floor,
+    }
 
 
 def _above(rms: float, floor: float) -> float:

@@ -13,11 +13,11 @@ import pandas as pd
 
 
 @dataclass(frozen=True)
-class HoldRipple:
-    """Direction-averaged holding effort over a set of points (mean removed)."""
+class Ripple:
+    """Effort ripple over a set of angles (hold points or sweep bins), mean removed."""
 
     angle_rad: np.ndarray
-    effort: np.ndarray  # direction average minus its mean, per point
+    effort: np.ndarray  # average (hold: of both directions) minus its mean, per point or bin
     rms: float
     p2p: float
     noise_floor: float  # RMS the direction average would show with no cogging at all
@@ -26,7 +26,7 @@ class HoldRipple:
         return {"rms": self.rms, "p2p": self.p2p, "noise_floor": self.noise_floor, "points": int(self.angle_rad.size)}
 
 
-def hold_ripple(pairs: pd.DataFrame) -> HoldRipple:
+def hold_ripple(pairs: pd.DataFrame) -> Ripple:
     """Ripple of the direction-averaged holding effort (friction cancels), from the pairs of
     :meth:`mavcal.recording.Recording.forward_backward`.
 
@@ -40,8 +40,35 @@ def hold_ripple(pairs: pd.DataFrame) -> HoldRipple:
     difference = (pairs["effort_fwd"] - pairs["effort_bwd"]).to_numpy()
     centred = average - average.mean()
     floor = float(np.std(difference, ddof=1) / 2.0)
-    return HoldRipple(pairs["angle_rad"].to_numpy(), centred, float(np.sqrt(np.mean(centred**2))),
+    return Ripple(pairs["angle_rad"].to_numpy(), centred, float(np.sqrt(np.mean(centred**2))),
                       float(np.ptp(centred)), floor)
+
+
+def sweep_ripple(samples: np.ndarray, bins: int) -> Ripple:
+    """Ripple of a one-direction constant-velocity run's feedback effort, averaged into
+    ``bins`` angle bins over a revolution (friction is constant at constant speed: it goes
+    with the mean). ``samples``: ``SAMPLE_DTYPE`` records with ``angle_rad`` and ``effort``.
+
+    The noise floor is what the binned average would show with no ripple at all: the
+    average's Fourier power per order is noise at most orders (ripple sits at a few), so its
+    median (over ln 2, the median of an exponential distribution) times the number of
+    orders, halved, is the noise variance of the binned curve. Bins no sample fell into are
+    left out.
+    """
+    angle = np.mod(samples["angle_rad"], 2 * np.pi)
+    index = np.minimum((angle / (2 * np.pi) * bins).astype(np.int64), bins - 1)
+    counts = np.bincount(index, minlength=bins)
+    full = counts > 0
+    if full.sum() < 2:
+        raise ValueError("need samples in at least two angle bins")
+    average = np.bincount(index, samples["effort"], minlength=bins)[full] / counts[full]
+    centred = average - average.mean()
+    filled = np.zeros(bins)
+    filled[full] = centred
+    power = np.abs(np.fft.rfft(filled) * 2 / bins)[1:] ** 2
+    floor = float(np.sqrt(power.size * np.median(power) / np.log(2) / 2))
+    angles = np.bincount(index, angle, minlength=bins)[full] / counts[full]
+    return Ripple(angles, centred, float(np.sqrt(np.mean(centred**2))), float(np.ptp(centred)), floor)
 
 
 @dataclass(frozen=True)

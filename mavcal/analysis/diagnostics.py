@@ -15,7 +15,7 @@ import numpy as np
 
 from ..model import CoggingModel
 from ..waveform import Waveform
-from .fit import profile_of
+from .fit import FitResult, profile_of
 from .friction import FrictionCurve, friction_curve
 from .points import Points, build_points
 from .selection import joint_fit
@@ -43,16 +43,21 @@ class Diagnostics:
         return float(np.sqrt(np.sum(w * self.residual**2) / np.sum(w)))
 
 
-def diagnose(model: CoggingModel, waveforms: list[Waveform], motor: MotorConstants | None = None) -> Diagnostics:
-    """Compare ``model`` with ``waveforms`` (see the module docstring)."""
+def diagnose(model: CoggingModel, waveforms: list[Waveform], motor: MotorConstants | None = None,
+             fit: FitResult | None = None) -> Diagnostics:
+    """Compare ``model`` with ``waveforms`` (see the module docstring). ``fit``: the fit that
+    made ``model`` from ``waveforms``; its prepared points are used instead of preparing them again."""
     if motor is None:
         motor = MotorConstants.from_profile(profile_of(waveforms))
     top = max([h.order for h in model.harmonics] or [1])
     max_order = int(model.quality.get("max_order") or max(2 * top, 64))
-    points = build_points(waveforms, motor, max_order)
-    offset = (model.friction.get("angle_offset") or {})
-    if offset.get("corrected") and points.both_directions:
-        points = points.shifted(float(offset["offset_rad"]))
+    if fit is not None and fit.model is model:
+        points = fit.points  # already offset-corrected
+    else:
+        points = build_points(waveforms, motor, max_order)
+        offset = (model.friction.get("angle_offset") or {})
+        if offset.get("corrected") and points.both_directions:
+            points = points.shifted(float(offset["offset_rad"]))
     friction_scalar = float(model.friction.get("scalar") or 0.0) if points.both_directions else 0.0
     mean = float(np.sum(points.weights() * (points.effort - friction_scalar * points.direction)) / np.sum(points.weights()))
     cogging_data = points.effort - mean - friction_scalar * points.direction

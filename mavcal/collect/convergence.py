@@ -1,9 +1,19 @@
-"""Adaptive stop: has the estimated cogging stopped changing between passes?
+"""Adaptive stop: is the estimated cogging good enough, or has it stopped changing?
 
 After each pass the data so far is binned by angle per direction, the per-direction mean
 (friction, mean load) is removed, and the physics-predicted orders are fitted with
-:func:`mavcal.harmonics.fit_harmonics`. The change is the RMS difference between this
-estimate and the previous one over a revolution, relative to the RMS of this one.
+:func:`mavcal.harmonics.fit_harmonics`, weighted by the samples in each bin. Two figures,
+both relative to the RMS of the estimate over a revolution:
+
+* the standard error of the estimate from the noise in this very pass: the fit's residual
+  per direction, binned on the uniform angle grid, has Fourier coefficients Z_k; at orders
+  the model does not fit they are noise (correlated noise included, as it is at those
+  frequencies), so the median of |Z_k|^2 over them (divided by ln 2: the median of an
+  exponential distribution) is each fitted order's coefficient variance, and the curve's
+  RMS error is ``sqrt(K * var / 2 / directions)`` for K fitted orders. Unexplained
+  systematic orders are few, so the median ignores them. Below the noise budget the
+  collection stops after the first pass: another pass would only average noise down.
+* the change since the previous estimate (RMS of the difference), below the tolerance.
 """
 
 from __future__ import annotations
@@ -21,14 +31,16 @@ TWO_PI = 2.0 * math.pi
 class HarmonicConvergence:
     """Accumulates (angle, effort, direction) data and compares harmonic estimates."""
 
-    def __init__(self, slots: int, poles: int, max_order: int, tolerance: float):
+    def __init__(self, slots: int, poles: int, max_order: int, tolerance: float, noise_budget: float):
         self.orders = np.array(sorted(predicted_orders(slots, poles, max_order)), dtype=np.int64)
         self.tolerance = tolerance
+        self.noise_budget = noise_budget
         self.bins = 1 << max(6, math.ceil(math.log2(8 * max_order)))  # finer than any order fitted
         self._sums = {d: np.zeros((3, self.bins)) for d in (1, -1)}  # angle sum, effort sum, count
         self._grid = (np.arange(4 * self.bins) + 0.5) * TWO_PI / (4 * self.bins)
         self._last: np.ndarray | None = None
         self.changes: list[float | None] = []  # one entry per estimate: None for the first
+        self.standard_errors: list[float] = []  # relative standard error of each estimate
 
     def add(self, angle_rad: np.ndarray, effort: np.ndarray, direction: np.ndarray | int) -> None:
         """Add measurements (single hold means or raw sweep samples) in mechanical rad."""
@@ -43,8 +55,9 @@ class HarmonicConvergence:
             sums[2] += np.bincount(index[mine], None, self.bins)
 
     def estimate(self) -> float | None:
-        """Fit the data so far; return the relative change since the last estimate (None at first)."""
-        angles, values, covered = [], [], 0
+        """Fit the data so far; return the relative change since the last estimate (None at
+        first). The estimate's relative standard error is appended to ``standard_errors``."""
+        angles, values, counts, covered = [], [], [], 0
         for sums in self._sums.values():
             full = sums[2] > 0
             if not full.any():
@@ -53,27 +66,60 @@ class HarmonicConvergence:
             mean_effort = sums[1][full] / sums[2][full]
             angles.append(sums[0][full] / sums[2][full])
             values.append(mean_effort - mean_effort.mean())  # friction and mean load are per direction
+            counts.append(sums[2][full])
         if not angles:
             return None
         orders = self.orders[self.orders < covered / 2]  # only what the coverage can resolve
         if orders.size == 0:
             return None
-        curve = fit_harmonics(np.concatenate(angles), np.concatenate(values), orders).evaluate(self._grid)
+        fit = fit_harmonics(np.concatenate(angles), np.concatenate(values), orders, weights=np.concatenate(counts))
+        curve = fit.evaluate(self._grid)
+        scale = float(np.sqrt(np.mean(curve**2)))
+        self.standard_errors.append(self._standard_error(fit, orders) / scale if scale > 0 else float("inf"))
         change = None
         if self._last is not None:
-            scale = float(np.sqrt(np.mean(curve**2)))
             change = float(np.sqrt(np.mean((curve - self._last) ** 2)) / scale) if scale > 0 else 0.0
         self._last = curve
         self.changes.append(change)
         return change
 
+    def _standard_error(self, fit, orders: np.ndarray) -> float:
+        """RMS error of the fitted curve due to noise (module docstring), in effort units."""
+        centres = (np.arange(self.bins) + 0.5) * TWO_PI / self.bins
+        power, directions = [], 0
+        for sums in self._sums.values():
+            full = sums[2] > 0
+            if full.sum() < self.bins // 2:
+                continue
+            directions += 1
+            mean_effort = np.zeros(self.bins)
+            mean_effort[full] = sums[1][full] / sums[2][full]
+            residual = np.where(full, mean_effort - mean_effort[full].mean() - fit.offset - fit.evaluate(centres), 0.0)
+            power.append(np.abs(np.fft.rfft(residual) * 2 / self.bins) ** 2)
+        if not directions:
+            return float("inf")
+        spectrum = np.mean(power, axis=0)
+        top = min(int(orders.max()), spectrum.size - 1)
+        fitted = np.zeros(spectrum.size, bool)
+        fitted[np.clip(np.concatenate([orders - 1, orders, orders + 1]), 0, spectrum.size - 1)] = True
+        unfitted = ~fitted[1 : top + 1]
+        if not unfitted.any():
+            return float("inf")
+        variance = float(np.median(spectrum[1 : top + 1][unfitted])) / math.log(2)
+        return math.sqrt(orders.size * variance / 2 / directions)
+
     def converged(self, change: float | None) -> bool:
+        """Good enough: the last estimate's standard error within the noise budget, or its
+        change since the previous one within the tolerance."""
+        if self.standard_errors and self.standard_errors[-1] < self.noise_budget:
+            return True
         return change is not None and change < self.tolerance
 
     def after_pass(self, pass_number: int, say: Callable[[str], None]) -> bool:
-        """Estimate at the end of pass ``pass_number`` (1-based), ``say`` how much it changed,
-        and return whether collection can stop."""
+        """Estimate at the end of pass ``pass_number`` (1-based), ``say`` how good it is and
+        how much it changed, and return whether collection can stop."""
         change = self.estimate()
+        error = f", standard error {100 * self.standard_errors[-1]:.2f}%" if self.standard_errors else ""
         say(f"pass {pass_number}: harmonic estimate " + ("first estimate" if change is None else
-                                                         f"change {100 * change:.2f}%"))
+                                                         f"change {100 * change:.2f}%") + error)
         return self.converged(change)

@@ -9,11 +9,12 @@ valid MCAP file marked incomplete, and ``resume`` continues it without redoing f
 
 from __future__ import annotations
 
+import copy
 import datetime
 import json
 import math
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -51,10 +52,13 @@ class CollectSummary:
     finished: int
     bad_points: list[dict] = field(default_factory=list)
     convergence: list[float | None] = field(default_factory=list)  # relative change per estimate
+    standard_errors: list[float] = field(default_factory=list)  # relative standard error per estimate
     sessions: int = 1
+    # the recording as written (in memory: no need to read the file back); None after a resume
+    recording: Recording | None = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        return {f.name: copy.deepcopy(getattr(self, f.name)) for f in fields(self) if f.name != "recording"}
 
 
 def settings_from_recording(rec: Recording) -> Settings:
@@ -169,7 +173,8 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
             if not status["complete"]:
                 rec.log("error", f"collection stopped: {status['reason']}; motor disarmed")
             status.update(converged=converged, device_time_s=rec.device_time_s,
-                          convergence=convergence.changes if convergence else [])
+                          convergence=convergence.changes if convergence else [],
+                          standard_errors=convergence.standard_errors if convergence else [])
             writer.close(status)
             if previous is not None:
                 os.replace(writer.path, path)
@@ -180,7 +185,9 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
         device_time_s=rec.device_time_s,
         total_device_time_s=rec.device_time_s + (previous.device_time_s if previous is not None else 0.0),
         planned=int(plan["planned"]), finished=len(holds) if settings.name == "hold" else len(traverses),
-        bad_points=bad, convergence=list(convergence.changes if convergence else []), sessions=session + 1)
+        bad_points=bad, convergence=list(convergence.changes if convergence else []),
+        standard_errors=list(convergence.standard_errors if convergence else []), sessions=session + 1,
+        recording=writer.recording() if previous is None else None)
 
 
 def _new_plan(settings: Settings, position_rad: float) -> dict[str, Any]:
@@ -223,7 +230,8 @@ def _convergence(profile: Profile, settings: Settings, previous: Recording | Non
     """The adaptive-stop tracker, fed with what an interrupted run already measured."""
     if not settings.until_converged:
         return None
-    tracker = HarmonicConvergence(profile.motor.slots, profile.motor.poles, settings.max_order, settings.tolerance)
+    tracker = HarmonicConvergence(profile.motor.slots, profile.motor.poles, settings.max_order, settings.tolerance,
+                                 settings.noise_budget)
     if previous is not None and len(previous.samples):
         wave = previous.waveform()
         tracker.add(wave.angle_rad, wave.effort, wave.direction)
@@ -238,4 +246,5 @@ def _summary(rec: Recording, path: Path, device_time_s: float, reason: str) -> C
         path=str(path), method=rec.method, complete=rec.complete, reason=reason,
         converged=rec.status.get("converged"), device_time_s=device_time_s, total_device_time_s=rec.device_time_s,
         planned=int(rec.metadata["plan"]["planned"]), finished=finished, bad_points=info["bad_points"],
-        convergence=list(rec.status.get("convergence", [])), sessions=info["sessions"])
+        convergence=list(rec.status.get("convergence", [])),
+        standard_errors=list(rec.status.get("standard_errors", [])), sessions=info["sessions"])

@@ -14,7 +14,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..device.base import Gains
+from ..device.base import Device, DeviceUnsupported, Gains
 from ..errors import InputError
 from ..profiles import Profile
 
@@ -26,6 +26,21 @@ HOLD_SAMPLE_RATE_HZ = 1000.0
 
 # Sweep speed: fraction of the cogging lost to the inertia of the rotor (see default_sweep_speed).
 SWEEP_INERTIAL_ERROR = 0.01
+# Calibration sweeps correct the inertial share (J * measured angle'') in the fit, so they may
+# run where the *uncorrected* share is this large on a 16384-count encoder; the correction's
+# error scales with the count size (the angle's second derivative amplifies quantization), so
+# the share allowed shrinks in proportion on coarser encoders. Measured on the shipped
+# profiles (bench/calibration.py): at these speeds the fitted model stays within ~1.5 % of
+# the simulator's truth on gbm2804, arm5208 and drone1306.
+CORRECTED_INERTIAL_SHARE = 0.06
+REFERENCE_CPR = 16384
+# Noise part of the error budget: a pass's estimate is good enough when its standard error
+# (from the in-pass residual) is below this fraction of the estimated cogging RMS.
+NOISE_BUDGET = 0.005
+# ... and never slower than this [rad/s]: one pass each way then takes 26 s of device time,
+# which with the verification keeps a calibration inside 40 s (the correction's error at
+# this speed is the fit's floor on the stiffest profile, joint24n22p: 1.8-1.9 % at 0.25-0.5).
+MIN_CALIBRATION_SPEED_RAD_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -54,6 +69,7 @@ class _Common:
     directions: str = "both"  # "both", "fwd" or "bwd"
     until_converged: bool = False  # stop once the harmonic estimate changes less than `tolerance`
     tolerance: float = 0.02  # relative RMS change of the estimated cogging between passes
+    noise_budget: float = NOISE_BUDGET  # ... or relative standard error of one pass's estimate
     max_order: int = 252  # highest cogging order to resolve (mechanical cycles per revolution)
     move_speed_rad_s: float = 1.0  # speed of moves that are not measurements
     sample_rate_hz: float | None = None  # recorded (and averaged) sample rate; None: every control cycle
@@ -65,6 +81,7 @@ class _Common:
         if self.directions not in DIRECTIONS:
             raise InputError(f"--directions: must be one of {', '.join(DIRECTIONS)}, got {self.directions!r}")
         _positive("--tolerance", self.tolerance)
+        _positive("noise budget", self.noise_budget)
         if self.max_order < 1:
             raise InputError(f"--max-order: must be >= 1, got {self.max_order}")
         _positive("--move-speed", self.move_speed_rad_s)
@@ -176,8 +193,6 @@ class SweepSettings(_Common):
         _positive("--speed", self.speed_rad_s)
         if self.revolutions < 1:
             raise InputError(f"--revolutions: must be >= 1, got {self.revolutions}")
-        if self.until_converged and self.revolutions < 2:
-            raise InputError("--until-converged needs --revolutions >= 2 (the estimate is compared between passes)")
         _positive("--runup", self.runup_s)
         _positive("chunk", self.chunk_s)
 
@@ -197,6 +212,14 @@ def default_points(max_order: int) -> int:
     return 1 << max(3, math.ceil(math.log2(4 * max_order)))
 
 
+def known_gains(device: Device) -> Gains | None:
+    """The device's controller gains, or None if it cannot report them (the profile's apply)."""
+    try:
+        return device.gains()
+    except DeviceUnsupported:
+        return None
+
+
 def velocity_bandwidth_rad_s(profile: Profile, gains: Gains | None = None) -> float:
     """Velocity-loop crossover ``vel_gain * Kt / J`` [rad/s]: how fast the controller rejects a
     torque disturbance. Above it the rotor's inertia, not the controller, absorbs cogging."""
@@ -208,24 +231,44 @@ def velocity_bandwidth_rad_s(profile: Profile, gains: Gains | None = None) -> fl
     return vel_gain * nm_per_effort / profile.motor.inertia_kg_m2
 
 
-def default_sweep_speed(profile: Profile, gains: Gains | None = None) -> float:
-    """Sweep speed [rad/s] keeping the inertial share of the measured cogging small.
+def _inertial_speed(profile: Profile, gains: Gains | None, share: float) -> float:
+    """Speed [rad/s] at which the inertial share of the measured cogging is ``share``.
 
     Order-k cogging at speed v is a disturbance at k*v rad/s; the controller delivers a
     fraction 1/(1 + j k v / wc) of it and the rotor's inertia the rest (speed ripple). After
     averaging forward and backward the phase error cancels to first order and the amplitude
-    loss is about (k v / wc)^2, so over the profile's expected harmonics a_k the RMS error is
-    sqrt(sum a_k^2 (k v/wc)^4 / sum a_k^2); solve it for SWEEP_INERTIAL_ERROR. Clamped to at
-    least 4x the Stribeck velocity (steady sliding friction) and at most 2 rad/s; two
-    significant figures.
+    loss is about (k v / wc)^2, so over the profile's expected harmonics a_k the RMS share is
+    sqrt(sum a_k^2 (k v/wc)^4 / sum a_k^2); this solves it for ``share``.
     """
     wc = velocity_bandwidth_rad_s(profile, gains)
     amps = np.array([h.amplitude_nm for h in profile.cogging])
     orders = np.array([h.order for h in profile.cogging], dtype=float)
-    speed = wc * (SWEEP_INERTIAL_ERROR**2 * np.sum(amps**2) / np.sum(amps**2 * orders**4)) ** 0.25
+    return float(wc * (share**2 * np.sum(amps**2) / np.sum(amps**2 * orders**4)) ** 0.25)
+
+
+def _clamped(profile: Profile, speed: float) -> float:
+    """At least 4x the Stribeck velocity (steady sliding friction), at most 2 rad/s; two
+    significant figures, rounded down."""
     speed = min(max(speed, 4 * profile.friction.stribeck_velocity_rad_s), 2.0)
     digits = 1 - math.floor(math.log10(speed))
     return math.floor(speed * 10**digits) / 10**digits
+
+
+def default_sweep_speed(profile: Profile, gains: Gains | None = None) -> float:
+    """Sweep speed [rad/s] keeping the raw (uncorrected) inertial share of the measured
+    cogging at SWEEP_INERTIAL_ERROR: for data used without a dynamics correction."""
+    return _clamped(profile, _inertial_speed(profile, gains, SWEEP_INERTIAL_ERROR))
+
+
+def calibration_sweep_speed(profile: Profile, gains: Gains | None = None) -> float:
+    """Sweep speed [rad/s] of ``calibrate``: from the velocity-loop bandwidth and the encoder.
+
+    The fit removes the inertial term, so the speed may be where the uncorrected share is
+    CORRECTED_INERTIAL_SHARE x (cpr / 16384): what the correction leaves grows with the speed
+    and with the encoder's count size. Never below MIN_CALIBRATION_SPEED_RAD_S.
+    """
+    share = CORRECTED_INERTIAL_SHARE * min(1.0, profile.encoder.cpr / REFERENCE_CPR)
+    return _clamped(profile, max(MIN_CALIBRATION_SPEED_RAD_S, _inertial_speed(profile, gains, share)))
 
 
 def _positive(flag: str, value: float) -> None:

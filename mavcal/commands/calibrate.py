@@ -31,13 +31,16 @@ from .options import profile_for_device
 @click.option("--size", default="auto", show_default=True, help="Table size (power of two) or auto.")
 @click.option("--name", default="mavcal_cogging", show_default=True, help="C identifier prefix.")
 @click.option("--verify/--no-verify", default=True, show_default=True, help="Verify the table on the device.")
-@click.option("--verify-points", type=click.IntRange(min=8), default=DEFAULT_POINTS, show_default=True)
+@click.option("--thorough", is_flag=True,
+              help="Verify with the long measurement (holds both ways and slow sweeps, off and on).")
+@click.option("--verify-points", type=click.IntRange(min=8), default=DEFAULT_POINTS, show_default=True,
+              help="--thorough: hold points per direction.")
 @click.option("--require-reduction", type=click.FloatRange(0, 100), default=80.0, show_default=True,
               help="Verification passes at this RMS ripple reduction [%].")
 @click.option("--report/--no-report", default=True, show_default=True, help="Write report.html with plots.")
 @click.option("--quiet", is_flag=True, help="No progress display.")
 def command(device_url, profile, outdir, method, until_converged, formats, dtype, size, name, verify,
-            verify_points, require_reduction, report, quiet) -> None:
+            thorough, verify_points, require_reduction, report, quiet) -> None:
     """Calibrate a motor end to end and print a summary table.
 
     Writes OUTPUT/recording.mcap, model.json, table.h/.json/.csv/.bin, verify.json,
@@ -51,7 +54,8 @@ def command(device_url, profile, outdir, method, until_converged, formats, dtype
     settings = CalibrateSettings(
         method=method, until_converged=until_converged, formats=tuple(formats) or CalibrateSettings.formats,
         size=size, dtype=dtype, name=name, verify=verify, report=report,
-        verify_settings=VerifySettings(points=verify_points, require_reduction_percent=require_reduction),
+        verify_settings=VerifySettings(thorough=thorough, points=verify_points,
+                                       require_reduction_percent=require_reduction),
     )
     motor = profile_for_device(device_url, profile)
     progress = make_progress(quiet, sys.stderr)
@@ -62,11 +66,13 @@ def command(device_url, profile, outdir, method, until_converged, formats, dtype
         finally:
             progress.close()
     q, c, t = summary.model.quality, summary.collect, summary.table
+    speed = f" at {summary.sweep_speed_rad_s:g} rad/s" if summary.sweep_speed_rad_s else ""
     unit = summary.model.effort_unit
     rows = [
         ("device", f"{info.model}, serial {info.serial_number}, {info.cpr} cpr"),
-        ("collect", f"{c['method']}, {c['finished']}/{c['planned']} {'points' if c['method'] == 'hold' else 'traverses'}"
-                    f", {c['reason']}, device time {c['device_time_s']:.1f} s"),
+        ("collect", f"{c['method']}{speed}, {c['finished']}/{c['planned']} "
+                    f"{'points' if c['method'] == 'hold' else 'traverses'}, {c['reason']}, "
+                    f"device time {c['device_time_s']:.1f} s"),
         ("fit", f"{len(summary.model.harmonics)} harmonics, cogging RMS {q['cogging_rms']:.4g} {unit}, "
                 f"residual {100 * (q['residual_fraction'] or 0):.1f} %, predicted reduction "
                 f"{q['ripple_reduction_predicted_percent']:.1f} %"),
@@ -74,9 +80,12 @@ def command(device_url, profile, outdir, method, until_converged, formats, dtype
     ]
     if summary.verify is not None:
         v = summary.verify
-        rows.append(("verify", f"{'PASS' if v.passed else 'FAIL'}: RMS ripple {v.hold['rms_off']:.4g} -> "
-                               f"{v.hold['rms_on']:.4g} {unit} ({v.reduction_rms_percent:.1f} % removed, noise floor "
-                               f"{v.hold['noise_floor']:.2g}), device time {v.device_time_s:.1f} s"))
+        rows.append(("verify", f"{'PASS' if v.passed else 'FAIL'}: RMS ripple {v.ripple['rms_off']:.4g} -> "
+                               f"{v.ripple['rms_on']:.4g} {unit} ({v.reduction_rms_percent:.1f} % removed, noise floor "
+                               f"{v.ripple['noise_floor']:.2g}; {v.ripple['measurement']}), "
+                               f"device time {v.device_time_s:.1f} s"))
+    d = summary.device_time
+    rows.append(("device time", f"collect {d['collect_s']:.1f} s + verify {d['verify_s']:.1f} s = {d['total_s']:.1f} s"))
     rows.append(("files", f"{summary.outdir}/ " + " ".join(summary.files.values())))
     rows.append(("wall time", f"{summary.wall_s:.1f} s"))
     width = max(len(k) for k, _ in rows)

@@ -24,11 +24,11 @@ from .options import profile_for_device
 
 def print_verify(result: VerifyResult, echo=click.echo) -> None:
     """The human summary of a verification (also used by ``calibrate``)."""
-    h, unit = result.hold, result.effort_unit
-    echo(f"holding effort ripple, {h['points']} points x 2 directions [{unit}]:")
+    h, unit = result.ripple, result.effort_unit
+    echo(f"effort ripple, {h['measurement']}, off: {h['reference']} [{unit}]:")
     echo(f"  RMS  {h['rms_off']:.4g} -> {h['rms_on']:.4g}   reduction {h['reduction_rms_percent']:.1f} %")
     echo(f"  p2p  {h['p2p_off']:.4g} -> {h['p2p_on']:.4g}   reduction {h['reduction_p2p_percent']:.1f} %")
-    echo(f"  noise floor (from forward/backward spread) {h['noise_floor']:.3g} {unit}; "
+    echo(f"  noise floor (from the data) {h['noise_floor']:.3g} {unit}; "
          f"reduction above it {h['reduction_rms_above_floor_percent']:.1f} %")
     if result.sweep:
         s = result.sweep
@@ -47,18 +47,23 @@ def print_verify(result: VerifyResult, echo=click.echo) -> None:
 @click.option("--device", "device_url", required=True, help="Device URL, e.g. sim://gbm2804?unit=3.")
 @click.option("--profile", help="Motor profile (name or file); sim:// devices default to their own.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the result as JSON here.")
+@click.option("--thorough", is_flag=True,
+              help="The long measurement: holds both ways and slow sweeps, compensation off and on "
+                   "(default: one revolution at constant velocity, off and on).")
 @click.option("--points", type=click.IntRange(min=8), default=DEFAULT_POINTS, show_default=True,
-              help="Hold points per direction (a prime spreads them over every harmonic's phase).")
+              help="--thorough: hold points per direction (a prime spreads them over every harmonic's phase).")
 @click.option("--require-reduction", type=click.FloatRange(0, 100), default=80.0, show_default=True,
               help="Pass when the RMS holding-effort ripple falls by at least this many percent.")
-@click.option("--sweep/--no-sweep", default=True, show_default=True, help="Also run the slow constant-velocity check.")
-@click.option("--sweep-speed", type=click.FloatRange(min=0, min_open=True), help="Speed of that run [rad/s].")
+@click.option("--sweep/--no-sweep", default=True, show_default=True,
+              help="--thorough: also run the slow constant-velocity check.")
+@click.option("--sweep-speed", type=click.FloatRange(min=0, min_open=True),
+              help="Speed of the constant-velocity run [rad/s] (default: calibrate's, or the slow one with --thorough).")
 @click.option("--keep/--restore", default=True, show_default=True,
               help="On a pass, leave the table enabled (--keep) or put the previous compensation back.")
 @click.option("--record-dir", type=click.Path(file_okay=False), help="Keep the verification recordings here.")
 @click.option("--quiet", is_flag=True, help="No progress display.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
-def command(table_path, device_url, profile, output, points, require_reduction, sweep, sweep_speed, keep,
+def command(table_path, device_url, profile, output, thorough, points, require_reduction, sweep, sweep_speed, keep,
             record_dir, quiet, as_json) -> None:
     """Upload TABLE.json to the device, measure ripple with compensation off and on, report.
 
@@ -67,7 +72,7 @@ def command(table_path, device_url, profile, output, points, require_reduction, 
     """
     table = load_table(table_path)
     motor = profile_for_device(device_url, profile)
-    settings = VerifySettings(points=points, require_reduction_percent=require_reduction,
+    settings = VerifySettings(thorough=thorough, points=points, require_reduction_percent=require_reduction,
                               sweep_speed_rad_s=sweep_speed, sweep=sweep, keep=keep)
     progress = make_progress(quiet or as_json, sys.stderr)
     with tempfile.TemporaryDirectory(prefix="mavcal-verify-") as scratch:
@@ -82,7 +87,7 @@ def command(table_path, device_url, profile, output, points, require_reduction, 
     if output:
         result.save(output)
     if as_json:
-        click.echo(json.dumps({k: v for k, v in result.as_dict().items() if k not in ("hold", "sweep")}
+        click.echo(json.dumps({k: v for k, v in result.as_dict().items() if k not in ("ripple", "sweep")}
                               | {"reduction_rms_percent": result.reduction_rms_percent}, default=float))
     else:
         print_verify(result)

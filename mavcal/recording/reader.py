@@ -240,18 +240,27 @@ def read_recording(path: str | Path, *, recover: bool = False) -> Recording:
     truncated = not ended or "mavcal.status" not in meta
     if truncated and not recover:
         raise InputError(f"{path}: truncated recording (no status record); mavcal collect --resume can recover it")
+    return recording_from_parts(path, metadata, status, {"samples": blocks, "holds": holds, "traverses": traverses,
+                                                         "events": events}, truncated=truncated,
+                                first_log_ns=min(log_times, default=0), last_log_ns=max(log_times, default=0))
+
+
+def recording_from_parts(path: Path, metadata: dict, status: dict, parts: dict[str, list], *, truncated: bool,
+                         first_log_ns: int, last_log_ns: int) -> Recording:
+    """A :class:`Recording` from its decoded parts (sample blocks, hold and traverse rows, events)."""
     method = metadata["method"]["name"]
+    blocks = parts["samples"]
     return Recording(
-        path=path,
+        path=Path(path),
         metadata=metadata,
         status=status,
         samples=np.concatenate(blocks) if blocks else np.zeros(0, RECORD_DTYPE),
-        holds=_table(holds, HOLD_FIELDS) if method == "hold" else None,
-        traverses=_table(traverses, TRAVERSE_FIELDS) if method == "sweep" else None,
-        events=events,
+        holds=_table(parts["holds"], HOLD_FIELDS) if method == "hold" else None,
+        traverses=_table(parts["traverses"], TRAVERSE_FIELDS) if method == "sweep" else None,
+        events=list(parts["events"]),
         truncated=truncated,
-        first_log_ns=min(log_times, default=0),
-        last_log_ns=max(log_times, default=0),
+        first_log_ns=first_log_ns,
+        last_log_ns=last_log_ns,
     )
 
 

@@ -53,12 +53,18 @@ class RecordingWriter:
         self._writer.add_metadata("mavcal", {key: json.dumps(value) for key, value in metadata.items()})
         self.time_offset_s = 0.0  # added to device time for MCAP log times (see begin_session)
         self._last_log_ns = 0
+        self._first_log_ns: int | None = None
         self._closed = False
+        # what was written, kept so the caller can use the recording without reading it back
+        self._metadata = {key: json.loads(json.dumps(value)) for key, value in metadata.items()}
+        self._kept: dict[str, list] = {"samples": [], "holds": [], "traverses": [], "events": []}
+        self._status: dict[str, Any] = {}
 
     def add_plan(self, plan: dict[str, Any]) -> None:
         """What the method derived from the start position (a ``mavcal.plan`` metadata record,
         written once the motor is armed; the reader puts it under ``metadata["plan"]``)."""
         self._writer.add_metadata("mavcal.plan", {"plan": json.dumps(plan)})
+        self._metadata["plan"] = json.loads(json.dumps(plan))
 
     def begin_session(self, device_time_s: float) -> None:
         """Make log times continue after what is already written, whatever the device clock says."""
@@ -68,6 +74,8 @@ class RecordingWriter:
     def _add(self, topic: str, time_s: float, data: dict) -> None:
         log_ns = max(0, int(round((time_s + self.time_offset_s) * 1e9)))
         self._last_log_ns = max(self._last_log_ns, log_ns)
+        if self._first_log_ns is None:
+            self._first_log_ns = log_ns
         self._writer.add_message(self._channels[topic], log_time=log_ns, data=_dumps(data), publish_time=log_ns)
 
     def write_samples(self, records: np.ndarray) -> None:
@@ -83,19 +91,26 @@ class RecordingWriter:
             else:
                 block[name] = column.tolist()
         self._add("/mavcal/samples", float(records["time_s"][0]), block)
+        self._kept["samples"].append(records.copy())
 
     def write_hold(self, summary: dict[str, Any]) -> None:
-        self._add("/mavcal/hold", float(summary["time_s"]), {k: _finite(v) for k, v in summary.items()})
+        data = {k: _finite(v) for k, v in summary.items()}
+        self._add("/mavcal/hold", float(summary["time_s"]), data)
+        self._kept["holds"].append(data)
 
     def write_traverse(self, summary: dict[str, Any]) -> None:
-        self._add("/mavcal/sweep", float(summary["window_end_s"]), {k: _finite(v) for k, v in summary.items()})
+        data = {k: _finite(v) for k, v in summary.items()}
+        self._add("/mavcal/sweep", float(summary["window_end_s"]), data)
+        self._kept["traverses"].append(data)
 
     def log(self, level: str, message: str, time_s: float) -> None:
         """An event on ``/mavcal/log`` (``level``: debug, info, warning, error, fatal)."""
         log_ns = max(0, int(round((time_s + self.time_offset_s) * 1e9)))
         stamp = {"sec": log_ns // 1_000_000_000, "nsec": log_ns % 1_000_000_000}
-        self._add("/mavcal/log", time_s, {"timestamp": stamp, "level": LOG_LEVELS[level], "message": message,
-                                          "name": "mavcal", "file": "", "line": 0})
+        event = {"timestamp": stamp, "level": LOG_LEVELS[level], "message": message, "name": "mavcal", "file": "",
+                 "line": 0}
+        self._add("/mavcal/log", time_s, event)
+        self._kept["events"].append(event)
 
     def copy_from(self, rec: "Recording") -> None:
         """Re-write everything an earlier (interrupted) recording holds, for ``--resume``."""
@@ -119,12 +134,14 @@ class RecordingWriter:
         log_ns = int(stamp["sec"]) * 1_000_000_000 + int(stamp["nsec"])
         self._last_log_ns = max(self._last_log_ns, log_ns)
         self._writer.add_message(self._channels["/mavcal/log"], log_time=log_ns, data=_dumps(event), publish_time=log_ns)
+        self._kept["events"].append(event)
 
     def close(self, status: dict[str, Any]) -> None:
         """Write the status record (``complete`` true or false) and finish the file. Idempotent."""
         if self._closed:
             return
         self._closed = True
+        self._status = json.loads(json.dumps(status, default=_finite))
         try:
             self._writer.add_metadata("mavcal.status", {
                 "complete": "true" if status.get("complete") else "false",
@@ -135,3 +152,13 @@ class RecordingWriter:
             self._file.close()
 
 
+
+    def recording(self) -> "Recording":
+        """The finished recording as :func:`~mavcal.recording.read_recording` would read it back,
+        from memory (``calibrate`` and ``verify`` use their collections without re-reading)."""
+        from .reader import recording_from_parts
+
+        if not self._closed:
+            raise RuntimeError("close the writer first")
+        return recording_from_parts(self.path, self._metadata, self._status, self._kept, truncated=False,
+                                    first_log_ns=self._first_log_ns or 0, last_log_ns=self._last_log_ns)

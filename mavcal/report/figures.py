@@ -197,15 +197,16 @@ def residual_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure | N
 
 
 def verify_figure(verify: dict | None) -> Figure | None:
-    """Before/after compensation from a verify result: hold effort and sweep velocity."""
+    """Before/after compensation from a verify result: effort ripple (holds or a sweep) and
+    the slow sweep's velocity."""
     if verify is None:
         return None
-    parts = [name for name in ("hold", "sweep") if verify.get(name)]
+    parts = [name for name in ("ripple", "sweep") if verify.get(name)]
     fig, axes = plt.subplots(len(parts), 1, figsize=(10, 3.6 * len(parts)), squeeze=False)
     unit = verify.get("effort_unit", "")
     for ax, name in zip(axes[:, 0], parts):
         part = verify[name]
-        if name == "hold":
+        if name == "ripple":
             order = np.argsort(part["angle_rad"])
             x = _deg(part["angle_rad"][order])
             ax.plot(x, part["effort_off"][order], color=_BACKWARD, lw=0.8,
@@ -213,8 +214,9 @@ def verify_figure(verify: dict | None) -> Figure | None:
             ax.plot(x, part["effort_on"][order], color=_AVERAGE, lw=0.8,
                     label=f"compensation on (RMS {part.get('rms_on', float('nan')):.3g})")
             ax.set_xlabel("mechanical angle [deg]")
-            ax.set_ylabel(f"holding effort [{unit}]")
-            ax.set_title(f"Hold: ripple reduced by {part.get('reduction_rms_percent', float('nan')):.1f}%")
+            ax.set_ylabel(f"effort [{unit}]")
+            ax.set_title(f"{part.get('measurement', 'holds')}: ripple reduced by "
+                         f"{part.get('reduction_rms_percent', float('nan')):.1f}%")
         else:
             ax.plot(part["time_s"], part["velocity_off"], color=_BACKWARD, lw=0.8,
                     label=f"off (ripple {part.get('velocity_ripple_off', float('nan')):.3g})")

@@ -11,6 +11,7 @@ import html
 from pathlib import Path
 
 from ..analysis.diagnostics import diagnose
+from ..analysis.fit import FitResult
 from ..analysis.sweep import MotorConstants
 from ..errors import InputError
 from ..fileio import atomic_write
@@ -22,21 +23,23 @@ FORMATS = ("html", "md")
 
 
 def build_figures(model: CoggingModel, recordings: list[Waveform], verify: dict | None,
-                  motor: MotorConstants | None = None) -> list[fg.Figure]:
-    """Every figure the inputs allow, in report order."""
-    diag = diagnose(model, recordings, motor) if recordings else None
+                  motor: MotorConstants | None = None, fit: FitResult | None = None) -> list[fg.Figure]:
+    """Every figure the inputs allow, in report order. ``fit``: the fit that made ``model``
+    from ``recordings`` (``calibrate`` has it), so their data are not prepared again."""
+    diag = diagnose(model, recordings, motor, fit=fit) if recordings else None
     candidates = [fg.waveform_figure(model, diag), fg.friction_figure(model, diag), fg.spectrum_figure(model, diag),
                   fg.residual_figure(model, diag), fg.verify_figure(verify)]
     return [f for f in candidates if f is not None]
 
 
 def render_report(model: CoggingModel, recordings: list[Waveform], verify: dict | None, out_path: str | Path,
-                  fmt: str = "html", motor: MotorConstants | None = None) -> list[Path]:
-    """Write the report and its PNGs; returns the paths written (report first)."""
+                  fmt: str = "html", motor: MotorConstants | None = None, fit: FitResult | None = None) -> list[Path]:
+    """Write the report and its PNGs; returns the paths written (report first). ``fit``: as
+    for :func:`build_figures`."""
     if fmt not in FORMATS:
         raise InputError(f"report format must be one of {', '.join(FORMATS)} (got {fmt!r})")
     out_path = Path(out_path)
-    figures = build_figures(model, recordings, verify, motor)
+    figures = build_figures(model, recordings, verify, motor, fit)
     written = [out_path]
     png_names = {}
     for figure in figures:
@@ -74,7 +77,7 @@ def _summary_rows(model: CoggingModel, verify: dict | None) -> list[tuple[str, s
         rows.append(("Torque ripple ratio", f"{100 * ratio['before']:.3g}% before, {100 * ratio['after_predicted']:.3g}% "
                                             f"predicted after (p2p / {ratio['reference']})"))
     if verify is not None:
-        hold = verify.get("hold") or {}
+        hold = verify.get("ripple") or {}
         rows.append(("Verification", f"{'PASS' if verify.get('pass') else 'FAIL'}: RMS {hold.get('rms_off', float('nan')):.4g} -> "
                                      f"{hold.get('rms_on', float('nan')):.4g} {verify.get('effort_unit', '')} "
                                      f"({hold.get('reduction_rms_percent', float('nan')):.1f}% reduction)"))
