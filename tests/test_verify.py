@@ -42,15 +42,15 @@ def truth_model_file(tmp_path, url: str, scale: float = 1.0):
 
 
 URL = "sim://gbm2804?unit=2&seed=9"
-FAST = VerifySettings(points=31, sweep=False)
+THOROUGH = VerifySettings(thorough=True, points=31, sweep=False)
 
 
 def test_a_perfect_table_removes_the_ripple(tmp_path):
     profile = load_profile("gbm2804")
     with open_device(URL) as device:
-        result = verify_table(device, profile, truth_table(URL), FAST, tmp_path)
+        result = verify_table(device, profile, truth_table(URL), THOROUGH, tmp_path)
         table, enabled = device.compensation()
-    h = result.hold
+    h = result.ripple
     assert result.passed and h["reduction_rms_percent"] > 90
     assert h["rms_on"] < 0.1 * h["rms_off"]
     assert h["noise_floor"] < 0.1 * h["rms_off"]
@@ -61,11 +61,11 @@ def test_a_perfect_table_removes_the_ripple(tmp_path):
 def test_a_wrong_sign_table_makes_it_worse_and_is_restored(tmp_path):
     profile = load_profile("gbm2804")
     with open_device(URL) as device:
-        result = verify_table(device, profile, truth_table(URL, -1.0), FAST, tmp_path)
+        result = verify_table(device, profile, truth_table(URL, -1.0), THOROUGH, tmp_path)
         _, enabled = device.compensation()
     assert not result.passed
-    assert result.hold["rms_on"] > 1.5 * result.hold["rms_off"]
-    assert result.hold["reduction_rms_percent"] < -50
+    assert result.ripple["rms_on"] > 1.5 * result.ripple["rms_off"]
+    assert result.ripple["reduction_rms_percent"] < -50
     assert not enabled  # compensation was off before verification: off after (the table stays, disabled)
 
 
@@ -86,7 +86,7 @@ def test_previous_compensation_is_restored_on_interruption(tmp_path, monkeypatch
 
         monkeypatch.setattr(SimDevice, "stream", interrupt_later)
         with pytest.raises(KeyboardInterrupt):
-            verify_table(device, profile, truth_table(URL), FAST, tmp_path)
+            verify_table(device, profile, truth_table(URL), THOROUGH, tmp_path)
         monkeypatch.undo()
         table, enabled = device.compensation()
         assert enabled and np.array_equal(table.values, previous.values)
@@ -96,20 +96,20 @@ def test_previous_compensation_is_restored_on_interruption(tmp_path, monkeypatch
 def test_cli_pass_writes_the_result(tmp_path, run_cli):
     table = truth_model_file(tmp_path, URL)
     out = tmp_path / "verify.json"
-    result = run_cli("verify", "--device", URL, table, "-o", out, "--points", "31", "--quiet")
+    result = run_cli("verify", "--device", URL, table, "-o", out, "--thorough", "--points", "31", "--quiet")
     assert result.exit_code == 0, result.output
     assert "PASS" in result.output
     doc = json.loads(out.read_text())
     assert doc["schema"] == "mavcal.verify-result" and doc["pass"] is True
-    assert doc["hold"]["reduction_rms_percent"] > 90
-    assert len(doc["hold"]["effort_off"]) == len(doc["hold"]["angle_rad"]) == doc["hold"]["points"]
+    assert doc["ripple"]["reduction_rms_percent"] > 90
+    assert len(doc["ripple"]["effort_off"]) == len(doc["ripple"]["angle_rad"]) == doc["ripple"]["points"]
     assert doc["sweep"]["velocity_ripple_on"] < doc["sweep"]["velocity_ripple_off"]
     assert doc["sweep"]["tracking_error_rms_on"] < 0.5 * doc["sweep"]["tracking_error_rms_off"]
 
 
 def test_cli_fail_exits_5(tmp_path, run_cli):
     table = truth_model_file(tmp_path, URL, scale=0.3)
-    result = run_cli("verify", "--device", URL, table, "--points", "31", "--no-sweep", "--quiet",
+    result = run_cli("verify", "--device", URL, table, "--quiet",
                      "--require-reduction", "90")
     assert result.exit_code == 5, result.output
     assert "FAIL" in result.output and "below the required 90 %" in result.output
@@ -138,3 +138,57 @@ def test_bad_table_file_exits_2(tmp_path, run_cli):
     result = run_cli("verify", "--device", URL, bad)
     assert result.exit_code == 2 and result.output.count("\n") == 1
     assert run_cli("verify", "--device", "serial:///dev/nonexistent", bad).exit_code == 2
+
+
+# --- the short (default) measurement: one revolution forward, off and on -------------------
+
+def _sweep(url, profile, path, *, compensation=None):
+    """A calibration-like sweep on ``url`` (both directions, one pass), kept in memory."""
+    from mavcal.collect import SweepSettings, collect
+    with open_device(url) as device:
+        if compensation is not None:
+            device.upload_table(compensation)
+            device.set_compensation(True)
+        return collect(device, profile, SweepSettings.for_profile(profile, speed_rad_s=1.5), path).recording
+
+
+def test_short_verify_measures_off_and_on_sweeps(tmp_path):
+    profile = load_profile("gbm2804")
+    with open_device(URL) as device:
+        good = verify_table(device, profile, truth_table(URL), VerifySettings(sweep_speed_rad_s=1.5), tmp_path)
+    with open_device(URL) as device:
+        bad = verify_table(device, profile, truth_table(URL, -1.0), VerifySettings(sweep_speed_rad_s=1.5), tmp_path)
+    assert good.passed and good.ripple["reduction_rms_percent"] > 90
+    assert good.ripple["noise_floor"] < 0.1 * good.ripple["rms_off"]
+    assert set(good.recordings) == {"sweep_off", "sweep_on"} and good.sweep is None
+    assert good.ripple["reference"] == "measured" and "sweep forward at 1.5 rad/s" in good.ripple["measurement"]
+    assert not bad.passed and bad.ripple["reduction_rms_percent"] < -50
+    # one revolution each, with its run-ups: about 2 x 2 pi / 1.5 s of device time
+    assert 2 * 2 * np.pi / 1.5 < good.device_time_s < 2 * 2 * np.pi / 1.5 + 3
+
+
+def test_short_verify_uses_the_collection_as_off_reference(tmp_path):
+    profile = load_profile("gbm2804")
+    reference = _sweep(URL, profile, tmp_path / "collected.mcap")
+    with open_device(URL) as device:
+        reused = verify_table(device, profile, truth_table(URL), VerifySettings(), tmp_path, reference=reference)
+    with open_device(URL) as device:
+        measured = verify_table(device, profile, truth_table(URL), VerifySettings(sweep_speed_rad_s=1.5), tmp_path)
+    assert set(reused.recordings) == {"sweep_on"} and reused.ripple["reference"] == "the calibration's own sweep"
+    assert "at 1.5 rad/s" in reused.ripple["measurement"]  # the reference's speed
+    assert reused.device_time_s < 0.6 * measured.device_time_s  # the off run is not repeated
+    # the same figures as measuring "off" again on the same unit
+    assert reused.ripple["rms_off"] == pytest.approx(measured.ripple["rms_off"], rel=0.02)
+    assert reused.ripple["reduction_rms_percent"] == pytest.approx(measured.ripple["reduction_rms_percent"], abs=1.0)
+
+
+@pytest.mark.parametrize("case", ["other unit", "compensation was on"])
+def test_short_verify_measures_off_when_the_reference_does_not_match(tmp_path, case):
+    profile = load_profile("gbm2804")
+    if case == "other unit":
+        reference = _sweep("sim://gbm2804?unit=3&seed=9", profile, tmp_path / "other.mcap")
+    else:
+        reference = _sweep(URL, profile, tmp_path / "on.mcap", compensation=truth_table(URL))
+    with open_device(URL) as device:
+        result = verify_table(device, profile, truth_table(URL), VerifySettings(), tmp_path, reference=reference)
+    assert set(result.recordings) == {"sweep_off", "sweep_on"} and result.ripple["reference"] == "measured"

@@ -40,7 +40,7 @@ class HarmonicConvergence:
         self._grid = (np.arange(4 * self.bins) + 0.5) * TWO_PI / (4 * self.bins)
         self._last: np.ndarray | None = None
         self.changes: list[float | None] = []  # one entry per estimate: None for the first
-        self.standard_errors: list[float] = []  # relative standard error of each estimate
+        self.standard_errors: list[float | None] = []  # relative standard error per estimate (None: too few data)
 
     def add(self, angle_rad: np.ndarray, effort: np.ndarray, direction: np.ndarray | int) -> None:
         """Add measurements (single hold means or raw sweep samples) in mechanical rad."""
@@ -75,7 +75,8 @@ class HarmonicConvergence:
         fit = fit_harmonics(np.concatenate(angles), np.concatenate(values), orders, weights=np.concatenate(counts))
         curve = fit.evaluate(self._grid)
         scale = float(np.sqrt(np.mean(curve**2)))
-        self.standard_errors.append(self._standard_error(fit, orders) / scale if scale > 0 else float("inf"))
+        error = self._standard_error(fit, orders)
+        self.standard_errors.append(error / scale if error is not None and scale > 0 else None)
         change = None
         if self._last is not None:
             change = float(np.sqrt(np.mean((curve - self._last) ** 2)) / scale) if scale > 0 else 0.0
@@ -83,8 +84,9 @@ class HarmonicConvergence:
         self.changes.append(change)
         return change
 
-    def _standard_error(self, fit, orders: np.ndarray) -> float:
-        """RMS error of the fitted curve due to noise (module docstring), in effort units."""
+    def _standard_error(self, fit, orders: np.ndarray) -> float | None:
+        """RMS error of the fitted curve due to noise (module docstring), in effort units;
+        None unless a direction covers half the angle bins."""
         centres = (np.arange(self.bins) + 0.5) * TWO_PI / self.bins
         power, directions = [], 0
         for sums in self._sums.values():
@@ -97,21 +99,21 @@ class HarmonicConvergence:
             residual = np.where(full, mean_effort - mean_effort[full].mean() - fit.offset - fit.evaluate(centres), 0.0)
             power.append(np.abs(np.fft.rfft(residual) * 2 / self.bins) ** 2)
         if not directions:
-            return float("inf")
+            return None
         spectrum = np.mean(power, axis=0)
         top = min(int(orders.max()), spectrum.size - 1)
         fitted = np.zeros(spectrum.size, bool)
         fitted[np.clip(np.concatenate([orders - 1, orders, orders + 1]), 0, spectrum.size - 1)] = True
         unfitted = ~fitted[1 : top + 1]
         if not unfitted.any():
-            return float("inf")
+            return None
         variance = float(np.median(spectrum[1 : top + 1][unfitted])) / math.log(2)
         return math.sqrt(orders.size * variance / 2 / directions)
 
     def converged(self, change: float | None) -> bool:
         """Good enough: the last estimate's standard error within the noise budget, or its
         change since the previous one within the tolerance."""
-        if self.standard_errors and self.standard_errors[-1] < self.noise_budget:
+        if self.standard_errors and self.standard_errors[-1] is not None and self.standard_errors[-1] < self.noise_budget:
             return True
         return change is not None and change < self.tolerance
 
@@ -119,7 +121,8 @@ class HarmonicConvergence:
         """Estimate at the end of pass ``pass_number`` (1-based), ``say`` how good it is and
         how much it changed, and return whether collection can stop."""
         change = self.estimate()
-        error = f", standard error {100 * self.standard_errors[-1]:.2f}%" if self.standard_errors else ""
+        last = self.standard_errors[-1] if self.standard_errors else None
+        error = "" if last is None else f", standard error {100 * last:.2f}%"
         say(f"pass {pass_number}: harmonic estimate " + ("first estimate" if change is None else
                                                          f"change {100 * change:.2f}%") + error)
         return self.converged(change)

@@ -52,7 +52,7 @@ class CollectSummary:
     finished: int
     bad_points: list[dict] = field(default_factory=list)
     convergence: list[float | None] = field(default_factory=list)  # relative change per estimate
-    standard_errors: list[float] = field(default_factory=list)  # relative standard error per estimate
+    standard_errors: list[float | None] = field(default_factory=list)  # relative standard error per estimate
     sessions: int = 1
     # the recording as written (in memory: no need to read the file back); None after a resume
     recording: Recording | None = field(default=None, repr=False, compare=False)

@@ -1,0 +1,58 @@
+"""The adaptive stop's in-pass noise estimate: it predicts the estimate's real error."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mavcal.collect import SweepSettings, collect
+from mavcal.collect.convergence import HarmonicConvergence
+from mavcal.device import open_device
+from mavcal.profiles import load_profile
+
+
+def _pass(tracker, rng, noise, n=60_000):
+    angle = rng.uniform(0, 2 * np.pi, n)
+    cogging = 0.02 * np.cos(84 * angle + 0.3) + 0.008 * np.cos(168 * angle) + 0.004 * np.cos(14 * angle + 2)
+    for direction, friction in ((1, 0.05), (-1, -0.05)):
+        tracker.add(angle, cogging + friction + noise * rng.standard_normal(n), direction)
+    return lambda a: 0.02 * np.cos(84 * a + 0.3) + 0.008 * np.cos(168 * a) + 0.004 * np.cos(14 * a + 2)
+
+
+@pytest.mark.parametrize("noise", [0.02, 0.1])
+def test_standard_error_predicts_the_error_of_the_estimate(noise):
+    predicted, actual = [], []
+    for seed in range(6):
+        tracker = HarmonicConvergence(12, 14, 252, tolerance=0.02, noise_budget=0.005)
+        truth = _pass(tracker, np.random.default_rng(seed), noise)
+        tracker.estimate()
+        curve, reference = tracker._last, truth(tracker._grid)
+        actual.append(np.sqrt(np.mean((curve - reference) ** 2)) / np.sqrt(np.mean(curve**2)))
+        predicted.append(tracker.standard_errors[-1])
+    ratio = np.sqrt(np.mean(np.square(predicted)) / np.mean(np.square(actual)))
+    assert 0.7 < ratio < 1.4, (predicted, actual)
+
+
+def test_standard_error_halves_with_four_times_the_data():
+    rng = np.random.default_rng(1)
+    tracker = HarmonicConvergence(12, 14, 252, tolerance=1e-9, noise_budget=1e-9)
+    for _ in range(4):
+        _pass(tracker, rng, 0.05)
+        tracker.estimate()
+    first, last = tracker.standard_errors[0], tracker.standard_errors[-1]
+    assert last == pytest.approx(first / 2, rel=0.2)
+
+
+def test_sweep_stops_after_one_pass_when_the_noise_is_within_budget(tmp_path):
+    profile = load_profile("gbm2804")
+    with open_device("sim://gbm2804?seed=2") as device:
+        quick = collect(device, profile, SweepSettings.for_profile(profile, speed_rad_s=0.76, until_converged=True),
+                        tmp_path / "a.mcap")
+    with open_device("sim://gbm2804?seed=2") as device:
+        strict = SweepSettings.for_profile(profile, speed_rad_s=1.5, until_converged=True, noise_budget=1e-4,
+                                           tolerance=1e-6, revolutions=2)
+        full = collect(device, profile, strict, tmp_path / "b.mcap")
+    assert quick.converged and quick.finished == 2 and quick.standard_errors[0] < 0.005
+    assert quick.convergence == [None]
+    assert full.finished == 4 and not full.converged
+    assert full.standard_errors[1] < full.standard_errors[0]
