@@ -6,10 +6,11 @@ import click
 import numpy as np
 
 from ..errors import InputError
-from ..export import DEFAULT_NAME, FORMATS, VENDOR_FORMATS, format_for_path, write_table
+from ..export import DEFAULT_NAME, FORMATS, SERIES_FORMATS, VENDOR_FORMATS, format_for_path, write_series, write_table
 from ..export.c_header import check_name
+from ..export.c_series import build_series, summary_lines
 from ..model import CoggingModel
-from ..table import DTYPES, UNITS, LookupTable, build_table, model_effort
+from ..table import DTYPES, UNITS, EffortConversion, LookupTable, build_table, model_effort
 from ..units import parse_quantity
 
 _VENDOR_UNITS = {"moteus": "A", "odrive": "Nm"}
@@ -72,6 +73,23 @@ def _vendor_error(model: CoggingModel, table: LookupTable, fmt: str) -> tuple[fl
     return float(np.max(np.abs(vendor.evaluate(angle) - exact))), units
 
 
+def _series(model_path, output, units, name, max_interp_error, c_source, size, dtype, scale, bus_voltage,
+            phase_resistance) -> None:
+    """``--format c-series``: the harmonic series header (and .c)."""
+    given = [flag for flag, value in {"--size": size, "--dtype": dtype, "--scale": scale}.items() if value is not None]
+    if given:
+        raise InputError(f"c-series is not a table: drop {', '.join(given)}")
+    model = CoggingModel.load(model_path)
+    motor = EffortConversion(model.kt_nm_per_a, _quantity(bus_voltage, "V", "--bus-voltage"),
+                             _quantity(phase_resistance, "ohm", "--phase-resistance"))
+    series = build_series(model, units=units, motor=motor, max_error=_fraction(max_interp_error))
+    click.echo(f"model: {model_path} ({len(model.harmonics)} harmonics, cogging RMS {series.cogging_rms:.4g} {series.units})")
+    for line in summary_lines(series):
+        click.echo(line)
+    for path in write_series(series, output, name, source=c_source):
+        click.echo(f"wrote {path} (c-series)")
+
+
 @click.command(name="export-table")
 @click.argument("model_path", metavar="MODEL.json")
 @click.option("-o", "--output", required=True, metavar="OUT", help="File to write (atomically).")
@@ -81,24 +99,34 @@ def _vendor_error(model: CoggingModel, table: LookupTable, fmt: str) -> tuple[fl
               "--max-interp-error.")
 @click.option("--dtype", metavar="|".join(DTYPES), help="Entry type (default float32); integers carry a scale.")
 @click.option("--units", metavar="|".join(UNITS), help="Effort unit of the table (default: the model's).")
-@click.option("--name", default=DEFAULT_NAME, show_default=True, help="C identifier prefix (format c).")
+@click.option("--name", default=DEFAULT_NAME, show_default=True, help="C identifier prefix (formats c, c-series).")
 @click.option("--max-interp-error", default="1%", show_default=True,
-              help="Interpolation error target for --size auto: fraction or % of cogging RMS (max over angle).")
+              help="Interpolation error target for --size auto: fraction or % of cogging RMS (max over angle); "
+                   "c-series: the series' error budget.")
+@click.option("--c-source", is_flag=True, help="c-series: also write OUT with .c, the single definition.")
 @click.option("--scale", metavar="LSB", help="LSB of an integer table in --units (default: finest that holds the range).")
 @click.option("--bus-voltage", metavar="'12 V'", help="Bus voltage, for duty tables.")
 @click.option("--phase-resistance", metavar="'10 ohm'", help="Phase resistance, for duty tables.")
-def command(model_path, output, fmt, size, dtype, units, name, max_interp_error, scale, bus_voltage, phase_resistance):
+def command(model_path, output, fmt, size, dtype, units, name, max_interp_error, c_source, scale, bus_voltage,
+            phase_resistance):
     """Export a firmware lookup table from a cogging model.
 
     values[i] is the feedforward effort firmware ADDS at measured mechanical angle
     2*pi*i/size (model's encoder frame), interpolated linearly, wrapping at one revolution.
-    Prints the chosen size and the error budget. Formats: c, json, csv, bin, moteus, odrive.
+    Prints the chosen size and the error budget. Formats: c, json, csv, bin, moteus, odrive;
+    c-series writes the model's fewest orders within the budget as C code instead of a table.
     """
     fmt = _choice(fmt, FORMATS, "--format") or format_for_path(output)
     _choice(dtype, DTYPES, "--dtype")
     _choice(units, UNITS, "--units")
-    if fmt == "c":
+    if fmt in ("c", *SERIES_FORMATS):
         check_name(name)
+    if fmt in SERIES_FORMATS:
+        _series(model_path, output, units, name, max_interp_error, c_source, size, dtype, scale,
+                bus_voltage, phase_resistance)
+        return
+    if c_source:
+        raise InputError("--c-source is for --format c-series")
     if fmt in VENDOR_FORMATS:
         fixed = {"--size": size, "--dtype": dtype, "--scale": scale}
         given = [flag for flag, value in fixed.items() if value is not None]

@@ -4,6 +4,9 @@
 ``json`` (what ``load_table`` reads), ``csv``, ``bin`` (bootloader image), ``moteus``
 (``conf set`` lines), ``odrive`` (3600-float list). The vendor formats resample the table
 at the vendor's own positions and units (see ``docs/tables.md`` for what each loses).
+
+``c-series`` is not a table: :func:`write_series` writes the model's fewest orders that meet an
+error budget as a C harmonic series (:mod:`mavcal.export.c_series`, ``docs/c-series.md``).
 """
 
 from __future__ import annotations
@@ -13,10 +16,11 @@ from pathlib import Path
 from ..errors import InputError
 from ..fileio import atomic_write
 from ..table import LookupTable
-from . import binary, c_header, csv_table, json_table, moteus, odrive
+from . import binary, c_header, c_series, csv_table, json_table, moteus, odrive
 from .c_header import DEFAULT_NAME
 
-FORMATS = ("c", "json", "csv", "bin", "moteus", "odrive")
+FORMATS = ("c", "json", "csv", "bin", "moteus", "odrive", "c-series")
+SERIES_FORMATS = ("c-series",)  # written from the model, not from a table
 VENDOR_FORMATS = {"moteus": moteus, "odrive": odrive}
 _BY_SUFFIX = {".h": "c", ".json": "json", ".csv": "csv", ".bin": "bin"}
 
@@ -41,7 +45,20 @@ def render_table(table: LookupTable, fmt: str, name: str = DEFAULT_NAME) -> byte
 
 def write_table(table: LookupTable, path: str | Path, fmt: str, name: str = DEFAULT_NAME) -> Path:
     """Render, then write atomically: never a half-written table on disk."""
+    if fmt in SERIES_FORMATS:
+        raise InputError(f"{fmt} is written from the model (write_series), not from a table")
     return atomic_write(path, render_table(table, fmt, name))
 
 
-__all__ = ["DEFAULT_NAME", "FORMATS", "VENDOR_FORMATS", "format_for_path", "render_table", "write_table"]
+def write_series(series: c_series.HarmonicSeries, path: str | Path, name: str = DEFAULT_NAME,
+                 source: bool = False) -> list[Path]:
+    """The c-series header at ``path`` and, with ``source``, the ``.c`` of one definition beside it."""
+    path = Path(path)
+    written = [atomic_write(path, c_series.render(series, name))]
+    if source:
+        written.append(atomic_write(path.with_suffix(".c"), c_series.render_source(name, path.name)))
+    return written
+
+
+__all__ = ["DEFAULT_NAME", "FORMATS", "SERIES_FORMATS", "VENDOR_FORMATS", "format_for_path", "render_table",
+           "write_series", "write_table"]
