@@ -9,13 +9,13 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from mcap.records import Channel, DataEnd, Footer, Message, Metadata
+from mcap.records import Channel, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from ..angles import AngleFrame
 from ..errors import InputError
 from ..waveform import Waveform
-from .schema import HOLD_FIELDS, LOG_LEVELS, RECORD_DTYPE, TRAVERSE_FIELDS, TWO_PI
+from .schema import COLUMNS_ENCODING, HOLD_FIELDS, LOG_LEVELS, RECORD_DTYPE, TRAVERSE_FIELDS, TWO_PI, decode_columns
 
 
 @dataclass
@@ -188,6 +188,8 @@ def read_recording(path: str | Path, *, recover: bool = False) -> Recording:
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
     topics: dict[int, str] = {}
+    schemas: dict[int, Schema] = {}
+    column_schemas: dict[int, dict] = {}  # channel id -> declared columns of binary sample blocks
     blocks: list[np.ndarray] = []
     holds: list[dict] = []
     traverses: list[dict] = []
@@ -198,14 +200,18 @@ def read_recording(path: str | Path, *, recover: bool = False) -> Recording:
     with handle:
         try:
             for record in StreamReader(handle, validate_crcs=True).records:
-                if isinstance(record, Channel):
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
                     topics[record.id] = record.topic
+                    if record.message_encoding == COLUMNS_ENCODING:
+                        column_schemas[record.id] = _columns_schema(schemas.get(record.schema_id), path)
                 elif isinstance(record, Message):
                     topic = topics.get(record.channel_id)
                     target = {"/mavcal/samples": blocks, "/mavcal/hold": holds,
                               "/mavcal/sweep": traverses, "/mavcal/log": events}.get(topic)
                     if target is blocks:  # to numpy at once: a sweep has millions of numbers
-                        block = _block_records(json.loads(record.data), path)
+                        block = _block_records(record.data, column_schemas.get(record.channel_id), path)
                         blocks.append(block)
                         log_times.append(record.log_time)
                         if len(block):  # a block spans its samples
@@ -264,9 +270,26 @@ def recording_from_parts(path: Path, metadata: dict, status: dict, parts: dict[s
     )
 
 
-def _block_records(block: dict, path: Path) -> np.ndarray:
-    """One ``/mavcal/samples`` block message as ``RECORD_DTYPE`` records."""
+def _columns_schema(schema: Schema | None, path: Path) -> dict:
+    """The declared columns of a binary sample channel (format 2)."""
     try:
+        declared = json.loads(schema.data)
+        declared["columns"][0]["name"], declared["columns"][0]["dtype"]
+        return declared
+    except (AttributeError, KeyError, IndexError, TypeError, ValueError) as exc:
+        raise InputError(f"{path}: sample channel has no usable column schema ({type(exc).__name__})") from None
+
+
+def _block_records(data: bytes, columns: dict | None, path: Path) -> np.ndarray:
+    """One ``/mavcal/samples`` block message as ``RECORD_DTYPE`` records: binary columns as
+    its channel's schema declares them (format 2), or JSON column arrays (format 1)."""
+    if columns is not None:
+        try:
+            return decode_columns(data, columns)
+        except (ValueError, TypeError, IndexError) as exc:
+            raise InputError(f"{path}: malformed sample block ({exc})") from None
+    try:
+        block = json.loads(data)
         out = np.zeros(int(block["count"]), RECORD_DTYPE)
         for name in RECORD_DTYPE.names:
             out[name] = np.asarray(block[name], dtype=RECORD_DTYPE[name])

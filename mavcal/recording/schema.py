@@ -11,9 +11,24 @@ import numpy as np
 
 from ..device.base import SAMPLE_DTYPE
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: sample blocks are binary columns (1: JSON column arrays, still read)
 TWO_PI = 2.0 * math.pi
 PROFILE = "mavcal"  # the MCAP header's profile field
+# Sample blocks: message encoding of the binary column blocks, and of their schema (a JSON
+# document declaring the columns in order, with dtype and unit).
+COLUMNS_ENCODING = "mavcal.columns"
+# The decimated per-sample channel for plotting in Foxglove: samples averaged in groups to
+# about this rate [Hz], one JSON message each.
+PLOT_RATE_HZ = 250.0
+PLOT_FIELDS = {
+    "time_s": ("number", "s, device clock, mean over the group"),
+    "angle_rad": ("number", "mechanical rad, encoder frame (multi-turn)"),
+    "velocity_rad_s": ("number", "mechanical rad/s (device estimate)"),
+    "effort": ("number", "device effort unit, feedback only"),
+    "setpoint_rad": ("number", "mechanical rad, position setpoint"),
+    "direction": ("integer", "+1 forward, -1 backward"),
+    "n_samples": ("integer", "raw samples averaged"),
+}
 
 # Raw samples as stored: the device's SAMPLE_DTYPE plus where in the procedure each one was taken.
 RECORD_DTYPE = np.dtype(
@@ -116,6 +131,7 @@ def _object_schema(title: str, fields: dict[str, tuple[str, str]]) -> dict:
 
 
 def _samples_schema() -> dict:
+    """Format 1's JSON schema of a sample block (kept to document what old files hold)."""
     columns = {
         name: {"type": "array", "items": {"type": "number"}, "description": unit} for name, unit in SAMPLE_UNITS.items()
     }
@@ -125,6 +141,61 @@ def _samples_schema() -> dict:
         "type": "object",
         "properties": {"count": {"type": "integer"}, **columns},
     }
+
+
+def columns_schema() -> dict:
+    """The declared layout of a binary sample block (format 2): a little-endian uint32
+    ``count``, then each column's ``count`` values back to back, in this order and dtype."""
+    return {
+        "title": "mavcal.SampleColumns",
+        "layout": "uint32 count (little-endian), then for each column in order: count values of its dtype",
+        "columns": [{"name": name, "dtype": RECORD_DTYPE[name].newbyteorder("<").str, "unit": SAMPLE_UNITS[name]}
+                    for name in RECORD_DTYPE.names],
+    }
+
+
+def encode_columns(records: np.ndarray) -> bytes:
+    """One block of ``RECORD_DTYPE`` records as a binary message (layout: :func:`columns_schema`)."""
+    parts = [np.uint32(len(records)).astype("<u4").tobytes()]
+    for name in RECORD_DTYPE.names:
+        parts.append(np.ascontiguousarray(records[name], dtype=RECORD_DTYPE[name].newbyteorder("<")).tobytes())
+    return b"".join(parts)
+
+
+def decode_columns(data: bytes, schema: dict) -> np.ndarray:
+    """A binary block back to ``RECORD_DTYPE`` records, by the columns its schema declares
+    (a column the schema lacks stays zero; one this mavcal does not know is skipped).
+    ValueError if the message does not match the schema."""
+    count = int(np.frombuffer(data, "<u4", 1)[0])
+    out = np.zeros(count, RECORD_DTYPE)
+    offset = 4
+    for column in schema["columns"]:
+        dtype = np.dtype(column["dtype"])
+        end = offset + count * dtype.itemsize
+        if end > len(data):
+            raise ValueError(f"block ends inside column {column['name']!r}")
+        if column["name"] in RECORD_DTYPE.names:
+            out[column["name"]] = np.frombuffer(data, dtype, count, offset)
+        offset = end
+    if offset != len(data):
+        raise ValueError(f"{len(data) - offset} bytes after the last column")
+    return out
+
+
+def plot_points(records: np.ndarray, group: int) -> list[dict]:
+    """``records`` averaged in consecutive groups of ``group`` samples (the last may be
+    shorter; a direction change starts a new group): the decimated plot channel's messages."""
+    points = []
+    edges = np.flatnonzero(np.diff(records["direction"]) != 0) + 1
+    for run in np.split(np.arange(len(records)), edges):
+        for start in range(0, len(run), group):
+            part = records[run[start:start + group]]
+            point = {name: _finite(float(np.mean(part[name]))) for name, (kind, _) in PLOT_FIELDS.items()
+                     if kind == "number"}
+            point["direction"] = int(part["direction"][0])
+            point["n_samples"] = int(len(part))
+            points.append(point)
+    return points
 
 
 def _finite(value: Any) -> Any:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO
 
@@ -14,15 +13,19 @@ from .. import __version__
 from ..errors import InputError
 from .schema import (
     _LOG_SCHEMA,
+    COLUMNS_ENCODING,
     HOLD_FIELDS,
     LOG_LEVELS,
+    PLOT_FIELDS,
+    PLOT_RATE_HZ,
     PROFILE,
-    RECORD_DTYPE,
     TRAVERSE_FIELDS,
     _dumps,
     _finite,
     _object_schema,
-    _samples_schema,
+    columns_schema,
+    encode_columns,
+    plot_points,
 )
 
 if TYPE_CHECKING:
@@ -42,8 +45,10 @@ class RecordingWriter:
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile=PROFILE, library=f"mavcal {__version__}")
         self._channels = {}
+        schema_id = self._writer.register_schema("mavcal.SampleColumns", COLUMNS_ENCODING, _dumps(columns_schema()))
+        self._channels["/mavcal/samples"] = self._writer.register_channel("/mavcal/samples", COLUMNS_ENCODING, schema_id)
         for topic, title, schema in (
-            ("/mavcal/samples", "mavcal.SampleBlock", _samples_schema()),
+            ("/mavcal/plot", "mavcal.PlotPoint", _object_schema("mavcal.PlotPoint", PLOT_FIELDS)),
             ("/mavcal/hold", "mavcal.HoldPoint", _object_schema("mavcal.HoldPoint", HOLD_FIELDS)),
             ("/mavcal/sweep", "mavcal.SweepTraverse", _object_schema("mavcal.SweepTraverse", TRAVERSE_FIELDS)),
             ("/mavcal/log", "foxglove.Log", _LOG_SCHEMA),
@@ -71,26 +76,28 @@ class RecordingWriter:
         if self._last_log_ns:
             self.time_offset_s = self._last_log_ns / 1e9 + 1e-3 - device_time_s
 
-    def _add(self, topic: str, time_s: float, data: dict) -> None:
+    def _add(self, topic: str, time_s: float, data: dict | bytes) -> None:
         log_ns = max(0, int(round((time_s + self.time_offset_s) * 1e9)))
         self._last_log_ns = max(self._last_log_ns, log_ns)
         if self._first_log_ns is None:
             self._first_log_ns = log_ns
-        self._writer.add_message(self._channels[topic], log_time=log_ns, data=_dumps(data), publish_time=log_ns)
+        payload = data if isinstance(data, bytes) else _dumps(data)
+        self._writer.add_message(self._channels[topic], log_time=log_ns, data=payload, publish_time=log_ns)
 
     def write_samples(self, records: np.ndarray) -> None:
-        """One block message of ``RECORD_DTYPE`` records."""
+        """One binary block message of ``RECORD_DTYPE`` records, and their decimated plot points."""
         if len(records) == 0:
             return
-        block: dict[str, Any] = {"count": int(len(records))}
-        for name in RECORD_DTYPE.names:
-            column = records[name]
-            if column.dtype.kind == "f" and not np.isfinite(column).all():
-                # a device may not measure a value (an ODrive without thermistor: NaN temperature)
-                block[name] = [v if math.isfinite(v) else None for v in column.tolist()]
-            else:
-                block[name] = column.tolist()
-        self._add("/mavcal/samples", float(records["time_s"][0]), block)
+        self._add("/mavcal/samples", float(records["time_s"][0]), encode_columns(records))
+        end_ns = int(round((float(records["time_s"][-1]) + self.time_offset_s) * 1e9))
+        self._last_log_ns = max(self._last_log_ns, end_ns)  # a block spans its samples (as the reader counts)
+        if len(records) > 1:
+            dt = float(np.median(np.diff(records["time_s"])))
+            group = max(1, int(round(1.0 / (PLOT_RATE_HZ * dt)))) if dt > 0 else 1
+        else:
+            group = 1
+        for point in plot_points(records, group):
+            self._add("/mavcal/plot", point["time_s"], point)
         self._kept["samples"].append(records.copy())
 
     def write_hold(self, summary: dict[str, Any]) -> None:
