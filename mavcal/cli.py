@@ -94,7 +94,15 @@ def cli() -> None:
     """
 
 
+# BLAS thread pools: the fits are many small matrix products, which threads only slow down,
+# badly so on a loaded machine (joint24n22p's fit: 8-10 s with default threads on 2 busy
+# cores, 1.1-1.5 s with one). Defaults only: the user's own setting wins.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def main() -> None:
+    for name in BLAS_THREAD_VARIABLES:  # before numpy loads (the commands import it lazily)
+        os.environ.setdefault(name, "1")
     cli.main(prog_name="mavcal")
 
 

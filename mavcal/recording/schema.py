@@ -185,17 +185,19 @@ def decode_columns(data: bytes, schema: dict) -> np.ndarray:
 def plot_points(records: np.ndarray, group: int) -> list[dict]:
     """``records`` averaged in consecutive groups of ``group`` samples (the last may be
     shorter; a direction change starts a new group): the decimated plot channel's messages."""
-    points = []
-    edges = np.flatnonzero(np.diff(records["direction"]) != 0) + 1
-    for run in np.split(np.arange(len(records)), edges):
-        for start in range(0, len(run), group):
-            part = records[run[start:start + group]]
-            point = {name: _finite(float(np.mean(part[name]))) for name, (kind, _) in PLOT_FIELDS.items()
-                     if kind == "number"}
-            point["direction"] = int(part["direction"][0])
-            point["n_samples"] = int(len(part))
-            points.append(point)
-    return points
+    if len(records) == 0:
+        return []
+    run_starts = np.concatenate([[0], np.flatnonzero(np.diff(records["direction"]) != 0) + 1])
+    run_ends = np.append(run_starts[1:], len(records))
+    starts = np.concatenate([np.arange(a, b, group) for a, b in zip(run_starts, run_ends)])
+    counts = np.diff(np.append(starts, len(records)))
+    columns = {name: np.add.reduceat(records[name].astype(np.float64), starts) / counts
+               for name, (kind, _) in PLOT_FIELDS.items() if kind == "number" and name in records.dtype.names}
+    columns = {name: [_finite(v) for v in values.tolist()] for name, values in columns.items()}
+    columns["direction"] = records["direction"][starts].astype(int).tolist()
+    columns["n_samples"] = counts.tolist()
+    names = list(columns)
+    return [dict(zip(names, row)) for row in zip(*columns.values())]
 
 
 def _finite(value: Any) -> Any:
@@ -221,5 +223,3 @@ def as_records(samples: np.ndarray, *, direction: int, pass_index: int, point: i
     out["measure"] = measure
     out["session"] = session
     return out
-
-
