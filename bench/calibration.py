@@ -4,8 +4,12 @@ calibration, side by side on the same simulated motors, measured one way.
 For every shipped profile and several units of each, every method calibrates a fresh
 simulated unit through the Device interface; then each resulting table is verified on a
 fresh instance of the same unit (same seed, so the uncompensated run is identical for all
-methods) with mavcal's verification procedure: RMS and peak-to-peak of the direction-averaged
-holding effort with compensation on, divided by off.
+methods) with mavcal's thorough verification procedure: RMS and peak-to-peak of the
+direction-averaged holding effort with compensation on, divided by off. Device time is the
+method's collection plus the verification it runs itself (mavcal: ``calibrate``'s default,
+the short one; the others verify nothing). "error vs truth": RMS of what the method would
+play back (mavcal: its model; others: their table) minus the unit's true holding effort,
+over the truth's RMS, means removed.
 
     python bench/calibration.py [--quick] [--out bench/results/DIR]
 
@@ -30,40 +34,55 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import fit_real  # noqa: E402
-from baselines import moteus_style, odrive_style  # noqa: E402
+from baselines import ODRIVE_BENCH_THRESHOLDS, ODRIVE_DEFAULT_THRESHOLDS, moteus_style, odrive_style  # noqa: E402
 
 from mavcal.calibrate import CalibrateSettings, calibrate  # noqa: E402
 from mavcal.collect import HoldSettings, collect  # noqa: E402
 from mavcal.device import CompensationTable, open_device  # noqa: E402
+from mavcal.model import CoggingModel  # noqa: E402
 from mavcal.profiles import load_profile, shipped_profiles  # noqa: E402
 from mavcal.recording import read_recording  # noqa: E402
 from mavcal.table import load_table  # noqa: E402
 from mavcal.verify import VerifySettings, verify_table  # noqa: E402
 
-METHODS = ("mavcal", "odrive-0.5-style", "moteus-style", "raw-hold-both")
+METHODS = ("mavcal", "odrive-0.5-style 5/5", "odrive-0.5-style 1/1 (defaults)", "moteus-style", "raw-hold-both")
+GRID = 2 * math.pi * np.arange(8192) / 8192
 
 
-def _device_time(device) -> float:
-    return float(device.read_state()["time_s"])
+def _relative_error(values: np.ndarray, truth: np.ndarray) -> float:
+    """RMS(values - truth) / RMS(truth), each mean-removed."""
+    truth = truth - truth.mean()
+    return float(np.std(values - values.mean() - truth) / np.std(truth))
 
 
 def run_mavcal(url, profile, workdir):
     with open_device(url) as device:
-        summary = calibrate(device, profile, workdir, CalibrateSettings(verify=False, report=False))
+        summary = calibrate(device, profile, workdir, CalibrateSettings(report=False))
+        truth = device.motor.truth.holding_effort_in_encoder_frame(GRID)
     table = load_table(Path(workdir) / "table.json")
-    return table.to_compensation_table("A"), summary.collect["device_time_s"], int(table.stored.nbytes)
+    model = CoggingModel.load(Path(workdir) / "model.json")
+    return {"table": table.to_compensation_table("A"), "collect_s": summary.device_time["collect_s"],
+            "verify_s": summary.device_time["verify_s"], "bytes": int(table.stored.nbytes),
+            "error": _relative_error(model.evaluate(GRID), truth),
+            "own_reduction": summary.verify.reduction_rms_percent}
 
 
-def run_odrive(url, profile, workdir):
-    with open_device(url) as device:
-        result = odrive_style(device)
-    return result.table, result.device_time_s, result.table_bytes
+def _baseline(result, device):
+    truth = device.motor.truth.holding_effort_in_encoder_frame(GRID)
+    return {"table": result.table, "collect_s": result.device_time_s, "verify_s": 0.0, "bytes": result.table_bytes,
+            "error": _relative_error(result.table.evaluate(GRID), truth), "own_reduction": None}
+
+
+def run_odrive(thresholds):
+    def run(url, profile, workdir):
+        with open_device(url) as device:
+            return _baseline(odrive_style(device, *thresholds), device)
+    return run
 
 
 def run_moteus(url, profile, workdir):
     with open_device(url) as device:
-        result = moteus_style(device, profile.motor.poles)
-    return result.table, result.device_time_s, result.table_bytes
+        return _baseline(moteus_style(device, profile.motor.poles), device)
 
 
 def run_raw_hold(url, profile, workdir):
@@ -72,24 +91,28 @@ def run_raw_hold(url, profile, workdir):
     path = Path(workdir) / "raw-hold.mcap"
     with open_device(url) as device:
         summary = collect(device, profile, settings, path)
+        truth = device.motor.truth.holding_effort_in_encoder_frame(GRID)
     pairs = read_recording(path).forward_backward()
     angle = np.mod(pairs["angle_rad"].to_numpy(), 2 * math.pi)
     effort = pairs["effort_mean"].to_numpy() - pairs["effort_mean"].mean()
     order = np.argsort(angle)
     grid = 2 * math.pi * np.arange(settings.points) / settings.points
-    values = np.interp(grid, angle[order], effort[order], period=2 * math.pi)
-    return CompensationTable(values, "A"), summary.device_time_s, settings.points * 4
+    table = CompensationTable(np.interp(grid, angle[order], effort[order], period=2 * math.pi), "A")
+    return {"table": table, "collect_s": summary.device_time_s, "verify_s": 0.0, "bytes": settings.points * 4,
+            "error": _relative_error(table.evaluate(GRID), truth), "own_reduction": None}
 
 
-RUNNERS = {"mavcal": run_mavcal, "odrive-0.5-style": run_odrive, "moteus-style": run_moteus,
+RUNNERS = {"mavcal": run_mavcal, "odrive-0.5-style 5/5": run_odrive(ODRIVE_BENCH_THRESHOLDS),
+           "odrive-0.5-style 1/1 (defaults)": run_odrive(ODRIVE_DEFAULT_THRESHOLDS), "moteus-style": run_moteus,
            "raw-hold-both": run_raw_hold}
 
 
 def measure(url, profile, table, points, workdir):
-    """mavcal's verification procedure on a fresh instance of the same unit."""
+    """mavcal's thorough verification procedure on a fresh instance of the same unit."""
+    settings = VerifySettings(thorough=True, points=points, sweep=False)
     with open_device(url) as device:
-        result = verify_table(device, profile, table, VerifySettings(points=points, sweep=False), workdir)
-    h = result.hold
+        result = verify_table(device, profile, table, settings, workdir)
+    h = result.ripple
     return h["rms_on"] / h["rms_off"], h["p2p_on"] / h["p2p_off"], h["noise_floor"] / h["rms_off"]
 
 
@@ -103,40 +126,50 @@ def main() -> None:
     points = 61 if args.quick else 127
     rows = []
     started = time.monotonic()
-    print("| profile | unit | method | device s | table bytes | residual RMS ratio | residual p2p ratio | noise floor / RMS off |")
-    print("|---|---:|---|---:|---:|---:|---:|---:|")
+    print("| profile | unit | method | collect s | verify s | total device s | table bytes | verified RMS reduction "
+          "| residual p2p ratio | error vs truth | own verify reduction | noise floor / RMS off |")
+    print("|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for name in shipped_profiles():
         profile = load_profile(name)
         for unit in range(units):
             url = f"sim://{name}?unit={unit}&seed={100 + unit}"
             for method in METHODS:
                 with tempfile.TemporaryDirectory() as workdir:
-                    table, device_s, nbytes = RUNNERS[method](url, profile, workdir)
-                    rms, p2p, floor = measure(url, profile, table, points, workdir)
-                row = {"profile": name, "unit": unit, "method": method, "device_s": device_s,
-                       "table_bytes": nbytes, "rms_ratio": rms, "p2p_ratio": p2p, "floor_ratio": floor}
+                    run = RUNNERS[method](url, profile, workdir)
+                    rms, p2p, floor = measure(url, profile, run.pop("table"), points, workdir)
+                row = {"profile": name, "unit": unit, "method": method, **run,
+                       "device_s": run["collect_s"] + run["verify_s"], "reduction": 100 * (1 - rms),
+                       "rms_ratio": rms, "p2p_ratio": p2p, "floor_ratio": floor}
                 rows.append(row)
-                print(f"| {name} | {unit} | {method} | {device_s:.1f} | {nbytes} | {rms:.3f} | {p2p:.3f} | {floor:.3f} |",
-                      flush=True)
-    print("\nMedian over units, per profile and method:\n")
-    print("| profile | method | device s | table bytes | residual RMS ratio | residual p2p ratio |")
+                own = "" if row["own_reduction"] is None else f"{row['own_reduction']:.1f} %"
+                print(f"| {name} | {unit} | {method} | {row['collect_s']:.1f} | {row['verify_s']:.1f} | "
+                      f"{row['device_s']:.1f} | {row['bytes']} | {row['reduction']:.1f} % | {p2p:.3f} | "
+                      f"{100 * row['error']:.2f} % | {own} | {floor:.3f} |", flush=True)
+    print("\nMedian over units, per profile and method (worst unit in brackets):\n")
+    print("| profile | method | total device s | table bytes | verified RMS reduction | error vs truth |")
     print("|---|---|---:|---:|---:|---:|")
     summary = []
     for name in shipped_profiles():
         for method in METHODS:
             sel = [r for r in rows if r["profile"] == name and r["method"] == method]
-            med = {k: statistics.median(r[k] for r in sel) for k in ("device_s", "table_bytes", "rms_ratio", "p2p_ratio")}
-            summary.append({"profile": name, "method": method, **med})
-            print(f"| {name} | {method} | {med['device_s']:.1f} | {med['table_bytes']:.0f} | {med['rms_ratio']:.3f} | "
-                  f"{med['p2p_ratio']:.3f} |")
+            med = {k: statistics.median(r[k] for r in sel) for k in ("device_s", "bytes", "reduction", "error",
+                                                                     "rms_ratio", "p2p_ratio")}
+            worst = {"device_s": max(r["device_s"] for r in sel), "reduction": min(r["reduction"] for r in sel),
+                     "error": max(r["error"] for r in sel)}
+            summary.append({"profile": name, "method": method, **med, "worst": worst})
+            print(f"| {name} | {method} | {med['device_s']:.1f} ({worst['device_s']:.1f}) | {med['bytes']:.0f} | "
+                  f"{med['reduction']:.1f} % ({worst['reduction']:.1f} %) | {100 * med['error']:.2f} % "
+                  f"({100 * worst['error']:.2f} %) |")
     print("\nSummary per method (median over every unit of every profile):\n")
     for method in METHODS:
         sel = [r for r in rows if r["method"] == method]
-        print(f"- {method}: residual RMS ratio {statistics.median(r['rms_ratio'] for r in sel):.3f}, "
+        print(f"- {method}: verified RMS reduction {statistics.median(r['reduction'] for r in sel):.1f} %, "
               f"p2p ratio {statistics.median(r['p2p_ratio'] for r in sel):.3f}, "
-              f"device time {statistics.median(r['device_s'] for r in sel):.1f} s, "
-              f"table {statistics.median(r['table_bytes'] for r in sel):.0f} bytes")
-    print(f"\nwall time {time.monotonic() - started:.0f} s; {units} unit(s) per profile; verification {points} points x 2 directions")
+              f"device time {statistics.median(r['device_s'] for r in sel):.1f} s (collect + own verification), "
+              f"error vs truth {100 * statistics.median(r['error'] for r in sel):.2f} %, "
+              f"table {statistics.median(r['bytes'] for r in sel):.0f} bytes")
+    print(f"\nwall time {time.monotonic() - started:.0f} s; {units} unit(s) per profile; judged by the thorough "
+          f"verification, {points} points x 2 directions")
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
         with open(args.out / "results.csv", "w", newline="") as handle:

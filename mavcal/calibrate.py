@@ -16,7 +16,7 @@ from typing import Any
 from .analysis.fit import analyze
 from .analysis.sweep import MotorConstants
 from .collect import HoldSettings, SweepSettings, collect
-from .collect.settings import calibration_sweep_speed, known_gains, velocity_bandwidth_rad_s
+from .collect.settings import CALIBRATION_RUNUP_S, calibration_sweep_speed, known_gains, velocity_bandwidth_rad_s
 from .device import Device
 from .device.base import Gains
 from .export import write_table
@@ -96,6 +96,7 @@ def collect_settings(profile: Profile, settings: CalibrateSettings,
     overrides = dict(settings.collect_overrides)
     if settings.method == "sweep":
         overrides.setdefault("speed_rad_s", calibration_sweep_speed(profile, gains))
+        overrides.setdefault("runup_s", CALIBRATION_RUNUP_S)
         return SweepSettings.for_profile(profile, gains=gains, until_converged=settings.until_converged, **overrides)
     return HoldSettings.for_profile(profile, until_converged=settings.until_converged, **overrides)
 

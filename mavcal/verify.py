@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from .collect import HoldSettings, SweepSettings, collect
-from .collect.settings import calibration_sweep_speed, known_gains
+from .collect.settings import CALIBRATION_RUNUP_S, calibration_sweep_speed, known_gains
 from .device import Capability, CompensationTable, Device
 from .errors import ExitCode, MavcalError
 from .fileio import atomic_write
@@ -180,7 +180,8 @@ def _short(device: Device, profile: Profile, settings: VerifySettings, workdir: 
         speed = float(reference.metadata["method"]["speed_rad_s"])
     else:
         speed = settings.sweep_speed_rad_s or calibration_sweep_speed(profile, known_gains(device))
-    sweep_settings = SweepSettings.for_profile(profile, speed_rad_s=speed, directions="fwd", revolutions=1)
+    sweep_settings = SweepSettings.for_profile(profile, speed_rad_s=speed, directions="fwd", revolutions=1,
+                                               runup_s=CALIBRATION_RUNUP_S)
     device_time = 0.0
     measured = {}
     if reference is not None:

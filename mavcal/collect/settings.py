@@ -41,6 +41,10 @@ NOISE_BUDGET = 0.005
 # which with the verification keeps a calibration inside 40 s (the correction's error at
 # this speed is the fit's floor on the stiffest profile, joint24n22p: 1.8-1.9 % at 0.25-0.5).
 MIN_CALIBRATION_SPEED_RAD_S = 0.5
+# Run-up [s] of calibration and verification sweeps: six time constants of the slowest shipped
+# position loop (pos_gain 40/s: 25 ms), so the turnaround transient is below 0.3 % when the
+# measured window starts (the general default, 0.3 s, is generous for unknown tunings).
+CALIBRATION_RUNUP_S = 0.15
 
 
 @dataclass(frozen=True)

@@ -213,3 +213,9 @@ class SimMotor:
     @property
     def true_velocity_rad_s(self) -> float:
         return float(self._state[k.S_OMEGA])
+
+    @property
+    def velocity_integrator(self) -> float:
+        """The velocity loop's integrator [effort unit] now: what ODrive's anticogging
+        calibration records (``vel_integrator_torque``); the benchmark's ODrive-style baseline reads it."""
+        return float(self._state[k.S_VEL_INT])
