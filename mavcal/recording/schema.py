@@ -130,19 +130,6 @@ def _object_schema(title: str, fields: dict[str, tuple[str, str]]) -> dict:
     }
 
 
-def _samples_schema() -> dict:
-    """Format 1's JSON schema of a sample block (kept to document what old files hold)."""
-    columns = {
-        name: {"type": "array", "items": {"type": "number"}, "description": unit} for name, unit in SAMPLE_UNITS.items()
-    }
-    return {
-        "title": "mavcal.SampleBlock",
-        "description": "consecutive raw samples as column arrays, all of length count",
-        "type": "object",
-        "properties": {"count": {"type": "integer"}, **columns},
-    }
-
-
 def columns_schema() -> dict:
     """The declared layout of a binary sample block (format 2): a little-endian uint32
     ``count``, then each column's ``count`` values back to back, in this order and dtype."""
