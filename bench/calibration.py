@@ -180,6 +180,7 @@ def main() -> None:
             {"date": datetime.date.today().isoformat(), "units": units, "verify_points": points,
              "rows": rows, "medians": summary}, indent=2) + "\n")
     print("\nMeasured data from other people's motors (fit only; bench/fit_real.py):\n")
+    sys.argv = sys.argv[:1]  # fit_real parses its own (optional) arguments
     fit_real.main()
 
 

@@ -241,7 +241,9 @@ def test_collect_leaves_compensation_alone_and_accepts_few_points(tmp_path):
 def test_until_converged_stops_early_and_reports_device_time(tmp_path):
     profile = load_profile("drone1306")
     with open_device("sim://drone1306?seed=1") as device:
-        settings = SweepSettings.for_profile(profile, gains=device.gains(), speed_rad_s=1.0, until_converged=True)
+        # a noise budget no pass meets: the change between passes stops it
+        settings = SweepSettings.for_profile(profile, gains=device.gains(), speed_rad_s=1.0, until_converged=True,
+                                             noise_budget=1e-4)
         summary = collect(device, profile, settings, tmp_path / "c.mcap")
     assert summary.converged is True and summary.complete
     assert summary.finished == 4 < 2 * settings.revolutions  # two passes of the four allowed

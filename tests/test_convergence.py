@@ -7,6 +7,7 @@ import pytest
 
 from mavcal.collect import SweepSettings, collect
 from mavcal.collect.convergence import HarmonicConvergence
+from mavcal.collect.settings import NOISE_BUDGET
 from mavcal.device import open_device
 from mavcal.profiles import load_profile
 
@@ -52,7 +53,7 @@ def test_sweep_stops_after_one_pass_when_the_noise_is_within_budget(tmp_path):
         strict = SweepSettings.for_profile(profile, speed_rad_s=1.5, until_converged=True, noise_budget=1e-4,
                                            tolerance=1e-6, revolutions=2)
         full = collect(device, profile, strict, tmp_path / "b.mcap")
-    assert quick.converged and quick.finished == 2 and quick.standard_errors[0] < 0.005
+    assert quick.converged and quick.finished == 2 and quick.standard_errors[0] < NOISE_BUDGET
     assert quick.convergence == [None]
     assert full.finished == 4 and not full.converged
     assert full.standard_errors[1] < full.standard_errors[0]

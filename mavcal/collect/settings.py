@@ -35,8 +35,11 @@ SWEEP_INERTIAL_ERROR = 0.01
 CORRECTED_INERTIAL_SHARE = 0.06
 REFERENCE_CPR = 16384
 # Noise part of the error budget: a pass's estimate is good enough when its standard error
-# (from the in-pass residual) is below this fraction of the estimated cogging RMS.
-NOISE_BUDGET = 0.005
+# (from the in-pass residual) is below this fraction of the estimated cogging RMS. Half the
+# 1.5 % model-error budget: in quadrature with a dynamics error of 1.3 % it stays within it.
+# Measured: a second pass on drone1306 (standard error 0.6 % after one) or joint24n22p
+# (0.5-0.6 %) leaves the model error where it was (1.2-1.5 %, 1.9 %): it is not noise.
+NOISE_BUDGET = 0.0075
 # ... and never slower than this [rad/s]: one pass each way then takes 26 s of device time,
 # which with the verification keeps a calibration inside 40 s (the correction's error at
 # this speed is the fit's floor on the stiffest profile, joint24n22p: 1.8-1.9 % at 0.25-0.5).

@@ -49,7 +49,7 @@ COMMON_FLAGS = {"method": "--method", "directions": "--directions", "until_conve
 @click.option("--revolutions", type=int, default=None, help="Sweep: passes of one revolution each way [1; at most 4 with --until-converged].")
 @click.option("--runup", type=float, default=None, help="Sweep: seconds at speed before and after each revolution [0.3].")
 @click.option("--until-converged/--no-until-converged", default=False, show_default=True,
-              help="Stop once the harmonic estimate's in-pass standard error is within 0.5 % (sweeps: often "
+              help="Stop once the harmonic estimate's in-pass standard error is within 0.75 % (sweeps: often "
                    "after one pass) or it changes less than --tolerance between passes.")
 @click.option("--tolerance", type=float, default=None, help="Relative change that counts as converged [0.02].")
 @click.option("--max-order", type=int, default=None, help="Highest cogging order to resolve [the profile's highest].")
