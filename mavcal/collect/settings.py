@@ -37,8 +37,9 @@ REFERENCE_CPR = 16384
 # Noise part of the error budget: a pass's estimate is good enough when its standard error
 # (from the in-pass residual) is below this fraction of the estimated cogging RMS. Half the
 # 1.5 % model-error budget: in quadrature with a dynamics error of 1.3 % it stays within it.
-# Measured: a second pass on drone1306 (standard error 0.6 % after one) or joint24n22p
-# (0.5-0.6 %) leaves the model error where it was (1.2-1.5 %, 1.9 %): it is not noise.
+# Measured (bench/results/2026-12-15): one pass is as good as two on drone1306 (standard
+# error 0.6 %; model error 1.2-1.5 % either way); on joint24n22p unit 1 (0.57 %) the model
+# is 3.0 % off after one pass against 1.9 % after two, a gap the noise does not explain.
 NOISE_BUDGET = 0.0075
 # ... and never slower than this [rad/s]: one pass each way then takes 26 s of device time,
 # which with the verification keeps a calibration inside 40 s (the correction's error at
