@@ -104,7 +104,8 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     if not physics and max_order > samp.resolvable_order:
         points.notes.append(f"orders above {samp.resolvable_order} cannot be resolved with "
                             f"{samp.n_distinct} distinct angles: searched up to {samp.resolvable_order}")
-    model.quality = json_ready(quality.figures(points, samp, selection, model, curve, _reference(profile, points.effort_unit)))
+    reference = quality.rated_effort(profile, points.effort_unit)
+    model.quality = json_ready(quality.figures(points, samp, selection, model, curve, reference))
     model.quality["max_order"] = max_order
     model.warnings = quality.warnings_for(points, samp, selection, model.quality,
                                           profile.motor.magnet_temp_coeff_per_k if profile else None)
@@ -166,16 +167,6 @@ def _friction_section(points: Points, selection: Selection, curve: FrictionCurve
     if points.sweep:
         section["sweep_correction"] = points.sweep
     return section
-
-
-def _reference(profile: Profile | None, effort_unit: str) -> quality.Reference:
-    if profile is None:
-        return quality.Reference(None, "no profile: rated effort unknown")
-    if effort_unit == "A":
-        return quality.Reference(profile.limits.current_a, "profile current limit")
-    if effort_unit == "Nm":
-        return quality.Reference(profile.limits.current_a * profile.motor.kt_nm_per_a, "profile current limit x Kt")
-    return quality.Reference(None, f"rated effort in {effort_unit} unknown")
 
 
 def _provenance(waveforms: list[Waveform], profile: Profile | None, slots, poles, max_order) -> dict:

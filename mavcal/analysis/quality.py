@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model import CoggingModel
+from ..profiles import Profile
 from .friction import FrictionCurve
 from .points import Points
 from .selection import Selection, residual
@@ -35,6 +36,18 @@ class Reference:
 
     effort: float | None
     what: str
+
+
+def rated_effort(profile: Profile | None, effort_unit: str) -> Reference:
+    """The torque ripple ratio's reference: the profile's current limit, in ``effort_unit``
+    (A as it is, Nm through Kt); unknown without a profile or for other units (duty)."""
+    if profile is None:
+        return Reference(None, "no profile: rated effort unknown")
+    if effort_unit == "A":
+        return Reference(profile.limits.current_a, "profile current limit")
+    if effort_unit == "Nm":
+        return Reference(profile.limits.current_a * profile.motor.kt_nm_per_a, "profile current limit x Kt")
+    return Reference(None, f"rated effort in {effort_unit} unknown")
 
 
 def _rms(x: np.ndarray, w: np.ndarray | None = None) -> float:

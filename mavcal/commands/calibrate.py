@@ -2,20 +2,28 @@
 
 from __future__ import annotations
 
+import functools
 import sys
+from pathlib import Path
 
 import click
 
-from ..calibrate import FORMATS, CalibrateSettings, calibrate
-from ..device import open_device
+from ..calibrate import FORMATS, CalibrateSettings
 from ..progress import make_progress
 from ..verify import DEFAULT_POINTS, VerificationFailed, VerifySettings
-from .options import profile_for_device
+from .options import db_option, profile_for_device, store_url, tag_option
+
+DEFAULT_DEVICE = "sim://gbm2804"
 
 
 @click.command(name="calibrate")
-@click.option("--device", "device_url", default="sim://gbm2804", show_default=True,
-              help="Device URL (the default is the built-in simulator of a 12N14P gimbal motor).")
+@click.option("--device", "device_urls", multiple=True,
+              help=f"Device URL (repeat for several units; default {DEFAULT_DEVICE}, the built-in simulator of "
+                   "a 12N14P gimbal motor).")
+@click.option("--devices", "devices_file", type=click.Path(dir_okay=False),
+              help="File listing devices, one 'URL [key=value ...]' per line; each unit goes into OUTPUT/<serial>/.")
+@click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Units calibrated at once (one process each) when there are several devices.")
 @click.option("--profile", help="Motor profile (name or file); sim:// devices default to their own.")
 @click.option("-o", "--output", "outdir", default="calibration", show_default=True,
               type=click.Path(file_okay=False), help="Directory for every file the run produces.")
@@ -35,14 +43,21 @@ from .options import profile_for_device
 @click.option("--require-reduction", type=click.FloatRange(0, 100), default=80.0, show_default=True,
               help="Verification passes at this RMS ripple reduction [%].")
 @click.option("--report/--no-report", default=True, show_default=True, help="Write report.html with plots.")
+@db_option
+@tag_option
 @click.option("--quiet", is_flag=True, help="No progress display.")
-def command(device_url, profile, outdir, method, until_converged, formats, dtype, size, name, verify,
-            verify_points, require_reduction, report, quiet) -> None:
+def command(device_urls, devices_file, jobs, profile, outdir, method, until_converged, formats, dtype, size, name,
+            verify, verify_points, require_reduction, report, db, tags, quiet) -> None:
     """Calibrate a motor end to end and print a summary table.
 
     Writes OUTPUT/recording.mcap, model.json, table.h/.json/.csv/.bin, verify.json,
     report.html and summary.json. Exit 5 when verification misses --require-reduction.
+    With several devices (--device repeated, --devices FILE) each unit runs in its own process
+    into OUTPUT/<serial>/, --jobs at a time; the exit code is the first failing unit's.
     """
+    from ..fleet import calibrate_fleet, calibrate_unit, check_all_passed, read_device_list, summary_table
+    from ..store import open_store, parse_tags
+
     if size != "auto":
         try:
             size = int(size)
@@ -53,14 +68,25 @@ def command(device_url, profile, outdir, method, until_converged, formats, dtype
         size=size, dtype=dtype, name=name, verify=verify, report=report,
         verify_settings=VerifySettings(points=verify_points, require_reduction_percent=require_reduction),
     )
+    tags = parse_tags(tags)
+    units = [(url, {}) for url in device_urls] + (read_device_list(devices_file) if devices_file else [])
+    if len(units) > 1:
+        results = calibrate_fleet(units, functools.partial(profile_for_device, profile=profile), outdir, settings,
+                                  store_url(db), tags, jobs, quiet)
+        click.echo("\n".join(summary_table(results)))
+        check_all_passed(results)
+        return
+    device_url, unit_tags = units[0] if units else (DEFAULT_DEVICE, {})
     motor = profile_for_device(device_url, profile)
+    store = open_store(store_url(db))  # a bad database is reported before the motor moves
     progress = make_progress(quiet, sys.stderr)
-    with open_device(device_url) as device:
-        info = device.info()
-        try:
-            summary = calibrate(device, motor, outdir, settings, progress)
-        finally:
-            progress.close()
+    try:
+        unit = calibrate_unit(device_url, motor, Path(outdir), settings, progress, store, tags | unit_tags)
+    finally:
+        progress.close()
+        if store is not None:
+            store.close()
+    info, summary = unit.info, unit.summary
     q, c, t = summary.model.quality, summary.collect, summary.table
     unit = summary.model.effort_unit
     rows = [
