@@ -26,6 +26,7 @@ COMMANDS = {
     "verify": "verify",
     "report": "report",
     "calibrate": "calibrate",
+    "fleet": "fleet",
     "sim": "sim",
     "profiles": "profiles",
 }

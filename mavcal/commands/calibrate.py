@@ -78,14 +78,12 @@ def command(device_urls, devices_file, jobs, profile, outdir, method, until_conv
         return
     device_url, unit_tags = units[0] if units else (DEFAULT_DEVICE, {})
     motor = profile_for_device(device_url, profile)
-    store = open_store(store_url(db))  # a bad database is reported before the motor moves
     progress = make_progress(quiet, sys.stderr)
-    try:
-        unit = calibrate_unit(device_url, motor, Path(outdir), settings, progress, store, tags | unit_tags)
-    finally:
-        progress.close()
-        if store is not None:
-            store.close()
+    with open_store(store_url(db)) as store:  # a bad database is reported before the motor moves
+        try:
+            unit = calibrate_unit(device_url, motor, Path(outdir), settings, progress, store, tags | unit_tags)
+        finally:
+            progress.close()
     info, summary = unit.info, unit.summary
     q, c, t = summary.model.quality, summary.collect, summary.table
     unit = summary.model.effort_unit

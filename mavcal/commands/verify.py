@@ -19,7 +19,7 @@ from ..verify import (
     VerifySettings,
     verify_table,
 )
-from .options import profile_for_device
+from .options import db_option, profile_for_device, store_url, tag_option
 
 
 def print_verify(result: VerifyResult, echo=click.echo) -> None:
@@ -56,27 +56,38 @@ def print_verify(result: VerifyResult, echo=click.echo) -> None:
 @click.option("--keep/--restore", default=True, show_default=True,
               help="On a pass, leave the table enabled (--keep) or put the previous compensation back.")
 @click.option("--record-dir", type=click.Path(file_okay=False), help="Keep the verification recordings here.")
+@db_option
+@tag_option
 @click.option("--quiet", is_flag=True, help="No progress display.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
 def command(table_path, device_url, profile, output, points, require_reduction, sweep, sweep_speed, keep,
-            record_dir, quiet, as_json) -> None:
+            record_dir, db, tags, quiet, as_json) -> None:
     """Upload TABLE.json to the device, measure ripple with compensation off and on, report.
 
     Exit 5 when the reduction misses --require-reduction; the device's previous compensation
     is restored on failure or interruption.
     """
+    from ..analysis.quality import rated_effort
+    from ..store import RunContext, RunLog, open_store, parse_tags, verify_record
+
+    tags = parse_tags(tags)
     table = load_table(table_path)
     motor = profile_for_device(device_url, profile)
     settings = VerifySettings(points=points, require_reduction_percent=require_reduction,
                               sweep_speed_rad_s=sweep_speed, sweep=sweep, keep=keep)
     progress = make_progress(quiet or as_json, sys.stderr)
-    with tempfile.TemporaryDirectory(prefix="mavcal-verify-") as scratch:
+    # a bad database is reported before the motor moves
+    with open_store(store_url(db)) as store, tempfile.TemporaryDirectory(prefix="mavcal-verify-") as scratch:
         workdir = Path(record_dir) if record_dir else Path(scratch)
         workdir.mkdir(parents=True, exist_ok=True)
         with open_device(device_url) as device:
-            upload = table.to_compensation_table(device.info().effort_unit)
+            context = RunContext("verify", device.info(), motor.name, tags)
+            upload = table.to_compensation_table(context.info.effort_unit)
             try:
-                result = verify_table(device, motor, upload, settings, workdir, progress)
+                with RunLog(store, context) as log:
+                    result = verify_table(device, motor, upload, settings, workdir, progress)
+                    reference = rated_effort(motor, result.effort_unit).effort
+                    log.finish(verify_record(context, result, reference, str(Path(table_path).resolve())))
             finally:
                 progress.close()
     if output:

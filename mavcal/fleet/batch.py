@@ -26,9 +26,8 @@ def calibrate_fleet(units: Sequence[tuple[str, Mapping[str, str]]], profile_for,
         raise InputError(f"device listed more than once: {', '.join(repeated)}")
     jobs = [UnitJob(i, url, profile_for(url), dict(tags) | dict(unit_tags))
             for i, (url, unit_tags) in enumerate(units, 1)]
-    store = open_store(db)  # creates or upgrades the schema once, before the units race to
-    if store is not None:
-        store.close()
+    with open_store(db):  # creates or upgrades the schema once, before the units race to
+        pass
     Path(outdir).mkdir(parents=True, exist_ok=True)
     display = make_fleet_display({job.index: job.device_url for job in jobs}, quiet)
     return run_fleet(jobs, outdir, settings, db, min(parallel, len(jobs)), display)

@@ -86,13 +86,9 @@ def _unit_main(job: UnitJob, outdir: str, settings: CalibrateSettings, db: str |
         conn.send(("serial", info.serial_number))
 
     try:
-        store = open_store(db)
-        try:
+        with open_store(db) as store:
             unit = calibrate_unit(job.device_url, job.profile, Path(outdir), settings, PipeProgress(conn), store,
                                   job.tags, per_serial=True, opened=opened)
-        finally:
-            if store is not None:
-                store.close()
         r = unit.record
         result = UnitResult(**base, exit_code=r.exit_code, outcome=r.outcome,
                             reduction_rms_percent=r.reduction_rms_percent, trr_before=r.trr_before,

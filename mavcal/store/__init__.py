@@ -3,15 +3,18 @@
 SQLAlchemy Core over SQLite (default) or PostgreSQL; nothing else in mavcal talks SQL.
 """
 
+from contextlib import AbstractContextManager, nullcontext
+
 from .database import DB_ENV, Store, StoreError, StoreUnsupported, default_path, default_url, resolve_url
 from .log import RunLog
 from .records import RunContext, RunRecord, calibration_record, parse_tags, verify_record
 from .schema import MIGRATIONS, SCHEMA_VERSION, Migration, migrate, schema_version
 
 
-def open_store(db: str | None) -> Store | None:
-    """The store at ``db`` (URL or SQLite path), or None when no database was asked for."""
-    return None if db is None else Store(db)
+def open_store(db: str | None) -> AbstractContextManager[Store | None]:
+    """``with open_store(db) as store``: the store at ``db`` (URL or SQLite path), closed on
+    leaving; None when no database was asked for."""
+    return nullcontext(None) if db is None else Store(db)
 
 
 __all__ = [
