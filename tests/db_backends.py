@@ -24,6 +24,8 @@ def postgres_database():
 
     base = os.environ.get(POSTGRES_ENV)
     if not base:
+        if os.environ.get("CI"):
+            pytest.fail(f"{POSTGRES_ENV} is not set in CI: .ci/run must start PostgreSQL")
         pytest.skip(NO_POSTGRES)
     admin_url = make_url(base).set(drivername="postgresql+psycopg")
     name = f"mavcal_test_{uuid.uuid4().hex[:12]}"
