@@ -158,6 +158,8 @@ def run_fleet(jobs: Sequence[UnitJob], outdir: str | Path, settings: CalibrateSe
             if unit.process.is_alive():
                 unit.process.kill()
                 unit.process.join()
+            if unit.open:
+                _drain(unit, display)  # each unit's last word: "terminated (disarmed)"
             unit.conn.close()
         display.close()
     return [results[job.index] for job in jobs]
