@@ -7,6 +7,7 @@ no HTML report is rendered per unit.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import signal
@@ -222,3 +223,36 @@ def test_the_report_takes_each_units_latest_calibration():
     assert doc["fit"]["slope"] == pytest.approx((0.05 * 0.015 + 0.10 * 0.030) / (0.05**2 + 0.10**2))
     assert doc["yield"] == {"passed": 2, "units": 3, "percent": pytest.approx(200 / 3)}
     assert doc["x"] == {"tag": "price", "values": {"A": 10.0}, "missing": ["B", "C"]}
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_the_combined_display_one_line_per_unit_on_a_terminal_prefixed_lines_elsewhere():
+    from mavcal.fleet import UnitResult, make_fleet_display
+
+    done = UnitResult(1, "sim://a", 0, "pass", serial="S-1", reduction_rms_percent=97.0)
+    events = [(1, "start"), (2, "start"), (1, "serial", "S-1"), (1, "begin", "sweep fwd pass 1/4", 10),
+              (2, "begin", "sweep fwd pass 1/4", 10), (1, "advance", 4, "effort +0.01 A"),
+              (2, "end", "100 samples"), (1, "result", done)]
+    terminal = _Terminal()
+    display = make_fleet_display({1: "sim://a", 2: "sim://b"}, stream=terminal)
+    for event in events:
+        display.event(*event)
+    frames = terminal.getvalue().split("\x1b[F\x1b[F")  # each redraw moves up over the two unit lines
+    assert len(frames) == len(events)
+    last = frames[-1].replace("\r\x1b[K", "").splitlines()
+    assert last == ["#1 S-1      PASS, 97.0 % of the RMS ripple removed", "#2 sim://b  100 samples"]
+    assert "#1 S-1      sweep fwd pass 1/4 4/10 effort +0.01 A" in frames[-3]
+
+    log = io.StringIO()
+    display = make_fleet_display({1: "sim://a", 2: "sim://b"}, stream=log)
+    for event in events:
+        display.event(*event)
+    assert log.getvalue().splitlines() == ["#2 sim://b: sweep fwd pass 1/4: 100 samples",
+                                           "#1 S-1: PASS, 97.0 % of the RMS ripple removed"]
+    quiet = make_fleet_display({1: "sim://a"}, quiet=True, stream=log)
+    quiet.event(1, "note", "x")
+    assert log.getvalue().count("\n") == 2

@@ -12,7 +12,7 @@ import time
 from datetime import datetime, timedelta, timezone
 
 import pytest
-from sqlalchemy import Column, Integer, text
+from sqlalchemy import text
 
 from mavcal.store import MIGRATIONS, SCHEMA_VERSION, Migration, RunRecord, Store, StoreError, migrate, schema_version
 
@@ -147,7 +147,6 @@ def test_an_old_database_upgrades_and_a_newer_one_is_refused(db_url):
             assert conn.execute(text("SELECT serial, bay FROM runs")).all() == [("U1", None)]  # rows kept
     with pytest.raises(StoreError, match=f"schema version {SCHEMA_VERSION + 1} is newer"):
         Store(db_url)
-    assert Column("bay", Integer) is not None
 
 
 def test_a_bare_path_is_an_sqlite_file(tmp_path):
