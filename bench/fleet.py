@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -22,7 +23,8 @@ from pathlib import Path
 
 
 def run(units: int, jobs: int, profile: str, workdir: Path) -> tuple[float, dict]:
-    """Wall seconds of one fleet calibration, and its fleet report document."""
+    """Wall seconds of one fleet calibration, and its fleet.json document plus each unit's
+    own wall time (``unit_wall_s``, from the database rows)."""
     db = f"sqlite:///{workdir / 'results.sqlite'}"
     devices = [a for k in range(1, units + 1) for a in ("--device", f"sim://{profile}?unit={k}&seed={k}")]
     started = time.perf_counter()
@@ -31,7 +33,9 @@ def run(units: int, jobs: int, profile: str, workdir: Path) -> tuple[float, dict
     wall = time.perf_counter() - started
     report = subprocess.run([sys.executable, "-m", "mavcal.cli", "fleet", "report", "--db", db, "--json", "-"],
                             check=True, capture_output=True, text=True)
-    return wall, json.loads(report.stdout)
+    runs = subprocess.run([sys.executable, "-m", "mavcal.cli", "fleet", "list", "--db", db, "--json"],
+                          check=True, capture_output=True, text=True)
+    return wall, json.loads(report.stdout) | {"unit_wall_s": [r["wall_s"] for r in json.loads(runs.stdout)]}
 
 
 def main() -> None:
@@ -42,21 +46,23 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=1)
     args = parser.parse_args()
     walls: dict[int, list[float]] = {args.jobs: [], 1: []}
+    unit_walls: dict[int, list[float]] = {args.jobs: [], 1: []}
     doc = None
     loads = [os.getloadavg()[0]]
-    for _ in range(args.repeats):
-        for jobs in (args.jobs, 1):
+    for repeat in range(args.repeats):
+        for jobs in ((args.jobs, 1) if repeat % 2 == 0 else (1, args.jobs)):  # alternate who goes first
             with tempfile.TemporaryDirectory(prefix="mavcal-bench-fleet-") as tmp:
                 wall, doc = run(args.units, jobs, args.profile, Path(tmp))
             walls[jobs].append(wall)
+            unit_walls[jobs] += doc["unit_wall_s"]
             loads.append(os.getloadavg()[0])
     best = {jobs: min(w) for jobs, w in walls.items()}
     print(f"{args.units} x sim://{args.profile} (full default calibration each: collect, fit, export, verify, report), "
           f"{os.cpu_count()} cores, load average (1 min) {min(loads):.1f}-{max(loads):.1f} during the run\n")
-    print("| jobs | wall [s] (best of runs) | per unit [s] | runs |")
-    print("|---:|---:|---:|---|")
+    print("| jobs | wall [s] (best of runs) | wall per unit [s] | one unit's own wall, median [s] | runs [s] |")
+    print("|---:|---:|---:|---:|---|")
     for jobs in (1, args.jobs):
-        print(f"| {jobs} | {best[jobs]:.1f} | {best[jobs] / args.units:.1f} | "
+        print(f"| {jobs} | {best[jobs]:.1f} | {best[jobs] / args.units:.1f} | {statistics.median(unit_walls[jobs]):.1f} | "
               f"{', '.join(f'{w:.1f}' for w in walls[jobs])} |")
     print(f"\nspeed-up --jobs {args.jobs} vs --jobs 1: {best[1] / best[args.jobs]:.2f}x")
     fit, y = doc["fit"], doc["yield"]

@@ -183,3 +183,14 @@ def test_a_malformed_tag_is_refused(run_cli, tmp_path, tag, message):
     result = run_cli("calibrate", "--device", "sim://gbm2804", "-o", tmp_path / "cal", "--tag", tag)
     assert result.exit_code == 2 and message in result.output
     assert not (tmp_path / "cal").exists()
+
+
+def test_without_a_url_the_default_file_or_mavcal_db_is_used(run_cli, tmp_path, monkeypatch):
+    monkeypatch.delenv("MAVCAL_DB", raising=False)
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
+    with Store(str(tmp_path / "data" / "mavcal" / "results.sqlite")) as store:
+        store.record(run("D1"))
+    assert "D1" in run_cli("fleet", "list").output  # $XDG_DATA_HOME/mavcal/results.sqlite
+    monkeypatch.setenv("MAVCAL_DB", f"sqlite:///{tmp_path / 'station.sqlite'}")
+    assert run_cli("fleet", "list").output.strip() == "no runs recorded match"
+    assert (tmp_path / "station.sqlite").is_file()
