@@ -57,6 +57,9 @@ def test_a_run_reads_back_as_written_and_filters_select(db_url):
         assert serials(since=T0 + timedelta(minutes=10), until=T0 + timedelta(minutes=30)) == [("A2", "calibrate"),
                                                                                               ("B1", "calibrate")]
         assert store.runs(serial="B1")[0].error == "device fault: overcurrent"
+        paris = timezone(timedelta(hours=1))  # 09:10 in Paris is 08:10 UTC
+        assert serials(since=datetime(2026, 12, 15, 9, 10, tzinfo=paris), kind="calibrate") == [("A2", "calibrate"),
+                                                                                                ("B1", "calibrate")]
 
 
 def _writer(url: str, worker: int, rows: int, barrier) -> None:

@@ -10,7 +10,7 @@ writers queue instead of failing.
 from __future__ import annotations
 
 import os
-from datetime import datetime
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Mapping
 
@@ -137,10 +137,10 @@ class Store:
             conditions.append(runs.c.kind == kind)
         if profile is not None:
             conditions.append(runs.c.profile == profile)
-        if since is not None:
-            conditions.append(runs.c.started_at >= since)
+        if since is not None:  # times are stored in UTC (SQLite keeps no offset): compare in UTC
+            conditions.append(runs.c.started_at >= since.astimezone(timezone.utc))
         if until is not None:
-            conditions.append(runs.c.started_at < until)
+            conditions.append(runs.c.started_at < until.astimezone(timezone.utc))
         for key, value in (tags or {}).items():
             conditions.append(exists().where(and_(run_tags.c.run == runs.c.id, run_tags.c.key == key,
                                                   run_tags.c.value == value)))

@@ -85,6 +85,8 @@ class RunRecord:
         """The ``runs`` columns."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "tags"}
         out["orders"] = None if self.orders is None else json.dumps(list(self.orders))
+        for name in ("started_at", "finished_at"):
+            out[name] = out[name].astimezone(timezone.utc)
         return out
 
     @classmethod
