@@ -294,3 +294,19 @@ def test_repeated_measurements_give_the_noise_floor_and_keep_dense_small_orders(
         assert low <= model.quality["remaining_ripple_rms_predicted"] <= high
 
 
+
+
+def test_angles_that_round_to_a_full_turn_are_one_angle_and_the_grid_keeps_no_empty_cell():
+    """A map whose last angle rounds to 2*pi (the same angle as 0) and that misses one grid point:
+    the sampling sees the gap, and the fit neither fails nor invents a value there."""
+    n = 512
+    angle = np.arange(n) * 2 * math.pi / n
+    angle = np.delete(angle, 300)
+    angle = np.append(angle, 2 * math.pi - 1e-13)  # 0 again, after rounding
+    rng = np.random.default_rng(5)
+    effort = cogging(angle) + rng.normal(0, 0.0005, angle.size)
+    w = Waveform(angle_rad=angle, direction=np.ones(angle.size, dtype=np.int8), effort=effort, effort_unit="A",
+                 kind="hold", source="gap")
+    result = analyze([w], slots=12, poles=14)
+    assert result.sampling.n_distinct == n - 1 and result.sampling.uniform_points is None
+    assert relative_error(result.model) < 0.05

@@ -116,7 +116,8 @@ def cell_grid(angle_rad: np.ndarray, values: np.ndarray, direction: np.ndarray, 
         n = sampling.uniform_points
         start = float(theta.min())
         index = np.round((theta - start) / (2 * math.pi / n)).astype(np.int64) % n
-        return _grid(index, values, direction, n, start, binned=False)
+        if np.bincount(index, minlength=n).min() > 0:
+            return _grid(index, values, direction, n, start, binned=False)
     size = 1 << max(0, int(math.floor(math.log2(max(1, sampling.n_distinct // 2)))))
     size = min(size, 1 << math.ceil(math.log2(max(MIN_CELLS, 8 * max_order))))
     while size >= MIN_CELLS:

@@ -35,7 +35,9 @@ class Sampling:
 
 def sampling(angle_rad: np.ndarray) -> Sampling:
     """Describe how ``angle_rad`` (any turns) samples a revolution."""
-    theta = np.unique(np.round(wrap_angle(angle_rad), 12))
+    wrapped = wrap_angle(angle_rad)
+    wrapped = np.where(wrapped > 2 * math.pi - 5e-13, wrapped - 2 * math.pi, wrapped)  # a full turn is 0
+    theta = np.unique(np.round(wrapped, 12))
     n = theta.size
     if n < 2:
         return Sampling(n, None, 2 * math.pi, 0, 0.0, ())
