@@ -326,8 +326,8 @@ def build_cases(root: Path, mounts: dict[str, Path | None]) -> list[Case]:
 
     rec_case("null effort_mean in a hold", null_effort, 0)
     rec_case("null effort_mean in a hold", null_effort, 0, "inspect", text="without a measured effort")
-    rec_case("recording_format 2", version(2), 2)
-    rec_case("recording_format 2", version(2), 2, "inspect")
+    rec_case("recording_format 99", version(99), 2)
+    rec_case("recording_format 99", version(99), 2, "inspect")
     rec_case("recording_format missing", version(None), 2)
     rec_case("one flipped byte", flipped, 2)
     rec_case("one flipped byte", flipped, 0, "inspect", text="CORRUPT")

@@ -266,14 +266,14 @@ def test_null_effort_mean_in_a_hold_is_skipped_and_counted(tmp_path, run_cli, ho
 
 
 def test_unknown_recording_format_is_refused(tmp_path, run_cli, hold_recording):
-    def version_2(meta):
-        meta["mavcal"]["recording_format"] = 2
+    def version_99(meta):
+        meta["mavcal"]["recording_format"] = 99
         return meta
 
-    path = _rewrite(hold_recording, tmp_path / "v2.mcap", metadata=version_2)
+    path = _rewrite(hold_recording, tmp_path / "v99.mcap", metadata=version_99)
     for args in (("fit", path, "-o", tmp_path / "m.json"), ("inspect", path)):
         result = run_cli(*args)
-        assert result.exit_code == 2 and "recording format 2 is not supported" in _error_line(result)
+        assert result.exit_code == 2 and "recording format 99 is not supported" in _error_line(result)
 
 
 def test_inspect_tells_a_flipped_byte_from_a_cut_file(tmp_path, run_cli, hold_recording):

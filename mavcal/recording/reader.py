@@ -9,13 +9,24 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from mcap.records import Channel, Chunk, DataEnd, Footer, Message, MessageIndex, Metadata
+from mcap.records import Channel, Chunk, DataEnd, Footer, Message, MessageIndex, Metadata, Schema
 from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 
 from ..angles import AngleFrame
 from ..errors import InputError
 from ..waveform import Waveform
-from .schema import FORMAT_VERSION, HOLD_FIELDS, LOG_LEVELS, RECORD_DTYPE, TRAVERSE_FIELDS, TWO_PI
+from .schema import (
+    COLUMNS_ENCODING,
+    FORMAT_VERSION,
+    HOLD_FIELDS,
+    LOG_LEVELS,
+    RECORD_DTYPE,
+    TRAVERSE_FIELDS,
+    TWO_PI,
+    decode_columns,
+)
+
+READ_FORMATS = tuple(range(1, FORMAT_VERSION + 1))  # every recording_format this mavcal reads
 
 
 @dataclass
@@ -264,6 +275,8 @@ def read_recording(path: str | Path, *, recover: bool = False) -> Recording:
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
     topics: dict[int, str] = {}
+    schemas: dict[int, Schema] = {}
+    column_schemas: dict[int, dict] = {}  # channel id -> declared columns of binary sample blocks
     blocks: list[np.ndarray] = []
     holds: list[dict] = []
     traverses: list[dict] = []
@@ -275,14 +288,18 @@ def read_recording(path: str | Path, *, recover: bool = False) -> Recording:
     with handle:
         try:
             for record in _records(handle, damage):
-                if isinstance(record, Channel):
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
                     topics[record.id] = record.topic
+                    if record.message_encoding == COLUMNS_ENCODING:
+                        column_schemas[record.id] = _columns_schema(schemas.get(record.schema_id), path)
                 elif isinstance(record, Message):
                     topic = topics.get(record.channel_id)
                     target = {"/mavcal/samples": blocks, "/mavcal/hold": holds,
                               "/mavcal/sweep": traverses, "/mavcal/log": events}.get(topic)
                     if target is blocks:  # to numpy at once: a sweep has millions of numbers
-                        block = _block_records(json.loads(record.data), path)
+                        block = _block_records(record.data, column_schemas.get(record.channel_id), path)
                         blocks.append(block)
                         log_times.append(record.log_time)
                         if len(block):  # a block spans its samples
@@ -320,31 +337,60 @@ def read_recording(path: str | Path, *, recover: bool = False) -> Recording:
         fmt = metadata["mavcal"].get("recording_format")
     except (KeyError, TypeError, AttributeError, RecursionError, json.JSONDecodeError) as exc:
         raise InputError(f"{path}: malformed mavcal metadata ({exc})") from None
-    if fmt != FORMAT_VERSION:
-        raise InputError(f"{path}: recording format {fmt!r} is not supported (this mavcal reads {FORMAT_VERSION})")
+    if fmt not in READ_FORMATS:
+        raise InputError(f"{path}: recording format {fmt!r} is not supported (this mavcal reads "
+                         f"{', '.join(map(str, READ_FORMATS))})")
     truncated = not ended or "mavcal.status" not in meta
     if truncated and not recover:
         raise InputError(f"{path}: truncated recording (no status record); mavcal collect --resume can recover it")
+    return recording_from_parts(path, metadata, status, {"samples": blocks, "holds": holds, "traverses": traverses,
+                                                         "events": events}, truncated=truncated and not damage.structure,
+                                first_log_ns=min(log_times, default=0), last_log_ns=max(log_times, default=0),
+                                damage=damage, topics=topics)
+
+
+def recording_from_parts(path: Path, metadata: dict, status: dict, parts: dict[str, list], *, truncated: bool,
+                         first_log_ns: int, last_log_ns: int, damage: Damage | None = None,
+                         topics: dict[int, str] | None = None) -> Recording:
+    """A :class:`Recording` from its decoded parts (sample blocks, hold and traverse rows, events)."""
     method = metadata["method"]["name"]
+    blocks = parts["samples"]
     return Recording(
-        path=path,
+        path=Path(path),
         metadata=metadata,
         status=status,
         samples=np.concatenate(blocks) if blocks else np.zeros(0, RECORD_DTYPE),
-        holds=_table(holds, HOLD_FIELDS) if method == "hold" else None,
-        traverses=_table(traverses, TRAVERSE_FIELDS) if method == "sweep" else None,
-        events=events,
-        truncated=truncated and not damage.structure,
-        damage=damage,
-        topics=topics,
-        first_log_ns=min(log_times, default=0),
-        last_log_ns=max(log_times, default=0),
+        holds=_table(parts["holds"], HOLD_FIELDS) if method == "hold" else None,
+        traverses=_table(parts["traverses"], TRAVERSE_FIELDS) if method == "sweep" else None,
+        events=list(parts["events"]),
+        truncated=truncated,
+        damage=damage or Damage(),
+        topics=dict(topics or {}),
+        first_log_ns=first_log_ns,
+        last_log_ns=last_log_ns,
     )
 
 
-def _block_records(block: dict, path: Path) -> np.ndarray:
-    """One ``/mavcal/samples`` block message as ``RECORD_DTYPE`` records."""
+def _columns_schema(schema: Schema | None, path: Path) -> dict:
+    """The declared columns of a binary sample channel (format 2)."""
     try:
+        declared = json.loads(schema.data)
+        declared["columns"][0]["name"], declared["columns"][0]["dtype"]
+        return declared
+    except (AttributeError, KeyError, IndexError, TypeError, ValueError) as exc:
+        raise InputError(f"{path}: sample channel has no usable column schema ({type(exc).__name__})") from None
+
+
+def _block_records(data: bytes, columns: dict | None, path: Path) -> np.ndarray:
+    """One ``/mavcal/samples`` block message as ``RECORD_DTYPE`` records: binary columns as
+    its channel's schema declares them (format 2), or JSON column arrays (format 1)."""
+    if columns is not None:
+        try:
+            return decode_columns(data, columns)
+        except (ValueError, TypeError, IndexError) as exc:
+            raise InputError(f"{path}: malformed sample block ({exc})") from None
+    try:
+        block = json.loads(data)
         out = np.zeros(int(block["count"]), RECORD_DTYPE)
         for name in RECORD_DTYPE.names:
             out[name] = np.asarray(block[name], dtype=RECORD_DTYPE[name])
