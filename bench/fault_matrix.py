@@ -447,6 +447,7 @@ def main() -> int:
     parser.add_argument("--all", action="store_true", help="list every case, not only the ones that misbehaved")
     parser.add_argument("--only", help="run one group (verify, model, csv, npy, recording, collect, calibrate, "
                                        "device, load, profile)")
+    parser.add_argument("--skip", action="append", default=[], help="leave a group out (repeatable)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="mavcal-faults-") as tmp:
         root = Path(tmp)
@@ -456,6 +457,7 @@ def main() -> int:
                 _fill_for_resume(mounts["full"], root / "base" / "hold.mcap")
             if args.only:
                 cases = [c for c in cases if c.group == args.only]
+            cases = [c for c in cases if c.group not in args.skip]
             outcomes = []
             for case in cases:
                 if case.needs_mount and not all(mounts.values()):
