@@ -13,6 +13,7 @@ from .base import (
     DeviceProtocolError,
     DeviceTimeout,
     DeviceUnsupported,
+    DriverParameter,
     Fault,
     Gains,
 )
@@ -21,5 +22,5 @@ from .registry import DeviceURL, backend, open_device, register_backend, schemes
 __all__ = [
     "SAMPLE_DTYPE", "Capability", "CompensationTable", "ControlMode", "Device", "DeviceDisconnected",
     "DeviceError", "DeviceFault", "DeviceInfo", "DeviceProtocolError", "DeviceTimeout",
-    "DeviceUnsupported", "DeviceURL", "Fault", "Gains", "backend", "open_device", "register_backend", "schemes",
+    "DeviceUnsupported", "DriverParameter", "DeviceURL", "Fault", "Gains", "backend", "open_device", "register_backend", "schemes",
 ]

@@ -68,6 +68,17 @@ class Capability(str, enum.Enum):
     COMPENSATION = "compensation"
 
 
+class DriverParameter(str, enum.Enum):
+    """Power-stage settings a driver may let the host read and change (the unit is in the name)."""
+
+    PWM_FREQUENCY_HZ = "pwm_frequency_hz"
+    DEADTIME_S = "deadtime_s"
+
+    @property
+    def label(self) -> str:
+        return {"pwm_frequency_hz": "PWM frequency", "deadtime_s": "dead time"}[self.value]
+
+
 @dataclass(frozen=True)
 class DeviceInfo:
     vendor: str
@@ -248,6 +259,20 @@ class Device(abc.ABC):
 
     @abc.abstractmethod
     def clear_faults(self) -> None: ...
+
+    # Optional: drivers whose power stage the host may retune. The default is "cannot".
+    def driver_parameter(self, parameter: DriverParameter) -> float:
+        """The driver's current ``parameter`` (PWM frequency [Hz], dead time [s])."""
+        raise self._no_driver_parameter(parameter, "read")
+
+    def set_driver_parameter(self, parameter: DriverParameter, value: float) -> float:
+        """Change ``parameter`` while disarmed; returns the value the driver applied (it may
+        round). Out of the driver's range: InputError, nothing changed."""
+        raise self._no_driver_parameter(parameter, "change")
+
+    def _no_driver_parameter(self, parameter: DriverParameter, verb: str) -> DeviceUnsupported:
+        info = self.info()
+        return DeviceUnsupported(f"{info.vendor} {info.model} cannot {verb} its {parameter.label} from the host")
 
     def require(self, capability: Capability) -> None:
         """Raise :class:`DeviceUnsupported` unless the device has ``capability``."""

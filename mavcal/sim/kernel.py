@@ -10,7 +10,9 @@ with τ_hold = cogging (scaled by magnet strength squared) + gravity load; frict
 Karnopp stick-slip model: stuck while |drive torque| <= stiction, else Coulomb + Stribeck +
 viscous. Firmware: encoder (quantization, eccentricity, noise) -> PLL estimator -> position P
 -> velocity PI -> feedforward table -> current limit (and the bus voltage against back-EMF) -> first-order current loop with PWM
-resolution dither and dead-time residual -> faults that disarm.
+resolution dither and dead-time residual -> current sensor (noise, and the PWM current ripple
+V_bus / (4 L f_pwm) peak-to-peak, sampled at a carrier phase the loop is not aligned to) -> faults
+that disarm.
 """
 
 from __future__ import annotations
@@ -51,8 +53,9 @@ FAULT_POSITION_ERROR = 4
  P_VISCOUS, P_STRIBECK, P_GRAVITY, P_GRAVITY_PHASE, P_CPR, P_ENC_NOISE, P_ECC, P_ECC_PHASE,
  P_POS_GAIN, P_VEL_GAIN, P_VEL_INT_GAIN, P_PLL_KP, P_PLL_KI, P_CURRENT_ALPHA, P_CURRENT_LIMIT,
  P_OC_TRIP, P_TEMP_LIMIT, P_POS_ERR_LIMIT, P_POLE_PAIRS, P_RIPPLE6, P_RIPPLE12, P_RIPPLE6_PHASE,
- P_RIPPLE12_PHASE, P_DEADTIME_A, P_CURRENT_BW, P_PWM_DITHER_A, P_CURRENT_NOISE, P_VBUS) = range(38)
-N_PARAM = 38
+ P_RIPPLE12_PHASE, P_DEADTIME_A, P_CURRENT_BW, P_PWM_DITHER_A, P_CURRENT_NOISE, P_VBUS,
+ P_PWM_RIPPLE_A) = range(39)
+N_PARAM = 39
 
 # --- output columns ---------------------------------------------------------------------
 O_TIME, O_ANGLE, O_VELOCITY, O_EFFORT, O_CURRENT, O_VBUS, O_TEMP, O_FAULT, O_SETPOINT, O_FEEDFORWARD = range(10)
@@ -101,9 +104,12 @@ def run(state, p, cog_orders, cog_amps, cog_phases, table, rng, n_steps, decimat
     """Advance ``n_steps`` cycles; write every ``decimation``-th cycle to ``out``.
 
     Returns the number of rows written. The loop does not stop at a fault: like a real
-    driver, it disarms and keeps reporting (the rotor coasts).
+    driver, it disarms and keeps reporting (the rotor coasts). ``rng`` holds two generator
+    states: [0] for the noise, [1] for the PWM carrier phase (so adding the carrier did not
+    change any noise sequence).
     """
     dt = p[P_DT]
+    carrier = rng[1:2]
     n_cog = cog_orders.shape[0]
     rows = 0
     for step in range(n_steps):
@@ -163,6 +169,11 @@ def run(state, p, cog_orders, cog_amps, cog_phases, table, rng, n_steps, decimat
             i_act += p[P_DEADTIME_A] * leak * math.cos(6.0 * elec)
             i_act += p[P_PWM_DITHER_A] * (2.0 * _uniform(rng) - 1.0)
         i_meas = i_act + p[P_CURRENT_NOISE] * _normal(rng)
+        if state[S_ARMED] > 0.5:
+            # PWM current ripple: a triangle at f_pwm, far above the mechanical bandwidth (the
+            # torque's cycle average is unaffected), sampled by the current sensor at a carrier
+            # phase that drifts against the control loop: uniform within +-half peak-to-peak.
+            i_meas += p[P_PWM_RIPPLE_A] * (2.0 * _uniform(carrier) - 1.0)
         if state[S_INJECT_OC] > 0.5:
             i_meas = 1.2 * p[P_OC_TRIP]
             state[S_INJECT_OC] = 0.0

@@ -16,6 +16,11 @@ from . import kernel as k
 from .unit import UnitTruth, draw_unit
 
 SETTLE_S = 3.0  # simulated seconds the unpowered rotor is left to come to rest before time zero
+# What the simulated driver accepts: PWM frequency [Hz], dead time [s], and the share of each
+# PWM period the two dead-time edges may take.
+PWM_FREQUENCY_RANGE_HZ = (4_000.0, 200_000.0)
+DEADTIME_RANGE_S = (0.0, 2e-6)
+MAX_DEADTIME_DUTY = 0.1
 
 
 def samples_from_rows(rows: np.ndarray) -> np.ndarray:
@@ -43,6 +48,8 @@ class SimMotor:
         self.truth: UnitTruth = draw_unit(profile, unit)
         self.seed = seed
         self.dt_s = 1.0 / profile.controller.loop_rate_hz
+        self._pwm_frequency_hz = profile.driver.pwm_frequency_hz
+        self._deadtime_s = profile.driver.deadtime_s
         self._params = self._build_params()
         self._state = np.zeros(k.N_STATE)
         self._state[k.S_TEMP] = profile.thermal.ambient_c
@@ -56,7 +63,9 @@ class SimMotor:
             start = -0.5 * math.pi - self.truth.gravity_phase_rad + rng.uniform(-0.2, 0.2)
         self._state[k.S_THETA] = start
         self._state[k.S_POS_EST] = float(self.truth.encoder_angle(start))
-        self._rng = np.array([np.uint64(seed * 1_000_003 + unit * 7919 + 12345)], dtype=np.uint64)
+        # generator states: [0] noise, [1] PWM carrier phase (see kernel.run)
+        self._rng = np.array([np.uint64(seed * 1_000_003 + unit * 7919 + 12345),
+                              np.uint64(seed * 1_000_033 + unit * 7927 + 54321)], dtype=np.uint64)
         self._cog = (
             self.truth.cogging_orders.astype(np.float64),
             self.truth.cogging_amplitudes_nm.astype(np.float64),
@@ -106,17 +115,49 @@ class SimMotor:
         p[k.P_RIPPLE6] = d.torque_ripple_6x_fraction
         p[k.P_RIPPLE12] = d.torque_ripple_12x_fraction
         p[k.P_RIPPLE6_PHASE], p[k.P_RIPPLE12_PHASE] = t.ripple_phases_rad
-        r = pr.motor.phase_resistance_ohm
-        # Dead time: a voltage error V_bus * t_dead * f_pwm, seen as current through R.
-        p[k.P_DEADTIME_A] = d.bus_voltage_v * d.deadtime_s * d.pwm_frequency_hz / r
-        # PWM resolution: one duty step of voltage, dithered by the current loop; the
-        # resulting current ripple is bounded by the winding's L over one PWM period.
-        dv = d.bus_voltage_v / d.pwm_resolution_counts
-        p[k.P_PWM_DITHER_A] = 0.5 * min(dv / r, dv / (pr.motor.phase_inductance_h * d.pwm_frequency_hz))
+        self._driver_params(p)
         p[k.P_CURRENT_NOISE] = d.current_noise_a
         p[k.P_VBUS] = d.bus_voltage_v
         self.set_gains(c.pos_gain_per_s, c.vel_gain_a_s_per_rad, c.vel_integrator_gain_a_per_rad, p)
         return p
+
+    def _driver_params(self, p: np.ndarray) -> None:
+        """The parameters that follow the PWM frequency and dead time."""
+        pr, d = self.profile, self.profile.driver
+        r, inductance, f_pwm = pr.motor.phase_resistance_ohm, pr.motor.phase_inductance_h, self._pwm_frequency_hz
+        # Dead time: a voltage error V_bus * t_dead * f_pwm, seen as current through R.
+        p[k.P_DEADTIME_A] = d.bus_voltage_v * self._deadtime_s * f_pwm / r
+        # PWM resolution: one duty step of voltage, dithered by the current loop; the
+        # resulting current ripple is bounded by the winding's L over one PWM period.
+        dv = d.bus_voltage_v / d.pwm_resolution_counts
+        p[k.P_PWM_DITHER_A] = 0.5 * min(dv / r, dv / (inductance * f_pwm))
+        # PWM current ripple, half its peak-to-peak V_bus / (4 L f_pwm) (50 % duty, the worst case).
+        p[k.P_PWM_RIPPLE_A] = d.bus_voltage_v / (8.0 * inductance * f_pwm)
+
+    # --- driver parameters --------------------------------------------------------------
+    @property
+    def pwm_frequency_hz(self) -> float:
+        return self._pwm_frequency_hz
+
+    @property
+    def deadtime_s(self) -> float:
+        return self._deadtime_s
+
+    def set_driver(self, pwm_frequency_hz: float | None = None, deadtime_s: float | None = None) -> None:
+        """Change the PWM frequency [Hz] and/or dead time [s]; ValueError (nothing changed)
+        outside what the driver accepts."""
+        f = self._pwm_frequency_hz if pwm_frequency_hz is None else float(pwm_frequency_hz)
+        t = self._deadtime_s if deadtime_s is None else float(deadtime_s)
+        lo, hi = PWM_FREQUENCY_RANGE_HZ
+        if not lo <= f <= hi:
+            raise ValueError(f"PWM frequency {f:g} Hz is outside {lo:g}..{hi:g} Hz")
+        lo, hi = DEADTIME_RANGE_S
+        if not lo <= t <= hi:
+            raise ValueError(f"dead time {t:g} s is outside {lo:g}..{hi:g} s")
+        if 2.0 * t * f > MAX_DEADTIME_DUTY:
+            raise ValueError(f"dead time {t:g} s at {f:g} Hz takes more than {MAX_DEADTIME_DUTY:.0%} of the PWM period")
+        self._pwm_frequency_hz, self._deadtime_s = f, t
+        self._driver_params(self._params)
 
     # --- firmware commands ------------------------------------------------------------
     def set_gains(self, pos_gain: float, vel_gain: float, vel_integrator_gain: float, params=None) -> None:
