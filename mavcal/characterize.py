@@ -106,7 +106,7 @@ class CharacterizeResult:
         return float(self.document["recommended_pwm_hz"])
 
     def save(self, path: str | Path) -> Path:
-        return atomic_write(path, json.dumps(_jsonable(self.document), indent=2) + "\n")
+        return atomic_write(path, json.dumps(self.document, indent=2) + "\n")
 
 
 def _jsonable(value: Any) -> Any:
@@ -187,7 +187,7 @@ def characterize(device: Device, profile: Profile, settings: CharacterizeSetting
     model = ripple.fit_ripple_model(decompositions)
     document = _document(profile, info, settings, original_hz, slow, fast, decompositions, model, rows,
                          friction_rows, fundamental, runner.device_time_s)
-    return CharacterizeResult(document, decompositions, model)
+    return CharacterizeResult(_jsonable(document), decompositions, model)
 
 
 class _Runner:

@@ -26,6 +26,7 @@ COMMANDS = {
     "verify": "verify",
     "report": "report",
     "calibrate": "calibrate",
+    "characterize": "characterize",
     "sim": "sim",
     "profiles": "profiles",
 }

@@ -21,6 +21,7 @@ angles in mechanical rad, frequencies in Hz. Uncertainties are 1-sigma standard 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -269,11 +270,13 @@ def friction_vs_speed(speed_rad_s: np.ndarray, friction_a: np.ndarray, stderr_a:
     def law(x, fc, fs, vs, b):
         return fc + fs * np.exp(-((x / vs) ** 2)) + b * x
 
-    try:
-        p, pcov = optimize.curve_fit(law, v, y, p0=[coef[0], max(y[0] - coef[0], 1e-9), float(np.min(v)) * 2, coef[1]],
-                                     sigma=sigma, absolute_sigma=False, maxfev=4000)
-    except (RuntimeError, ValueError, optimize.OptimizeWarning):
-        return linear
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", optimize.OptimizeWarning)  # no covariance: not resolved
+        try:
+            p, pcov = optimize.curve_fit(law, v, y, p0=[coef[0], max(y[0] - coef[0], 1e-9), float(np.min(v)) * 2,
+                                                        coef[1]], sigma=sigma, absolute_sigma=False, maxfev=4000)
+        except (RuntimeError, ValueError, optimize.OptimizeWarning):
+            return linear
     perr = np.sqrt(np.diag(pcov))
     if not np.all(np.isfinite(perr)) or p[1] < 3 * perr[1] or p[2] <= 0:
         return linear

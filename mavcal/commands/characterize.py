@@ -1,0 +1,87 @@
+"""``mavcal characterize``: torque ripple against PWM frequency, its causes and the best frequency."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from ..characterize import CharacterizeSettings, characterize
+from ..device import open_device
+from ..progress import make_progress
+from ..report.characterize import render_characterize, summary_rows, sweep_table
+from .options import profile_for_device
+
+
+def _numbers(text: str | None, flag: str, allow_none: bool = False) -> tuple[float, ...] | None:
+    """'8000,16000' or '8k,16k' -> floats; 'none' -> () where allowed."""
+    if text is None:
+        return None
+    if allow_none and text.strip().lower() == "none":
+        return ()
+    values = []
+    for part in text.split(","):
+        part = part.strip().lower()
+        scale = 1e3 if part.endswith("k") else 1.0
+        try:
+            values.append(float(part.rstrip("k")) * scale)
+        except ValueError:
+            raise click.BadParameter(f"{part!r} is not a number", param_hint=flag) from None
+    return tuple(values)
+
+
+@click.command(name="characterize")
+@click.option("--device", "device_url", required=True, help="Device URL, e.g. sim://gbm2804.")
+@click.option("--profile", help="Motor profile (name or file); sim:// devices default to their own.")
+@click.option("--pwm-frequencies", required=True, help="PWM frequencies to measure at [Hz], e.g. 24k,48k,96k.")
+@click.option("-o", "--output", "outdir", required=True, type=click.Path(file_okay=False),
+              help="Directory for characterize.json and characterize.html.")
+@click.option("--slow-speed", type=float, help="Speed of the cogging/friction runs [rad/s] (default: the profile's sweep speed).")
+@click.option("--fast-speed", type=float, help="Speed of the dead-time/current-ripple runs [rad/s] (default from the profile).")
+@click.option("--fast-time", type=float, default=4.0, show_default=True, help="Fast run length each way [s of device time].")
+@click.option("--friction-speeds", help="Speeds for friction against speed [rad/s], or 'none' (default: 6 from slow to fast).")
+@click.option("--load-torque", type=float, help="Known gravity load amplitude m*g*l [Nm]: estimate Kt from it.")
+@click.option("--pwm-range", help="LOW,HIGH [Hz] the driver allows, for the recommendation (default: the swept range).")
+@click.option("--switching-weight", type=float, default=0.0, show_default=True,
+              help="Cost of switching losses: the recommendation minimizes ripple x (1 + W f / 100 kHz).")
+@click.option("--quiet", is_flag=True, help="No progress display.")
+@click.option("--json", "as_json", is_flag=True, help="Print characterize.json on stdout.")
+def command(device_url, profile, pwm_frequencies, outdir, slow_speed, fast_speed, fast_time, friction_speeds,
+            load_torque, pwm_range, switching_weight, quiet, as_json) -> None:
+    """Measure torque ripple at each PWM frequency, decompose it into cogging, friction, dead
+    time, PWM current ripple and a residual, fit the model and recommend a PWM frequency.
+
+    The device's PWM frequency is restored at the end, however the run ends. Devices that
+    cannot change their PWM frequency (ODrive over CAN Simple) exit 6 before anything moves.
+    """
+    band = _numbers(pwm_range, "--pwm-range")
+    if band is not None and len(band) != 2:
+        raise click.BadParameter("give LOW,HIGH", param_hint="--pwm-range")
+    settings = CharacterizeSettings(
+        pwm_frequencies_hz=_numbers(pwm_frequencies, "--pwm-frequencies"), slow_speed_rad_s=slow_speed,
+        fast_speed_rad_s=fast_speed, fast_s=fast_time, friction_speeds_rad_s=_numbers(friction_speeds, "--friction-speeds", True),
+        load_nm=load_torque, pwm_range_hz=band, switching_weight=switching_weight)
+    motor = profile_for_device(device_url, profile)
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    progress = make_progress(quiet or as_json, sys.stderr)
+    with open_device(device_url) as device:
+        try:
+            result = characterize(device, motor, settings, progress)
+        finally:
+            progress.close()
+    result.save(out / "characterize.json")
+    render_characterize(result.document, out / "characterize.html")
+    if as_json:
+        click.echo(json.dumps(result.document))
+        return
+    head, rows = sweep_table(result.document)
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+    click.echo("  ".join(h.rjust(w) for h, w in zip(head, widths)))
+    for row in rows:
+        click.echo("  ".join(c.rjust(w) for c, w in zip(row, widths)))
+    for key, value in summary_rows(result.document):
+        click.echo(f"{key}: {value}")
+    click.echo(f"files: {out}/characterize.json {out}/characterize.html")
