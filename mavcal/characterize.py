@@ -49,7 +49,7 @@ class CharacterizeSettings:
     fast_speed_rad_s: float | None = None  # None: see default_fast_speed
     slow_revolutions: int = 1  # per direction, per frequency
     fast_s: float = 4.0  # per direction, per frequency
-    noise_s: float = 0.25  # bridge off, per frequency
+    noise_s: float = 1.0  # bridge off, per frequency (the sensor's noise floor, subtracted in quadrature)
     ramp_s: float = 0.3  # speed ramps before and after each run
     friction_speeds_rad_s: tuple[float, ...] | None = None  # None: default_friction_speeds; () skips
     load_nm: float | None = None  # known gravity load amplitude (m g l): Kt from it

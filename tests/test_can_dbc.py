@@ -49,7 +49,7 @@ def _args(command):
     values = {"protocol_version": 1, "mode": 1, "pos_gain_per_s": 61.5, "vel_gain": 0.021, "vel_integrator_gain": 1.25,
               "angle_rad": 2.718281828459045, "velocity_rad_s": -0.5, "effort": 0.0625, "decimation": 8, "count": 4000,
               "size": 1001, "units": 0, "offset": 992, "crc32": 0xCAFEF00D, "enabled": 1,
-              "values": np.array([0.5, -0.25, 0.125])}
+              "values": np.array([0.5, -0.25, 0.125]), "param": 2, "value": 1.25e-7}
     args = {name: values[name] for name in REQUEST_ARGS[command]}
     if command is Command.TABLE_READ:
         args["count"] = 9
@@ -83,7 +83,7 @@ def test_every_request_the_host_sends_decodes_with_the_dbc(dbc, command):
                  "VelocityRadS": "velocity_rad_s", "Effort": "effort", "StreamDecimation": "decimation",
                  "StreamCount": "count", "TableSize": "size", "TableUnits": "units", "ChunkOffset": "offset",
                  "ChunkCrc": "crc32", "TableCrc": "crc32", "ReadOffset": "offset", "ReadCount": "count",
-                 "Enabled": "enabled"}
+                 "Enabled": "enabled", "SetParamId": "param", "GetParamId": "param", "ParamValue": "value"}
     for signal, value in carried.items():
         if signal in by_signal:
             assert value == args[by_signal[signal]], signal  # f64 values exactly
@@ -120,6 +120,7 @@ def test_device_frames_decode_with_the_dbc(dbc):
         Reply(Command.TABLE_READ, 4, {"crc32": 5, "values": np.array([1.0, 2.0, 3.0])}),
         Reply(Command.GET_COMPENSATION, 5, {"size": 1024, "enabled": 1, "crc32": 0xFFFFFFFF}),
         Reply(Command.HELLO, 6, {"protocol_version": 1, "capabilities": 63, "watchdog_ms": 500, "max_table_size": 16384}),
+        Reply(Command.GET_PARAM, 7, {"param": 1, "value": 48000.0}),
     ]
     names = set()
     for message in messages:

@@ -75,7 +75,7 @@ def _example_args(command):
     values = {"protocol_version": 1, "mode": 2, "pos_gain_per_s": 60.0, "vel_gain": 0.02, "vel_integrator_gain": 1.0,
               "angle_rad": 1.2345678901234567, "velocity_rad_s": -2.0, "effort": 0.125, "decimation": 8, "count": 1000,
               "size": 1024, "units": 0, "offset": 64, "crc32": 0xDEADBEEF, "enabled": 1,
-              "values": np.array([0.5, -0.25, 1.0])}
+              "values": np.array([0.5, -0.25, 1.0]), "param": 1, "value": 48000.0}
     args = {name: values[name] for name in REQUEST_ARGS[command]}
     if command is Command.TABLE_READ:
         args["count"] = 32
@@ -106,6 +106,7 @@ def test_device_messages_round_trip():
         Reply(Command.GET_STATE, 4, {"sample": record}),
         Reply(Command.TABLE_READ, 5, {"crc32": 7, "values": np.array([1.0, 2.0])}),
         Reply(Command.ARM, 6),
+        Reply(Command.SET_PARAM, 7, {"param": 2, "value": 1.5e-7}),
     ]
     for message in messages:
         decoded = decode_device(encode_device(message))

@@ -21,6 +21,7 @@ import numpy as np
 from ..errors import InputError
 from ..protocol.messages import (
     CAPABILITY_BITS,
+    PARAM_CODES,
     PROTOCOL_VERSION,
     UNIT_CODES,
     UNIT_NAMES,
@@ -50,6 +51,7 @@ from .base import (
     DeviceProtocolError,
     DeviceTimeout,
     DeviceUnsupported,
+    DriverParameter,
     Fault,
     Gains,
 )
@@ -201,6 +203,8 @@ class ProtocolDevice(Device):
             raise InputError(f"{where}: device rejected the arguments ({text})")
         if error.code == ErrorCode.BAD_STATE and command is Command.SET_COMPENSATION:
             raise InputError("no compensation table on the device: upload one first")
+        if error.code == ErrorCode.BAD_STATE and command is Command.SET_PARAM:
+            raise InputError(f"{where}: disarm before changing a driver parameter")
         if error.code == ErrorCode.BAD_CRC:
             raise TableCrcError(f"{where}: the device found a bad CRC ({text})")
         raise DeviceProtocolError(f"{where}: device answered {text}")
@@ -388,3 +392,10 @@ class ProtocolDevice(Device):
 
     def clear_faults(self) -> None:
         self._request(Command.CLEAR_FAULTS)
+
+    # --- driver parameters ------------------------------------------------------------
+    def driver_parameter(self, parameter: DriverParameter) -> float:
+        return float(self._request(Command.GET_PARAM, param=PARAM_CODES[parameter]).data["value"])
+
+    def set_driver_parameter(self, parameter: DriverParameter, value: float) -> float:
+        return float(self._request(Command.SET_PARAM, param=PARAM_CODES[parameter], value=float(value)).data["value"])

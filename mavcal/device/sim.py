@@ -164,16 +164,14 @@ class SimDevice(Device):
 
     # --- driver parameters ------------------------------------------------------------
     def driver_parameter(self, parameter: DriverParameter) -> float:
-        motor = self._link()
-        return motor.pwm_frequency_hz if parameter is DriverParameter.PWM_FREQUENCY_HZ else motor.deadtime_s
+        return float(getattr(self._link(), parameter.value))  # SimMotor.pwm_frequency_hz, .deadtime_s
 
     def set_driver_parameter(self, parameter: DriverParameter, value: float) -> float:
         motor = self._link()
         if motor.armed:
             raise InputError(f"simulated {motor.profile.name}: disarm before changing the {parameter.label}")
-        key = "pwm_frequency_hz" if parameter is DriverParameter.PWM_FREQUENCY_HZ else "deadtime_s"
         try:
-            motor.set_driver(**{key: value})
+            motor.set_driver(**{parameter.value: value})
         except ValueError as exc:
             raise InputError(f"simulated {motor.profile.name}: {exc}") from None
         return self.driver_parameter(parameter)

@@ -59,6 +59,7 @@ STAGED = {
                            ("SetAngle", "AngleRad", "angle_rad")),
     Command.SET_VELOCITY: (("SetVelocity", "VelocityRadS", "velocity_rad_s"),),
     Command.SET_EFFORT: (("SetEffort", "Effort", "effort"),),
+    Command.SET_PARAM: (("SetParamValue", "ParamValue", "value"),),
 }
 GAIN_FRAMES = (("GainPos", "PosGainPerS", "pos_gain_per_s"), ("GainVel", "VelGain", "vel_gain"),
                ("GainVelInt", "VelIntegratorGain", "vel_integrator_gain"))
@@ -72,6 +73,8 @@ COMMAND_SIGNALS = {
     Command.TABLE_COMMIT: {"TableCrc": "crc32"},
     Command.TABLE_READ: {"ReadOffset": "offset", "ReadCount": "count"},
     Command.SET_COMPENSATION: {"Enabled": "enabled"},
+    Command.SET_PARAM: {"SetParamId": "param"},
+    Command.GET_PARAM: {"GetParamId": "param"},
 }
 REPLY_SIGNALS = {
     Command.HELLO: {"ProtocolVersion": "protocol_version", "Capabilities": "capabilities",
@@ -79,7 +82,10 @@ REPLY_SIGNALS = {
     Command.GET_INFO: {"Cpr": "cpr", "EffortUnit": "effort_unit", "TextFrames": "text_frames"},
     Command.TABLE_READ: {"ReadCrc": "crc32"},
     Command.GET_COMPENSATION: {"TableSize": "size", "Enabled": "enabled", "TableCrc": "crc32"},
+    Command.SET_PARAM: {"SetParamId": "param"},
+    Command.GET_PARAM: {"GetParamId": "param"},
 }
+PARAM_COMMANDS = (Command.SET_PARAM, Command.GET_PARAM)  # their reply's value comes in a ParamValue frame
 
 
 @lru_cache(maxsize=1)
@@ -189,6 +195,8 @@ class HostAssembler:
             self._data[next(arg for n, sig, arg in GAIN_FRAMES if n == name)] = value
         elif name == "TableRead":
             self._data.setdefault("values", []).extend((s["Value0"], s["Value1"]))
+        elif name == "ParamValue":
+            self._data["value"] = s["ParamValue"]
         elif name == "Reply":
             return self._reply(s)
         elif name == "Error":
@@ -260,6 +268,11 @@ class HostAssembler:
         elif command is Command.TABLE_READ:
             count = self._read_counts.pop(s["Tag"], len(data.get("values", [])))
             out["values"] = np.asarray(data.get("values", [])[:count], dtype=np.float64)
+        elif command in PARAM_COMMANDS:
+            if "value" not in data:
+                self.dropped["reply without its parameter value"] += 1
+                return None
+            out["value"] = data["value"]
         return Reply(command, s["Tag"], out)
 
 
@@ -338,6 +351,8 @@ def encode_device(codec: CanCodec, message: DeviceMessage) -> list[tuple[int, by
         frames += _sample_frames(codec, message.tag, 0, data["sample"])
     elif c is Command.TABLE_READ:
         frames += [f("TableRead", pair) for pair in _pairs(np.asarray(data["values"], "<f4"))]
+    elif c in PARAM_COMMANDS:
+        frames.append(f("ParamValue", {"ParamValue": data["value"]}))
     signals = {"Command": int(c), "Tag": message.tag}
     signals.update({signal: data[arg] for signal, arg in REPLY_SIGNALS.get(c, {}).items()})
     return frames + [f("Reply", signals)]

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..device.base import SAMPLE_DTYPE, Capability
+from ..device.base import SAMPLE_DTYPE, Capability, DriverParameter
 
 PROTOCOL_VERSION = 1
 
@@ -42,6 +42,9 @@ class Command(enum.IntEnum):
     SET_COMPENSATION = 18
     GET_COMPENSATION = 19
     CLEAR_FAULTS = 20
+    # Driver parameters (numbered apart from the core set so other additions do not collide).
+    SET_PARAM = 40
+    GET_PARAM = 41
 
 
 class ErrorCode(enum.IntEnum):
@@ -80,6 +83,10 @@ CAPABILITY_BITS = {
     Capability.COMPENSATION: 32,
 }
 
+# Driver parameter codes (SET_PARAM / GET_PARAM ``param``); values are f64 in the unit the name says.
+PARAM_CODES = {DriverParameter.PWM_FREQUENCY_HZ: 1, DriverParameter.DEADTIME_S: 2}
+PARAM_NAMES = {code: parameter for parameter, code in PARAM_CODES.items()}
+
 # Effort / table unit codes.
 UNIT_CODES = {"A": 0, "Nm": 1, "duty": 2}
 UNIT_NAMES = {code: name for name, code in UNIT_CODES.items()}
@@ -113,6 +120,8 @@ REQUEST_ARGS: dict[Command, tuple[str, ...]] = {
     Command.SET_COMPENSATION: ("enabled",),
     Command.GET_COMPENSATION: (),
     Command.CLEAR_FAULTS: (),
+    Command.SET_PARAM: ("param", "value"),
+    Command.GET_PARAM: ("param",),
 }
 
 # Data each successful reply carries, by name.
@@ -123,6 +132,8 @@ REPLY_DATA: dict[Command, tuple[str, ...]] = {
     Command.GET_STATE: ("sample",),
     Command.TABLE_READ: ("crc32", "values"),
     Command.GET_COMPENSATION: ("size", "enabled", "crc32"),
+    Command.SET_PARAM: ("param", "value"),  # the value the driver applied (it may round)
+    Command.GET_PARAM: ("param", "value"),
 }
 
 

@@ -1,7 +1,7 @@
 """Serial protocol v1: protocol messages <-> frame payloads (``[kind u8][tag u8][body]``).
 
 Framing (COBS + CRC-16) is :mod:`mavcal.protocol.framing`; this module lays out the body of
-each message, little-endian throughout. Kinds 1-20 are the :class:`Command` requests,
+each message, little-endian throughout. Kinds 1-20 and 40-41 are the :class:`Command` requests,
 0x00 is the host heartbeat, 0xA0-0xA4 are what the device sends.
 """
 
@@ -54,6 +54,8 @@ _REQUEST_BODY = {
     Command.TABLE_COMMIT: "<I",
     Command.TABLE_READ: "<HB",
     Command.SET_COMPENSATION: "<B",
+    Command.SET_PARAM: "<Bd",
+    Command.GET_PARAM: "<B",
 }
 _REQUEST_FIELDS = {
     Command.HELLO: ("protocol_version",),
@@ -68,6 +70,8 @@ _REQUEST_FIELDS = {
     Command.TABLE_COMMIT: ("crc32",),
     Command.TABLE_READ: ("offset", "count"),
     Command.SET_COMPENSATION: ("enabled",),
+    Command.SET_PARAM: ("param", "value"),
+    Command.GET_PARAM: ("param",),
 }
 _REPLY_BODY = {
     Command.HELLO: ("<BBHH", ("protocol_version", "capabilities", "watchdog_ms", "max_table_size")),
@@ -75,6 +79,8 @@ _REPLY_BODY = {
     Command.GET_GAINS: ("<3d", ("pos_gain_per_s", "vel_gain", "vel_integrator_gain")),
     Command.TABLE_READ: ("<I", ("crc32",)),
     Command.GET_COMPENSATION: ("<HBI", ("size", "enabled", "crc32")),
+    Command.SET_PARAM: ("<Bd", ("param", "value")),
+    Command.GET_PARAM: ("<Bd", ("param", "value")),
 }
 _ERROR = struct.Struct("<BBI")
 _STREAM_END = struct.Struct("<BII")

@@ -27,6 +27,7 @@ from .. import __version__
 from ..device.base import Fault
 from ..protocol.messages import (
     CAPABILITY_BITS,
+    PARAM_NAMES,
     PROTOCOL_VERSION,
     UNIT_CODES,
     Boot,
@@ -301,9 +302,26 @@ class SimFirmware:
         elif c is Command.CLEAR_FAULTS:
             m.clear_faults()
             self.firmware_faults = 0
+        elif c in (Command.SET_PARAM, Command.GET_PARAM):
+            data = self._driver_parameter(c, a)
         else:  # pragma: no cover - every Command is handled above
             raise _Refused(ErrorCode.UNKNOWN_COMMAND, c.name)
         return [Reply(c, request.tag, data)]
+
+
+    def _driver_parameter(self, c: Command, a: dict) -> dict:
+        """SET_PARAM / GET_PARAM: the simulated driver's PWM frequency [Hz] and dead time [s]."""
+        m, parameter = self.motor, PARAM_NAMES.get(a["param"])
+        if parameter is None:
+            raise _Refused(ErrorCode.UNSUPPORTED, f"no driver parameter {a['param']}")
+        if c is Command.SET_PARAM:
+            if m.armed:
+                raise _Refused(ErrorCode.BAD_STATE, "disarm before changing a driver parameter")
+            try:
+                m.set_driver(**{parameter.value: a["value"]})
+            except ValueError as exc:
+                raise _Refused(ErrorCode.BAD_ARGUMENT, str(exc)) from None
+        return {"param": a["param"], "value": float(getattr(m, parameter.value))}
 
 
 class _Refused(Exception):
