@@ -21,6 +21,7 @@ import numpy as np
 
 from . import __version__
 from .analysis import ripple
+from .analysis.document import json_ready
 from .collect.safety import SafetyMonitor
 from .collect.settings import SafetyLimits, default_sweep_speed
 from .device import Capability, ControlMode, Device, DeviceUnsupported, DriverParameter
@@ -109,18 +110,6 @@ class CharacterizeResult:
         return atomic_write(path, json.dumps(self.document, indent=2) + "\n")
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, (np.floating, float)):
-        return float(value) if np.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
-
-
 @contextmanager
 def pwm_frequency_restored(device: Device):
     """Read the PWM frequency now (DeviceUnsupported if the device cannot: nothing has moved)
@@ -179,15 +168,15 @@ def characterize(device: Device, profile: Profile, settings: CharacterizeSetting
                          "bus_voltage_v": float(np.mean(fast_runs[0]["bus_voltage_v"]))})
             progress.end(f"ripple {decomposition.ripple_rms * 1e3:.3g} mA RMS")
         device.set_driver_parameter(PWM, original_hz)
-        friction_rows = []
+        friction_rows, friction_start = [], runner.device_time_s
         for v in friction_speeds:
             progress.note(f"characterize: friction at {v:g} rad/s")
             runs = runner.both_ways(v, max(2 * math.pi / v, 1.0), SLOW_SAMPLE_RATE_HZ)
             friction_rows.append((v, ripple.mechanical_ripple(*_joined(runs, "effort_a"), cogging_orders).friction))
     model = ripple.fit_ripple_model(decompositions)
     document = _document(profile, info, settings, original_hz, slow, fast, decompositions, model, rows,
-                         friction_rows, fundamental, runner.device_time_s)
-    return CharacterizeResult(_jsonable(document), decompositions, model)
+                         friction_rows, runner.device_time_s - friction_start, fundamental, runner.device_time_s)
+    return CharacterizeResult(json_ready(document), decompositions, model)
 
 
 class _Runner:
@@ -241,7 +230,7 @@ def _joined(runs: list[dict[str, np.ndarray]], value: str) -> tuple[np.ndarray, 
 
 
 def _document(profile, info, settings, original_hz, slow, fast, decompositions, model, rows, friction_rows,
-              fundamental, device_time_s) -> dict[str, Any]:
+              friction_time_s, fundamental, device_time_s) -> dict[str, Any]:
     """characterize.json: every ripple figure in Nm (Kt from the load if given, else the profile)."""
     fit0 = rows[0]["mech"].fit
     kt = ripple.kt_from_load(fit0, settings.load_nm) if settings.load_nm else \
@@ -251,16 +240,13 @@ def _document(profile, info, settings, original_hz, slow, fast, decompositions, 
     measured = np.array([d.ripple_rms for d in scaled])
     lo, hi = settings.pwm_range_hz or (float(f.min()), float(f.max()))
     recommended = model.recommend(lo, hi, settings.switching_weight)
-    # physical parameters, from the A-based fit: sampled ripple is uniform within V / (8 L f)
-    # (RMS V / (8 sqrt(3) L f)); the dead-time residual is (V t f / R) * (6 p v / w_bw) at 6x
     v_bus = float(np.mean([r["bus_voltage_v"] for r in rows]))
-    b, a = model.current_ripple_hz, model.dead_time_per_hz
-    leak = min(1.0, 6 * profile.motor.pole_pairs * fast / (2 * math.pi * profile.controller.current_bandwidth_hz))
-    to_t = math.sqrt(2) * profile.motor.phase_resistance_ohm / (v_bus * leak)
-    inductance = ripple.Estimate(v_bus / (8 * math.sqrt(3) * b.value), v_bus * b.stderr / (8 * math.sqrt(3) * b.value**2))
-    params = {"constant_rms_nm": model.constant_rms.scaled(kt.value), "dead_time_nm_per_hz": a.scaled(kt.value),
-              "current_ripple_nm_hz": b.scaled(kt.value), "deadtime_effective_s": a.scaled(to_t),
-              "inductance_effective_h": inductance}
+    leak = ripple.current_loop_leak(profile.motor.pole_pairs, fast, profile.controller.current_bandwidth_hz)
+    params = {"constant_rms_nm": model.constant_rms.scaled(kt.value),
+              "dead_time_nm_per_hz": model.dead_time_per_hz.scaled(kt.value),
+              "current_ripple_nm_hz": model.current_ripple_hz.scaled(kt.value),
+              "deadtime_effective_s": ripple.effective_deadtime_s(model, v_bus, profile.motor.phase_resistance_ohm, leak),
+              "inductance_effective_h": ripple.effective_inductance_h(model, v_bus)}
     ecc = ripple.eccentricity_from_sidebands(fit0, fundamental)
     friction = None
     if friction_rows:
@@ -272,7 +258,8 @@ def _document(profile, info, settings, original_hz, slow, fast, decompositions, 
                     "coulomb_nm": fr.coulomb.scaled(kt.value).as_dict(),
                     "viscous_nm_s_per_rad": fr.viscous_per_rad_s.scaled(kt.value).as_dict(),
                     "stribeck_excess_nm": fr.stribeck_excess.scaled(kt.value).as_dict() if fr.stribeck_excess else None,
-                    "stribeck_velocity_rad_s": fr.stribeck_velocity_rad_s.as_dict() if fr.stribeck_velocity_rad_s else None}
+                    "stribeck_velocity_rad_s": fr.stribeck_velocity_rad_s.as_dict() if fr.stribeck_velocity_rad_s else None,
+                    "device_time_s": friction_time_s}
         if fr.stribeck_excess is None:
             friction["note"] = f"Stribeck terms not resolved at these speeds (lowest {speeds.min():g} rad/s)"
     return {

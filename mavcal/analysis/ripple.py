@@ -201,6 +201,26 @@ class RippleModel:
         return float(grid[int(np.argmin(cost))])
 
 
+def current_loop_leak(pole_pairs: int, speed_rad_s: float, current_bandwidth_hz: float) -> float:
+    """Share of a 6x-electrical voltage error a first-order current loop leaves as current
+    (relative to error / R): its sensitivity at 6 p v, min(1, 6 p v / w_bw)."""
+    return min(1.0, 6 * pole_pairs * speed_rad_s / (2 * math.pi * current_bandwidth_hz))
+
+
+def effective_deadtime_s(model: RippleModel, bus_voltage_v: float, resistance_ohm: float, leak: float) -> Estimate:
+    """Dead time [s] behind the fitted slope (model in A): the 6x residual's amplitude is
+    (V_bus t f / R) * leak, its RMS that / sqrt(2)."""
+    return model.dead_time_per_hz.scaled(math.sqrt(2) * resistance_ohm / (bus_voltage_v * leak))
+
+
+def effective_inductance_h(model: RippleModel, bus_voltage_v: float) -> Estimate:
+    """Phase inductance [H] behind the fitted coefficient (model in A): the sampled ripple is
+    uniform within +-V_bus / (8 L f), RMS V_bus / (8 sqrt(3) L f)."""
+    b = model.current_ripple_hz
+    scale = bus_voltage_v / (8 * math.sqrt(3))
+    return Estimate(scale / b.value, scale * b.stderr / b.value**2)
+
+
 def _slope_through_origin(x: np.ndarray, y: np.ndarray, se: np.ndarray) -> Estimate:
     """y = c * x by weighted least squares; the error from the scatter or the points' own
     errors, whichever is larger."""

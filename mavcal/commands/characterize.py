@@ -40,6 +40,7 @@ def _numbers(text: str | None, flag: str, allow_none: bool = False) -> tuple[flo
               help="Directory for characterize.json and characterize.html.")
 @click.option("--slow-speed", type=float, help="Speed of the cogging/friction runs [rad/s] (default: the profile's sweep speed).")
 @click.option("--fast-speed", type=float, help="Speed of the dead-time/current-ripple runs [rad/s] (default from the profile).")
+@click.option("--slow-revolutions", type=int, default=1, show_default=True, help="Slow-run revolutions each way.")
 @click.option("--fast-time", type=float, default=4.0, show_default=True, help="Fast run length each way [s of device time].")
 @click.option("--friction-speeds", help="Speeds for friction against speed [rad/s], or 'none' (default: 6 from slow to fast).")
 @click.option("--load-torque", type=float, help="Known gravity load amplitude m*g*l [Nm]: estimate Kt from it.")
@@ -48,7 +49,7 @@ def _numbers(text: str | None, flag: str, allow_none: bool = False) -> tuple[flo
               help="Cost of switching losses: the recommendation minimizes ripple x (1 + W f / 100 kHz).")
 @click.option("--quiet", is_flag=True, help="No progress display.")
 @click.option("--json", "as_json", is_flag=True, help="Print characterize.json on stdout.")
-def command(device_url, profile, pwm_frequencies, outdir, slow_speed, fast_speed, fast_time, friction_speeds,
+def command(device_url, profile, pwm_frequencies, outdir, slow_speed, fast_speed, slow_revolutions, fast_time, friction_speeds,
             load_torque, pwm_range, switching_weight, quiet, as_json) -> None:
     """Measure torque ripple at each PWM frequency, decompose it into cogging, friction, dead
     time, PWM current ripple and a residual, fit the model and recommend a PWM frequency.
@@ -61,7 +62,7 @@ def command(device_url, profile, pwm_frequencies, outdir, slow_speed, fast_speed
         raise click.BadParameter("give LOW,HIGH", param_hint="--pwm-range")
     settings = CharacterizeSettings(
         pwm_frequencies_hz=_numbers(pwm_frequencies, "--pwm-frequencies"), slow_speed_rad_s=slow_speed,
-        fast_speed_rad_s=fast_speed, fast_s=fast_time, friction_speeds_rad_s=_numbers(friction_speeds, "--friction-speeds", True),
+        fast_speed_rad_s=fast_speed, slow_revolutions=slow_revolutions, fast_s=fast_time, friction_speeds_rad_s=_numbers(friction_speeds, "--friction-speeds", True),
         load_nm=load_torque, pwm_range_hz=band, switching_weight=switching_weight)
     motor = profile_for_device(device_url, profile)
     out = Path(outdir)
