@@ -23,7 +23,8 @@ from mavcal.harmonics import fit_harmonics
 from mavcal.profiles import load_profile, shipped_profiles
 from mavcal.progress import Progress
 from mavcal.sim import SimMotor, draw_unit
-from mavcal.sim.server import SimServer
+from mavcal.protocol.messages import ErrorCode
+from mavcal.sim.server import SimFirmware, SimServer, _Refused
 from mavcal.sim.server_can import CanTransport
 from mavcal.sim.server_odrive import ODriveSimFirmware, RawCanTransport
 from mavcal.sim.server_serial import PtyTransport
@@ -219,6 +220,19 @@ def test_driver_parameters_over_can():
     fw = firmware()
     with serve(fw, CanTransport(can.Bus(interface="virtual", channel=channel), 2), channel):
         _parameters_round_trip(f"can://virtual/{channel}?node=2", fw.motor)
+
+
+def test_firmware_without_the_optional_parameter_command_exits_6(tmp_path, monkeypatch):
+    def unknown(self, c, a):
+        raise _Refused(ErrorCode.UNKNOWN_COMMAND, c.name)
+
+    monkeypatch.setattr(SimFirmware, "_driver_parameter", unknown)
+    fw, transport = firmware(), PtyTransport()
+    with serve(fw, transport, "pty"):
+        result = CliRunner().invoke(cli, ["characterize", "--device", f"serial://{transport.path}", "--profile",
+                                          "gbm2804", "--pwm-frequencies", "24k,48k", "-o", str(tmp_path)])
+    assert result.exit_code == ExitCode.UNSUPPORTED, result.output
+    assert "GET_PARAM: not supported by the device" in result.output
 
 
 def test_kt_from_a_known_gravity_load(tmp_path):

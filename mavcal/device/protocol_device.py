@@ -197,8 +197,9 @@ class ProtocolDevice(Device):
             self._device_reset(handshake)
         if error.code == ErrorCode.FAULTED:
             raise DeviceFault(Fault(error.detail), f"{where}: device faulted ({Fault(error.detail).describe()})")
-        if error.code == ErrorCode.UNSUPPORTED:
-            raise DeviceUnsupported(f"{where}: not supported by the device")
+        if error.code == ErrorCode.UNSUPPORTED or (error.code == ErrorCode.UNKNOWN_COMMAND
+                                                   and command in (Command.SET_PARAM, Command.GET_PARAM)):
+            raise DeviceUnsupported(f"{where}: not supported by the device")  # the parameter commands are optional
         if error.code == ErrorCode.BAD_ARGUMENT:
             raise InputError(f"{where}: device rejected the arguments ({text})")
         if error.code == ErrorCode.BAD_STATE and command is Command.SET_COMPENSATION:
