@@ -139,8 +139,13 @@ def characterize(device: Device, profile: Profile, settings: CharacterizeSetting
     friction_speeds = default_friction_speeds(slow, fast) if settings.friction_speeds_rad_s is None \
         else settings.friction_speeds_rad_s
     fundamental = math.lcm(profile.motor.slots, profile.motor.poles)
-    cogging_orders = [k for k in predicted_orders(profile.motor.slots, profile.motor.poles, 3 * fundamental) if k > 1]
-    side_orders = (1, fundamental - 1, fundamental + 1)  # load; eccentricity sidebands
+    max_order = max(3 * fundamental, *(h.order for h in profile.cogging))
+    predicted = list(predicted_orders(profile.motor.slots, profile.motor.poles, max_order))
+    load_order = settings.load_nm is not None or profile.load.gravity_moment_kg_m > 0
+
+    def mechanical(runs):
+        return ripple.mechanical_ripple(*_joined(runs, "effort_a"), predicted, fundamental, max_order, load_order)
+
     runner = _Runner(device, SafetyLimits.for_profile(profile), info.effort_unit, settings.ramp_s, effort_to_a)
     rows, decompositions = [], []
     with pwm_frequency_restored(device) as original_hz:
@@ -156,7 +161,7 @@ def characterize(device: Device, profile: Profile, settings: CharacterizeSetting
             progress.advance(2, f"slow runs at {slow:g} rad/s")
             fast_runs = runner.both_ways(fast, settings.fast_s)
             progress.advance(3, f"fast runs at {fast:g} rad/s")
-            mech = ripple.mechanical_ripple(*_joined(slow_runs, "effort_a"), cogging_orders, side_orders)
+            mech = mechanical(slow_runs)
             uncommanded = [ripple.uncommanded_current(r["current_a"], r["command_a"], info.loop_rate_hz,
                                                       profile.controller.current_bandwidth_hz) for r in fast_runs]
             angle = np.concatenate([r["angle_rad"] for r in fast_runs])
@@ -172,7 +177,7 @@ def characterize(device: Device, profile: Profile, settings: CharacterizeSetting
         for v in friction_speeds:
             progress.note(f"characterize: friction at {v:g} rad/s")
             runs = runner.both_ways(v, max(2 * math.pi / v, 1.0), SLOW_SAMPLE_RATE_HZ)
-            friction_rows.append((v, ripple.mechanical_ripple(*_joined(runs, "effort_a"), cogging_orders).friction))
+            friction_rows.append((v, mechanical(runs).friction))
     model = ripple.fit_ripple_model(decompositions)
     document = _document(profile, info, settings, original_hz, slow, fast, decompositions, model, rows,
                          friction_rows, runner.device_time_s - friction_start, fundamental, runner.device_time_s)

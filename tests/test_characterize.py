@@ -320,3 +320,19 @@ def test_eccentricity_and_kt_from_a_synthetic_effort():
     fit = fit_harmonics(theta, effort, [1, k - 1, k, k + 1])
     assert ripple.eccentricity_from_sidebands(fit, k).value == pytest.approx(eps, rel=0.03)
     assert ripple.kt_from_load(fit, 0.05 * 0.3).value == pytest.approx(0.3, rel=0.01)
+
+
+def test_mechanical_ripple_counts_every_periodic_order_and_separates_friction_and_load():
+    rng = np.random.default_rng(2)
+    n = 40_000
+    theta = np.concatenate([np.linspace(0, 2 * np.pi, n // 2), np.linspace(2 * np.pi, 0, n // 2)])
+    direction = np.repeat([1.0, -1.0], n // 2)
+    orders = np.arange(2, 120)  # a measured motor: every order, not only the predicted ones
+    amps = 0.01 / orders**0.7
+    cogging = (amps[:, None] * np.cos(orders[:, None] * theta + 0.3 * orders[:, None])).sum(axis=0)
+    effort = cogging + 0.004 * direction + 0.05 * np.cos(theta + 1.0) + 0.001 * rng.standard_normal(n)
+    mech = ripple.mechanical_ripple(theta, effort, direction, predicted=[12, 14, 84], fundamental=84,
+                                    max_order=252, load_order=True)
+    assert mech.cogging_rms.value == pytest.approx(math.sqrt(np.sum(amps**2) / 2), rel=0.01)
+    assert mech.friction.value == pytest.approx(0.004, rel=0.01)
+    assert ripple.kt_from_load(mech.fit, 0.05 * 0.2).value == pytest.approx(0.2, rel=0.01)

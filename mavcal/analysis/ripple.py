@@ -28,6 +28,7 @@ import numpy as np
 from scipy import optimize, signal
 
 from ..harmonics import HarmonicFit, fit_harmonics
+from .spectrum import harmonic_coefficients
 
 COMPONENTS = ("cogging", "friction", "dead_time", "current_ripple", "residual")
 
@@ -67,18 +68,29 @@ class MechanicalRipple:
     cogging_rms: Estimate
     friction: Estimate  # half the forward - backward effort: its RMS contribution
     total_rms: float
-    fit: HarmonicFit
+    fit: HarmonicFit  # the predicted orders, order 1 and the fundamental's sidebands, with the direction
 
 
-def mechanical_ripple(angle_rad: np.ndarray, effort_a: np.ndarray, direction: np.ndarray, cogging_orders,
-                      other_orders=()) -> MechanicalRipple:
-    """Cogging (the ``cogging_orders`` harmonics of the effort in mechanical angle) and
-    friction (the coefficient of the travel direction, fitted jointly). ``other_orders`` are
-    fitted but not counted as cogging (order 1 of a gravity load, eccentricity sidebands)."""
-    orders = sorted(set(cogging_orders) | set(other_orders))
-    fit = fit_harmonics(angle_rad, effort_a, orders, regressors={"direction": np.sign(direction).astype(float)})
+def mechanical_ripple(angle_rad: np.ndarray, effort_a: np.ndarray, direction: np.ndarray, predicted,
+                      fundamental: int, max_order: int, load_order: bool = True) -> MechanicalRipple:
+    """Friction: the coefficient of the travel direction, fitted jointly with the ``predicted``
+    cogging orders, order 1 and the ``fundamental``'s sidebands (``fit``: eccentricity, Kt).
+    Cogging: every harmonic of orders 2..``max_order`` of the effort with friction removed
+    (measured motors have many orders besides the predicted ones); order 1 is a gravity load's
+    when ``load_order``, else cogging too. The noise's share of the summed power is removed."""
+    direction = np.sign(direction).astype(float)
+    orders = sorted(set(predicted) | {1, fundamental - 1, fundamental + 1})
+    fit = fit_harmonics(angle_rad, effort_a, orders, regressors={"direction": direction})
     friction = Estimate(abs(fit.regressors["direction"]), fit.regressor_stderr["direction"])
-    return MechanicalRipple(_rms_of_harmonics(fit, cogging_orders), friction, _rms(effort_a), fit)
+    periodic = effort_a - fit.regressors["direction"] * direction
+    coef = harmonic_coefficients(angle_rad, periodic, max_order)
+    first = 2 if load_order else 1
+    power = np.abs(coef[first:]) ** 2 / 2
+    # noise adds 2 sigma^2 / N to each order's power a^2 / 2 (cos and sin: variance 2 sigma^2 / N each)
+    noise = 2 * fit.residual_rms**2 / angle_rad.size
+    rms = math.sqrt(max(0.0, float(np.sum(power - noise))))
+    stderr = math.sqrt(float(np.sum(2 * power * noise))) / (2 * rms) if rms > 0 else math.sqrt(noise * power.size)
+    return MechanicalRipple(Estimate(rms, stderr), friction, _rms(effort_a), fit)
 
 
 def eccentricity_from_sidebands(fit: HarmonicFit, order: int) -> Estimate:
