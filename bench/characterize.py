@@ -22,6 +22,7 @@ import numpy as np
 from mavcal.characterize import CharacterizeSettings, characterize
 from mavcal.device import open_device
 from mavcal.profiles import load_profile, shipped_profiles
+from mavcal.sim import draw_unit
 
 
 def run(profile_path: str, freqs: tuple[float, ...]):
@@ -81,14 +82,21 @@ def main() -> None:
               f"| {doc['model']['r2']:.4f} |")
 
     print("\n### Effective parameters against the profile (the simulator's truth)\n")
-    print("| run | dead time [ns] fitted | profile | inductance [mH] fitted | profile |")
-    print("|---|---:|---:|---:|---:|")
+    print("| run | dead time [ns] fitted | profile | inductance [mH] fitted | profile | cogging [mNm] measured | truth "
+          "| eccentricity [mrad] measured | truth |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for name, doc, pr, t in (("gbm2804", base, profile, 100e-9), ("gbm2804 dead time x2", double, profile, 200e-9),
                              ("drone1306", drone, drone_profile, drone_profile.driver.deadtime_s)):
         p, e = doc["model"]["params"], doc["model"]["uncertainties"]
+        truth = draw_unit(pr, 0)
+        keep = truth.cogging_orders > 1
+        cogging = np.mean([row["components"]["cogging"] for row in doc["pwm_sweep"]])
+        ecc = doc["encoder_eccentricity_rad"]
         print(f"| {name} | {p['deadtime_effective_s'] * 1e9:.4g} ± {e['deadtime_effective_s'] * 1e9:.2g} | {t * 1e9:g} | "
               f"{p['inductance_effective_h'] * 1e3:.4g} ± {e['inductance_effective_h'] * 1e3:.2g} | "
-              f"{pr.motor.phase_inductance_h * 1e3:g} |")
+              f"{pr.motor.phase_inductance_h * 1e3:g} | {cogging * 1e3:.4g} | "
+              f"{math.sqrt(np.sum(truth.cogging_amplitudes_nm[keep] ** 2) / 2) * 1e3:.4g} | "
+              f"{ecc['value'] * 1e3:.3g} ± {ecc['stderr'] * 1e3:.1g} | {truth.eccentricity_rad * 1e3:.3g} |")
     per_f = np.mean([row["device_time_s"] for row in base["pwm_sweep"]])
     print(f"\ndevice time per frequency (gbm2804, defaults): {per_f:.1f} s; "
           f"wall per frequency on this machine: {wall_base / len(freqs):.2f} s "

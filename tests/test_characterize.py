@@ -318,7 +318,7 @@ def test_eccentricity_and_kt_from_a_synthetic_effort():
     true_angle = theta - eps * np.sin(theta + 0.7)  # what a measured angle theta hides
     effort = 0.02 * np.cos(k * true_angle) + 0.05 * np.cos(true_angle + 0.2)
     fit = fit_harmonics(theta, effort, [1, k - 1, k, k + 1])
-    assert ripple.eccentricity_from_sidebands(fit, k).value == pytest.approx(eps, rel=0.03)
+    assert ripple.eccentricity_from_sidebands(fit, k).value == pytest.approx(eps, rel=0.005)
     assert ripple.kt_from_load(fit, 0.05 * 0.3).value == pytest.approx(0.3, rel=0.01)
 
 

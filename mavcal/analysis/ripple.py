@@ -25,7 +25,7 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize, signal
+from scipy import optimize, signal, special
 
 from ..harmonics import HarmonicFit, fit_harmonics
 from .spectrum import harmonic_coefficients
@@ -96,16 +96,23 @@ def mechanical_ripple(angle_rad: np.ndarray, effort_a: np.ndarray, direction: np
 def eccentricity_from_sidebands(fit: HarmonicFit, order: int) -> Estimate:
     """Encoder eccentricity [rad] (order-1 angle error e*sin(theta + phi)) from the sidebands
     it puts beside cogging order ``order``: a*cos(k*(theta - e*sin(theta))) has sidebands at
-    k-1 and k+1 of a*k*e/2 each, so e = (a_(k-1) + a_(k+1)) / (k * a_k)."""
+    k-1 and k+1 of a*J1(k*e) each beside a*J0(k*e), so (a_(k-1) + a_(k+1)) / a_k = 2 J1(x) / J0(x)
+    with x = k*e (about k*e for small x), solved for x."""
     index = {int(k): i for i, k in enumerate(fit.orders)}
     if not all(k in index for k in (order - 1, order, order + 1)):
         raise ValueError(f"the fit needs orders {order - 1}, {order} and {order + 1}")
     a = fit.amplitudes[[index[order - 1], index[order], index[order + 1]]]
     se = fit.amplitude_stderr[[index[order - 1], index[order], index[order + 1]]]
-    side = a[0] + a[2]
-    value = side / (order * a[1])
-    rel = math.hypot(math.hypot(se[0], se[2]) / max(side, 1e-300), se[1] / a[1])
-    return Estimate(float(value), float(abs(value) * rel))
+    ratio = (a[0] + a[2]) / a[1]
+
+    def excess(x):
+        return 2 * special.j1(x) / special.j0(x) - ratio
+
+    x = optimize.brentq(excess, 0.0, 2.0) if 0 < ratio < 2 * special.j1(2.0) / special.j0(2.0) else ratio
+    slope = 2 * (special.j0(x) ** 2 + special.j1(x) ** 2 - special.j1(x) * special.j0(x) / max(x, 1e-12)) \
+        / special.j0(x) ** 2 if x > 0 else 1.0  # d(2 J1/J0)/dx
+    ratio_se = ratio * math.hypot(math.hypot(se[0], se[2]) / max(a[0] + a[2], 1e-300), se[1] / a[1])
+    return Estimate(float(x / order), float(ratio_se / slope / order))
 
 
 def kt_from_load(fit: HarmonicFit, load_nm: float) -> Estimate:
