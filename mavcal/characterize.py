@@ -24,7 +24,7 @@ from .analysis import ripple
 from .analysis.document import json_ready
 from .collect.safety import SafetyMonitor
 from .collect.settings import SafetyLimits, default_sweep_speed
-from .device import Capability, ControlMode, Device, DeviceUnsupported, DriverParameter
+from .device import Capability, ControlMode, Device, DeviceError, DeviceUnsupported, DriverParameter
 from .errors import InputError
 from .fileio import atomic_write
 from .harmonics import predicted_orders
@@ -119,7 +119,11 @@ def pwm_frequency_restored(device: Device):
         yield original
     finally:
         device.disarm()
-        device.set_driver_parameter(PWM, original)
+        try:
+            device.set_driver_parameter(PWM, original)
+        except DeviceError as exc:
+            raise DeviceError(f"could not restore the PWM frequency to {original:g} Hz ({exc}): "
+                              "set it on the driver by hand") from exc
 
 
 def characterize(device: Device, profile: Profile, settings: CharacterizeSettings,

@@ -17,7 +17,7 @@ from click.testing import CliRunner
 from mavcal.analysis import ripple
 from mavcal.characterize import CharacterizeSettings, characterize, default_fast_speed
 from mavcal.cli import cli
-from mavcal.device import DeviceFault, DriverParameter, open_device
+from mavcal.device import DeviceError, DeviceFault, DriverParameter, open_device
 from mavcal.errors import ExitCode, InputError
 from mavcal.harmonics import fit_harmonics
 from mavcal.profiles import load_profile, shipped_profiles
@@ -134,6 +134,14 @@ class _InterruptAt(Progress):
         self.count += 1
         if self.count == self.at:
             raise KeyboardInterrupt
+
+
+def test_a_failed_restore_says_so():
+    device = open_device("sim://gbm2804?inject=disconnect@cmd30")
+    with device:
+        with pytest.raises(DeviceError, match="could not restore the PWM frequency to 24000 Hz"):
+            characterize(device, device.motor.profile, CharacterizeSettings((32e3, 64e3), **QUICK))
+        assert not device.motor.armed
 
 
 @pytest.mark.parametrize("how", ["fault", "interrupt", "bad frequency"])
