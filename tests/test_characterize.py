@@ -344,3 +344,19 @@ def test_mechanical_ripple_counts_every_periodic_order_and_separates_friction_an
     assert mech.cogging_rms.value == pytest.approx(math.sqrt(np.sum(amps**2) / 2), rel=0.01)
     assert mech.friction.value == pytest.approx(0.004, rel=0.01)
     assert ripple.kt_from_load(mech.fit, 0.05 * 0.2).value == pytest.approx(0.2, rel=0.01)
+
+
+def test_characterize_over_serial_equals_in_process():
+    """Lock-stepped, the simulator firmware behind the serial protocol gives the same document."""
+    settings = CharacterizeSettings((32e3, 64e3), slow_speed_rad_s=2.0, fast_s=0.2, ramp_s=0.05,
+                                    friction_speeds_rad_s=(2.0, 8.0))
+    fw, transport = firmware(), PtyTransport()
+    with serve(fw, transport, "pty"):
+        with open_device(f"serial://{transport.path}") as device:
+            over_serial = characterize(device, fw.motor.profile, settings).document
+        assert fw.motor.pwm_frequency_hz == 24e3 and not fw.motor.armed
+    with open_device("sim://gbm2804?seed=3") as device:
+        in_process = characterize(device, device.motor.profile, settings).document
+    for doc in (over_serial, in_process):
+        doc["provenance"].pop("device")
+    assert over_serial == in_process
