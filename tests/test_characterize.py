@@ -194,11 +194,13 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, args, message):
 def test_odrive_over_can_simple_exits_6_before_anything_moves(tmp_path):
     channel = f"char-odrive-{next(_channels)}"
     fw = ODriveSimFirmware(SimMotor(load_profile("gbm2804"), unit=0, seed=3), node=3, watchdog_s=0.3)
+    armed = []
+    arm = fw.motor.arm
+    fw.motor.arm = lambda mode: (armed.append(mode), arm(mode))
     with SimServer(fw, RawCanTransport(can.Bus(interface="virtual", channel=channel)), channel).start():
-        start = fw.motor.time_s
         result = CliRunner().invoke(cli, ["characterize", "--device", f"odrive-can://{channel}?node=3&interface=virtual",
                                           "--profile", "gbm2804", "--pwm-frequencies", "24k,48k", "-o", str(tmp_path)])
-        assert fw.motor.time_s - start < 0.5 and not fw.motor.armed  # only the link's idle clock ran
+    assert armed == []  # refused before anything was energized
     assert result.exit_code == ExitCode.UNSUPPORTED, result.output
     assert "cannot read its PWM frequency" in result.output
 
