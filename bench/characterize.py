@@ -97,6 +97,19 @@ def main() -> None:
               f"{pr.motor.phase_inductance_h * 1e3:g} | {cogging * 1e3:.4g} | "
               f"{math.sqrt(np.sum(truth.cogging_amplitudes_nm[keep] ** 2) / 2) * 1e3:.4g} | "
               f"{ecc['value'] * 1e3:.3g} ± {ecc['stderr'] * 1e3:.1g} | {truth.eccentricity_rad * 1e3:.3g} |")
+    with open_device("sim://gbm2804") as device:  # the friction step, default speeds
+        fr = characterize(device, profile, CharacterizeSettings(freqs[:2])).document["friction_vs_speed"]
+    truth = draw_unit(profile, 0)
+    print("\n### Friction against speed (gbm2804, default speeds " + ", ".join(f"{v:g}" for v in fr["speeds_rad_s"])
+          + " rad/s)\n")
+    print("| | fitted | truth |\n|---|---:|---:|")
+    print(f"| Coulomb [mNm] | {fr['coulomb_nm']['value'] * 1e3:.4g} ± {fr['coulomb_nm']['stderr'] * 1e3:.2g} | "
+          f"{truth.coulomb_nm * 1e3:.4g} |")
+    print(f"| viscous [µNm s/rad] | {fr['viscous_nm_s_per_rad']['value'] * 1e6:.3g} ± "
+          f"{fr['viscous_nm_s_per_rad']['stderr'] * 1e6:.2g} | {truth.viscous_nm_s_per_rad * 1e6:.3g} |")
+    print(f"| Stribeck | {'resolved' if fr['stribeck_excess_nm'] else fr['note']} | "
+          f"{(truth.stiction_nm - truth.coulomb_nm) * 1e3:.3g} mNm at {profile.friction.stribeck_velocity_rad_s:g} rad/s |")
+    print(f"| device time [s] | {fr['device_time_s']:.1f} | |")
     per_f = np.mean([row["device_time_s"] for row in base["pwm_sweep"]])
     print(f"\ndevice time per frequency (gbm2804, defaults): {per_f:.1f} s; "
           f"wall per frequency on this machine: {wall_base / len(freqs):.2f} s "
