@@ -110,7 +110,7 @@ def test_components_match_the_simulators_truth(doubled):
     params = doc["model"]["params"]
     assert params["inductance_effective_h"] == pytest.approx(inductance, rel=0.05)
     assert params["deadtime_effective_s"] == pytest.approx(pr.driver.deadtime_s, rel=0.1)
-    assert doc["encoder_eccentricity_rad"]["value"] == pytest.approx(truth.eccentricity_rad, rel=0.15)
+    assert doc["encoder_eccentricity_rad"]["value"] == pytest.approx(truth.eccentricity_rad, rel=0.03)
     # every component comes with a finite, positive uncertainty
     for row in doc["pwm_sweep"]:
         assert all(u is not None and u > 0 for u in row["uncertainties"].values()), row["uncertainties"]

@@ -63,23 +63,26 @@ def _rms(x: np.ndarray) -> float:
 # --- slow sweeps: cogging and friction -------------------------------------------------------
 @dataclass(frozen=True)
 class MechanicalRipple:
-    """What the slow sweeps show, in A. ``total_rms`` is the effort's RMS about its mean."""
+    """What the slow sweeps show, in A. ``total_rms`` is the effort's RMS about its mean, less a
+    known load's order 1 (a load is not ripple)."""
 
     cogging_rms: Estimate
     friction: Estimate  # half the forward - backward effort: its RMS contribution
     total_rms: float
-    fit: HarmonicFit  # the predicted orders, order 1 and the fundamental's sidebands, with the direction
+    fit: HarmonicFit  # the predicted orders, order 1 and the sidebands of 1x and 2x the fundamental, with the direction
 
 
 def mechanical_ripple(angle_rad: np.ndarray, effort_a: np.ndarray, direction: np.ndarray, predicted,
                       fundamental: int, max_order: int, load_order: bool = True) -> MechanicalRipple:
     """Friction: the coefficient of the travel direction, fitted jointly with the ``predicted``
-    cogging orders, order 1 and the ``fundamental``'s sidebands (``fit``: eccentricity, Kt).
+    cogging orders, order 1 and the sidebands of 1x and 2x the ``fundamental`` (``fit``:
+    eccentricity, Kt).
     Cogging: every harmonic of orders 2..``max_order`` of the effort with friction removed
     (measured motors have many orders besides the predicted ones); order 1 is a gravity load's
     when ``load_order``, else cogging too. The noise's share of the summed power is removed."""
     direction = np.sign(direction).astype(float)
-    orders = sorted(set(predicted) | {1, fundamental - 1, fundamental + 1})
+    sidebands = {k + d for k in (fundamental, 2 * fundamental) for d in (-1, 1) if k + d <= max_order}
+    orders = sorted(set(predicted) | {1} | sidebands)
     fit = fit_harmonics(angle_rad, effort_a, orders, regressors={"direction": direction})
     friction = Estimate(abs(fit.regressors["direction"]), fit.regressor_stderr["direction"])
     periodic = effort_a - fit.regressors["direction"] * direction
@@ -90,7 +93,9 @@ def mechanical_ripple(angle_rad: np.ndarray, effort_a: np.ndarray, direction: np
     noise = 2 * fit.residual_rms**2 / angle_rad.size
     rms = math.sqrt(max(0.0, float(np.sum(power - noise))))
     stderr = math.sqrt(float(np.sum(2 * power * noise))) / (2 * rms) if rms > 0 else math.sqrt(noise * power.size)
-    return MechanicalRipple(Estimate(rms, stderr), friction, _rms(effort_a), fit)
+    load_power = abs(coef[1]) ** 2 / 2 if load_order else 0.0
+    total = math.sqrt(max(0.0, _rms(effort_a) ** 2 - load_power))
+    return MechanicalRipple(Estimate(rms, stderr), friction, total, fit)
 
 
 def eccentricity_from_sidebands(fit: HarmonicFit, order: int) -> Estimate:
@@ -254,8 +259,9 @@ def _slope_through_origin(x: np.ndarray, y: np.ndarray, se: np.ndarray) -> Estim
 
 
 def fit_ripple_model(decompositions: list[Decomposition]) -> RippleModel:
-    """Fit the physical laws to the components (dead time ~ f, current ripple ~ 1/f, the rest
-    constant), then score the model total against the measured totals."""
+    """Fit the physical laws to the components (dead time ~ f, current ripple ~ 1/f) and the
+    constant to what the measured totals leave beside the measured dead time and current ripple,
+    then score the model total against the measured totals."""
     if len(decompositions) < 2:
         raise ValueError("the ripple model needs at least two PWM frequencies")
     f = np.array([d.pwm_hz for d in decompositions])
@@ -264,7 +270,7 @@ def fit_ripple_model(decompositions: list[Decomposition]) -> RippleModel:
     a = _slope_through_origin(f, comp["dead_time"], err["dead_time"])
     b = _slope_through_origin(1.0 / f, comp["current_ripple"], err["current_ripple"])
     measured = np.array([d.ripple_rms for d in decompositions])
-    rest2 = measured**2 - (a.value * f) ** 2 - (b.value / f) ** 2
+    rest2 = measured**2 - comp["dead_time"] ** 2 - comp["current_ripple"] ** 2
     c2 = float(np.mean(rest2))
     c2_se = float(np.std(rest2, ddof=1) / math.sqrt(f.size)) if f.size > 1 else abs(c2)
     c = math.sqrt(max(c2, 0.0))
