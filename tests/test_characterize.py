@@ -254,6 +254,8 @@ def test_kt_from_a_known_gravity_load(tmp_path):
     kt = result.document["kt_nm_per_a"]
     assert kt["source"] == "load" and kt["value"] == pytest.approx(truth.kt_nm_per_a, rel=0.03)
     assert 0 < kt["stderr"] < 0.01 * kt["value"]
+    load_rms = truth.gravity_torque_nm / math.sqrt(2)  # a load is not ripple: left out of the total
+    assert all(row["ripple_rms"] < 0.5 * load_rms for row in result.document["pwm_sweep"])
 
 
 def test_friction_against_speed_matches_the_truth():
