@@ -126,9 +126,75 @@ def pwm_frequency_restored(device: Device):
                               "set it on the driver by hand") from exc
 
 
+@dataclass
+class Measurements:
+    """Everything ``characterize`` measured, enough to analyze it again offline: per PWM
+    frequency the bridge-off current [A] and the slow and fast runs both ways (arrays in A,
+    mechanical rad), then the friction runs per speed; ``meta`` says how (speeds, loop rate,
+    device, original PWM frequency)."""
+
+    pwm_hz: list[float] = field(default_factory=list)
+    noise_a: list[np.ndarray] = field(default_factory=list, repr=False)
+    slow: list[list[dict]] = field(default_factory=list, repr=False)
+    fast: list[list[dict]] = field(default_factory=list, repr=False)
+    device_time_s: list[float] = field(default_factory=list)
+    friction: list[tuple[float, list[dict]]] = field(default_factory=list, repr=False)
+    friction_time_s: float = 0.0
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def save(self, path: str | Path) -> Path:
+        """One compressed ``.npz``: arrays under ``f{i}/{slow|fast}/{j}/{name}``, ``f{i}/noise``,
+        ``v{i}/{j}/{name}`` (friction) and the JSON ``meta``."""
+        arrays = {"meta": np.array(json.dumps(json_ready(self.meta | {"pwm_hz": self.pwm_hz,
+                                                                       "device_time_s": self.device_time_s,
+                                                                       "friction_speeds_rad_s": [v for v, _ in self.friction],
+                                                                       "friction_time_s": self.friction_time_s})))}
+        for i in range(len(self.pwm_hz)):
+            arrays[f"f{i}/noise"] = self.noise_a[i]
+            for kind in ("slow", "fast"):
+                for j, run in enumerate(getattr(self, kind)[i]):
+                    arrays.update({f"f{i}/{kind}/{j}/{k}": v for k, v in run.items()})
+        for i, (_, runs) in enumerate(self.friction):
+            for j, run in enumerate(runs):
+                arrays.update({f"v{i}/{j}/{k}": v for k, v in run.items()})
+        path = Path(path)
+        with path.open("wb") as out:
+            np.savez_compressed(out, **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Measurements:
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                meta = json.loads(str(data["meta"]))
+                keys = set(data.files)
+
+                def runs(prefix: str) -> list[dict]:
+                    return [{k.rsplit("/", 1)[1]: data[k] for k in sorted(keys) if k.startswith(f"{prefix}/{j}/")}
+                            for j in (0, 1)]
+
+                m = cls(pwm_hz=meta.pop("pwm_hz"), device_time_s=meta.pop("device_time_s"),
+                        friction_time_s=meta.pop("friction_time_s"))
+                for i in range(len(m.pwm_hz)):
+                    m.noise_a.append(data[f"f{i}/noise"])
+                    m.slow.append(runs(f"f{i}/slow"))
+                    m.fast.append(runs(f"f{i}/fast"))
+                m.friction = [(v, runs(f"v{i}")) for i, v in enumerate(meta.pop("friction_speeds_rad_s"))]
+                m.meta = meta
+        except (OSError, ValueError, KeyError) as exc:
+            raise InputError(f"{path}: not a characterize measurement file ({exc})") from None
+        return m
+
+
 def characterize(device: Device, profile: Profile, settings: CharacterizeSettings,
                  progress: Progress | None = None) -> CharacterizeResult:
     """Measure and decompose the ripple at each PWM frequency on the open ``device``."""
+    return analyze(measure(device, profile, settings, progress), profile, settings)
+
+
+def measure(device: Device, profile: Profile, settings: CharacterizeSettings,
+            progress: Progress | None = None) -> Measurements:
+    """Run the characterization on the open ``device`` (see the module docstring)."""
     progress = progress or Progress()
     info = device.info()
     for capability in (Capability.POSITION, Capability.STREAM):
@@ -136,12 +202,45 @@ def characterize(device: Device, profile: Profile, settings: CharacterizeSetting
     if info.effort_unit not in ("A", "Nm"):
         raise DeviceUnsupported(f"{info.vendor} {info.model}: characterize needs an effort in A or Nm, "
                                 f"the device reports {info.effort_unit}")
-    kt_profile = profile.motor.kt_nm_per_a
-    effort_to_a = 1.0 / kt_profile if info.effort_unit == "Nm" else 1.0
+    effort_to_a = 1.0 / profile.motor.kt_nm_per_a if info.effort_unit == "Nm" else 1.0
     slow = settings.slow_speed_rad_s or default_sweep_speed(profile)
     fast = settings.fast_speed_rad_s or default_fast_speed(profile)
     friction_speeds = default_friction_speeds(slow, fast) if settings.friction_speeds_rad_s is None \
         else settings.friction_speeds_rad_s
+    runner = _Runner(device, SafetyLimits.for_profile(profile), info.effort_unit, settings.ramp_s, effort_to_a)
+    m = Measurements()
+    with pwm_frequency_restored(device) as original_hz:
+        m.meta = {"original_pwm_hz": original_hz, "slow_speed_rad_s": slow, "fast_speed_rad_s": fast,
+                  "loop_rate_hz": info.loop_rate_hz, "device": info.as_dict(), "profile": profile.name,
+                  "settings": asdict(settings)}
+        for f in settings.pwm_frequencies_hz:  # all checked by the driver before anything is energized
+            device.set_driver_parameter(PWM, f)
+        for i, f in enumerate(settings.pwm_frequencies_hz):
+            applied = device.set_driver_parameter(PWM, f)
+            progress.begin(f"characterize: PWM {applied / 1e3:g} kHz ({i + 1}/{len(settings.pwm_frequencies_hz)})", 3)
+            start = runner.device_time_s
+            m.noise_a.append(device.stream(settings.noise_s)["current_a"])
+            progress.advance(1, "sensor noise, bridge off")
+            m.slow.append(runner.both_ways(slow, settings.slow_revolutions * 2 * math.pi / slow, SLOW_SAMPLE_RATE_HZ))
+            progress.advance(2, f"slow runs at {slow:g} rad/s")
+            m.fast.append(runner.both_ways(fast, settings.fast_s))
+            progress.advance(3, f"fast runs at {fast:g} rad/s")
+            m.pwm_hz.append(applied)
+            m.device_time_s.append(runner.device_time_s - start + settings.noise_s)
+            progress.end(f"device time {m.device_time_s[-1]:.1f} s")
+        device.set_driver_parameter(PWM, original_hz)
+        start = runner.device_time_s
+        for v in friction_speeds:
+            progress.note(f"characterize: friction at {v:g} rad/s")
+            m.friction.append((v, runner.both_ways(v, max(2 * math.pi / v, 1.0), SLOW_SAMPLE_RATE_HZ)))
+        m.friction_time_s = runner.device_time_s - start
+    return m
+
+
+def analyze(m: Measurements, profile: Profile, settings: CharacterizeSettings) -> CharacterizeResult:
+    """Decompose each frequency's ripple, fit the model, and the extras (no device: re-runnable
+    offline on saved measurements; ``settings`` gives the load and the recommendation's range
+    and weight)."""
     fundamental = math.lcm(profile.motor.slots, profile.motor.poles)
     max_order = max(3 * fundamental, *(h.order for h in profile.cogging))
     predicted = list(predicted_orders(profile.motor.slots, profile.motor.poles, max_order))
@@ -150,41 +249,20 @@ def characterize(device: Device, profile: Profile, settings: CharacterizeSetting
     def mechanical(runs):
         return ripple.mechanical_ripple(*_joined(runs, "effort_a"), predicted, fundamental, max_order, load_order)
 
-    runner = _Runner(device, SafetyLimits.for_profile(profile), info.effort_unit, settings.ramp_s, effort_to_a)
     rows, decompositions = [], []
-    with pwm_frequency_restored(device) as original_hz:
-        for f in settings.pwm_frequencies_hz:  # all checked by the driver before anything is energized
-            device.set_driver_parameter(PWM, f)
-        for i, f in enumerate(settings.pwm_frequencies_hz):
-            applied = device.set_driver_parameter(PWM, f)
-            progress.begin(f"characterize: PWM {applied / 1e3:g} kHz ({i + 1}/{len(settings.pwm_frequencies_hz)})", 3)
-            start = runner.device_time_s
-            noise = device.stream(settings.noise_s)["current_a"]
-            progress.advance(1, "sensor noise, bridge off")
-            slow_runs = runner.both_ways(slow, settings.slow_revolutions * 2 * math.pi / slow, SLOW_SAMPLE_RATE_HZ)
-            progress.advance(2, f"slow runs at {slow:g} rad/s")
-            fast_runs = runner.both_ways(fast, settings.fast_s)
-            progress.advance(3, f"fast runs at {fast:g} rad/s")
-            mech = mechanical(slow_runs)
-            uncommanded = [ripple.uncommanded_current(r["current_a"], r["command_a"], info.loop_rate_hz,
-                                                      profile.controller.current_bandwidth_hz) for r in fast_runs]
-            angle = np.concatenate([r["angle_rad"] for r in fast_runs])
-            drv = ripple.driver_ripple(angle, np.concatenate(uncommanded), profile.motor.pole_pairs,
-                                       float(np.std(noise)), noise.size)
-            decomposition = ripple.decompose(applied, mech, drv)
-            decompositions.append(decomposition)
-            rows.append({"mech": mech, "drv": drv, "device_time_s": runner.device_time_s - start + settings.noise_s,
-                         "bus_voltage_v": float(np.mean(fast_runs[0]["bus_voltage_v"]))})
-            progress.end(f"ripple {decomposition.ripple_rms * 1e3:.3g} mA RMS")
-        device.set_driver_parameter(PWM, original_hz)
-        friction_rows, friction_start = [], runner.device_time_s
-        for v in friction_speeds:
-            progress.note(f"characterize: friction at {v:g} rad/s")
-            runs = runner.both_ways(v, max(2 * math.pi / v, 1.0), SLOW_SAMPLE_RATE_HZ)
-            friction_rows.append((v, mechanical(runs).friction))
+    for f, noise, slow_runs, fast_runs, time_s in zip(m.pwm_hz, m.noise_a, m.slow, m.fast, m.device_time_s):
+        uncommanded = [ripple.uncommanded_current(r["current_a"], r["command_a"], m.meta["loop_rate_hz"],
+                                                  profile.controller.current_bandwidth_hz) for r in fast_runs]
+        angle = np.concatenate([r["angle_rad"] for r in fast_runs])
+        mech = mechanical(slow_runs)
+        drv = ripple.driver_ripple(angle, np.concatenate(uncommanded), profile.motor.pole_pairs,
+                                   float(np.std(noise)), noise.size)
+        decompositions.append(ripple.decompose(f, mech, drv))
+        rows.append({"mech": mech, "drv": drv, "device_time_s": time_s,
+                     "bus_voltage_v": float(np.mean(fast_runs[0]["bus_voltage_v"]))})
+    friction_rows = [(v, mechanical(runs).friction) for v, runs in m.friction]
     model = ripple.fit_ripple_model(decompositions)
-    document = _document(profile, info, settings, original_hz, slow, fast, decompositions, model, rows,
-                         friction_rows, runner.device_time_s - friction_start, fundamental, runner.device_time_s)
+    document = _document(profile, settings, m, decompositions, model, rows, friction_rows, fundamental)
     return CharacterizeResult(json_ready(document), decompositions, model)
 
 
@@ -238,8 +316,8 @@ def _joined(runs: list[dict[str, np.ndarray]], value: str) -> tuple[np.ndarray, 
     return tuple(np.concatenate([r[key] for r in runs]) for key in ("angle_rad", value, "direction"))
 
 
-def _document(profile, info, settings, original_hz, slow, fast, decompositions, model, rows, friction_rows,
-              friction_time_s, fundamental, device_time_s) -> dict[str, Any]:
+def _document(profile, settings, m: Measurements, decompositions, model, rows, friction_rows,
+              fundamental) -> dict[str, Any]:
     """characterize.json: every ripple figure in Nm (Kt from the load if given, else the profile)."""
     fit0 = rows[0]["mech"].fit
     kt = ripple.kt_from_load(fit0, settings.load_nm) if settings.load_nm else \
@@ -250,6 +328,7 @@ def _document(profile, info, settings, original_hz, slow, fast, decompositions, 
     lo, hi = settings.pwm_range_hz or (float(f.min()), float(f.max()))
     recommended = model.recommend(lo, hi, settings.switching_weight)
     v_bus = float(np.mean([r["bus_voltage_v"] for r in rows]))
+    slow, fast = m.meta["slow_speed_rad_s"], m.meta["fast_speed_rad_s"]
     leak = ripple.current_loop_leak(profile.motor.pole_pairs, fast, profile.controller.current_bandwidth_hz)
     params = {"constant_rms_nm": model.constant_rms.scaled(kt.value),
               "dead_time_nm_per_hz": model.dead_time_per_hz.scaled(kt.value),
@@ -268,7 +347,7 @@ def _document(profile, info, settings, original_hz, slow, fast, decompositions, 
                     "viscous_nm_s_per_rad": fr.viscous_per_rad_s.scaled(kt.value).as_dict(),
                     "stribeck_excess_nm": fr.stribeck_excess.scaled(kt.value).as_dict() if fr.stribeck_excess else None,
                     "stribeck_velocity_rad_s": fr.stribeck_velocity_rad_s.as_dict() if fr.stribeck_velocity_rad_s else None,
-                    "device_time_s": friction_time_s}
+                    "device_time_s": m.friction_time_s}
         if fr.stribeck_excess is None:
             friction["note"] = f"Stribeck terms not resolved at these speeds (lowest {speeds.min():g} rad/s)"
     return {
@@ -292,7 +371,9 @@ def _document(profile, info, settings, original_hz, slow, fast, decompositions, 
         "friction_vs_speed": friction,
         "encoder_eccentricity_rad": ecc.as_dict() | {"order": fundamental},
         "speeds_rad_s": {"slow": slow, "fast": fast},
-        "device_time_s": device_time_s + settings.noise_s * len(rows),
-        "provenance": {"mavcal": __version__, "profile": profile.name, "device": info.as_dict(),
-                       "original_pwm_hz": original_hz, "settings": asdict(settings)},
+        "device_time_s": sum(m.device_time_s) + m.friction_time_s,
+        "provenance": {"mavcal": __version__, "profile": profile.name, "device": m.meta["device"],
+                       "original_pwm_hz": m.meta["original_pwm_hz"], "measured_with": m.meta["settings"],
+                       "analysis": {"load_nm": settings.load_nm, "pwm_range_hz": settings.pwm_range_hz,
+                                    "switching_weight": settings.switching_weight}},
     }

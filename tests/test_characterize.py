@@ -176,6 +176,16 @@ def test_cli_writes_the_json_and_report_and_prints_json(tmp_path):
     assert doc["friction_vs_speed"]["speeds_rad_s"] == [1.0, 4.0, 16.0]
     html = (out / "characterize.html").read_text()
     assert html.count("data:image/png;base64,") == 2 and "Torque ripple against PWM frequency" in html
+    # the saved runs analyze again offline to the same document; analysis options still apply
+    again = CliRunner().invoke(cli, ["characterize", "--input", str(out / "characterize-runs.npz"), "-o",
+                                     str(tmp_path / "again"), "--json"])
+    assert again.exit_code == 0, again.output
+    assert json.loads(again.stdout) == doc
+    weighted = CliRunner().invoke(cli, ["characterize", "--input", str(out / "characterize-runs.npz"), "-o",
+                                        str(tmp_path / "weighted"), "--switching-weight", "2", "--json"])
+    weighted_doc = json.loads(weighted.stdout)
+    assert weighted_doc["recommended_pwm_hz"] < doc["recommended_pwm_hz"]
+    assert weighted_doc["pwm_sweep"] == doc["pwm_sweep"]
 
 
 @pytest.mark.parametrize("args, message", [
@@ -184,6 +194,8 @@ def test_cli_writes_the_json_and_report_and_prints_json(tmp_path):
     (["--pwm-frequencies", "24k,48k", "--pwm-range", "50k"], "LOW,HIGH"),
     (["--pwm-frequencies", "24k,1M"], "not a number"),
     (["--pwm-frequencies", "24k,500k"], "outside"),
+    ([], "--pwm-frequencies is required"),
+    (["--input", "nothing.npz"], "one of them"),
 ])
 def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, args, message):
     result = CliRunner().invoke(cli, ["characterize", "--device", "sim://gbm2804", "-o", str(tmp_path / "x"), *args])
@@ -364,3 +376,10 @@ def test_characterize_over_serial_equals_in_process():
     for doc in (over_serial, in_process):
         doc["provenance"].pop("device")
     assert over_serial == in_process
+
+
+def test_input_that_is_not_a_measurement_file_is_exit_2(tmp_path):
+    bogus = tmp_path / "runs.npz"
+    bogus.write_bytes(b"not numpy")
+    result = CliRunner().invoke(cli, ["characterize", "--input", str(bogus), "-o", str(tmp_path / "x")])
+    assert result.exit_code == ExitCode.INPUT and "not a characterize measurement file" in result.output

@@ -8,8 +8,10 @@ from pathlib import Path
 
 import click
 
-from ..characterize import CharacterizeSettings, characterize
+from ..characterize import CharacterizeSettings, Measurements, analyze, measure
 from ..device import open_device
+from ..errors import InputError
+from ..profiles import load_profile
 from ..progress import make_progress
 from ..report.characterize import render_characterize, summary_rows, sweep_table
 from .options import profile_for_device
@@ -33,11 +35,13 @@ def _numbers(text: str | None, flag: str, allow_none: bool = False) -> tuple[flo
 
 
 @click.command(name="characterize")
-@click.option("--device", "device_url", required=True, help="Device URL, e.g. sim://gbm2804.")
-@click.option("--profile", help="Motor profile (name or file); sim:// devices default to their own.")
-@click.option("--pwm-frequencies", required=True, help="PWM frequencies to measure at [Hz], e.g. 24k,48k,96k.")
+@click.option("--device", "device_url", help="Device URL, e.g. sim://gbm2804.")
+@click.option("--input", "runs_path", type=click.Path(dir_okay=False),
+              help="Analyze a saved characterize-runs.npz again instead of measuring (no device).")
+@click.option("--profile", help="Motor profile (name or file); sim:// devices and --input default to their own.")
+@click.option("--pwm-frequencies", help="PWM frequencies to measure at [Hz], e.g. 24k,48k,96k.")
 @click.option("-o", "--output", "outdir", required=True, type=click.Path(file_okay=False),
-              help="Directory for characterize.json and characterize.html.")
+              help="Directory for characterize.json, characterize.html and characterize-runs.npz.")
 @click.option("--slow-speed", type=float, help="Speed of the cogging/friction runs [rad/s] (default: the profile's sweep speed).")
 @click.option("--fast-speed", type=float, help="Speed of the dead-time/current-ripple runs [rad/s] (default from the profile).")
 @click.option("--slow-revolutions", type=int, default=1, show_default=True, help="Slow-run revolutions each way.")
@@ -49,30 +53,46 @@ def _numbers(text: str | None, flag: str, allow_none: bool = False) -> tuple[flo
               help="Cost of switching losses: the recommendation minimizes ripple x (1 + W f / 100 kHz).")
 @click.option("--quiet", is_flag=True, help="No progress display.")
 @click.option("--json", "as_json", is_flag=True, help="Print characterize.json on stdout.")
-def command(device_url, profile, pwm_frequencies, outdir, slow_speed, fast_speed, slow_revolutions, fast_time, friction_speeds,
+def command(device_url, runs_path, profile, pwm_frequencies, outdir, slow_speed, fast_speed, slow_revolutions, fast_time, friction_speeds,
             load_torque, pwm_range, switching_weight, quiet, as_json) -> None:
     """Measure torque ripple at each PWM frequency, decompose it into cogging, friction, dead
     time, PWM current ripple and a residual, fit the model and recommend a PWM frequency.
 
     The device's PWM frequency is restored at the end, however the run ends. Devices that
     cannot change their PWM frequency (ODrive over CAN Simple) exit 6 before anything moves.
+    Every run is kept in OUTPUT/characterize-runs.npz; --input analyzes such a file again.
     """
+    if (device_url is None) == (runs_path is None):
+        raise InputError("give --device to measure or --input to analyze saved runs (one of them)")
     band = _numbers(pwm_range, "--pwm-range")
     if band is not None and len(band) != 2:
         raise click.BadParameter("give LOW,HIGH", param_hint="--pwm-range")
+    measured = Measurements.load(runs_path) if runs_path else None
+    if measured is not None:
+        freqs = tuple(measured.pwm_hz)
+    elif pwm_frequencies is None:
+        raise InputError("--pwm-frequencies is required with --device")
+    else:
+        freqs = _numbers(pwm_frequencies, "--pwm-frequencies")
     settings = CharacterizeSettings(
-        pwm_frequencies_hz=_numbers(pwm_frequencies, "--pwm-frequencies"), slow_speed_rad_s=slow_speed,
-        fast_speed_rad_s=fast_speed, slow_revolutions=slow_revolutions, fast_s=fast_time, friction_speeds_rad_s=_numbers(friction_speeds, "--friction-speeds", True),
+        pwm_frequencies_hz=freqs, slow_speed_rad_s=slow_speed, fast_speed_rad_s=fast_speed,
+        slow_revolutions=slow_revolutions, fast_s=fast_time,
+        friction_speeds_rad_s=_numbers(friction_speeds, "--friction-speeds", True),
         load_nm=load_torque, pwm_range_hz=band, switching_weight=switching_weight)
-    motor = profile_for_device(device_url, profile)
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
-    progress = make_progress(quiet or as_json, sys.stderr)
-    with open_device(device_url) as device:
-        try:
-            result = characterize(device, motor, settings, progress)
-        finally:
-            progress.close()
+    if measured is not None:
+        result = analyze(measured, load_profile(profile or measured.meta["profile"]), settings)
+    else:
+        motor = profile_for_device(device_url, profile)
+        progress = make_progress(quiet or as_json, sys.stderr)
+        with open_device(device_url) as device:
+            try:
+                measured = measure(device, motor, settings, progress)
+            finally:
+                progress.close()
+        measured.save(out / "characterize-runs.npz")
+        result = analyze(measured, motor, settings)
     result.save(out / "characterize.json")
     render_characterize(result.document, out / "characterize.html")
     if as_json:
@@ -85,4 +105,5 @@ def command(device_url, profile, pwm_frequencies, outdir, slow_speed, fast_speed
         click.echo("  ".join(c.rjust(w) for c, w in zip(row, widths)))
     for key, value in summary_rows(result.document):
         click.echo(f"{key}: {value}")
-    click.echo(f"files: {out}/characterize.json {out}/characterize.html")
+    click.echo(f"files: {out}/characterize.json {out}/characterize.html"
+               + ("" if runs_path else f" {out}/characterize-runs.npz"))
