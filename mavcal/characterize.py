@@ -3,9 +3,10 @@
 At each PWM frequency (set while the bridge is off): the current sensor's noise with the
 bridge off, constant-velocity runs both ways at a slow speed (cogging, friction: the
 controller follows them) and at a fast one (dead time, PWM current ripple: in the current the
-controller did not command). :mod:`mavcal.analysis.ripple` decomposes them and fits the
-model; then runs at several speeds give friction against speed. The device's PWM frequency is
-put back on every exit path, and every run disarms when it ends, however it ends.
+controller did not command); then runs at several speeds give friction against speed.
+:func:`measure` drives the device into :class:`Measurements` (saved as ``.npz``), :func:`analyze`
+hands them to :mod:`mavcal.analysis.ripple` (no device: re-runnable offline). The device's PWM
+frequency is put back on every exit path, and every run disarms when it ends, however it ends.
 """
 
 from __future__ import annotations
