@@ -11,6 +11,7 @@ frequency is put back on every exit path, and every run disarms when it ends, ho
 
 from __future__ import annotations
 
+import io
 import json
 import math
 from contextlib import contextmanager
@@ -158,10 +159,9 @@ class Measurements:
         for i, (_, runs) in enumerate(self.friction):
             for j, run in enumerate(runs):
                 arrays.update({f"v{i}/{j}/{k}": v for k, v in run.items()})
-        path = Path(path)
-        with path.open("wb") as out:
-            np.savez_compressed(out, **arrays)
-        return path
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, **arrays)
+        return atomic_write(path, buffer.getvalue())
 
     @classmethod
     def load(cls, path: str | Path) -> Measurements:
