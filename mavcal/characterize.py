@@ -211,8 +211,9 @@ def measure(device: Device, profile: Profile, settings: CharacterizeSettings,
     runner = _Runner(device, SafetyLimits.for_profile(profile), info.effort_unit, settings.ramp_s, effort_to_a)
     m = Measurements()
     with pwm_frequency_restored(device) as original_hz:
+        plan = device.decimation(None)  # what "every cycle" is over this link: the fast runs' samples
         m.meta = {"original_pwm_hz": original_hz, "slow_speed_rad_s": slow, "fast_speed_rad_s": fast,
-                  "loop_rate_hz": info.loop_rate_hz, "device": info.as_dict(), "profile": profile.name,
+                  "loop_rate_hz": info.loop_rate_hz, "fast_cycles_per_sample": plan.cycles, "fast_boxcar": plan.boxcar, "device": info.as_dict(), "profile": profile.name,
                   "settings": asdict(settings)}
         for f in settings.pwm_frequencies_hz:  # all checked by the driver before anything is energized
             device.set_driver_parameter(PWM, f)
@@ -250,14 +251,16 @@ def analyze(m: Measurements, profile: Profile, settings: CharacterizeSettings) -
     def mechanical(runs):
         return ripple.mechanical_ripple(*_joined(runs, "effort_a"), predicted, fundamental, max_order, load_order)
 
+    loop, cycles = m.meta["loop_rate_hz"], int(m.meta["fast_cycles_per_sample"])
     rows, decompositions = [], []
     for f, noise, slow_runs, fast_runs, time_s in zip(m.pwm_hz, m.noise_a, m.slow, m.fast, m.device_time_s):
-        uncommanded = [ripple.uncommanded_current(r["current_a"], r["command_a"], m.meta["loop_rate_hz"],
+        uncommanded = [ripple.uncommanded_current(r["current_a"], r["command_a"], loop / cycles,
                                                   profile.controller.current_bandwidth_hz) for r in fast_runs]
         angle = np.concatenate([r["angle_rad"] for r in fast_runs])
         mech = mechanical(slow_runs)
-        drv = ripple.driver_ripple(angle, np.concatenate(uncommanded), profile.motor.pole_pairs,
-                                   float(np.std(noise)), noise.size)
+        drv = ripple.driver_ripple(angle, np.concatenate(uncommanded), profile.motor.pole_pairs, float(np.std(noise)),
+                                   noise.size, boxcar_cycles=cycles if m.meta["fast_boxcar"] else 1,
+                                   speed_rad_s=m.meta["fast_speed_rad_s"], loop_rate_hz=loop)
         decompositions.append(ripple.decompose(f, mech, drv))
         rows.append({"mech": mech, "drv": drv, "device_time_s": time_s,
                      "bus_voltage_v": float(np.mean(fast_runs[0]["bus_voltage_v"]))})

@@ -362,10 +362,11 @@ def test_mechanical_ripple_counts_every_periodic_order_and_separates_friction_an
     assert ripple.kt_from_load(mech.fit, 0.05 * 0.2).value == pytest.approx(0.2, rel=0.01)
 
 
-def test_characterize_over_serial_equals_in_process():
-    """Lock-stepped, the simulator firmware behind the serial protocol gives the same document."""
-    settings = CharacterizeSettings((32e3, 64e3), slow_speed_rad_s=2.0, fast_s=0.2, ramp_s=0.05,
-                                    friction_speeds_rad_s=(2.0, 8.0))
+def test_characterize_over_serial_matches_in_process():
+    """Over a link that cannot carry every control cycle the fast runs arrive boxcar-averaged;
+    corrected for the average, the components agree with the in-process (every-cycle) run."""
+    settings = CharacterizeSettings((32e3, 96e3), slow_speed_rad_s=2.0, fast_s=1.0, ramp_s=0.05,
+                                    friction_speeds_rad_s=())
     fw, transport = firmware(), PtyTransport()
     with serve(fw, transport, "pty"):
         with open_device(f"serial://{transport.path}") as device:
@@ -373,9 +374,12 @@ def test_characterize_over_serial_equals_in_process():
         assert fw.motor.pwm_frequency_hz == 24e3 and not fw.motor.armed
     with open_device("sim://gbm2804?seed=3") as device:
         in_process = characterize(device, device.motor.profile, settings).document
-    for doc in (over_serial, in_process):
-        doc["provenance"].pop("device")
-    assert over_serial == in_process
+    assert over_serial["provenance"]["measured_with"] == in_process["provenance"]["measured_with"]
+    for a, b in zip(over_serial["pwm_sweep"], in_process["pwm_sweep"]):
+        for name in ("cogging", "friction", "dead_time", "current_ripple"):
+            error = math.hypot(a["uncertainties"][name], b["uncertainties"][name])
+            assert abs(a["components"][name] - b["components"][name]) < 3 * error + 0.03 * b["components"][name], \
+                (a["pwm_hz"], name)
 
 
 def test_input_that_is_not_a_measurement_file_is_exit_2(tmp_path):

@@ -20,6 +20,7 @@ angles in mechanical rad, frequencies in Hz. Uncertainties are 1-sigma standard 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
@@ -131,13 +132,22 @@ def kt_from_load(fit: HarmonicFit, load_nm: float) -> Estimate:
 
 
 # --- fast sweeps: dead time and PWM current ripple --------------------------------------------
-def uncommanded_current(current_a: np.ndarray, command_a: np.ndarray, loop_rate_hz: float,
+def uncommanded_current(current_a: np.ndarray, command_a: np.ndarray, sample_rate_hz: float,
                         current_bandwidth_hz: float) -> np.ndarray:
     """Measured current minus the command passed through the current loop's first-order lag
-    (one contiguous run of control cycles): the current the controller did not ask for."""
-    alpha = 1.0 - math.exp(-2.0 * math.pi * current_bandwidth_hz / loop_rate_hz)
+    (one contiguous run of samples): the current the controller did not ask for. Exact at the
+    loop rate; with decimated samples the lag is applied at their rate (an approximation)."""
+    alpha = 1.0 - math.exp(-2.0 * math.pi * current_bandwidth_hz / sample_rate_hz)
     tracked = signal.lfilter([alpha], [1.0, alpha - 1.0], command_a, zi=[(1.0 - alpha) * command_a[0]])[0]
     return current_a - tracked
+
+
+def boxcar_gain(frequency_hz, cycles: int, loop_rate_hz: float) -> np.ndarray:
+    """Amplitude gain of the mean of ``cycles`` consecutive control cycles at ``frequency_hz``."""
+    x = np.pi * np.asarray(frequency_hz, dtype=float) / loop_rate_hz
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gain = np.abs(np.sin(cycles * x) / (cycles * np.sin(x)))
+    return np.where(x == 0, 1.0, gain)
 
 
 @dataclass(frozen=True)
@@ -152,20 +162,28 @@ class DriverRipple:
 
 
 def driver_ripple(angle_rad: np.ndarray, uncommanded_a: np.ndarray, pole_pairs: int, sensor_noise_rms_a: float,
-                  sensor_noise_samples: int, electrical_orders=(6, 12)) -> DriverRipple:
+                  sensor_noise_samples: int, electrical_orders=(6, 12), boxcar_cycles: int = 1,
+                  speed_rad_s: float = 0.0, loop_rate_hz: float = 1.0) -> DriverRipple:
     """Dead time: harmonics of the uncommanded current at ``electrical_orders`` x the
     electrical frequency (mechanical orders ``k * pole_pairs``). Current ripple: what is left,
-    less the sensor noise (measured from ``sensor_noise_samples`` samples with the bridge off)
-    in quadrature."""
+    less the sensor noise (measured the same way, ``sensor_noise_samples`` samples with the
+    bridge off) in quadrature. Samples that are means of ``boxcar_cycles`` control cycles (a
+    link-limited stream at ``speed_rad_s``) are corrected for the average: each harmonic by the
+    boxcar's gain at its frequency, the broadband power (white at the loop rate) by the count."""
     orders = [k * pole_pairs for k in electrical_orders]
     fit = fit_harmonics(angle_rad, uncommanded_a, orders)
-    dead_time = _rms_of_harmonics(fit, orders)
+    gain = boxcar_gain(np.array(orders) * speed_rad_s / (2 * math.pi), boxcar_cycles, loop_rate_hz)
+    corrected = dataclasses.replace(fit, amplitudes=fit.amplitudes / gain, amplitude_stderr=fit.amplitude_stderr / gain)
+    dead_time = _rms_of_harmonics(corrected, orders)
     rest2, floor2 = fit.residual_rms**2, sensor_noise_rms_a**2
-    ripple = math.sqrt(max(0.0, rest2 - floor2))
+    ripple = math.sqrt(max(0.0, rest2 - floor2) * boxcar_cycles)
     # variance of a sample variance: 2 sigma^4 / N; d(sqrt v) = dv / (2 sqrt v)
-    var_se = math.hypot(rest2 * math.sqrt(2.0 / uncommanded_a.size), floor2 * math.sqrt(2.0 / max(1, sensor_noise_samples)))
+    var_se = boxcar_cycles * math.hypot(rest2 * math.sqrt(2.0 / uncommanded_a.size),
+                                        floor2 * math.sqrt(2.0 / max(1, sensor_noise_samples)))
     ripple_se = var_se / (2 * ripple) if ripple > 0 else math.sqrt(var_se)
-    return DriverRipple(dead_time, Estimate(ripple, ripple_se), sensor_noise_rms_a, _rms(uncommanded_a), fit)
+    total = math.sqrt(dead_time.value**2 + ripple**2 + floor2 * boxcar_cycles)
+    return DriverRipple(dead_time, Estimate(ripple, ripple_se), sensor_noise_rms_a * math.sqrt(boxcar_cycles),
+                        total if boxcar_cycles > 1 else _rms(uncommanded_a), fit)
 
 
 @dataclass(frozen=True)
