@@ -3,7 +3,7 @@ ODrive map and a 1e6-sample sweep recording, optionally side by side with an ear
 
     python bench/fit_speed.py [--runs 3] [--baseline-mavcal PATH] [--cache DIR]
 
-The sweep recording is made once with ``mavcal collect`` on the simulator (joint24n22p, a
+The sweep recording is made once with ``mavcal collect`` (the baseline's, if given) on the simulator (joint24n22p, a
 converging sweep at 0.2 rad/s: about 1e6 samples). Prints min / median / max over the runs and,
 with a baseline, the ratio of medians (this / baseline) measured in the same run, alternating.
 """
@@ -35,8 +35,8 @@ def main() -> int:
     args = ap.parse_args()
     args.cache.mkdir(parents=True, exist_ok=True)
     sweep = args.cache / "joint24n22p-sweep-0.2.mcap"
-    if not sweep.exists():
-        subprocess.run(["mavcal", "collect", "--device", "sim://joint24n22p?seed=1", "--method", "sweep", "--speed", "0.2",
+    if not sweep.exists():  # by the baseline when given: newer mavcal reads older recordings, not the reverse
+        subprocess.run([args.baseline_mavcal or "mavcal", "collect", "--device", "sim://joint24n22p?seed=1", "--method", "sweep", "--speed", "0.2",
                         "--until-converged", "-o", str(sweep), "--quiet"], check=True)
     from mavcal.recording import read_recording
 
