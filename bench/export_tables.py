@@ -23,7 +23,7 @@ from mavcal.table import build_table
 def nominal_model(name: str) -> CoggingModel:
     profile = load_profile(name)
     kt = profile.motor.kt_nm_per_a
-    harmonics = [ModelHarmonic(h.order, h.amplitude_nm / kt, h.phase_rad) for h in profile.cogging]
+    harmonics = [ModelHarmonic(h.order, h.amplitude_nm / kt, h.phase_rad) for h in profile.sim.cogging]
     return CoggingModel(harmonics=harmonics, effort_unit="A", frame=AngleFrame(cpr=profile.encoder.cpr), kt_nm_per_a=kt)
 
 

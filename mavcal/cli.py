@@ -2,7 +2,13 @@
 
 Every command lives in ``mavcal/commands/<name>.py``. Errors the library raises as
 :class:`~mavcal.errors.MavcalError` become one line on stderr and their exit code; Ctrl-C
-and SIGTERM unwind through every ``finally`` (so devices are disarmed) and exit 130 / 143.
+and SIGTERM unwind through every ``finally`` (so devices are disarmed) and exit 130 / 143;
+a closed stdout (``mavcal ... | head``) ends the run quietly with exit 1 (click's own
+handling, reached because BrokenPipeError is not turned into an internal error).
+
+``mavcal --help`` imports no command: each one's summary line is in :data:`COMMANDS`, and a
+command module (with numpy, scipy, matplotlib... behind it) is imported only when it runs or
+its own ``--help`` is asked for. "Did you mean" for a mistyped command is click's own (>= 8.4).
 """
 
 from __future__ import annotations
@@ -10,24 +16,23 @@ from __future__ import annotations
 import importlib
 import os
 import signal
-import sys
 
 import click
 
 from . import __version__
 from .errors import ExitCode, MavcalError, Terminated
 
-# command name -> module in mavcal.commands defining ``command``
+# command name -> (module in mavcal.commands defining ``command``, one-line summary for --help)
 COMMANDS = {
-    "collect": "collect",
-    "inspect": "inspect",
-    "fit": "fit",
-    "export-table": "export_table",
-    "verify": "verify",
-    "report": "report",
-    "calibrate": "calibrate",
-    "sim": "sim",
-    "profiles": "profiles",
+    "calibrate": ("calibrate", "Calibrate a motor end to end: collect, fit, export, verify, report."),
+    "collect": ("collect", "Collect a cogging waveform from a device into an MCAP recording."),
+    "inspect": ("inspect", "Summarize an MCAP recording: points, coverage, bad points, times."),
+    "fit": ("fit", "Fit a harmonic cogging model to recordings, CSV files or .npy maps."),
+    "export-table": ("export_table", "Export a firmware lookup table (C, JSON, CSV, bin, moteus, ODrive)."),
+    "verify": ("verify", "Upload a table, measure ripple with compensation off and on."),
+    "report": ("report", "Render an HTML or Markdown calibration report with plots."),
+    "sim": ("sim", "Run the built-in physics simulator of a motor and its driver."),
+    "profiles": ("profiles", "List, show and create motor profiles."),
 }
 
 
@@ -55,7 +60,20 @@ class MavcalGroup(click.Group):
     def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
         if name not in COMMANDS:
             return None
-        return importlib.import_module(f"mavcal.commands.{COMMANDS[name]}").command
+        module, _ = _entry(name)
+        return importlib.import_module(f"mavcal.commands.{module}").command
+
+    def resolve_command(self, ctx: click.Context, args: list[str]):
+        name = args[0] if args else ""
+        if name and name not in COMMANDS and not name.startswith("-") and not ctx.resilient_parsing:
+            # click suggests from self.commands, which a lazy group leaves empty
+            raise click.exceptions.NoSuchCommand(name, possibilities=list(COMMANDS), ctx=ctx)
+        return super().resolve_command(ctx, args)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        rows = [(name, _entry(name)[1] or self.get_command(ctx, name).get_short_help_str()) for name in COMMANDS]
+        with formatter.section("Commands"):
+            formatter.write_dl(sorted(rows))
 
     def invoke(self, ctx: click.Context):
         previous = None
@@ -71,6 +89,8 @@ class MavcalGroup(click.Group):
             raise CommandFailed("interrupted (device disarmed)", ExitCode.INTERRUPTED) from None
         except Terminated:
             raise CommandFailed("terminated (device disarmed)", ExitCode.TERMINATED) from None
+        except BrokenPipeError:
+            raise  # the reader went away (| head): click exits 1 without a message
         except (click.ClickException, click.exceptions.Exit, click.Abort):
             raise
         except Exception as exc:
@@ -85,10 +105,21 @@ class MavcalGroup(click.Group):
                 signal.signal(signal.SIGTERM, previous)
 
 
+def _entry(name: str) -> tuple[str, str | None]:
+    """(module, summary) of a COMMANDS entry; a bare module name has its summary read from it."""
+    entry = COMMANDS[name]
+    return (entry, None) if isinstance(entry, str) else entry
+
+
 @click.group(cls=MavcalGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="mavcal")
 def cli() -> None:
     """Calibrate cogging torque in brushless motors and export firmware lookup tables.
+
+    \b
+    Example (the built-in simulator of a 12N14P gimbal motor):
+      mavcal calibrate --device sim://gbm2804 -o calibration
+    Your own motor: mavcal profiles init mymotor --device serial:///dev/ttyACM0
 
     Shell completion: eval "$(_MAVCAL_COMPLETE=bash_source mavcal)" (zsh_source, fish_source).
     """
@@ -99,4 +130,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    main()

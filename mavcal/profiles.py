@@ -1,15 +1,26 @@
-"""Motor + driver profiles: what mavcal knows about a motor before it touches it.
+"""Motor profiles: what mavcal knows about a motor before it touches it.
 
-A profile is a TOML file (``profiles/*.toml``, shipped inside the package) with one
-table per section. Every dimensional value is written with its unit (``"0.045 Nm/A"``)
-and converted to SI on load; attribute names carry the SI unit. Each dataclass field
-declares its TOML key and unit in its metadata, so one loader validates every section
-and one writer turns a profile back into a document that loads again.
+A profile is a TOML file (``profiles/*.toml``, shipped inside the package) describing a real
+motor and its driver: slots and poles, encoder resolution and limits are required; the torque
+constant, inertia, winding, controller gains and bus voltage are optional and used where known
+(Nm tables and reports, sweep corrections, sweep speeds). Collection grids, the cogging orders
+it resolves and sweep speeds come from these alone (:mod:`mavcal.collect.settings`).
+
+An optional ``[sim]`` section holds the physics only the simulator uses (cogging amplitudes,
+friction, PWM, thermal model, unit-to-unit spread). Nothing outside :mod:`mavcal.sim` reads it:
+a profile for a real motor has no ``[sim]`` and needs none.
+
+Every dimensional value is written with its unit (``"0.045 Nm/A"``) and converted to SI on
+load; attribute names carry the SI unit. Each dataclass field declares its TOML key, unit,
+bounds and a one-line description in its metadata, so one loader validates every section,
+one writer turns a profile back into a document that loads again, and ``profiles init``
+writes a commented template from the same declarations.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import sys
 from dataclasses import dataclass, field
@@ -25,27 +36,45 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+# Bounds on the fields that size work and memory: the collection resolves the first three
+# multiples of LCM(slots, poles) on a hold grid of >= 4x that order, and the simulator steps
+# at the loop rate.
+MAX_COGGING_FUNDAMENTAL = 4096
+MAX_SIM_HARMONICS = 1000
 
-def _q(key: str, unit: str, minimum: float | None = None, exclusive: bool = False, default: Any = dataclasses.MISSING):
+
+def _q(key: str, unit: str, minimum: float | None = None, exclusive: bool = False, default: Any = dataclasses.MISSING,
+       maximum: float | None = None, doc: str = ""):
     """A dimensional field written in TOML as ``"<number> <unit>"``."""
-    meta = {"toml": key, "unit": unit, "min": minimum, "exclusive": exclusive}
+    meta = {"toml": key, "unit": unit, "min": minimum, "exclusive": exclusive, "max": maximum, "doc": doc}
     return field(default=default, metadata=meta)
 
 
-def _n(key: str, kind: type, minimum: float | None = None, default: Any = dataclasses.MISSING):
+def _n(key: str, kind: type, minimum: float | None = None, default: Any = dataclasses.MISSING,
+       maximum: float | None = None, doc: str = ""):
     """A plain number or string field (counts, orders, names)."""
-    return field(default=default, metadata={"toml": key, "kind": kind, "min": minimum})
+    return field(default=default, metadata={"toml": key, "kind": kind, "min": minimum, "max": maximum, "doc": doc})
+
+
+# --- what a real motor has ---------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class Motor:
-    slots: int = _n("slots", int, 3)
-    poles: int = _n("poles", int, 2)
-    kt_nm_per_a: float = _q("kt", "Nm/A", 0.0, exclusive=True)
-    inertia_kg_m2: float = _q("inertia", "kg m^2", 0.0, exclusive=True)
-    phase_resistance_ohm: float = _q("phase_resistance", "ohm", 0.0, exclusive=True)
-    phase_inductance_h: float = _q("phase_inductance", "H", 0.0, exclusive=True)
-    magnet_temp_coeff_per_k: float = _q("magnet_temp_coeff", "1/K", default=-0.0012)
+    slots: int = _n("slots", int, 3, maximum=1000, doc="stator slots (teeth)")
+    poles: int = _n("poles", int, 2, maximum=1000, doc="magnet poles (twice the pole pairs)")
+    kt_nm_per_a: float | None = _q("kt", "Nm/A", 0.0, exclusive=True, default=None,
+                                   doc="torque constant; optional: Nm tables and reports, sweep inertia correction")
+    inertia_kg_m2: float | None = _q("inertia", "kg m^2", 0.0, exclusive=True, default=None,
+                                     doc="rotor + load inertia; optional: sweep speed and inertia correction")
+    phase_resistance_ohm: float | None = _q("phase_resistance", "ohm", 0.0, exclusive=True, default=None,
+                                            doc="phase resistance; optional: duty-unit devices")
+    phase_inductance_h: float | None = _q("phase_inductance", "H", 0.0, exclusive=True, default=None,
+                                          doc="phase inductance; optional")
+    viscous_nm_s_per_rad: float | None = _q("viscous", "Nm s/rad", 0.0, default=None,
+                                            doc="viscous drag of the bearings; optional: removed from sweeps")
+    magnet_temp_coeff_per_k: float = _q("magnet_temp_coeff", "1/K", default=-0.0012,
+                                        doc="magnet strength change with temperature (NdFeB about -0.12 %/K)")
 
     @property
     def pole_pairs(self) -> int:
@@ -56,38 +85,64 @@ class Motor:
         """Mechanical order of the ideal motor's cogging: LCM(slots, poles)."""
         return math.lcm(self.slots, self.poles)
 
+    @property
+    def expected_max_order(self) -> int:
+        """Highest cogging order a collection resolves: the ideal motor's third harmonic,
+        3 x LCM(slots, poles) (slot, pole and low orders from imperfection lie below it)."""
+        return 3 * self.cogging_fundamental
+
 
 @dataclass(frozen=True)
 class Encoder:
-    cpr: int = _n("cpr", int, 4)
+    cpr: int = _n("cpr", int, 4, maximum=1 << 24, doc="encoder counts per mechanical revolution")
+
+
+@dataclass(frozen=True)
+class Limits:
+    current_a: float = _q("current", "A", 0.0, exclusive=True, doc="continuous current the run may use")
+    temperature_c: float = _q("temperature", "degC", doc="winding temperature that aborts a run")
+    position_error_rad: float = _q("position_error", "rad", 0.0, exclusive=True,
+                                   doc="|setpoint - angle| that aborts a run")
+    overcurrent_trip_a: float | None = _q("overcurrent_trip", "A", 0.0, exclusive=True, default=None,
+                                          doc="the driver's own over-current trip; optional")
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Cascaded position P -> velocity PI -> current, as the device's firmware is configured."""
+
+    loop_rate_hz: float | None = _q("loop_rate", "Hz", 100.0, default=None, maximum=100e3,
+                                    doc="control loop rate; optional")
+    pos_gain_per_s: float | None = _q("pos_gain", "1/s", 0.0, default=None, doc="position gain; optional")
+    vel_gain_a_s_per_rad: float | None = _q("vel_gain", "A/(rad/s)", 0.0, default=None,
+                                            doc="velocity gain; optional: sets the sweep speed (devices "
+                                                "that report their gains override it)")
+    vel_integrator_gain_a_per_rad: float | None = _q("vel_integrator_gain", "A/rad", 0.0, default=None,
+                                                     doc="velocity integrator gain; optional")
+    vel_estimator_bandwidth_hz: float | None = _q("vel_estimator_bandwidth", "Hz", 0.0, exclusive=True,
+                                                  default=None, doc="velocity estimator bandwidth; optional")
+    current_bandwidth_hz: float | None = _q("current_bandwidth", "Hz", 0.0, exclusive=True, default=None,
+                                            doc="current loop bandwidth; optional")
+    effort_unit: str = _n("effort_unit", str, default="A", doc="unit of the controller's output: A, Nm or duty")
+
+
+@dataclass(frozen=True)
+class Driver:
+    bus_voltage_v: float | None = _q("bus_voltage", "V", 0.0, exclusive=True, default=None,
+                                     doc="supply voltage; optional: duty-unit devices")
+
+
+# --- what only the simulator uses ([sim] section) ---------------------------------------
+
+
+@dataclass(frozen=True)
+class SimEncoder:
     noise_counts: float = _q("noise", "counts", 0.0, default=0.0)
     eccentricity_rad: float = _q("eccentricity", "rad", 0.0, default=0.0)
 
 
 @dataclass(frozen=True)
-class Limits:
-    current_a: float = _q("current", "A", 0.0, exclusive=True)
-    overcurrent_trip_a: float = _q("overcurrent_trip", "A", 0.0, exclusive=True)
-    temperature_c: float = _q("temperature", "degC")
-    position_error_rad: float = _q("position_error", "rad", 0.0, exclusive=True)
-
-
-@dataclass(frozen=True)
-class Controller:
-    """Cascaded position P -> velocity PI -> current, run at ``loop_rate_hz``."""
-
-    loop_rate_hz: float = _q("loop_rate", "Hz", 100.0)
-    pos_gain_per_s: float = _q("pos_gain", "1/s", 0.0)
-    vel_gain_a_s_per_rad: float = _q("vel_gain", "A/(rad/s)", 0.0)
-    vel_integrator_gain_a_per_rad: float = _q("vel_integrator_gain", "A/rad", 0.0)
-    vel_estimator_bandwidth_hz: float = _q("vel_estimator_bandwidth", "Hz", 0.0, exclusive=True)
-    current_bandwidth_hz: float = _q("current_bandwidth", "Hz", 0.0, exclusive=True)
-    effort_unit: str = _n("effort_unit", str, default="A")
-
-
-@dataclass(frozen=True)
-class Driver:
-    bus_voltage_v: float = _q("bus_voltage", "V", 0.0, exclusive=True)
+class SimDriver:
     pwm_frequency_hz: float = _q("pwm_frequency", "Hz", 0.0, exclusive=True)
     pwm_resolution_counts: int = _n("pwm_resolution", int, 2)
     deadtime_s: float = _q("deadtime", "s", 0.0, default=0.0)
@@ -107,7 +162,6 @@ class Thermal:
 class Friction:
     stiction_nm: float = _q("stiction", "Nm", 0.0)
     coulomb_nm: float = _q("coulomb", "Nm", 0.0)
-    viscous_nm_s_per_rad: float = _q("viscous", "Nm s/rad", 0.0)
     stribeck_velocity_rad_s: float = _q("stribeck_velocity", "rad/s", 0.0, exclusive=True, default=0.05)
 
 
@@ -115,7 +169,7 @@ class Friction:
 class Harmonic:
     """One term ``amplitude * cos(order * angle + phase)`` of a torque in mechanical angle."""
 
-    order: int = _n("order", int, 1)
+    order: int = _n("order", int, 1, maximum=3 * MAX_COGGING_FUNDAMENTAL)
     amplitude_nm: float = _q("amplitude", "Nm", 0.0)
     phase_rad: float = _q("phase", "rad", default=0.0)
 
@@ -140,6 +194,19 @@ class Spread:
 
 
 @dataclass(frozen=True)
+class SimPhysics:
+    """The ``[sim]`` section: the simulated motor's physics beyond what the profile's real part says."""
+
+    encoder: SimEncoder
+    driver: SimDriver
+    thermal: Thermal
+    friction: Friction
+    cogging: tuple[Harmonic, ...]
+    load: Load
+    spread: Spread
+
+
+@dataclass(frozen=True)
 class Profile:
     name: str
     description: str
@@ -148,42 +215,60 @@ class Profile:
     limits: Limits
     controller: Controller
     driver: Driver
-    thermal: Thermal
-    friction: Friction
-    cogging: tuple[Harmonic, ...]
-    load: Load
-    spread: Spread
+    sim: SimPhysics | None = None
     source: str = ""
+
+    def require_sim(self) -> SimPhysics:
+        """The ``[sim]`` section, or a one-line error saying the simulator cannot run this profile."""
+        if self.sim is None:
+            raise ProfileError(f"profile {self.name!r} describes a real motor (no [sim] section): "
+                               "sim:// needs one (see the shipped profiles)")
+        return self.sim
 
     def to_document(self) -> dict[str, Any]:
         """The profile as a TOML-shaped dict in SI units; :func:`from_document` reads it back."""
         doc: dict[str, Any] = {"profile": {"name": self.name, "description": self.description}}
-        for name, section in _SECTIONS.items():
+        for name in _SECTIONS:
             doc[name] = _dump(getattr(self, name))
-        doc["cogging"] = [_dump(h) for h in self.cogging]
+        if self.sim is not None:
+            doc["sim"] = {name: _dump(getattr(self.sim, name)) for name in _SIM_SECTIONS}
+            doc["sim"]["cogging"] = [_dump(h) for h in self.sim.cogging]
         return doc
 
 
-_SECTIONS: dict[str, type] = {
-    "motor": Motor,
-    "encoder": Encoder,
-    "limits": Limits,
-    "controller": Controller,
-    "driver": Driver,
-    "thermal": Thermal,
-    "friction": Friction,
-    "load": Load,
-    "spread": Spread,
-}
-_OPTIONAL_SECTIONS = {"thermal", "load", "spread"}
+_SECTIONS: dict[str, type] = {"motor": Motor, "encoder": Encoder, "limits": Limits, "controller": Controller,
+                              "driver": Driver}
+_OPTIONAL_SECTIONS = {"controller", "driver"}
+_SIM_SECTIONS: dict[str, type] = {"encoder": SimEncoder, "driver": SimDriver, "thermal": Thermal,
+                                  "friction": Friction, "load": Load, "spread": Spread}
+_SIM_OPTIONAL = {"encoder", "thermal", "load", "spread"}
+# Real-part fields the simulator's plant and firmware need (optional for a real motor).
+_SIM_NEEDS = {"motor": ("kt", "inertia", "phase_resistance", "phase_inductance", "viscous"),
+              "limits": ("overcurrent_trip",),
+              "controller": ("loop_rate", "pos_gain", "vel_gain", "vel_integrator_gain", "vel_estimator_bandwidth",
+                             "current_bandwidth"),
+              "driver": ("bus_voltage",)}
 
 
 def _dump(obj: Any) -> dict[str, Any]:
     out = {}
     for f in dataclasses.fields(obj):
         value = getattr(obj, f.name)
+        if value is None:
+            continue
         out[f.metadata["toml"]] = f"{value!r} {f.metadata['unit']}" if "unit" in f.metadata else value
     return out
+
+
+def _check_bounds(f: dataclasses.Field, name: str, value: Any, raw: Any) -> None:
+    minimum, maximum = f.metadata.get("min"), f.metadata.get("max")
+    if not kind_is_number(value):
+        return
+    if minimum is not None and (value < minimum or (f.metadata.get("exclusive") and value == minimum)):
+        relation = ">" if f.metadata.get("exclusive") else ">="
+        raise ProfileError(f"{name}: must be {relation} {minimum:g}, got {raw!r}")
+    if maximum is not None and value > maximum:
+        raise ProfileError(f"{name}: must be <= {maximum:g}, got {raw!r}")
 
 
 def _build(cls: type, table: Any, where: str) -> Any:
@@ -214,11 +299,7 @@ def _build(cls: type, table: Any, where: str) -> Any:
             if kind is str and not isinstance(raw, str):
                 raise ProfileError(f"{name}: expected a string, got {raw!r}")
             value = raw
-        minimum = f.metadata.get("min")
-        if minimum is not None and kind_is_number(value):
-            if value < minimum or (f.metadata.get("exclusive") and value == minimum):
-                relation = ">" if f.metadata.get("exclusive") else ">="
-                raise ProfileError(f"{name}: must be {relation} {minimum:g}, got {raw!r}")
+        _check_bounds(f, name, value, raw)
         values[f.name] = value
     return cls(**values)
 
@@ -227,12 +308,38 @@ def kind_is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def from_document(doc: dict[str, Any], source: str = "") -> Profile:
-    """Validate a parsed profile document; every error names the offending field."""
-    known = set(_SECTIONS) | {"profile", "cogging"}
+def _known(where: str, doc: dict, known: set[str]) -> None:
     unknown = sorted(set(doc) - known)
     if unknown:
-        raise ProfileError(f"{unknown[0]}: unknown section (known: {', '.join(sorted(known))})")
+        raise ProfileError(f"{where}{unknown[0]}: unknown section (known: {', '.join(sorted(known))})")
+
+
+def _build_sim(doc: Any, real: dict[str, Any]) -> SimPhysics:
+    if not isinstance(doc, dict):
+        raise ProfileError("sim: expected a table")
+    _known("sim.", doc, set(_SIM_SECTIONS) | {"cogging"})
+    for section, keys in _SIM_NEEDS.items():
+        for key in keys:
+            f = next(f for f in dataclasses.fields(real[section]) if f.metadata["toml"] == key)
+            if getattr(real[section], f.name) is None:
+                raise ProfileError(f"{section}.{key}: missing (the simulator's [sim] section needs it)")
+    parts = {}
+    for name, cls in _SIM_SECTIONS.items():
+        if name not in doc and name not in _SIM_OPTIONAL:
+            raise ProfileError(f"sim.{name}: missing section")
+        parts[name] = _build(cls, doc.get(name, {}), f"sim.{name}")
+    cogging_doc = doc.get("cogging", [])
+    if not isinstance(cogging_doc, list) or not cogging_doc:
+        raise ProfileError("sim.cogging: expected at least one [[sim.cogging]] harmonic")
+    if len(cogging_doc) > MAX_SIM_HARMONICS:
+        raise ProfileError(f"sim.cogging: at most {MAX_SIM_HARMONICS} harmonics, got {len(cogging_doc)}")
+    cogging = tuple(_build(Harmonic, h, f"sim.cogging[{i}]") for i, h in enumerate(cogging_doc))
+    return SimPhysics(cogging=cogging, **parts)
+
+
+def from_document(doc: dict[str, Any], source: str = "") -> Profile:
+    """Validate a parsed profile document; every error names the offending field."""
+    _known("", doc, set(_SECTIONS) | {"profile", "sim"})
     head = doc.get("profile", {})
     if not isinstance(head, dict) or not isinstance(head.get("name"), str) or not head["name"]:
         raise ProfileError("profile.name: missing")
@@ -244,24 +351,19 @@ def from_document(doc: dict[str, Any], source: str = "") -> Profile:
         if name not in doc and name not in _OPTIONAL_SECTIONS:
             raise ProfileError(f"{name}: missing section")
         sections[name] = _build(cls, doc.get(name, {}), name)
-    cogging_doc = doc.get("cogging", [])
-    if not isinstance(cogging_doc, list) or not cogging_doc:
-        raise ProfileError("cogging: expected at least one [[cogging]] harmonic")
-    cogging = tuple(_build(Harmonic, h, f"cogging[{i}]") for i, h in enumerate(cogging_doc))
-    motor = sections["motor"]
+    motor, limits = sections["motor"], sections["limits"]
     if motor.poles % 2:
         raise ProfileError(f"motor.poles: must be even (pole pairs), got {motor.poles}")
-    if sections["limits"].overcurrent_trip_a < sections["limits"].current_a:
+    if motor.cogging_fundamental > MAX_COGGING_FUNDAMENTAL:
+        raise ProfileError(f"motor: LCM(slots, poles) = {motor.cogging_fundamental} is above "
+                           f"{MAX_COGGING_FUNDAMENTAL} (the collection grid would be >= 12x that)")
+    if limits.overcurrent_trip_a is not None and limits.overcurrent_trip_a < limits.current_a:
         raise ProfileError("limits.overcurrent_trip: must be >= limits.current")
     if sections["controller"].effort_unit not in ("A", "Nm", "duty"):
         raise ProfileError("controller.effort_unit: must be one of A, Nm, duty")
-    return Profile(
-        name=head["name"],
-        description=str(head.get("description", "")),
-        cogging=cogging,
-        source=source,
-        **sections,
-    )
+    sim = _build_sim(doc["sim"], sections) if "sim" in doc else None
+    return Profile(name=head["name"], description=str(head.get("description", "")), sim=sim, source=source,
+                   **sections)
 
 
 def _shipped_dir() -> Path:
@@ -285,7 +387,9 @@ def load_profile(name_or_path: str | Path) -> Profile:
     if text in shipped:
         path = shipped[text]
     elif not (text.endswith(".toml") or path.exists()):
-        raise ProfileError(f"no profile named {text!r} (shipped: {', '.join(shipped)})")
+        close = difflib.get_close_matches(text, list(shipped), n=1, cutoff=0.6)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ProfileError(f"no profile named {text!r} (shipped: {', '.join(shipped)}){hint}")
     try:
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -298,3 +402,8 @@ def load_profile(name_or_path: str | Path) -> Profile:
         return from_document(doc, source=str(path))
     except ProfileError as exc:
         raise ProfileError(f"{path.name}: {exc}") from None
+
+
+def real_fields() -> dict[str, list[dataclasses.Field]]:
+    """Section -> fields of the real-motor part of a profile (for templates and docs)."""
+    return {name: list(dataclasses.fields(cls)) for name, cls in _SECTIONS.items()}

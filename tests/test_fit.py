@@ -179,7 +179,7 @@ def test_hold_offset_is_reported_not_corrected_by_default():
 
 def test_sweep_inertia_and_drag_are_removed_with_the_profile():
     profile = load_profile("gbm2804")
-    kt, inertia, viscous = profile.motor.kt_nm_per_a, profile.motor.inertia_kg_m2, profile.friction.viscous_nm_s_per_rad
+    kt, inertia, viscous = profile.motor.kt_nm_per_a, profile.motor.inertia_kg_m2, profile.motor.viscous_nm_s_per_rad
     parts = []
     for d in (1, -1):
         t = np.arange(8000) / 1000.0  # 8 s at 1 kHz: a little more than one revolution

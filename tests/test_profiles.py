@@ -24,22 +24,22 @@ def test_four_realistic_profiles_ship():
     assert (gimbal.motor.slots, gimbal.motor.poles, gimbal.motor.cogging_fundamental) == (12, 14, 84)
     assert load_profile("drone1306").motor.cogging_fundamental == 36
     assert load_profile("joint24n22p").motor.cogging_fundamental == 264
-    assert load_profile("arm5208").load.gravity_moment_kg_m > 0
+    assert load_profile("arm5208").sim.load.gravity_moment_kg_m > 0
 
 
 def test_units_are_converted_to_si():
     p = load_profile("gbm2804")
     assert p.motor.phase_inductance_h == pytest.approx(2.5e-3)
-    assert p.friction.stiction_nm == pytest.approx(0.45e-3)
+    assert p.sim.friction.stiction_nm == pytest.approx(0.45e-3)
     assert p.controller.loop_rate_hz == 8000.0
-    assert p.encoder.eccentricity_rad == pytest.approx(0.25 * 3.141592653589793 / 180)
+    assert p.sim.encoder.eccentricity_rad == pytest.approx(0.25 * 3.141592653589793 / 180)
 
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_document_round_trip(name):
     p = load_profile(name)
     again = from_document(p.to_document())
-    assert again.motor == p.motor and again.cogging == p.cogging and again.friction == p.friction
+    assert again.motor == p.motor and again.sim == p.sim
 
 
 def _edit(text: str, old: str, new: str) -> str:
@@ -58,8 +58,8 @@ BAD = [
     ('kt = "0.095 Nm/A"', 'kt = "-0.095 Nm/A"', "motor.kt: must be > 0"),
     ('kt = "0.095 Nm/A"', "", "motor.kt: missing"),
     ("cpr = 16384", 'cpr = "16384"', "encoder.cpr: expected a whole number"),
-    ("[thermal]", "[thermals]", "thermals: unknown section"),
-    ('amplitude = "1.80 mNm"', 'amplitude = "1.80 mNm"\nphse = 1', "cogging[0].phse: unknown key"),
+    ("[sim.thermal]", "[sim.thermals]", "sim.thermals: unknown section"),
+    ('amplitude = "1.80 mNm"', 'amplitude = "1.80 mNm"\nphse = 1', "sim.cogging[0].phse: unknown key"),
     ('name = "gbm2804"', 'name = ""', "profile.name: missing"),
     ('overcurrent_trip = "1.5 A"', 'overcurrent_trip = "0.5 A"', "limits.overcurrent_trip: must be >= limits.current"),
     ("[profile]", "[profile", "not valid TOML"),
@@ -90,7 +90,7 @@ def test_profiles_list_and_show(run_cli):
     assert listing.exit_code == 0
     assert [line.split()[0] for line in listing.output.splitlines()] == SHIPPED
     shown = run_cli("profiles", "show", "joint24n22p")
-    assert shown.exit_code == 0 and "slots = 24" in shown.output and "[[cogging]]" in shown.output
+    assert shown.exit_code == 0 and "slots = 24" in shown.output and "[[sim.cogging]]" in shown.output
 
 
 def test_wheel_ships_the_profiles(tmp_path):

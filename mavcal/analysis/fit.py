@@ -173,7 +173,7 @@ def _reference(profile: Profile | None, effort_unit: str) -> quality.Reference:
         return quality.Reference(None, "no profile: rated effort unknown")
     if effort_unit == "A":
         return quality.Reference(profile.limits.current_a, "profile current limit")
-    if effort_unit == "Nm":
+    if effort_unit == "Nm" and profile.motor.kt_nm_per_a:
         return quality.Reference(profile.limits.current_a * profile.motor.kt_nm_per_a, "profile current limit x Kt")
     return quality.Reference(None, f"rated effort in {effort_unit} unknown")
 

@@ -37,7 +37,8 @@ class MotorConstants:
         """The profile's torque constant, inertia and viscous drag (nothing known without one)."""
         if profile is None:
             return cls()
-        return cls(profile.motor.kt_nm_per_a, profile.motor.inertia_kg_m2, profile.friction.viscous_nm_s_per_rad)
+        m = profile.motor
+        return cls(m.kt_nm_per_a, m.inertia_kg_m2, m.viscous_nm_s_per_rad)
 
     def effort_per_nm(self, effort_unit: str) -> float | None:
         """Effort [effort_unit] that makes one Nm, or None if the unit cannot be converted."""

@@ -1,7 +1,8 @@
 """What a collection does: the hold and sweep parameters, their defaults and their checks.
 
-Defaults come from the motor profile (encoder resolution, controller gains, expected cogging
-orders), so ``mavcal collect --device sim://gbm2804 -o x.mcap`` needs no other flag. Every
+Defaults come from the real-motor part of the profile: the cogging orders to resolve from
+slots and poles (3 x LCM), settle thresholds from the encoder resolution, the sweep speed from
+the velocity-loop bandwidth. Nothing here reads the simulator's ``[sim]`` physics, so ``mavcal collect --device sim://gbm2804 -o x.mcap`` needs no other flag. Every
 parameter is written into the recording (``method`` metadata) and read back by ``--resume``.
 """
 
@@ -12,7 +13,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
-import numpy as np
 
 from ..device.base import Gains
 from ..errors import InputError
@@ -26,6 +26,11 @@ HOLD_SAMPLE_RATE_HZ = 1000.0
 
 # Sweep speed: fraction of the cogging lost to the inertia of the rotor (see default_sweep_speed).
 SWEEP_INERTIAL_ERROR = 0.01
+# Sweep speed when the velocity-loop bandwidth is unknown (no gains, Kt or inertia), and the
+# range any default stays in: above the Stribeck region of small motors' bearings (steady
+# sliding friction, which cancels between directions), below where inertia dominates.
+FALLBACK_SWEEP_SPEED_RAD_S = 0.5
+SWEEP_SPEED_RANGE_RAD_S = (0.2, 2.0)
 
 
 @dataclass(frozen=True)
@@ -41,7 +46,10 @@ class SafetyLimits:
                     temperature_c: float | None = None) -> SafetyLimits:
         lim = profile.limits
         unit = profile.controller.effort_unit
-        default_effort = {"A": lim.current_a, "Nm": lim.current_a * profile.motor.kt_nm_per_a, "duty": 1.0}[unit]
+        if effort is None and unit == "Nm" and profile.motor.kt_nm_per_a is None:
+            raise InputError("--effort-limit: give it in Nm (the profile has no motor.kt to convert limits.current)")
+        default_effort = {"A": lim.current_a, "Nm": lim.current_a * (profile.motor.kt_nm_per_a or 0.0),
+                          "duty": 1.0}[unit]
         return cls(
             effort=default_effort if effort is None else effort,
             position_error_rad=lim.position_error_rad if position_error_rad is None else position_error_rad,
@@ -141,7 +149,7 @@ class HoldSettings(_Common):
     def for_profile(cls, profile: Profile, *, until_converged: bool = False, limits: SafetyLimits | None = None,
                     **overrides: Any) -> HoldSettings:
         """Defaults for a motor: N >= 4x the highest order, settle thresholds from the encoder."""
-        max_order = overrides.pop("max_order", None) or max(h.order for h in profile.cogging)
+        max_order = overrides.pop("max_order", None) or profile.motor.expected_max_order
         count_rad = 2 * math.pi / profile.encoder.cpr
         values: dict[str, Any] = dict(
             points=default_points(max_order),
@@ -184,7 +192,7 @@ class SweepSettings(_Common):
     @classmethod
     def for_profile(cls, profile: Profile, *, gains: Gains | None = None, until_converged: bool = False,
                     limits: SafetyLimits | None = None, **overrides: Any) -> SweepSettings:
-        max_order = overrides.pop("max_order", None) or max(h.order for h in profile.cogging)
+        max_order = overrides.pop("max_order", None) or profile.motor.expected_max_order
         values: dict[str, Any] = dict(speed_rad_s=default_sweep_speed(profile, gains),
                                       revolutions=4 if until_converged else 1)
         values.update({k: v for k, v in overrides.items() if v is not None})
@@ -197,15 +205,26 @@ def default_points(max_order: int) -> int:
     return 1 << max(3, math.ceil(math.log2(4 * max_order)))
 
 
-def velocity_bandwidth_rad_s(profile: Profile, gains: Gains | None = None) -> float:
+def velocity_bandwidth_rad_s(profile: Profile, gains: Gains | None = None) -> float | None:
     """Velocity-loop crossover ``vel_gain * Kt / J`` [rad/s]: how fast the controller rejects a
-    torque disturbance. Above it the rotor's inertia, not the controller, absorbs cogging."""
+    torque disturbance. Above it the rotor's inertia, not the controller, absorbs cogging.
+    None when the profile lacks what it takes (gain, Kt, inertia; bus voltage and R for duty)."""
+    m = profile.motor
     vel_gain = gains.vel_gain if gains is not None else profile.controller.vel_gain_a_s_per_rad
     unit = profile.controller.effort_unit
-    nm_per_effort = {"A": profile.motor.kt_nm_per_a, "Nm": 1.0}.get(unit)
-    if nm_per_effort is None:  # duty: volts per duty over resistance gives amps
-        nm_per_effort = profile.driver.bus_voltage_v / profile.motor.phase_resistance_ohm * profile.motor.kt_nm_per_a
-    return vel_gain * nm_per_effort / profile.motor.inertia_kg_m2
+    if unit == "Nm":
+        nm_per_effort = 1.0
+    elif m.kt_nm_per_a is None:
+        return None
+    elif unit == "A":
+        nm_per_effort = m.kt_nm_per_a
+    elif profile.driver.bus_voltage_v and m.phase_resistance_ohm:  # duty: volts per duty over R gives amps
+        nm_per_effort = profile.driver.bus_voltage_v / m.phase_resistance_ohm * m.kt_nm_per_a
+    else:
+        return None
+    if vel_gain is None or not m.inertia_kg_m2:
+        return None
+    return vel_gain * nm_per_effort / m.inertia_kg_m2
 
 
 def default_sweep_speed(profile: Profile, gains: Gains | None = None) -> float:
@@ -214,16 +233,16 @@ def default_sweep_speed(profile: Profile, gains: Gains | None = None) -> float:
     Order-k cogging at speed v is a disturbance at k*v rad/s; the controller delivers a
     fraction 1/(1 + j k v / wc) of it and the rotor's inertia the rest (speed ripple). After
     averaging forward and backward the phase error cancels to first order and the amplitude
-    loss is about (k v / wc)^2, so over the profile's expected harmonics a_k the RMS error is
-    sqrt(sum a_k^2 (k v/wc)^4 / sum a_k^2); solve it for SWEEP_INERTIAL_ERROR. Clamped to at
-    least 4x the Stribeck velocity (steady sliding friction) and at most 2 rad/s; two
-    significant figures.
+    loss is about (k v / wc)^2; for the ideal motor's cogging order k = LCM(slots, poles),
+    solve it for SWEEP_INERTIAL_ERROR. Clamped to SWEEP_SPEED_RANGE_RAD_S, two significant
+    figures; FALLBACK_SWEEP_SPEED_RAD_S when the bandwidth is unknown.
     """
     wc = velocity_bandwidth_rad_s(profile, gains)
-    amps = np.array([h.amplitude_nm for h in profile.cogging])
-    orders = np.array([h.order for h in profile.cogging], dtype=float)
-    speed = wc * (SWEEP_INERTIAL_ERROR**2 * np.sum(amps**2) / np.sum(amps**2 * orders**4)) ** 0.25
-    speed = min(max(speed, 4 * profile.friction.stribeck_velocity_rad_s), 2.0)
+    if wc is None:
+        return FALLBACK_SWEEP_SPEED_RAD_S
+    speed = wc * math.sqrt(SWEEP_INERTIAL_ERROR) / profile.motor.cogging_fundamental
+    low, high = SWEEP_SPEED_RANGE_RAD_S
+    speed = min(max(speed, low), high)
     digits = 1 - math.floor(math.log10(speed))
     return math.floor(speed * 10**digits) / 10**digits
 

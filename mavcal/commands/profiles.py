@@ -32,10 +32,19 @@ def show(profile: str, as_json: bool) -> None:
     if as_json:
         click.echo(json.dumps(doc, indent=2))
         return
+    click.echo("\n".join(_toml_lines(doc)))
+
+
+def _toml_lines(doc: dict, prefix: str = "") -> list[str]:
+    """A profile document as TOML: tables, nested tables ([sim.x]) and arrays of tables."""
+    lines = []
     for section, body in doc.items():
-        rows = body if isinstance(body, list) else [body]
-        for row in rows:
-            click.echo(f"[[{section}]]" if isinstance(body, list) else f"[{section}]")
-            for key, value in row.items():
-                click.echo(f"{key} = {json.dumps(value)}")
-            click.echo("")
+        name = f"{prefix}{section}"
+        if isinstance(body, list):
+            for row in body:
+                lines += [f"[[{name}]]", *(f"{k} = {json.dumps(v)}" for k, v in row.items()), ""]
+        elif all(isinstance(v, (dict, list)) for v in body.values()) and body:
+            lines += _toml_lines(body, f"{name}.")
+        else:
+            lines += [f"[{name}]", *(f"{k} = {json.dumps(v)}" for k, v in body.items()), ""]
+    return lines

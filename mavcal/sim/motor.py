@@ -45,7 +45,7 @@ class SimMotor:
         self.dt_s = 1.0 / profile.controller.loop_rate_hz
         self._params = self._build_params()
         self._state = np.zeros(k.N_STATE)
-        self._state[k.S_TEMP] = profile.thermal.ambient_c
+        self._state[k.S_TEMP] = profile.require_sim().thermal.ambient_c
         self._state[k.S_STUCK] = 1.0
         # Start at a unit-specific resting angle, already estimated by the PLL; a gravity-loaded
         # arm hangs near its stable equilibrium (holding torque m*g*l*cos(angle + phase) = 0,
@@ -72,24 +72,25 @@ class SimMotor:
 
     def _build_params(self) -> np.ndarray:
         pr, t = self.profile, self.truth
-        c, d = pr.controller, pr.driver
+        c, sim = pr.controller, pr.require_sim()
+        d, vbus = sim.driver, pr.driver.bus_voltage_v
         p = np.zeros(k.N_PARAM)
         p[k.P_DT] = self.dt_s
         p[k.P_INERTIA] = pr.motor.inertia_kg_m2
         p[k.P_KT] = t.kt_nm_per_a
         p[k.P_MAGNET_TC] = pr.motor.magnet_temp_coeff_per_k
         p[k.P_R0] = pr.motor.phase_resistance_ohm
-        p[k.P_RTH] = pr.thermal.thermal_resistance_k_per_w
-        p[k.P_CTH] = pr.thermal.thermal_capacitance_j_per_k
-        p[k.P_TAMB] = pr.thermal.ambient_c
+        p[k.P_RTH] = sim.thermal.thermal_resistance_k_per_w
+        p[k.P_CTH] = sim.thermal.thermal_capacitance_j_per_k
+        p[k.P_TAMB] = sim.thermal.ambient_c
         p[k.P_STICTION] = t.stiction_nm
         p[k.P_COULOMB] = t.coulomb_nm
         p[k.P_VISCOUS] = t.viscous_nm_s_per_rad
-        p[k.P_STRIBECK] = pr.friction.stribeck_velocity_rad_s
+        p[k.P_STRIBECK] = sim.friction.stribeck_velocity_rad_s
         p[k.P_GRAVITY] = t.gravity_torque_nm
         p[k.P_GRAVITY_PHASE] = t.gravity_phase_rad
         p[k.P_CPR] = pr.encoder.cpr
-        p[k.P_ENC_NOISE] = pr.encoder.noise_counts
+        p[k.P_ENC_NOISE] = sim.encoder.noise_counts
         p[k.P_ECC] = t.eccentricity_rad
         p[k.P_ECC_PHASE] = t.eccentricity_phase_rad
         # PLL gains as motor firmware sets them: critically damped at the given bandwidth.
@@ -108,13 +109,13 @@ class SimMotor:
         p[k.P_RIPPLE6_PHASE], p[k.P_RIPPLE12_PHASE] = t.ripple_phases_rad
         r = pr.motor.phase_resistance_ohm
         # Dead time: a voltage error V_bus * t_dead * f_pwm, seen as current through R.
-        p[k.P_DEADTIME_A] = d.bus_voltage_v * d.deadtime_s * d.pwm_frequency_hz / r
+        p[k.P_DEADTIME_A] = vbus * d.deadtime_s * d.pwm_frequency_hz / r
         # PWM resolution: one duty step of voltage, dithered by the current loop; the
         # resulting current ripple is bounded by the winding's L over one PWM period.
-        dv = d.bus_voltage_v / d.pwm_resolution_counts
+        dv = vbus / d.pwm_resolution_counts
         p[k.P_PWM_DITHER_A] = 0.5 * min(dv / r, dv / (pr.motor.phase_inductance_h * d.pwm_frequency_hz))
         p[k.P_CURRENT_NOISE] = d.current_noise_a
-        p[k.P_VBUS] = d.bus_voltage_v
+        p[k.P_VBUS] = vbus
         self.set_gains(c.pos_gain_per_s, c.vel_gain_a_s_per_rad, c.vel_integrator_gain_a_per_rad, p)
         return p
 

@@ -77,18 +77,19 @@ def draw_unit(profile: Profile, unit: int = 0) -> UnitTruth:
         raise ValueError("unit must be >= 0")
     seed = [unit, *profile.name.encode()]
     rng = np.random.default_rng(seed)
-    spread = profile.spread
-    orders = np.array([h.order for h in profile.cogging], dtype=np.int64)
-    amps = np.array([h.amplitude_nm for h in profile.cogging])
-    phases = np.array([h.phase_rad for h in profile.cogging])
+    sim = profile.require_sim()
+    spread = sim.spread
+    orders = np.array([h.order for h in sim.cogging], dtype=np.int64)
+    amps = np.array([h.amplitude_nm for h in sim.cogging])
+    phases = np.array([h.phase_rad for h in sim.cogging])
     amps = amps * np.clip(1.0 + spread.cogging_amplitude_fraction * rng.standard_normal(len(amps)), 0.2, None)
     phases = phases + spread.cogging_phase_rad * rng.standard_normal(len(phases))
     friction_scale = max(0.2, 1.0 + spread.friction_fraction * rng.standard_normal())
-    ecc = profile.encoder.eccentricity_rad * max(0.0, 1.0 + spread.eccentricity_fraction * rng.standard_normal())
+    ecc = sim.encoder.eccentricity_rad * max(0.0, 1.0 + spread.eccentricity_fraction * rng.standard_normal())
     ecc_phase = rng.uniform(-math.pi, math.pi)
     kt = profile.motor.kt_nm_per_a * (1.0 + spread.kt_fraction * rng.standard_normal())
     ripple_phases = (float(rng.uniform(-math.pi, math.pi)), float(rng.uniform(-math.pi, math.pi)))
-    f = profile.friction
+    f = sim.friction
     return UnitTruth(
         profile=profile,
         unit=unit,
@@ -99,10 +100,10 @@ def draw_unit(profile: Profile, unit: int = 0) -> UnitTruth:
         cogging_phases_rad=phases,
         stiction_nm=max(f.stiction_nm, f.coulomb_nm) * friction_scale,
         coulomb_nm=f.coulomb_nm * friction_scale,
-        viscous_nm_s_per_rad=f.viscous_nm_s_per_rad * friction_scale,
+        viscous_nm_s_per_rad=profile.motor.viscous_nm_s_per_rad * friction_scale,
         eccentricity_rad=ecc,
         eccentricity_phase_rad=ecc_phase,
-        gravity_torque_nm=profile.load.gravity_moment_kg_m * GRAVITY_M_S2,
-        gravity_phase_rad=profile.load.gravity_phase_rad,
+        gravity_torque_nm=sim.load.gravity_moment_kg_m * GRAVITY_M_S2,
+        gravity_phase_rad=sim.load.gravity_phase_rad,
         ripple_phases_rad=ripple_phases,
     )
