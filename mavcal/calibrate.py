@@ -17,9 +17,12 @@ from .analysis import fit_waveforms
 from .analysis.sweep import MotorConstants
 from .collect import HoldSettings, SweepSettings, collect
 from .device import Device
-from .export import write_table
+from .errors import InputError
+from .export import VENDOR_FORMATS, vendor_map_error, write_table
+from .export.trace import model_trace
 from .fileio import atomic_write
 from .model import CoggingModel
+from .profile_checks import profile_vs_device, settle, spectrum_vs_profile
 from .profiles import Profile
 from .progress import Progress
 from .recording import read_recording
@@ -30,6 +33,26 @@ from .verify import VerifyResult, VerifySettings, verify_table
 FORMATS = {"c": "table.h", "json": "table.json", "csv": "table.csv", "bin": "table.bin",
            "moteus": "table.moteus.txt", "odrive": "table.odrive.json"}
 DEFAULT_FORMATS = ("c", "json", "csv", "bin")
+# Every file a calibration writes into its directory: what --force clears before a new run.
+OUTPUT_PATTERNS = ("recording.mcap", "model.json", "table.*", "verify.json",
+                   "verify-*.mcap", "report.html", "report-*.png", "summary.json")
+
+
+def prepare_output_dir(outdir: str | Path, force: bool) -> list[Path]:
+    """Refuse a non-empty output directory (exit 2) unless ``force``; with ``force`` remove the
+    files an earlier calibration wrote there (nothing else), so no stale verify.json or report
+    sits beside the new table. Returns the files removed."""
+    outdir = Path(outdir)
+    if outdir.exists() and not outdir.is_dir():
+        raise InputError(f"-o {outdir}: exists and is not a directory")
+    present = sorted(outdir.iterdir()) if outdir.is_dir() else []
+    if present and not force:
+        raise InputError(f"-o {outdir}: not empty ({len(present)} entries; --force replaces an earlier "
+                         "calibration's files)")
+    stale = sorted({p for pattern in OUTPUT_PATTERNS for p in outdir.glob(pattern) if p.is_file()}) if present else []
+    for path in stale:
+        path.unlink()
+    return stale
 
 
 @dataclass(frozen=True)
@@ -46,6 +69,8 @@ class CalibrateSettings:
     verify_settings: VerifySettings = field(default_factory=VerifySettings)
     report: bool = True
     collect_overrides: dict[str, Any] = field(default_factory=dict)
+    strict: bool = False  # profile/spectrum mismatches are errors (exit 2), not warnings
+    allow_lossy: bool = False  # vendor maps over the error budget are written without failing
 
 
 @dataclass
@@ -57,10 +82,14 @@ class CalibrationSummary:
     table: dict[str, Any]
     verify: VerifyResult | None
     wall_s: float
+    trace: dict[str, Any] = field(default_factory=dict)  # serial, UTC time, temperature, version, model sha256
+    warnings: list[str] = field(default_factory=list)  # model warnings and profile/device mismatches
+    lossy: list[str] = field(default_factory=list)  # vendor maps over the error budget
 
     def as_dict(self) -> dict[str, Any]:
         q = self.model.quality
         return {
+            "trace": self.trace,
             "files": self.files,
             "collect": self.collect,
             "model": {"orders": [h.order for h in self.model.harmonics], "effort_unit": self.model.effort_unit,
@@ -73,6 +102,7 @@ class CalibrationSummary:
                 "noise_floor": self.verify.hold["noise_floor"],
                 "device_time_s": self.verify.device_time_s,
             },
+            "warnings": self.warnings,
             "wall_s": self.wall_s,
         }
 
@@ -101,6 +131,7 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     files: dict[str, str] = {}
+    warnings = settle(profile_vs_device(profile, device.info()), settings.strict)
 
     recording_path = outdir / "recording.mcap"
     collected = collect(device, profile, collect_settings(profile, settings), recording_path, progress)
@@ -111,16 +142,24 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     model = fit_waveforms([waveform], profile=profile)
     model.save(outdir / "model.json")
     files["model"] = "model.json"
+    warnings = model.warnings + warnings + settle(spectrum_vs_profile(
+        [h.order for h in model.harmonics], [h.amplitude for h in model.harmonics], profile), settings.strict)
 
     if settings.dtype == "auto":
         table = build_smallest_table(model, size=settings.size)
     else:
         table = build_table(model, size=settings.size, dtype=settings.dtype)
+    lossy = []
+    table_info = {"size": table.size, "dtype": table.dtype, "bytes": int(table.stored.nbytes),
+                  "crc32": f"0x{table.crc32:08x}", "budget": table.budget.summary_lines(table.units)}
     for fmt in settings.formats:
         write_table(table, outdir / FORMATS[fmt], fmt, name=settings.name)
         files[f"table_{fmt}"] = FORMATS[fmt]
-    table_info = {"size": table.size, "dtype": table.dtype, "bytes": int(table.stored.nbytes),
-                  "crc32": f"0x{table.crc32:08x}", "budget": table.budget.summary_lines(table.units)}
+        if fmt in VENDOR_FORMATS:
+            error = vendor_map_error(model, table, fmt)
+            table_info[f"{fmt}_map"] = error.as_dict()
+            if not error.within_budget:
+                lossy.append(error.describe())
 
     verified = None
     if settings.verify:
@@ -137,7 +176,7 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
         files["report"] = written[0].name
 
     summary = CalibrationSummary(outdir, files, collected.as_dict(), model, table_info, verified,
-                                 time.monotonic() - started)
+                                 time.monotonic() - started, model_trace(model), warnings, lossy)
     atomic_write(outdir / "summary.json", json.dumps(summary.as_dict(), indent=2, default=float) + "\n")
     files["summary"] = "summary.json"
     return summary

@@ -91,6 +91,10 @@ class MavcalGroup(click.Group):
             raise CommandFailed("terminated (device disarmed)", ExitCode.TERMINATED) from None
         except BrokenPipeError:
             raise  # the reader went away (| head): click exits 1 without a message
+        except click.UsageError as exc:
+            # one line, like every other bad input (click's own form is usage + hint + error)
+            where = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
+            raise CommandFailed(f"error: {exc.format_message()}{where}", exc.exit_code) from None
         except (click.ClickException, click.exceptions.Exit, click.Abort):
             raise
         except Exception as exc:

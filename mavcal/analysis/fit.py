@@ -181,6 +181,9 @@ def _reference(profile: Profile | None, effort_unit: str) -> quality.Reference:
 def _provenance(waveforms: list[Waveform], profile: Profile | None, slots, poles, max_order) -> dict:
     inputs = []
     serials = []
+    temperatures = [w.temperature_c[np.isfinite(w.temperature_c)] for w in waveforms if w.temperature_c is not None]
+    temperatures = np.concatenate(temperatures) if temperatures else np.zeros(0)
+    started = [(w.metadata.get("start_time") or {}).get("utc") for w in waveforms]
     for w in waveforms:
         digest = w.metadata.get("sha256") or _content_hash(w)
         inputs.append({"name": w.source.replace("\\", "/").rsplit("/", 1)[-1], "sha256": digest, "kind": w.kind,
@@ -193,6 +196,10 @@ def _provenance(waveforms: list[Waveform], profile: Profile | None, slots, poles
         "inputs": inputs,
         "profile": profile.name if profile else None,
         "device_serial_number": serials[0] if len(serials) == 1 else (serials or None),
+        # traceability: when the (first) recording started, UTC (null for the simulator), and the
+        # mean winding temperature over every input [degC]
+        "calibrated_utc": next((t for t in started if t), None),
+        "temperature_c": round(float(temperatures.mean()), 1) if temperatures.size else None,
         "options": {"slots": slots, "poles": poles, "max_order": max_order},
     }
 

@@ -13,11 +13,11 @@ from pathlib import Path
 from ..errors import InputError
 from ..fileio import atomic_write
 from ..table import LookupTable
-from . import binary, c_header, csv_table, json_table, moteus, odrive
+from . import binary, c_header, csv_table, json_table
 from .c_header import DEFAULT_NAME
+from .vendor_error import VENDOR_FORMATS, VENDOR_UNITS, LossyExport, VendorMapError, vendor_map_error
 
 FORMATS = ("c", "json", "csv", "bin", "moteus", "odrive")
-VENDOR_FORMATS = {"moteus": moteus, "odrive": odrive}
 _BY_SUFFIX = {".h": "c", ".json": "json", ".csv": "csv", ".bin": "bin"}
 
 
@@ -44,4 +44,5 @@ def write_table(table: LookupTable, path: str | Path, fmt: str, name: str = DEFA
     return atomic_write(path, render_table(table, fmt, name))
 
 
-__all__ = ["DEFAULT_NAME", "FORMATS", "VENDOR_FORMATS", "format_for_path", "render_table", "write_table"]
+__all__ = ["DEFAULT_NAME", "FORMATS", "LossyExport", "VENDOR_FORMATS", "VENDOR_UNITS", "VendorMapError", "format_for_path",
+           "render_table", "vendor_map_error", "write_table"]
