@@ -130,7 +130,8 @@ def test_binary_layout_as_documented(tmp_path):
     assert (cpr, zero, length) == (16384, -5, 128)
     assert scale == np.float32(table.scale)
     assert struct.unpack_from("<I", data, 44)[0] == zlib.crc32(data[:44])
-    payload = data[48:]
+    payload = data[48:48 + length]
+    assert len(data) == 48 + length + 128  # the trace trailer follows the payload
     assert len(payload) == length and zlib.crc32(payload) == crc == table.crc32
     assert np.array_equal(np.frombuffer(payload, "i1"), table.stored)
 
@@ -193,7 +194,7 @@ def test_exports_are_byte_stable(model_file, tmp_path):
     for fmt, suffix in (("c", "h"), ("json", "json"), ("csv", "csv"), ("bin", "bin"), ("moteus", "cfg"), ("odrive", "json")):
         first, second = tmp_path / f"a.{suffix}", tmp_path / f"b.{suffix}"
         for out in (first, second):
-            assert export(model_file, "-o", out, "--format", fmt).exit_code == 0
+            assert export(model_file, "-o", out, "--format", fmt, *(["--allow-lossy"] if fmt in ("moteus", "odrive") else [])).exit_code == 0
         assert first.read_bytes() == second.read_bytes(), fmt
 
 
@@ -218,9 +219,9 @@ def test_cli_fixed_size_and_format_from_suffix(model_file, tmp_path):
 
 
 def test_cli_vendor_format_prints_what_it_loses(model_file, tmp_path):
-    result = export(model_file, "-o", tmp_path / "m.cfg", "--format", "moteus")
+    result = export(model_file, "-o", tmp_path / "m.cfg", "--format", "moteus", "--allow-lossy")
     assert result.exit_code == 0, result.output
-    assert "moteus map: error of the moteus firmware's lookup vs model" in result.output
+    assert "moteus map: error of the moteus firmware's lookup vs the model" in result.output
 
 
 def _bad_model(tmp_path, **changes):
@@ -270,7 +271,7 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, model_file, 
 
 def test_duty_export_with_bus_voltage_and_resistance(model_file, tmp_path):
     out = tmp_path / "t.json"
-    result = export(model_file, "-o", out, "--units", "duty", "--bus-voltage", "12 V", "--phase-resistance", "10 ohm")
+    result = export(model_file, "-o", out, "--units", "duty", "--bus-voltage", "12", "--phase-resistance", "10")
     assert result.exit_code == 0, result.output
     table = load_table(out)
     assert table.units == "duty" and table.motor.bus_voltage_v == 12.0

@@ -2,17 +2,21 @@
 
 from __future__ import annotations
 
+import json
+from dataclasses import asdict
+
 import click
-import numpy as np
 
 from ..errors import InputError
-from ..export import DEFAULT_NAME, FORMATS, VENDOR_FORMATS, format_for_path, write_table
+from ..export import DEFAULT_NAME, FORMATS, VENDOR_FORMATS, VENDOR_UNITS, LossyExport, format_for_path, \
+    vendor_map_error, write_table
 from ..export.c_header import check_name
+from ..export.trace import describe, table_trace
 from ..model import CoggingModel
-from ..table import DTYPES, UNITS, LookupTable, build_table, model_effort
-from ..units import parse_quantity
+from ..table import DTYPES, UNITS, build_smallest_table, build_table
+from .options import json_option, quiet_option
 
-_VENDOR_UNITS = {"moteus": "A", "odrive": "Nm"}
+_POSITIVE = click.FloatRange(min=0.0, min_open=True)
 
 
 def _choice(value: str | None, choices, flag: str) -> str | None:
@@ -51,92 +55,103 @@ def _number(text: str | None, flag: str) -> float | None:
         raise InputError(f"{flag} {text!r} is not a number") from None
 
 
-def _quantity(text: str | None, unit: str, flag: str) -> float | None:
-    if text is None:
-        return None
-    try:
-        value = parse_quantity(text, unit)
-    except ValueError as exc:
-        raise InputError(f"{flag}: {exc}") from None
-    if value <= 0.0:
-        raise InputError(f"{flag} must be positive")
-    return value
-
-
-def _vendor_error(model: CoggingModel, table: LookupTable, fmt: str) -> tuple[float, str]:
-    """Max error [vendor units] of the vendor firmware's lookup of its map against the model."""
-    units = _VENDOR_UNITS[fmt]
-    vendor = VENDOR_FORMATS[fmt].sample(table)
-    angle = 2.0 * np.pi * np.arange(table.budget.grid_points) / table.budget.grid_points
-    exact = model_effort(model, units, table.motor)(angle)
-    return float(np.max(np.abs(vendor.evaluate(angle) - exact))), units
-
-
 @click.command(name="export-table")
 @click.argument("model_path", metavar="MODEL.json")
 @click.option("-o", "--output", required=True, metavar="OUT", help="File to write (atomically).")
 @click.option("--format", "fmt", metavar="|".join(FORMATS),
-              help="Output format; by default from OUT's suffix (.h, .json, .csv, .bin).")
-@click.option("--size", metavar="N|auto", help="Entries, a power of two; auto (default): the smallest meeting "
-              "--max-interp-error.")
-@click.option("--dtype", metavar="|".join(DTYPES), help="Entry type (default float32); integers carry a scale.")
-@click.option("--units", metavar="|".join(UNITS), help="Effort unit of the table (default: the model's).")
+              help="Output format [default: from OUT's suffix: .h c, .json, .csv, .bin].")
+@click.option("--size", metavar="N|auto", help="Entries, a power of two [default: auto, the smallest meeting "
+              "--max-interp-error].")
+@click.option("--dtype", metavar="auto|" + "|".join(DTYPES), default="auto", show_default=True,
+              help="Entry type; auto: the narrowest whose interpolation + quantization error stays within 2 % of "
+                   "the cogging RMS (as calibrate picks it); integers carry a scale.")
+@click.option("--units", metavar="|".join(UNITS), help="Effort unit of the table [default: the model's].")
 @click.option("--name", default=DEFAULT_NAME, show_default=True, help="C identifier prefix (format c).")
+@click.option("--split", is_flag=True, help="Format c: define the table once in OUT with a .c suffix and "
+              "declare it extern in OUT, so several files including the header share one copy in flash.")
 @click.option("--max-interp-error", default="1%", show_default=True,
-              help="Interpolation error target for --size auto: fraction or % of cogging RMS (max over angle).")
-@click.option("--scale", metavar="LSB", help="LSB of an integer table in --units (default: finest that holds the range).")
-@click.option("--bus-voltage", metavar="'12 V'", help="Bus voltage, for duty tables.")
-@click.option("--phase-resistance", metavar="'10 ohm'", help="Phase resistance, for duty tables.")
-def command(model_path, output, fmt, size, dtype, units, name, max_interp_error, scale, bus_voltage, phase_resistance):
+              help="Error budget: interpolation error target for --size auto, and the most a moteus/ODrive map "
+                   "may lose; fraction or % of the cogging RMS (max over angle).")
+@click.option("--allow-lossy", is_flag=True, help="Write a moteus/ODrive map even when its own lookup error exceeds "
+              "--max-interp-error [default: exit 5, nothing written].")
+@click.option("--scale", metavar="LSB", help="LSB of an integer table [--units per LSB; default: the finest that "
+              "holds the range].")
+@click.option("--bus-voltage", type=_POSITIVE, help="Bus voltage, for duty tables [V].")
+@click.option("--phase-resistance", type=_POSITIVE, help="Phase resistance, for duty tables [ohm].")
+@quiet_option
+@json_option
+def command(model_path, output, fmt, size, dtype, units, name, split, max_interp_error, allow_lossy, scale,
+            bus_voltage, phase_resistance, quiet, as_json):
     """Export a firmware lookup table from a cogging model.
 
     values[i] is the feedforward effort firmware ADDS at measured mechanical angle
     2*pi*i/size (model's encoder frame), interpolated linearly, wrapping at one revolution.
-    Prints the chosen size and the error budget. Formats: c, json, csv, bin, moteus, odrive.
+    Prints the chosen size and the error budget. Formats: c, json, csv, bin, moteus, odrive
+    (vendor maps: their own lookup's error against the model is the budget; exit 5 over it).
+
+    \b
+    Example:
+      mavcal export-table calibration/model.json -o cogging.h --split
+      mavcal export-table calibration/model.json -o moteus.cfg --format moteus --allow-lossy
     """
     fmt = _choice(fmt, FORMATS, "--format") or format_for_path(output)
-    _choice(dtype, DTYPES, "--dtype")
+    _choice(dtype, ("auto", *DTYPES), "--dtype")
     _choice(units, UNITS, "--units")
     if fmt == "c":
         check_name(name)
+    if split and fmt != "c":
+        raise InputError(f"--split goes with --format c, not {fmt}")
     if fmt in VENDOR_FORMATS:
-        fixed = {"--size": size, "--dtype": dtype, "--scale": scale}
+        fixed = {"--size": size, "--dtype": None if dtype == "auto" else dtype, "--scale": scale}
         given = [flag for flag, value in fixed.items() if value is not None]
         if given:
             raise InputError(f"{fmt} tables have a fixed layout: drop {', '.join(given)}")
-        if units not in (None, _VENDOR_UNITS[fmt]):
-            raise InputError(f"{fmt} tables are in {_VENDOR_UNITS[fmt]}: drop --units {units}")
+        if units not in (None, VENDOR_UNITS[fmt]):
+            raise InputError(f"{fmt} tables are in {VENDOR_UNITS[fmt]}: drop --units {units}")
+        dtype = "float32"  # the vendor map is resampled from it: no quantization before that
+    if scale is not None and dtype in ("auto", "float32"):
+        raise InputError("--scale goes with an integer --dtype (int16, int8)")
     model = CoggingModel.load(model_path)
-    table = build_table(
-        model,
-        size=_size(size),
-        dtype=dtype or "float32",
-        units=units,
-        max_interp_error=_fraction(max_interp_error),
-        scale=_number(scale, "--scale"),
-        bus_voltage_v=_quantity(bus_voltage, "V", "--bus-voltage"),
-        phase_resistance_ohm=_quantity(phase_resistance, "ohm", "--phase-resistance"),
-    )
+    options = dict(size=_size(size), units=units, max_interp_error=_fraction(max_interp_error),
+                   scale=_number(scale, "--scale"), bus_voltage_v=bus_voltage, phase_resistance_ohm=phase_resistance)
+    table = build_smallest_table(model, **options) if dtype == "auto" else build_table(model, dtype=dtype, **options)
     b = table.budget
-    click.echo(f"model: {model_path} ({len(model.harmonics)} harmonics, cogging RMS {b.cogging_rms:.4g} {table.units})")
+    lines = [f"model: {model_path} ({len(model.harmonics)} harmonics, cogging RMS {b.cogging_rms:.4g} {table.units})",
+             f"trace: {describe(table_trace(table))}"]
     if size in (None, "auto"):
-        click.echo(f"size: auto -> {table.size}, the smallest power of two with interpolation error "
-                   f"<= {100.0 * table.provenance['max_interp_error_fraction']:g}% of cogging RMS")
-    role = f"table (resampled into the {fmt} map)" if fmt in VENDOR_FORMATS else "table"
-    click.echo(f"{role}: {table.size} x {table.dtype} ({table.size * table.storage.itemsize} bytes), units {table.units}, "
-               f"scale {table.scale:.6g} {table.units}/LSB, crc32 0x{table.crc32:08x}")
-    for line in b.summary_lines(table.units):
-        click.echo(line)
-    if b.interpolation_max > b.target:
-        click.echo(f"note: at {table.size} entries interpolation misses the target ({b.target:.3g} {table.units}); "
-                   "--size auto picks the smallest size that meets it")
-    elif b.total_max > b.target:
-        click.echo(f"note: total error exceeds the interpolation target ({b.target:.3g} {table.units}): "
-                   f"{table.dtype} quantization adds {b.quantization_max:.3g}; a wider dtype avoids it")
-    if fmt in VENDOR_FORMATS:
-        error, vendor_units = _vendor_error(model, table, fmt)
-        rms = b.cogging_rms * table.motor.factor(table.units, vendor_units)
-        click.echo(f"{fmt} map: error of the {fmt} firmware's lookup vs model: max {error:.4g} {vendor_units} "
-                   f"({100.0 * error / rms:.3f} % of cogging RMS)")
-    write_table(table, output, fmt, name)
-    click.echo(f"wrote {output} ({fmt})")
+        lines.append(f"size: auto -> {table.size}, the smallest power of two with interpolation error "
+                     f"<= {100.0 * table.provenance['max_interp_error_fraction']:g}% of cogging RMS")
+    vendor = vendor_map_error(model, table, fmt) if fmt in VENDOR_FORMATS else None
+    if vendor is None:
+        lines.append(f"table: {table.size} x {table.dtype} ({table.size * table.storage.itemsize} bytes), units "
+                     f"{table.units}, scale {table.scale:.6g} {table.units}/LSB, crc32 0x{table.crc32:08x}")
+        lines += b.summary_lines(table.units)
+        if b.interpolation_max > b.target:
+            lines.append(f"note: at {table.size} entries interpolation misses the target ({b.target:.3g} {table.units}); "
+                         "--size auto picks the smallest size that meets it")
+        elif b.total_max > b.target:
+            lines.append(f"note: total error exceeds the interpolation target ({b.target:.3g} {table.units}): "
+                         f"{table.dtype} quantization adds {b.quantization_max:.3g}; a wider dtype avoids it")
+    else:
+        lines.append(vendor.describe())
+    if vendor is not None and not vendor.within_budget and not allow_lossy:
+        _print(lines, quiet, as_json, table, output, fmt, vendor, written=False)
+        raise LossyExport(f"{fmt} map over the error budget: nothing written (--allow-lossy writes it anyway; "
+                          "docs/tables.md says what each device loses)")
+    written = [write_table(table, output, fmt, name, split=split)]
+    if split:
+        written.append(written[0].with_suffix(".c"))
+    _print(lines + [f"wrote {' and '.join(str(p) for p in written)} ({fmt})"], quiet, as_json, table, output, fmt,
+           vendor, written=True, paths=written)
+
+
+def _print(lines, quiet, as_json, table, output, fmt, vendor, written: bool, paths=()) -> None:
+    if as_json:
+        doc = {"output": str(output), "format": fmt, "written": written, "files": [str(p) for p in paths],
+               "size": table.size, "dtype": table.dtype, "units": table.units, "scale": table.scale,
+               "crc32": f"0x{table.crc32:08x}", "trace": table_trace(table),
+               "error_budget": asdict(table.budget),
+               "vendor_map": None if vendor is None else vendor.as_dict()}
+        click.echo(json.dumps(doc, indent=2, default=float))
+    elif not quiet:
+        click.echo("\n".join(lines))

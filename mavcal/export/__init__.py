@@ -39,9 +39,17 @@ def render_table(table: LookupTable, fmt: str, name: str = DEFAULT_NAME) -> byte
     return writers[fmt].render(table)
 
 
-def write_table(table: LookupTable, path: str | Path, fmt: str, name: str = DEFAULT_NAME) -> Path:
-    """Render, then write atomically: never a half-written table on disk."""
-    return atomic_write(path, render_table(table, fmt, name))
+def write_table(table: LookupTable, path: str | Path, fmt: str, name: str = DEFAULT_NAME,
+                split: bool = False) -> Path:
+    """Render, then write atomically: never a half-written table on disk. ``split`` (format c):
+    also write the table's single definition beside the header, as ``<path stem>.c``."""
+    if not split:
+        return atomic_write(path, render_table(table, fmt, name))
+    if fmt != "c":
+        raise InputError(f"split output is for format c, not {fmt}")
+    path = Path(path)
+    atomic_write(path.with_suffix(".c"), c_header.render_source(table, name, path.name))
+    return atomic_write(path, c_header.render(table, name, split=True))
 
 
 __all__ = ["DEFAULT_NAME", "FORMATS", "LossyExport", "VENDOR_FORMATS", "VENDOR_UNITS", "VendorMapError", "format_for_path",
