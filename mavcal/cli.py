@@ -22,15 +22,16 @@ import click
 from . import __version__
 from .errors import ExitCode, MavcalError, Terminated
 
-# command name -> (module in mavcal.commands defining ``command``, one-line summary for --help)
+# command name -> (module in mavcal.commands defining ``command``, the first line of its docstring, shown by
+# ``mavcal --help`` without importing it; tests/test_cli.py checks they agree)
 COMMANDS = {
-    "calibrate": ("calibrate", "Calibrate a motor end to end: collect, fit, export, verify, report."),
+    "calibrate": ("calibrate", "Calibrate a motor end to end and print a summary table."),
     "collect": ("collect", "Collect a cogging waveform from a device into an MCAP recording."),
-    "inspect": ("inspect", "Summarize an MCAP recording: points, coverage, bad points, times."),
+    "inspect": ("inspect", "Summarize an MCAP recording: points, directions, coverage, bad points, times."),
     "fit": ("fit", "Fit a harmonic cogging model to recordings, CSV files or .npy maps."),
-    "export-table": ("export_table", "Export a firmware lookup table (C, JSON, CSV, bin, moteus, ODrive)."),
-    "verify": ("verify", "Upload a table, measure ripple with compensation off and on."),
-    "report": ("report", "Render an HTML or Markdown calibration report with plots."),
+    "export-table": ("export_table", "Export a firmware lookup table from a cogging model."),
+    "verify": ("verify", "Upload TABLE.json to the device, measure ripple with compensation off and on, report."),
+    "report": ("report", "Render a calibration report with plots, from a model, recordings and a verify result."),
     "sim": ("sim", "Run the built-in physics simulator of a motor and its driver."),
     "profiles": ("profiles", "List, show and create motor profiles."),
 }

@@ -13,7 +13,7 @@ from mavcal.table import load_table
 @pytest.mark.parametrize("profile,seed", [("gbm2804", 11), ("drone1306", 12)])
 def test_calibrate_removes_at_least_85_percent_of_the_ripple(tmp_path, run_cli, profile, seed):
     out = tmp_path / "cal"
-    result = run_cli("calibrate", "--device", f"sim://{profile}?unit=1&seed={seed}", "-o", out, "--quiet",
+    result = run_cli("calibrate", "--device", f"sim://{profile}?unit=1&seed={seed}", "-o", out,
                      "--verify-points", "61")
     assert result.exit_code == 0, result.output
     for name in ("recording.mcap", "model.json", "table.h", "table.json", "table.csv", "table.bin",
@@ -32,7 +32,7 @@ def test_calibrate_removes_at_least_85_percent_of_the_ripple(tmp_path, run_cli, 
 def test_calibrate_fails_verification_with_exit_5(tmp_path, run_cli):
     """An impossible requirement is reported as a failed verification, with the files kept."""
     out = tmp_path / "cal"
-    result = run_cli("calibrate", "--device", "sim://gbm2804?seed=13", "-o", out, "--quiet", "--full",
+    result = run_cli("calibrate", "--device", "sim://gbm2804?seed=13", "-o", out, "--quiet", "--no-until-converged",
                      "--no-report", "--verify-points", "31", "--require-reduction", "100")
     assert result.exit_code == 5, result.output
     assert "below the required 100 %" in result.output

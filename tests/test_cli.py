@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import os
 import re
+import subprocess
+import sys
 
 import click
 import pytest
 
 from mavcal import __version__
-from mavcal.cli import cli
+from mavcal.cli import COMMANDS, cli
 
 
 def _all_commands(group: click.Group, prefix=()):
@@ -45,3 +48,104 @@ def test_sim_run_prints_holding_effort_near_the_truth(run_cli):
     for _, _, effort, _, true in rows:
         assert abs(float(effort) - float(true)) < 0.006  # stiction band 0.45 mNm / Kt = 4.7 mA, + noise
     assert "disarmed" in result.output
+
+
+# --- one way to spell things (issue 13) ------------------------------------------------------
+def _command(path):
+    command, ctx = cli, click.Context(cli)
+    for name in path:
+        command = command.get_command(ctx, name)
+    return command
+
+
+def _leaves():
+    return [path for path in _all_commands(cli) if not isinstance(_command(path), click.Group)]
+
+
+def _options(command):
+    return [p for p in command.params if isinstance(p, click.Option) and p.name != "help"]
+
+
+# Words that say a number's unit in a help line.
+UNIT_WORDS = ("rad", "[s", " s]", "s;", "Hz", "%", "degC", "[V]", "[ohm]", "fraction", "effort unit", "real time", "LSB")
+
+
+@pytest.mark.parametrize("path", _leaves(), ids=" ".join)
+def test_every_command_has_json_an_example_and_documented_options(path):
+    command = _command(path)
+    assert "Example" in command.help, "no example in the help"
+    names = {p.name for p in _options(command)}
+    assert "as_json" in names, "no --json"
+    for option in _options(command):
+        assert option.help, f"{option.opts} has no help"
+        if option.name == "quiet":
+            assert option.opts == ["-q", "--quiet"]
+        if option.name == "as_json":
+            assert option.opts == ["--json"]
+        if option.name == "device_url":
+            assert option.opts == ["--device"] and option.metavar == "URL"
+        if option.name == "profile":
+            assert option.opts == ["--profile"] and option.metavar == "NAME|PATH"
+        if option.name in ("output", "outdir"):
+            assert option.opts == ["-o", "--output"]
+        if option.name == "strict":
+            assert option.help == "turn mismatch warnings into errors (exit 2)"
+        default = option.get_default(click.Context(command))
+        if not (option.is_flag or option.required or option.multiple or default is None or "UNSET" in repr(default)):
+            assert option.show_default or "default" in option.help, f"{option.opts}: default not shown"
+        if isinstance(option.type, (click.types.FloatParamType, click.FloatRange)):
+            assert any(word in option.help for word in UNIT_WORDS), f"{option.opts}: no unit in {option.help!r}"
+
+
+def test_collect_and_calibrate_take_the_same_collection_options():
+    collect, calibrate = _command(("collect",)), _command(("calibrate",))
+    shared = {tuple(o.opts): o.help for o in _options(collect)}
+    theirs = {tuple(o.opts): o.help for o in _options(calibrate)}
+    for flag in (("--method",), ("--until-converged",), ("--speed",), ("--points",), ("--revolutions",),
+                 ("--effort-limit",), ("--position-error-limit",), ("--temperature-limit",), ("--max-order",)):
+        assert flag in shared and flag in theirs, flag
+    assert _command(("calibrate",)).params[0].required  # --device: no silent simulator default
+
+
+def test_top_level_help_imports_no_command_and_no_heavy_library():
+    code = ("import sys\nfrom mavcal.cli import main\nsys.argv = ['mavcal', '--help']\n"
+            "try:\n    main()\nexcept SystemExit:\n    pass\n"
+            "heavy = sorted({m.split('.')[0] for m in sys.modules} & {'numpy', 'scipy', 'matplotlib', 'pandas', 'numba'})\n"
+            "cmds = sorted(m for m in sys.modules if m.startswith('mavcal.commands.'))\n"
+            "print('HEAVY', heavy, 'CMDS', cmds, file=sys.stderr)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "HEAVY [] CMDS []" in done.stderr
+    assert "calibrate" in done.stdout and "export-table" in done.stdout
+
+
+def test_command_summaries_are_the_commands_own_first_lines():
+    ctx = click.Context(cli)
+    for name, (_, summary) in COMMANDS.items():
+        assert cli.get_command(ctx, name).help.splitlines()[0] == summary, name
+
+
+def test_python_dash_m_mavcal_runs_the_cli():
+    done = subprocess.run([sys.executable, "-m", "mavcal", "--version"], capture_output=True, text=True)
+    assert done.returncode == 0 and __version__ in done.stdout
+
+
+def test_broken_pipe_exits_quietly():
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before mavcal writes a byte
+    done = subprocess.run([sys.executable, "-m", "mavcal", "profiles", "show", "gbm2804"], stdout=write,
+                          stderr=subprocess.PIPE, text=True)
+    os.close(write)
+    assert done.returncode == 1 and done.stderr == ""
+
+
+@pytest.mark.parametrize("args, hint", [
+    (["calbrate"], "Did you mean 'calibrate'?"),
+    (["profiles", "lst"], "Did you mean 'list'?"),
+    (["profiles", "show", "gbm280"], "did you mean 'gbm2804'?"),
+    (["collect", "--devce", "sim://gbm2804"], "Did you mean '--device'?"),
+])
+def test_typos_get_a_suggestion_in_one_line(run_cli, args, hint):
+    result = run_cli(*args)
+    assert result.exit_code == 2
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mavcal: error:") and hint in lines[0], result.output

@@ -22,4 +22,4 @@ def test_bad_serve_flags_exit_2_with_one_line(run_cli, args, message):
 
 
 def test_speed_must_be_positive(run_cli):
-    assert run_cli("sim", "serve", "--serial", "--speed", "0").exit_code == 2
+    assert run_cli("sim", "serve", "--serial", "--pace", "0").exit_code == 2

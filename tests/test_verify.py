@@ -96,7 +96,7 @@ def test_previous_compensation_is_restored_on_interruption(tmp_path, monkeypatch
 def test_cli_pass_writes_the_result(tmp_path, run_cli):
     table = truth_model_file(tmp_path, URL)
     out = tmp_path / "verify.json"
-    result = run_cli("verify", "--device", URL, table, "-o", out, "--points", "31", "--quiet")
+    result = run_cli("verify", "--device", URL, table, "-o", out, "--points", "31")
     assert result.exit_code == 0, result.output
     assert "PASS" in result.output
     doc = json.loads(out.read_text())
@@ -109,7 +109,7 @@ def test_cli_pass_writes_the_result(tmp_path, run_cli):
 
 def test_cli_fail_exits_5(tmp_path, run_cli):
     table = truth_model_file(tmp_path, URL, scale=0.3)
-    result = run_cli("verify", "--device", URL, table, "--points", "31", "--no-sweep", "--quiet",
+    result = run_cli("verify", "--device", URL, table, "--points", "31", "--no-sweep",
                      "--require-reduction", "90")
     assert result.exit_code == 5, result.output
     assert "FAIL" in result.output and "below the required 90 %" in result.output

@@ -11,6 +11,7 @@ from ..collect import HoldSettings, SweepSettings, collect, settings_from_record
 from ..device import open_device
 from ..errors import InputError
 from ..profiles import from_document, load_profile
+from ..profile_checks import profile_vs_device, serial_vs_device, settle
 from ..progress import make_progress
 from ..recording import read_recording
 from .options import (
@@ -25,6 +26,7 @@ from .options import (
     profile_for_device,
     profile_option,
     quiet_option,
+    strict_option,
 )
 
 
@@ -38,11 +40,12 @@ from .options import (
               help="Continue this interrupted recording (its own settings) without redoing finished points.")
 @click.option("--force", is_flag=True, help="Overwrite an existing output recording (replaced only once the new "
               "one is complete).")
+@strict_option
 @quiet_option
 @json_option
 @click.pass_context
 def command(ctx: click.Context, device_url: str, profile: str | None, output: Path | None, resume_path: Path | None,
-            force: bool, quiet: bool, as_json: bool, **options) -> None:
+            force: bool, strict: bool, quiet: bool, as_json: bool, **options) -> None:
     """Collect a cogging waveform from a device into an MCAP recording.
 
     Exit codes: 2 bad input, 3 device timeout/disconnect, 4 device fault or safety abort,
@@ -61,6 +64,7 @@ def command(ctx: click.Context, device_url: str, profile: str | None, output: Pa
         previous = read_recording(resume_path, recover=True)
         settings = settings_from_recording(previous)
         prof = from_document(previous.metadata["profile"], source=str(resume_path))
+        recorded_serial = previous.metadata["device"].get("serial_number")
         if profile is not None and load_profile(profile).to_document() != prof.to_document():
             raise InputError(f"--profile {profile}: differs from the profile {resume_path} was collected with")
         output = output or resume_path
@@ -72,10 +76,14 @@ def command(ctx: click.Context, device_url: str, profile: str | None, output: Pa
         if output.exists() and not force:
             raise InputError(f"{output}: exists (use --force to overwrite it, or --resume to continue it)")
         prof = profile_for_device(device_url, profile)
-        settings = None
+        settings = recorded_serial = None
     progress = make_progress(quiet or as_json)
     try:
         with open_device(device_url) as device:
+            info = device.info()
+            for warning in settle(profile_vs_device(prof, info) +
+                                  serial_vs_device(recorded_serial, info, f"the recording {resume_path}"), strict):
+                click.echo(f"warning: {warning}", err=True)
             if settings is None:
                 overrides = collection_overrides(prof, options, given)
                 if options["method"] == "hold":

@@ -16,33 +16,43 @@ from ..fileio import atomic_write
 from ..importers import ANGLE_UNITS, EFFORT_UNITS, read_input
 from ..model import CoggingModel
 from ..profiles import load_profile
+from .options import json_option, profile_option, quiet_option
 
 
 @click.command(name="fit")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
               help="Model JSON to write (with --compare: the comparison JSON).")
-@click.option("--profile", "profile_name", metavar="NAME|PATH", help="Motor profile: slots, poles, Kt, inertia, rated current.")
-@click.option("--slots", type=click.IntRange(min=1), help="Stator slots (with --poles; overrides the profile).")
-@click.option("--poles", type=click.IntRange(min=2), help="Magnet poles (with --slots).")
-@click.option("--max-order", type=click.IntRange(min=1), help="Highest harmonic order to consider.")
-@click.option("--angle-unit", type=click.Choice(ANGLE_UNITS), help="Unit of a CSV column named 'angle' (default rad).")
-@click.option("--cpr", type=click.IntRange(min=2), help="Encoder counts per revolution (angle_counts columns, .npy maps).")
-@click.option("--effort-unit", type=click.Choice(EFFORT_UNITS), help="Effort unit of CSV / .npy inputs (default A).")
+@profile_option("Motor profile: slots, poles, Kt, inertia, rated current [default: the one recorded in an "
+                "MCAP input; none for CSV/.npy].")
+@click.option("--slots", type=click.IntRange(min=1), help="Stator slots (with --poles; overrides the profile) "
+              "[default: the profile's; without either, orders are chosen from the data alone].")
+@click.option("--poles", type=click.IntRange(min=2), help="Magnet poles (with --slots) [default: the profile's].")
+@click.option("--max-order", type=click.IntRange(min=1), help="Highest harmonic order to consider [default: what "
+              "the sampling resolves, >= 2x LCM(slots, poles)].")
+@click.option("--angle-unit", type=click.Choice(ANGLE_UNITS), help="Unit of a CSV column named 'angle' [default: rad].")
+@click.option("--cpr", type=click.IntRange(min=2), help="Encoder counts per revolution (angle_counts columns, .npy "
+              "maps) [default: none].")
+@click.option("--effort-unit", type=click.Choice(EFFORT_UNITS), help="Effort unit of CSV / .npy inputs [default: A].")
 @click.option("--offset-correction", type=click.Choice(OFFSET_MODES), default="auto", show_default=True,
               help="Correct a forward/backward angle offset: auto = for sweeps, when significant.")
 @click.option("--compare", is_flag=True, help="Fit two inputs separately (or load two model JSONs) and compare them.")
-@click.option("--json", "as_json", is_flag=True, help="Print the model (or comparison) JSON instead of the summary.")
-@click.option("-q", "--quiet", is_flag=True, help="Print nothing but warnings and errors.")
-def command(inputs, output, profile_name, slots, poles, max_order, angle_unit, cpr, effort_unit,
+@json_option
+@quiet_option
+def command(inputs, output, profile, slots, poles, max_order, angle_unit, cpr, effort_unit,
             offset_correction, compare, as_json, quiet) -> None:
     """Fit a harmonic cogging model to recordings, CSV files or .npy maps.
 
     Several INPUTS are combined (e.g. a forward and a backward file). Friction is separated
     where both directions exist; harmonic orders are chosen from physics (slots/poles) and
     the data's own noise floor. Bad input exits 2 with a one-line error.
+
+    \b
+    Example:
+      mavcal fit calibration/recording.mcap -o model.json
+      mavcal fit map.npy --cpr 32768 --slots 12 --poles 14 -o model.json
     """
-    profile = load_profile(profile_name) if profile_name else None
+    profile = load_profile(profile) if profile else None
     options = dict(slots=slots, poles=poles, max_order=max_order, profile=profile, offset_correction=offset_correction)
     units = dict(angle_unit=angle_unit, cpr=cpr, effort_unit=effort_unit)
     if compare:
@@ -53,7 +63,7 @@ def command(inputs, output, profile_name, slots, poles, max_order, angle_unit, c
     waveforms = [read_input(path, **units) for path in inputs]
     model = analyze(waveforms, **options).model
     model.save(output)
-    _report(model.to_json() if as_json else "\n".join(describe(model)), model.warnings, quiet)
+    _report(model.to_json() if as_json else "\n".join(describe(model)), model.warnings, quiet and not as_json)
     if not quiet and not as_json:
         click.echo(f"wrote {output}")
 
@@ -73,7 +83,8 @@ def _compare(inputs, output, options, units, as_json, quiet) -> None:
     doc = compare_models(*models, *labels)
     if output is not None:
         atomic_write(output, json.dumps(doc, indent=2, allow_nan=False) + "\n")
-    _report(json.dumps(doc, indent=2) if as_json else "\n".join(describe_comparison(doc)), notes, quiet)
+    _report(json.dumps(doc, indent=2) if as_json else "\n".join(describe_comparison(doc)), notes,
+            quiet and not as_json)
 
 
 def _report(text: str, warnings: list[str], quiet: bool) -> None:

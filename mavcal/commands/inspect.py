@@ -17,6 +17,10 @@ def command(recording: Path, as_json: bool) -> None:
     """Summarize an MCAP recording: points, directions, coverage, bad points, times.
 
     A truncated recording (the collecting process was killed) is shown with what it holds.
+
+    \b
+    Example:
+      mavcal inspect calibration/recording.mcap
     """
     rec = read_recording(recording, recover=True)
     info = rec.summary()

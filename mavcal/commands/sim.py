@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import click
@@ -10,31 +11,48 @@ import numpy as np
 from ..device import ControlMode, open_device
 from ..errors import InputError
 from ..motion import move_to
+from .options import json_option
 
 
 @click.group(name="sim")
 def command() -> None:
-    """Run the built-in physics simulator of a motor and its driver."""
+    """Run the built-in physics simulator of a motor and its driver.
+
+    \b
+    Example:
+      mavcal sim run --profile gbm2804 --points 4
+    """
+
+
+_PROFILE = click.option("--profile", default="gbm2804", show_default=True, metavar="NAME|PATH",
+                        help="Profile to simulate: shipped name or file (needs a [sim] section).")
+_UNIT = click.option("--unit", default=0, show_default=True, type=click.IntRange(min=0),
+                     help="Which simulated unit (its serial number and manufacturing spread).")
+_SEED = click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Noise seed.")
 
 
 @command.command(name="run")
-@click.option("--profile", default="gbm2804", show_default=True, help="Shipped profile name or profile file.")
-@click.option("--unit", default=0, show_default=True, type=click.IntRange(min=0), help="Which simulated unit.")
-@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Noise seed.")
+@_PROFILE
+@_UNIT
+@_SEED
 @click.option("--points", default=8, show_default=True, type=click.IntRange(1, 360), help="Angles to hold.")
-@click.option("--dwell", default=0.5, show_default=True, type=click.FloatRange(min=0.05), help="Seconds per angle.")
-def run(profile: str, unit: int, seed: int, points: int, dwell: float) -> None:
+@click.option("--dwell", default=0.5, show_default=True, type=click.FloatRange(min=0.05),
+              help="Time at each angle [s].")
+@json_option
+def run(profile: str, unit: int, seed: int, points: int, dwell: float, as_json: bool) -> None:
     """Hold the simulated motor at a few angles and print its holding effort.
 
     The effort is the controller's output once the rotor has settled, averaged over the
     second half of each dwell; the true cogging + load effort of the unit is printed beside it.
+
+    \b
+    Example:
+      mavcal sim run --profile drone1306 --unit 3 --points 12
     """
+    rows = []
     with open_device(f"sim://{profile}?unit={unit}&seed={seed}") as device:
         info = device.info()
         truth = device.motor.truth
-        click.echo(f"{info.model}  serial {info.serial_number}  cpr {info.cpr}  loop {info.loop_rate_hz:g} Hz")
-        click.echo(f"{'setpoint [rad]':>14} {'measured [rad]':>14} {'effort [' + info.effort_unit + ']':>12} "
-                   f"{'std':>9} {'true [' + info.effort_unit + ']':>10}")
         device.set_mode(ControlMode.POSITION)
         device.arm()
         start = float(device.read_state()["angle_rad"])
@@ -45,37 +63,55 @@ def run(profile: str, unit: int, seed: int, points: int, dwell: float) -> None:
             samples = device.stream(dwell, rate_hz=1000.0)
             held = samples[len(samples) // 2 :]
             angle = float(np.mean(held["angle_rad"]))
-            true = float(truth.holding_effort_in_encoder_frame(angle))
-            click.echo(f"{target:14.4f} {angle:14.4f} {held['effort'].mean():12.5f} "
-                       f"{held['effort'].std():9.5f} {true:10.5f}")
+            rows.append({"setpoint_rad": target, "angle_rad": angle, "effort": float(held["effort"].mean()),
+                         "effort_std": float(held["effort"].std()),
+                         "true_effort": float(truth.holding_effort_in_encoder_frame(angle))})
         device.disarm()
-        click.echo(f"simulated time {samples['time_s'][-1]:.2f} s; motor disarmed")
+        simulated_s = float(samples["time_s"][-1])
+    if as_json:
+        click.echo(json.dumps({"device": info.as_dict(), "effort_unit": info.effort_unit, "holds": rows,
+                               "simulated_time_s": simulated_s}, indent=2))
+        return
+    click.echo(f"{info.model}  serial {info.serial_number}  cpr {info.cpr}  loop {info.loop_rate_hz:g} Hz")
+    click.echo(f"{'setpoint [rad]':>14} {'measured [rad]':>14} {'effort [' + info.effort_unit + ']':>12} "
+               f"{'std':>9} {'true [' + info.effort_unit + ']':>10}")
+    for r in rows:
+        click.echo(f"{r['setpoint_rad']:14.4f} {r['angle_rad']:14.4f} {r['effort']:12.5f} "
+                   f"{r['effort_std']:9.5f} {r['true_effort']:10.5f}")
+    click.echo(f"simulated time {simulated_s:.2f} s; motor disarmed")
 
 
 @command.command(name="serve")
-@click.option("--profile", default="gbm2804", show_default=True, help="Shipped profile name or profile file.")
-@click.option("--unit", default=0, show_default=True, type=click.IntRange(min=0), help="Which simulated unit.")
-@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Noise seed.")
+@_PROFILE
+@_UNIT
+@_SEED
 @click.option("--serial", "serial_line", is_flag=True, help="Serve serial protocol v1 on a new pseudo-terminal.")
 @click.option("--socket", "socket_port", type=click.IntRange(0, 65535), default=None,
               help="With --serial: listen on socket://127.0.0.1:PORT instead of a pty (0 = any free port).")
 @click.option("--can", "can_interface", metavar="INTERFACE", default=None,
               help="Serve CAN protocol v1 on a python-can interface; 'slcan' without --channel emulates "
                    "an slcan adapter on a new pseudo-terminal.")
-@click.option("--channel", default=None, help="With --can: the python-can channel.")
+@click.option("--channel", default=None, help="With --can: the python-can channel [default: a new pty for slcan].")
 @click.option("--bitrate", default=1_000_000, show_default=True, type=click.IntRange(min=1), help="With --can: bit/s.")
 @click.option("--node", default=1, show_default=True, type=click.IntRange(1, 31), help="With --can: node id.")
 @click.option("--odrive", is_flag=True, help="With --can: speak ODrive CAN Simple instead of mavcal CAN v1.")
-@click.option("--speed", type=click.FloatRange(min=0.0, min_open=True), default=None,
-              help="Run the simulated clock continuously at SPEED x real time (1 = real time). "
+@click.option("--pace", "speed", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              metavar="PACE", help="Run the simulated clock continuously at PACE x real time (1 = real time). "
                    "Default: lockstep, the clock runs only while a stream or state request does.")
 @click.option("--watchdog", default=1.0, show_default=True, type=click.FloatRange(min=0.05),
-              help="Seconds of host silence after which the device disarms itself.")
+              help="Host silence after which the device disarms itself [s].")
+@json_option
 def serve(profile: str, unit: int, seed: int, serial_line: bool, socket_port: int | None, can_interface: str | None,
-          channel: str | None, bitrate: int, node: int, odrive: bool, speed: float | None, watchdog: float) -> None:
+          channel: str | None, bitrate: int, node: int, odrive: bool, speed: float | None, watchdog: float,
+          as_json: bool) -> None:
     """Run the simulator behind a real transport until Ctrl-C.
 
-    Prints the device URL to use (e.g. serial:///dev/pts/4) on the first line of stdout.
+    Prints the device URL to use (e.g. serial:///dev/pts/4) on the first line of stdout
+    (with --json: {"url": ...}).
+
+    \b
+    Example:
+      mavcal sim serve --serial --socket 5000     # then: --device serial://socket://127.0.0.1:5000
     """
     from ..sim.servers import open_server
 
@@ -88,7 +124,7 @@ def serve(profile: str, unit: int, seed: int, serial_line: bool, socket_port: in
     with open_server(profile, unit=unit, seed=seed, serial=serial_line, socket_port=socket_port,
                      can_interface=can_interface, channel=channel, bitrate=bitrate, node=node, odrive=odrive,
                      speed=speed, watchdog_s=watchdog) as server:
-        click.echo(server.url)
+        click.echo(json.dumps({"url": server.url}) if as_json else server.url)
         pacing = "lockstep" if speed is None else f"{speed:g}x real time"
         click.echo(f"mavcal sim serve: {profile} unit {unit} seed {seed}, {pacing}; Ctrl-C stops", err=True)
         server.serve_forever()

@@ -19,7 +19,8 @@ from ..verify import (
     VerifySettings,
     verify_table,
 )
-from .options import profile_for_device
+from ..profile_checks import profile_vs_device, settle
+from .options import device_option, json_option, profile_for_device, profile_option, quiet_option, strict_option
 
 
 def print_verify(result: VerifyResult, echo=click.echo) -> None:
@@ -44,26 +45,34 @@ def print_verify(result: VerifyResult, echo=click.echo) -> None:
 
 @click.command(name="verify")
 @click.argument("table_path", metavar="TABLE.json", type=click.Path(dir_okay=False))
-@click.option("--device", "device_url", required=True, help="Device URL, e.g. sim://gbm2804?unit=3.")
-@click.option("--profile", help="Motor profile (name or file); sim:// devices default to their own.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the result as JSON here.")
+@device_option()
+@profile_option()
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the result as JSON here [default: "
+              "not written].")
 @click.option("--points", type=click.IntRange(min=8), default=DEFAULT_POINTS, show_default=True,
               help="Hold points per direction (a prime spreads them over every harmonic's phase).")
 @click.option("--require-reduction", type=click.FloatRange(0, 100), default=80.0, show_default=True,
-              help="Pass when the RMS holding-effort ripple falls by at least this many percent.")
+              help="Pass when the RMS holding-effort ripple falls by at least this much [%].")
 @click.option("--sweep/--no-sweep", default=True, show_default=True, help="Also run the slow constant-velocity check.")
-@click.option("--sweep-speed", type=click.FloatRange(min=0, min_open=True), help="Speed of that run [rad/s].")
+@click.option("--sweep-speed", type=click.FloatRange(min=0, min_open=True),
+              help="Speed of that run [rad/s; default: the profile's sweep speed].")
 @click.option("--keep/--restore", default=True, show_default=True,
               help="On a pass, leave the table enabled (--keep) or put the previous compensation back.")
-@click.option("--record-dir", type=click.Path(file_okay=False), help="Keep the verification recordings here.")
-@click.option("--quiet", is_flag=True, help="No progress display.")
-@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
+@click.option("--record-dir", type=click.Path(file_okay=False), help="Keep the verification recordings here "
+              "[default: a temporary directory, removed].")
+@strict_option
+@quiet_option
+@json_option
 def command(table_path, device_url, profile, output, points, require_reduction, sweep, sweep_speed, keep,
-            record_dir, quiet, as_json) -> None:
+            record_dir, strict, quiet, as_json) -> None:
     """Upload TABLE.json to the device, measure ripple with compensation off and on, report.
 
     Exit 5 when the reduction misses --require-reduction; the device's previous compensation
     is restored on failure or interruption.
+
+    \b
+    Example:
+      mavcal verify --device sim://gbm2804 calibration/table.json -o verify.json
     """
     table = load_table(table_path)
     motor = profile_for_device(device_url, profile)
@@ -74,6 +83,8 @@ def command(table_path, device_url, profile, output, points, require_reduction, 
         workdir = Path(record_dir) if record_dir else Path(scratch)
         workdir.mkdir(parents=True, exist_ok=True)
         with open_device(device_url) as device:
+            for warning in settle(profile_vs_device(motor, device.info()), strict):
+                click.echo(f"warning: {warning}", err=True)
             upload = table.to_compensation_table(device.info().effort_unit)
             try:
                 result = verify_table(device, motor, upload, settings, workdir, progress)
@@ -84,7 +95,7 @@ def command(table_path, device_url, profile, output, points, require_reduction, 
     if as_json:
         click.echo(json.dumps({k: v for k, v in result.as_dict().items() if k not in ("hold", "sweep")}
                               | {"reduction_rms_percent": result.reduction_rms_percent}, default=float))
-    else:
+    elif not quiet:
         print_verify(result)
     if not result.passed:
         raise VerificationFailed(f"{result.reduction_rms_percent:.1f} % reduction is below the required "
