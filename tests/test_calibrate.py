@@ -8,6 +8,7 @@ import pytest
 
 from mavcal.model import CoggingModel
 from mavcal.table import load_table
+from mavcal.table.build import model_sha256
 
 
 @pytest.mark.parametrize("profile,seed", [("gbm2804", 11), ("drone1306", 12)])
@@ -42,3 +43,59 @@ def test_calibrate_fails_verification_with_exit_5(tmp_path, run_cli):
 def test_calibrate_needs_a_profile_for_real_devices(run_cli, tmp_path):
     result = run_cli("calibrate", "--device", "serial:///dev/ttyNOPE", "-o", tmp_path / "x")
     assert result.exit_code == 2 and "--profile is required" in result.output
+
+
+# --- no footguns, checks, traceability (issue 13) -------------------------------------------
+# A short calibration: one pass of one revolution each way at 2 rad/s, no verify, no report.
+FAST = ["--speed", "2", "--no-until-converged", "--revolutions", "1", "--no-verify", "--no-report"]
+
+
+def test_calibrate_requires_a_device(run_cli, tmp_path):
+    result = run_cli("calibrate", "-o", tmp_path / "x")
+    assert result.exit_code == 2 and "--device" in result.output
+    assert not (tmp_path / "x").exists()
+
+
+def test_a_used_output_directory_needs_force_which_clears_the_earlier_run(run_cli, tmp_path):
+    out = tmp_path / "cal"
+    out.mkdir()
+    stale = {name: out / name for name in ("verify.json", "report.html", "report-spectrum.png", "table.moteus.txt")}
+    for path in stale.values():
+        path.write_text("from another motor\n")
+    (out / "notes.txt").write_text("mine\n")
+    refused = run_cli("calibrate", "--device", "sim://gbm2804", "-o", out, *FAST)
+    assert refused.exit_code == 2 and "not empty" in refused.output and "--force" in refused.output
+    assert all(p.exists() for p in stale.values()) and not (out / "recording.mcap").exists()
+    result = run_cli("calibrate", "--device", "sim://gbm2804", "-o", out, "--force", *FAST, "--json")
+    assert result.exit_code == 0, result.output
+    assert not any(p.exists() for p in stale.values())  # nothing of the earlier run beside the new table
+    assert (out / "notes.txt").read_text() == "mine\n" and (out / "table.h").exists()
+    summary = json.loads(result.stdout)
+    assert summary["collect"]["planned"] == 2 and summary["collect"]["method"] == "sweep"  # collect's options
+
+
+def test_summary_and_tables_say_which_motor_they_belong_to(run_cli, tmp_path):
+    out = tmp_path / "cal"
+    result = run_cli("calibrate", "--device", "sim://gbm2804?unit=4", "-o", out, *FAST, "-q")
+    assert result.exit_code == 0, result.output
+    trace = json.loads((out / "summary.json").read_text())["trace"]
+    model_doc = CoggingModel.load(out / "model.json")
+    assert trace["serial_number"] == "SIM-GBM2804-00004"
+    assert trace["model_sha256"] == model_sha256(model_doc)
+    assert 20.0 < trace["temperature_c"] < 40.0 and trace["mavcal_version"]
+    assert trace["calibrated_utc"] is None  # the simulator has no wall clock (byte-stable recordings)
+    header = (out / "table.h").read_text()
+    assert '#define MAVCAL_COGGING_SERIAL "SIM-GBM2804-00004"' in header
+    assert f'#define MAVCAL_COGGING_MODEL_SHA256 "{trace["model_sha256"]}"' in header
+    assert json.loads((out / "table.json").read_text())["trace"] == trace
+
+
+def test_a_profile_for_another_motor_is_warned_about_and_refused_with_strict(run_cli, tmp_path):
+    result = run_cli("calibrate", "--device", "sim://gbm2804", "--profile", "drone1306", "-o", tmp_path / "a", *FAST)
+    assert result.exit_code == 0, result.output
+    assert "says 4096 encoder counts per revolution, the device (simulator/gbm2804" in result.output
+    assert "the measured cogging peaks at order 84; a 9N12P motor" in result.output
+    strict = run_cli("calibrate", "--device", "sim://gbm2804", "--profile", "drone1306", "-o", tmp_path / "b",
+                     *FAST, "--strict")
+    assert strict.exit_code == 2 and "refused with --strict" in strict.output
+    assert not (tmp_path / "b" / "recording.mcap").exists()  # refused before the motor moved

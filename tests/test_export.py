@@ -289,3 +289,52 @@ def test_smallest_table_is_the_narrowest_dtype_within_the_error_target():
     assert tight.dtype == "int16" and tight.size == loose.size
     assert tight.stored.nbytes == 2 * loose.stored.nbytes
     assert build_smallest_table(model, max_total_error=1e-9).dtype == "float32"
+
+
+# --- traceability and honest vendor maps (issue 13) ------------------------------------------
+TRACED = {"device_serial_number": "M-0042", "calibrated_utc": "2026-12-15T00:35:07.5+00:00", "temperature_c": 31.4,
+          "mavcal_version": "0.1.0"}
+
+
+def test_every_format_says_which_motor_the_table_is_for(tmp_path):
+    m = model()
+    m.provenance = dict(TRACED)
+    table = build_table(m, size=128, dtype="int8")
+    header = write_table(table, tmp_path / "t.h", "c").read_text()
+    for line in ('#define MAVCAL_COGGING_SERIAL "M-0042"', '#define MAVCAL_COGGING_CALIBRATED_UTC "2026-12-15T00:35:07Z"',
+                 '#define MAVCAL_COGGING_TEMPERATURE_C "31.4"', f'#define MAVCAL_COGGING_MODEL_SHA256 '
+                 f'"{table.provenance["model_sha256"]}"'):
+        assert line in header, line
+    trace = json.loads(write_table(table, tmp_path / "t.json", "json").read_text())["trace"]
+    assert trace == {"serial_number": "M-0042", "calibrated_utc": "2026-12-15T00:35:07Z", "temperature_c": 31.4,
+                     "mavcal_version": table.provenance["mavcal_version"],
+                     "model_sha256": table.provenance["model_sha256"]}
+    data = write_table(table, tmp_path / "t.bin", "bin").read_bytes()
+    trailer = data[48 + 128:]  # after the header and 128 int8 entries
+    magic, length, _, serial, utc, temperature, version, digest = struct.unpack_from("<4sHH32s24sf16s32s", trailer)
+    assert (magic, length, len(trailer)) == (b"MVTR", 128, 128)
+    assert serial.rstrip(b"\0") == b"M-0042" and utc.rstrip(b"\0") == b"2026-12-15T00:35:07Z"
+    assert temperature == pytest.approx(31.4) and version.rstrip(b"\0") == table.provenance["mavcal_version"].encode()
+    assert digest.hex() == table.provenance["model_sha256"]
+    assert struct.unpack_from("<I", trailer, 124)[0] == zlib.crc32(trailer[:124])
+
+
+def test_a_vendor_map_over_the_budget_exits_5_and_writes_nothing(model_file, tmp_path):
+    out = tmp_path / "m.cfg"
+    result = export(model_file, "-o", out, "--format", "moteus")
+    assert result.exit_code == 5 and not out.exists()
+    assert "% of the cogging RMS (budget 1 %)" in result.output and "--allow-lossy" in result.output
+    # the budget printed is the vendor map's own error, not the intermediate table's
+    assert "interpolation target" not in result.output
+
+
+def test_a_smooth_model_fits_the_vendor_maps_within_budget(tmp_path):
+    smooth = CoggingModel(harmonics=[ModelHarmonic(12, 0.02, 0.3), ModelHarmonic(2, 0.01, 1.0)], effort_unit="A",
+                          frame=FRAME, kt_nm_per_a=KT)
+    path = tmp_path / "smooth.json"
+    smooth.save(path)
+    for fmt in ("moteus", "odrive"):
+        result = export(path, "-o", tmp_path / f"{fmt}.out", "--format", fmt, "--max-interp-error", "5%", "--json")
+        assert result.exit_code == 0, result.output
+        doc = json.loads(result.output)
+        assert doc["vendor_map"]["within_budget"] and doc["vendor_map"]["fraction_of_cogging_rms"] <= 0.05

@@ -132,3 +132,29 @@ def test_cli_header_with_custom_name_compiles_and_checks_its_crc(tmp_path):
     _, counts_out, crc = run_consumer(exe, np.zeros(1, np.float32), np.arange(-5000, 5000, 7))
     assert counts_out.size == len(range(-5000, 5000, 7))
     assert int(crc[1], 16) == int(crc[2], 16)
+
+
+def test_split_header_defines_the_table_once_for_every_file_that_includes_it(tmp_path):
+    """--split: table.c holds the one definition; two files including table.h share it (static const
+    would give each translation unit its own copy of the table in flash)."""
+    model(AngleFrame(cpr=16384)).save(tmp_path / "model.json")
+    result = CliRunner().invoke(cli, ["export-table", str(tmp_path / "model.json"), "-o", str(tmp_path / "table.h"),
+                                      "--split", "--dtype", "int16", "--size", "1024"])
+    assert result.exit_code == 0, result.output
+    users = []
+    for n in (1, 2):
+        user = tmp_path / f"user{n}.c"
+        user.write_text(f'#include "table.h"\nfloat use{n}(float a) {{ return mavcal_cogging_lookup_rad(a); }}\n')
+        users.append(user)
+    main = tmp_path / "main.c"
+    main.write_text('float use1(float a);\nfloat use2(float a);\n'
+                    'int main(void) { return use1(0.5f) == use2(0.5f) ? 0 : 1; }\n')
+    exe = tmp_path / "linked"
+    cmd = [GCC, "-std=c99", *FLAGS, f"-I{tmp_path}", str(tmp_path / "table.c"), *map(str, users), str(main),
+           "-o", str(exe)]
+    built = subprocess.run(cmd, capture_output=True, text=True)
+    assert built.returncode == 0 and built.stderr == "", built.stderr
+    assert subprocess.run([str(exe)]).returncode == 0
+    symbols = subprocess.run(["nm", str(exe)], capture_output=True, text=True, check=True).stdout.split("\n")
+    tables = [line for line in symbols if line.endswith(" mavcal_cogging_table")]
+    assert len(tables) == 1 and " R " in tables[0], tables  # one global read-only definition

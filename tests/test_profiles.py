@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import subprocess
 import sys
@@ -10,8 +11,10 @@ from pathlib import Path
 
 import pytest
 
+from mavcal.collect import HoldSettings, SweepSettings
+from mavcal.collect.settings import FALLBACK_SWEEP_SPEED_RAD_S
 from mavcal.errors import ProfileError
-from mavcal.profiles import from_document, load_profile, shipped_profiles
+from mavcal.profiles import Harmonic, from_document, load_profile, shipped_profiles
 
 from .conftest import REPO
 
@@ -103,3 +106,95 @@ def test_wheel_ships_the_profiles(tmp_path):
     names = zipfile.ZipFile(wheel).namelist()
     for name in SHIPPED:
         assert f"mavcal/profiles/{name}.toml" in names
+
+
+# --- real motors: no simulator physics needed (issue 13) -------------------------------------
+REAL = """
+[profile]
+name = "bench"
+[motor]
+slots = 12
+poles = 14
+[encoder]
+cpr = 16384
+[limits]
+current = "1.0 A"
+temperature = "80 degC"
+position_error = "0.5 rad"
+"""
+
+
+def test_a_real_motor_needs_only_slots_poles_encoder_and_limits(tmp_path, run_cli):
+    path = tmp_path / "bench.toml"
+    path.write_text(REAL)
+    profile = load_profile(path)
+    assert profile.sim is None and profile.motor.kt_nm_per_a is None
+    hold = HoldSettings.for_profile(profile)
+    assert hold.max_order == 3 * 84 and hold.points == 1024  # 3 x LCM(12, 14), >= 4x that
+    assert SweepSettings.for_profile(profile).speed_rad_s == FALLBACK_SWEEP_SPEED_RAD_S  # no gains, Kt, inertia
+    result = run_cli("sim", "run", "--profile", path, "--points", "1")
+    assert result.exit_code == 2 and "no [sim] section" in result.output
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_collection_never_reads_the_simulator_section(name):
+    """Grid, orders and sweep speed come from slots/poles, encoder and bandwidth, not from [sim]."""
+    p = load_profile(name)
+    other = dataclasses.replace(p.sim, cogging=(Harmonic(order=7, amplitude_nm=1.0),),
+                                friction=dataclasses.replace(p.sim.friction, stribeck_velocity_rad_s=5.0))
+    for make in (HoldSettings.for_profile, SweepSettings.for_profile):
+        assert make(p) == make(dataclasses.replace(p, sim=other))
+    assert make(p).max_order == 3 * p.motor.cogging_fundamental
+
+
+def test_sweep_speed_follows_the_velocity_bandwidth_and_the_cogging_order():
+    p = load_profile("gbm2804")  # vel_gain 0.02 A s/rad * Kt 0.095 / J 6e-6 = 316.7 rad/s; order 84
+    assert SweepSettings.for_profile(p).speed_rad_s == pytest.approx(0.37)  # 0.1 * 316.7 / 84, 2 figures
+    stiffer = dataclasses.replace(p, controller=dataclasses.replace(p.controller, vel_gain_a_s_per_rad=0.04))
+    assert SweepSettings.for_profile(stiffer).speed_rad_s == pytest.approx(0.75)
+
+
+BOUNDS = [
+    ("poles = 14", "poles = 1000000000", "motor.poles: must be <= 1000"),
+    ("slots = 12", "slots = 1000000", "motor.slots: must be <= 1000"),
+    ("slots = 12\npoles = 14", "slots = 997\npoles = 998", "LCM(slots, poles) = 995006 is above 4096"),
+    ("cpr = 16384", "cpr = 1073741824", "encoder.cpr: must be <= 1.67772e+07"),
+    ('loop_rate = "8 kHz"', 'loop_rate = "1e12 Hz"', "controller.loop_rate: must be <= 100000"),
+    ("order = 84", "order = 1000000000", "sim.cogging[0].order: must be <= 12288"),
+]
+
+
+@pytest.mark.parametrize("old,new,message", BOUNDS, ids=[b[2] for b in BOUNDS])
+def test_fields_that_size_the_work_are_bounded(tmp_path, run_cli, old, new, message):
+    bad = tmp_path / "big.toml"
+    bad.write_text(_edit((REPO / "profiles" / "gbm2804.toml").read_text(), old, new))
+    result = run_cli("profiles", "show", bad)
+    assert result.exit_code == 2 and message in result.output and len(result.output.strip().splitlines()) == 1
+
+
+def test_simulator_fields_are_required_only_with_a_sim_section(tmp_path):
+    text = (REPO / "profiles" / "gbm2804.toml").read_text()
+    bad = tmp_path / "nokt.toml"
+    bad.write_text(_edit(text, 'kt = "0.095 Nm/A"\n', ""))
+    with pytest.raises(ProfileError, match=re.escape("motor.kt: missing (the simulator's [sim] section needs it)")):
+        load_profile(bad)
+    real = tmp_path / "real.toml"
+    real.write_text(_edit(text[:text.index("# Simulator physics")], 'kt = "0.095 Nm/A"\n', ""))
+    assert load_profile(real).motor.kt_nm_per_a is None
+
+
+def test_profiles_init_fills_in_what_the_device_reports(tmp_path, run_cli):
+    out = tmp_path / "mine.toml"
+    result = run_cli("profiles", "init", "mine", "--device", "sim://drone1306", "-o", out)
+    assert result.exit_code == 0, result.output
+    text = out.read_text()
+    assert "cpr = 4096" in text and 'current = "4 A"' in text and "# slots = " in text
+    missing = run_cli("profiles", "show", out)  # slots and poles are for the user to fill in
+    assert missing.exit_code == 2 and "motor.slots: missing" in missing.output
+    assert run_cli("profiles", "init", "mine", "-o", out).exit_code == 2  # exists: --force to overwrite
+    result = run_cli("profiles", "init", "mine", "--device", "sim://drone1306", "--slots", "9", "--poles", "12",
+                     "-o", out, "--force")
+    assert result.exit_code == 0, result.output
+    profile = load_profile(out)
+    assert (profile.motor.slots, profile.motor.poles, profile.encoder.cpr) == (9, 12, 4096)
+    assert profile.controller.vel_gain_a_s_per_rad == pytest.approx(0.10) and profile.sim is None
