@@ -172,7 +172,7 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     if settings.report:
         motor = MotorConstants.from_profile(profile)
         verify_doc = None if verified is None else load_verify_result(outdir / "verify.json")
-        written = render_report(model, [waveform], verify_doc, outdir / "report.html", "html", motor)
+        written = render_report(model, [waveform], verify_doc, outdir / "report.html", "html", motor, table)
         files["report"] = written[0].name
 
     summary = CalibrationSummary(outdir, files, collected.as_dict(), model, table_info, verified,

@@ -126,3 +126,55 @@ def test_bad_model_exit_2(run_cli, tmp_path):
     bad.write_text(json.dumps({"schema": "something-else"}))
     result = run_cli("report", bad, "-o", tmp_path / "r.html")
     assert result.exit_code == 2 and "not a mavcal cogging model" in result.output
+
+
+# --- report fixes (issue 13) -----------------------------------------------------------------
+@pytest.fixture
+def drawn(monkeypatch):
+    """The matplotlib figures the report draws, by file name, instead of their PNGs."""
+    from mavcal.report import figures
+
+    captured = []
+    monkeypatch.setattr(figures, "_png", lambda fig: captured.append(fig) or PNG_MAGIC)
+    return captured
+
+
+def test_report_header_units_order_and_table_error(run_cli, tmp_path, model_path):
+    from mavcal.model import CoggingModel
+    from mavcal.table import build_table
+    from mavcal.export import write_table
+
+    model = CoggingModel.load(model_path)
+    model.kt_nm_per_a = 0.095
+    model.provenance["device_serial_number"] = "M-0042"
+    model.save(tmp_path / "model.json")
+    write_table(build_table(model, size=1024, dtype="int16"), tmp_path / "table.json", "json")
+    out = tmp_path / "report.html"
+    result = run_cli("report", tmp_path / "model.json", CSV, "--verify", VERIFY, "--table", tmp_path / "table.json",
+                     "-o", out)
+    assert result.exit_code == 0, result.output
+    text = out.read_text()
+    assert "table" in _embedded(text)  # the table's own error has its figure
+    assert re.search(r'<p class="trace">serial M-0042, calibrated .*, mavcal [\d.]+, model sha256 [0-9a-f]{64}</p>', text)
+    assert re.search(r"Cogging RMS</th><td>[\d.e-]+ A \([\d.e-]+ mNm\)", text)  # Nm beside A where Kt is known
+    assert text.index("<figure") < text.index('class="harmonics"')  # figures first, the long table after
+
+
+def test_verify_holds_are_points_and_axes_show_torque(drawn, model_path):
+    from mavcal.model import CoggingModel
+    from mavcal.report import build_figures, load_verify_result
+
+    model = CoggingModel.load(model_path)
+    model.kt_nm_per_a = 0.095
+    build_figures(model, [], load_verify_result(VERIFY))
+    verify = drawn[-1]
+    hold = verify.axes[0]
+    assert hold.get_lines() and all(line.get_linestyle() == "None" and line.get_marker() == "o"
+                                    for line in hold.get_lines())
+    labels = [child.get_ylabel() for fig in drawn for ax in fig.axes for child in ax.child_axes]
+    assert labels.count("torque [mNm] (x Kt)") >= 2
+    for fig in drawn:  # every legend sits outside its plot, beside it
+        for ax in fig.axes:
+            legend = ax.get_legend()
+            if legend is not None:
+                assert legend.get_bbox_to_anchor().x0 >= ax.get_window_extent().x1

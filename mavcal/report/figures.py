@@ -47,6 +47,18 @@ def _deg(rad):
     return np.degrees(rad)
 
 
+def _nm_axis(ax, unit: str, kt_nm_per_a: float | None) -> None:
+    """A right-hand axis in mNm when the effort is in A and Kt is known."""
+    if unit == "A" and kt_nm_per_a:
+        ax.secondary_yaxis("right", functions=(lambda a: a * kt_nm_per_a * 1e3, lambda m: m / (kt_nm_per_a * 1e3))
+                           ).set_ylabel("torque [mNm] (x Kt)")
+
+
+def _legend(ax) -> None:
+    """The legend beside the plot, never over the data."""
+    ax.legend(fontsize=8, markerscale=3, loc="upper left", bbox_to_anchor=(1.09, 1.0), borderaxespad=0.0)
+
+
 def waveform_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure:
     """Raw forward and backward data, their direction average and the model (full turn + zoom)."""
     unit = model.effort_unit
@@ -78,10 +90,11 @@ def waveform_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure:
         ax.set_xlim(_deg(lo), _deg(hi))
         ax.set_xlabel("mechanical angle [deg] (encoder frame)")
         ax.set_ylabel(f"effort [{unit}]")
+        _nm_axis(ax, unit, model.kt_nm_per_a)
         ax.grid(alpha=0.3)
     axes[0].set_title("Cogging: data and model, one revolution")
     axes[1].set_title(f"Zoom: two periods of order {dominant.order}" if dominant and dominant.order > 2 else "Model")
-    axes[0].legend(loc="upper right", fontsize=8, markerscale=3)
+    _legend(axes[0])
     fig.tight_layout()
     caption = ("Forward and backward holding effort (mean removed, friction included), their direction average "
                "and the harmonic model." if diag is not None else
@@ -114,9 +127,10 @@ def friction_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure | N
             ax.axhspan(scalar - spread, scalar + spread, color=_MODEL, alpha=0.08, label=f"spread +/- {spread:.3g}")
     ax.set_xlabel("mechanical angle [deg]")
     ax.set_ylabel(f"friction [{model.effort_unit}]")
+    _nm_axis(ax, model.effort_unit, model.kt_nm_per_a)
     ax.set_xlim(0, 360)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    _legend(ax)
     ax.set_title("Friction estimate")
     fig.tight_layout()
     return Figure("friction", "Friction", "Friction is half the difference between forward and backward effort "
@@ -150,24 +164,27 @@ def spectrum_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure:
         predicted = predicted_orders(model.slots, model.poles, top)
         for order, why in predicted.items():
             ax.axvline(order, color=_FORWARD, lw=0.6, ls=":", alpha=0.7)
-        labelled: list[int] = []  # the strongest predicted orders, spaced so labels do not overlap
+        labelled: list[int] = []  # the strongest predicted orders, spaced so labels do not collide
         for order in sorted(predicted, key=lambda o: -(kept[o].amplitude if o in kept else 0)):
-            if len(labelled) < 10 and all(abs(order - o) > 0.025 * top for o in labelled):
+            if len(labelled) < 8 and all(abs(order - o) > 0.05 * top for o in labelled):
                 labelled.append(order)
-        ymax = ax.get_ylim()[1]
-        for order in labelled:
-            ax.text(order, ymax, f" {order}: {predicted[order]}", rotation=90, va="top", ha="left", fontsize=7,
-                    color=_FORWARD)
+        for order in labelled:  # above the plot, where no data is
+            ax.annotate(str(order), (order, 1.0), xycoords=("data", "axes fraction"), xytext=(0, 2),
+                        textcoords="offset points", ha="center", va="bottom", fontsize=7, color=_FORWARD)
     ax.set_xlim(0, top + 1)
     ax.set_xlabel("harmonic order [cycles per mechanical revolution]")
     ax.set_ylabel(f"amplitude [{unit}]")
+    _nm_axis(ax, unit, model.kt_nm_per_a)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8, loc="lower left")
+    _legend(ax)
     ax.set_title("Harmonic spectrum" + (f" (dotted: orders predicted for {model.slots} slots / {model.poles} poles)"
-                                        if model.slots and model.poles else " (data-driven selection)"))
+                                        if model.slots and model.poles else " (data-driven selection)"), pad=14)
     fig.tight_layout()
+    why = (f" Dotted lines: orders {model.slots} slots / {model.poles} poles predict (multiples of "
+           f"LCM({model.slots}, {model.poles}) = {math.lcm(model.slots, model.poles)}, of the slot and pole counts, "
+           "and orders 1-2); the strongest are numbered above the plot." if model.slots and model.poles else "")
     return Figure("spectrum", "Harmonic spectrum", "Amplitude of each order; an order is kept only if it stands "
-                  "significantly above the noise floor measured from the residual.", _png(fig))
+                  "significantly above the noise floor measured from the residual." + why, _png(fig))
 
 
 def residual_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure | None:
@@ -182,22 +199,25 @@ def residual_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure | N
             cut = _thin(mask.sum())
             ax.scatter(_deg(p.angle_rad[mask][cut]), diag.residual[mask][cut], s=3, alpha=0.35, lw=0,
                        color=colour, label=label)
-    rms = diag.residual_rms
-    ax.axhline(rms, color=_MODEL, lw=0.8, ls="--", label=f"+/- RMS {rms:.3g} {model.effort_unit}")
+    rms = model.quality.get("residual_rms") or diag.residual_rms  # the fit's figure: one number in every section
+    ax.axhline(rms, color=_MODEL, lw=0.8, ls="--", label=f"+/- residual RMS of the fit {rms:.4g} {model.effort_unit}")
     ax.axhline(-rms, color=_MODEL, lw=0.8, ls="--")
     ax.set_xlim(0, 360)
     ax.set_xlabel("mechanical angle [deg]")
     ax.set_ylabel(f"data - model [{model.effort_unit}]")
+    _nm_axis(ax, model.effort_unit, model.kt_nm_per_a)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, markerscale=3)
+    _legend(ax)
     ax.set_title("Residual (includes friction that varies with angle)")
     fig.tight_layout()
     return Figure("residual", "Residual", "What the model does not explain: noise, friction that varies with "
                   "angle, and any orders left out.", _png(fig))
 
 
-def verify_figure(verify: dict | None) -> Figure | None:
-    """Before/after compensation from a verify result: hold effort and sweep velocity."""
+def verify_figure(verify: dict | None, kt_nm_per_a: float | None = None) -> Figure | None:
+    """Before/after compensation from a verify result: hold effort (as points: a prime number of
+    holds samples a high-order wave sparsely, and lines through them would draw an alias) and
+    sweep velocity."""
     if verify is None:
         return None
     parts = [name for name in ("hold", "sweep") if verify.get(name)]
@@ -208,12 +228,13 @@ def verify_figure(verify: dict | None) -> Figure | None:
         if name == "hold":
             order = np.argsort(part["angle_rad"])
             x = _deg(part["angle_rad"][order])
-            ax.plot(x, part["effort_off"][order], color=_BACKWARD, lw=0.8,
-                    label=f"compensation off (RMS {part.get('rms_off', float('nan')):.3g})")
-            ax.plot(x, part["effort_on"][order], color=_AVERAGE, lw=0.8,
-                    label=f"compensation on (RMS {part.get('rms_on', float('nan')):.3g})")
+            ax.plot(x, part["effort_off"][order], "o", ms=3, color=_BACKWARD,
+                    label=f"compensation off (RMS {part.get('rms_off', float('nan')):.4g})")
+            ax.plot(x, part["effort_on"][order], "o", ms=3, color=_AVERAGE,
+                    label=f"compensation on (RMS {part.get('rms_on', float('nan')):.4g})")
             ax.set_xlabel("mechanical angle [deg]")
             ax.set_ylabel(f"holding effort [{unit}]")
+            _nm_axis(ax, unit, kt_nm_per_a)
             ax.set_title(f"Hold: ripple reduced by {part.get('reduction_rms_percent', float('nan')):.1f}%")
         else:
             ax.plot(part["time_s"], part["velocity_off"], color=_BACKWARD, lw=0.8,
@@ -224,9 +245,37 @@ def verify_figure(verify: dict | None) -> Figure | None:
             ax.set_ylabel("velocity [rad/s]")
             ax.set_title("Slow sweep: velocity ripple")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        _legend(ax)
     fig.tight_layout()
     verdict = "passed" if verify.get("pass") else "failed"
     return Figure("verify", "Before / after compensation",
                   f"Verification on the device {verdict} (required reduction "
                   f"{verify.get('require_reduction_percent', 'n/a')}%).", _png(fig))
+
+
+def table_error_figure(model: CoggingModel, table) -> Figure | None:
+    """The exported table's own error against the model over one revolution, with its budget."""
+    if table is None:
+        return None
+    from ..table import model_effort
+
+    b = table.budget
+    angle = 2 * math.pi * np.arange(b.grid_points) / b.grid_points
+    error = table.evaluate(angle) - model_effort(model, table.units, table.motor)(angle)
+    fig, ax = plt.subplots(figsize=(10, 3.8))
+    cut = _thin(error.size)
+    ax.plot(_deg(angle[cut]), error[cut], color=_FORWARD, lw=0.6, label=f"table - model ({table.size} x {table.dtype})")
+    for sign in (1, -1):
+        ax.axhline(sign * b.target, color=_BACKWARD, lw=0.8, ls="--",
+                   label="interpolation target" if sign > 0 else None)
+    ax.set_xlim(0, 360)
+    ax.set_xlabel("mechanical angle [deg]")
+    ax.set_ylabel(f"table error [{table.units}]")
+    _nm_axis(ax, table.units, model.kt_nm_per_a)
+    ax.grid(alpha=0.3)
+    _legend(ax)
+    ax.set_title(f"Table error: max {b.total_max:.3g} {table.units} = {100 * b.total_max / b.cogging_rms:.2f} % of the "
+                 "cogging RMS")
+    fig.tight_layout()
+    return Figure("table", "Table error", "What the exported table adds minus what the model says, at every angle: "
+                  "linear interpolation between entries plus the entry type's rounding.", _png(fig))

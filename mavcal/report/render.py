@@ -13,8 +13,10 @@ from pathlib import Path
 from ..analysis.diagnostics import diagnose
 from ..analysis.sweep import MotorConstants
 from ..errors import InputError
+from ..export.trace import describe, model_trace
 from ..fileio import atomic_write
 from ..model import CoggingModel
+from ..table import LookupTable
 from ..waveform import Waveform
 from . import figures as fg
 
@@ -22,21 +24,24 @@ FORMATS = ("html", "md")
 
 
 def build_figures(model: CoggingModel, recordings: list[Waveform], verify: dict | None,
-                  motor: MotorConstants | None = None) -> list[fg.Figure]:
+                  motor: MotorConstants | None = None, table: LookupTable | None = None) -> list[fg.Figure]:
     """Every figure the inputs allow, in report order."""
     diag = diagnose(model, recordings, motor) if recordings else None
     candidates = [fg.waveform_figure(model, diag), fg.friction_figure(model, diag), fg.spectrum_figure(model, diag),
-                  fg.residual_figure(model, diag), fg.verify_figure(verify)]
+                  fg.residual_figure(model, diag), fg.table_error_figure(model, table),
+                  fg.verify_figure(verify, model.kt_nm_per_a)]
     return [f for f in candidates if f is not None]
 
 
 def render_report(model: CoggingModel, recordings: list[Waveform], verify: dict | None, out_path: str | Path,
-                  fmt: str = "html", motor: MotorConstants | None = None) -> list[Path]:
-    """Write the report and its PNGs; returns the paths written (report first)."""
+                  fmt: str = "html", motor: MotorConstants | None = None,
+                  table: LookupTable | None = None) -> list[Path]:
+    """Write the report and its PNGs; returns the paths written (report first). ``table``: the
+    exported table, for the table-error figure."""
     if fmt not in FORMATS:
         raise InputError(f"report format must be one of {', '.join(FORMATS)} (got {fmt!r})")
     out_path = Path(out_path)
-    figures = build_figures(model, recordings, verify, motor)
+    figures = build_figures(model, recordings, verify, motor, table)
     written = [out_path]
     png_names = {}
     for figure in figures:
@@ -53,11 +58,15 @@ def _summary_rows(model: CoggingModel, verify: dict | None) -> list[tuple[str, s
     q, f, u = model.quality, model.friction, model.effort_unit
 
     def num(x, unit=u, digits=4):
-        return "n/a" if x is None else f"{x:.{digits}g} {unit}".strip()
+        if x is None:
+            return "n/a"
+        nm = f" ({x * model.kt_nm_per_a * 1e3:.{digits}g} mNm)" if unit == "A" and model.kt_nm_per_a else ""
+        return f"{x:.{digits}g} {unit}".strip() + nm
 
     rows = [
-        ("Points", f"{q.get('points')} ({q.get('distinct_angles')} distinct angles, "
-                   f"{100 * (q.get('coverage_fraction') or 0):.0f}% of a revolution)"),
+        ("Points fitted", f"{q.get('points')} ({q.get('distinct_angles')} distinct angles, "
+                          f"{100 * (q.get('coverage_fraction') or 0):.0f}% of a revolution; a sweep's samples are "
+                          "binned by angle first)"),
         ("Directions", model.directions),
         ("Motor", f"{model.slots} slots / {model.poles} poles" if model.slots else "slots/poles not given (data-driven)"),
         ("Cogging RMS", num(q.get("cogging_rms"))),
@@ -69,6 +78,11 @@ def _summary_rows(model: CoggingModel, verify: dict | None) -> list[tuple[str, s
         ("Predicted ripple after compensation", num(q.get("remaining_ripple_rms_predicted")) + " RMS"
          + (f" ({q['ripple_reduction_predicted_percent']:.1f}% reduction)" if q.get("ripple_reduction_predicted_percent") is not None else "")),
     ]
+    if (q.get("residual_fraction") or 0) > 0.1 and q.get("ripple_reduction_predicted_percent") is not None:
+        rows.append(("Residual vs predicted reduction",
+                     "the residual is what the model does not explain (noise, friction that varies with angle, "
+                     "orders too weak to keep); a table cannot remove it, so the predicted reduction is of the "
+                     "cogging the model found, and the measured one (Verification) is the figure that counts"))
     ratio = q.get("torque_ripple_ratio")
     if ratio:
         rows.append(("Torque ripple ratio", f"{100 * ratio['before']:.3g}% before, {100 * ratio['after_predicted']:.3g}% "
@@ -98,7 +112,8 @@ _HARMONIC_HEAD = ["order", "amplitude", "stderr", "phase [rad]", "SNR", "why"]
 
 def _sources(model: CoggingModel, recordings: list[Waveform]) -> list[str]:
     p = model.provenance
-    lines = [f"{i['name']} ({i['kind']}, {i['points']} points, sha256 {i['sha256'][:12]}...)" for i in p.get("inputs", [])]
+    lines = [f"{i['name']} ({i['kind']}, {i['points']} samples, sha256 {i['sha256'][:12]}...)"
+             for i in p.get("inputs", [])]
     lines.append(f"profile {p.get('profile') or 'none'}, device {p.get('device_serial_number') or 'unknown'}, "
                  f"mavcal {p.get('mavcal_version')}")
     if recordings:
@@ -127,24 +142,25 @@ table {{ border-collapse: collapse; margin: 1em 0; }} th, td {{ padding: 0.25em 
 figcaption {{ color: #555; font-size: 0.9em; }}
 </style></head><body>
 <h1>Cogging calibration report</h1>
+<p class="trace">{e(describe(model_trace(model)))}</p>
 <table class="summary">{rows}</table>
 <h2>Warnings</h2><ul class="warnings">{warnings}</ul>
+{figs}
 <h2>Harmonics (effort unit {e(model.effort_unit)})</h2>
 <table class="harmonics"><tr>{head}</tr>{harmonics}</table>
-{figs}
 <h2>Provenance</h2><ul>{sources}</ul>
 </body></html>
 """
 
 
 def _markdown(model, recordings, verify, figures, png_names) -> str:
-    lines = ["# Cogging calibration report", "", "| | |", "|---|---|"]
+    lines = ["# Cogging calibration report", "", describe(model_trace(model)), "", "| | |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in _summary_rows(model, verify)]
     lines += ["", "## Warnings", ""] + ([f"- {w}" for w in model.warnings] or ["- none"])
+    for f in figures:
+        lines += ["", f"## {f.title}", "", f"![{f.title}]({png_names[f.name]})", "", f.caption]
     lines += ["", f"## Harmonics (effort unit {model.effort_unit})", "",
               "| " + " | ".join(_HARMONIC_HEAD) + " |", "|" + "---|" * len(_HARMONIC_HEAD)]
     lines += ["| " + " | ".join(row) + " |" for row in _harmonic_rows(model)]
-    for f in figures:
-        lines += ["", f"## {f.title}", "", f"![{f.title}]({png_names[f.name]})", "", f.caption]
     lines += ["", "## Provenance", ""] + [f"- {s}" for s in _sources(model, recordings)]
     return "\n".join(lines) + "\n"
