@@ -14,7 +14,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from ..angles import wrap_angle
 from ..profiles import Profile
@@ -117,6 +116,9 @@ def _velocity_and_acceleration(waveform: Waveform, max_order: int) -> tuple[np.n
         return (waveform.velocity_rad_s, None) if waveform.velocity_rad_s is not None else (None, None)
     t = waveform.time_s
     velocity = np.zeros(len(waveform)) if waveform.velocity_rad_s is None else waveform.velocity_rad_s.astype(float)
+    # imported here: scipy.signal costs 0.7 s of start-up (it loads scipy.stats), and only sweeps need it
+    from scipy.signal import savgol_filter
+
     acceleration = np.zeros(len(waveform))
     for seg in _segments(waveform):
         ts = t[seg]
