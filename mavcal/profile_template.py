@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from .profiles import real_fields
+from .profiles import REAL_SECTIONS
 
 # Conservative starting values for safety limits a device does not report (written active,
 # marked "check"): they only ever stop a run early.
@@ -43,9 +43,9 @@ def template_text(name: str, known: dict[tuple[str, str], Any], origin: str) -> 
         'description = ""',
         "",
     ]
-    for section, fields in real_fields().items():
+    for section, cls in REAL_SECTIONS.items():
         lines.append(f"[{section}]")
-        for f in fields:
+        for f in dataclasses.fields(cls):
             key = f.metadata["toml"]
             required = f.default is dataclasses.MISSING
             tag = "REQUIRED: " if required else ""

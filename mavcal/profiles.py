@@ -10,11 +10,10 @@ An optional ``[sim]`` section holds the physics only the simulator uses (cogging
 friction, PWM, thermal model, unit-to-unit spread). Nothing outside :mod:`mavcal.sim` reads it:
 a profile for a real motor has no ``[sim]`` and needs none.
 
-Every dimensional value is written with its unit (``"0.045 Nm/A"``) and converted to SI on
-load; attribute names carry the SI unit. Each dataclass field declares its TOML key, unit,
-bounds and a one-line description in its metadata, so one loader validates every section,
-one writer turns a profile back into a document that loads again, and ``profiles init``
-writes a commented template from the same declarations.
+Dimensional values carry their unit (``"0.045 Nm/A"``), converted to SI on load (attribute
+names say the unit). Each field declares its TOML key, unit, bounds and description, so one
+loader validates every section, one writer dumps a document that loads again, and
+``profiles init`` writes its template from the same declarations.
 """
 
 from __future__ import annotations
@@ -228,7 +227,7 @@ class Profile:
     def to_document(self) -> dict[str, Any]:
         """The profile as a TOML-shaped dict in SI units; :func:`from_document` reads it back."""
         doc: dict[str, Any] = {"profile": {"name": self.name, "description": self.description}}
-        for name in _SECTIONS:
+        for name in REAL_SECTIONS:
             doc[name] = _dump(getattr(self, name))
         if self.sim is not None:
             doc["sim"] = {name: _dump(getattr(self.sim, name)) for name in _SIM_SECTIONS}
@@ -236,7 +235,7 @@ class Profile:
         return doc
 
 
-_SECTIONS: dict[str, type] = {"motor": Motor, "encoder": Encoder, "limits": Limits, "controller": Controller,
+REAL_SECTIONS: dict[str, type] = {"motor": Motor, "encoder": Encoder, "limits": Limits, "controller": Controller,
                               "driver": Driver}
 _OPTIONAL_SECTIONS = {"controller", "driver"}
 _SIM_SECTIONS: dict[str, type] = {"encoder": SimEncoder, "driver": SimDriver, "thermal": Thermal,
@@ -339,7 +338,7 @@ def _build_sim(doc: Any, real: dict[str, Any]) -> SimPhysics:
 
 def from_document(doc: dict[str, Any], source: str = "") -> Profile:
     """Validate a parsed profile document; every error names the offending field."""
-    _known("", doc, set(_SECTIONS) | {"profile", "sim"})
+    _known("", doc, set(REAL_SECTIONS) | {"profile", "sim"})
     head = doc.get("profile", {})
     if not isinstance(head, dict) or not isinstance(head.get("name"), str) or not head["name"]:
         raise ProfileError("profile.name: missing")
@@ -347,7 +346,7 @@ def from_document(doc: dict[str, Any], source: str = "") -> Profile:
     if extra:
         raise ProfileError(f"profile.{extra[0]}: unknown key (known: description, name)")
     sections = {}
-    for name, cls in _SECTIONS.items():
+    for name, cls in REAL_SECTIONS.items():
         if name not in doc and name not in _OPTIONAL_SECTIONS:
             raise ProfileError(f"{name}: missing section")
         sections[name] = _build(cls, doc.get(name, {}), name)
@@ -403,7 +402,3 @@ def load_profile(name_or_path: str | Path) -> Profile:
     except ProfileError as exc:
         raise ProfileError(f"{path.name}: {exc}") from None
 
-
-def real_fields() -> dict[str, list[dataclasses.Field]]:
-    """Section -> fields of the real-motor part of a profile (for templates and docs)."""
-    return {name: list(dataclasses.fields(cls)) for name, cls in _SECTIONS.items()}
