@@ -193,6 +193,18 @@ class Spread:
 
 
 @dataclass(frozen=True)
+class Broadband:
+    """Small cogging content at every order 1..``max_order``, as measured motors carry (magnet-to-
+    magnet spread, eccentricities, sidebands). Amplitudes fall as ``order**-decay`` with a random
+    factor and phase per unit; together they are ``share`` of the RMS of all cogging (the listed
+    harmonics plus this part)."""
+
+    share: float = _q("share", "fraction", 0.0, default=0.0)
+    decay: float = _n("decay", float, 0.0, default=1.0)
+    max_order: int = _n("max_order", int, 1, default=300, maximum=3 * MAX_COGGING_FUNDAMENTAL)
+
+
+@dataclass(frozen=True)
 class SimPhysics:
     """The ``[sim]`` section: the simulated motor's physics beyond what the profile's real part says."""
 
@@ -203,6 +215,7 @@ class SimPhysics:
     cogging: tuple[Harmonic, ...]
     load: Load
     spread: Spread
+    broadband: Broadband = field(default_factory=Broadband)
 
 
 @dataclass(frozen=True)
@@ -239,8 +252,8 @@ REAL_SECTIONS: dict[str, type] = {"motor": Motor, "encoder": Encoder, "limits": 
                               "driver": Driver}
 _OPTIONAL_SECTIONS = {"controller", "driver"}
 _SIM_SECTIONS: dict[str, type] = {"encoder": SimEncoder, "driver": SimDriver, "thermal": Thermal,
-                                  "friction": Friction, "load": Load, "spread": Spread}
-_SIM_OPTIONAL = {"encoder", "thermal", "load", "spread"}
+                                  "friction": Friction, "load": Load, "spread": Spread, "broadband": Broadband}
+_SIM_OPTIONAL = {"encoder", "thermal", "load", "spread", "broadband"}
 # Real-part fields the simulator's plant and firmware need (optional for a real motor).
 _SIM_NEEDS = {"motor": ("kt", "inertia", "phase_resistance", "phase_inductance", "viscous"),
               "limits": ("overcurrent_trip",),
@@ -297,6 +310,8 @@ def _build(cls: type, table: Any, where: str) -> Any:
                 raise ProfileError(f"{name}: expected a whole number, got {raw!r}")
             if kind is str and not isinstance(raw, str):
                 raise ProfileError(f"{name}: expected a string, got {raw!r}")
+            if kind is float and not kind_is_number(raw):
+                raise ProfileError(f"{name}: expected a number, got {raw!r}")
             value = raw
         _check_bounds(f, name, value, raw)
         values[f.name] = value
@@ -333,6 +348,8 @@ def _build_sim(doc: Any, real: dict[str, Any]) -> SimPhysics:
     if len(cogging_doc) > MAX_SIM_HARMONICS:
         raise ProfileError(f"sim.cogging: at most {MAX_SIM_HARMONICS} harmonics, got {len(cogging_doc)}")
     cogging = tuple(_build(Harmonic, h, f"sim.cogging[{i}]") for i, h in enumerate(cogging_doc))
+    if parts["broadband"].share >= 1.0:
+        raise ProfileError("sim.broadband.share: must be < 1 (a fraction of the whole cogging RMS)")
     return SimPhysics(cogging=cogging, **parts)
 
 
