@@ -99,3 +99,13 @@ def test_a_profile_for_another_motor_is_warned_about_and_refused_with_strict(run
                      *FAST, "--strict")
     assert strict.exit_code == 2 and "refused with --strict" in strict.output
     assert not (tmp_path / "b" / "recording.mcap").exists()  # refused before the motor moved
+
+
+def test_a_lossy_vendor_map_fails_calibrate_with_exit_5_and_keeps_the_files(run_cli, tmp_path):
+    out = tmp_path / "cal"
+    result = run_cli("calibrate", "--device", "sim://gbm2804", "-o", out, *FAST, "--format", "json",
+                     "--format", "moteus")
+    assert result.exit_code == 5 and "moteus map" in result.output and "--allow-lossy" in result.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["table"]["moteus_map"]["within_budget"] is False
+    assert (out / "table.moteus.txt").exists() and (out / "table.json").exists()

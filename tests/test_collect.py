@@ -314,3 +314,24 @@ def test_progress_bar_on_a_terminal_shows_points_eta_and_effort():
     assert "  point 7 (fwd) did not settle twice: marked bad\n" in text
     assert text.endswith("hold fwd pass 1/1: 4 points, 1 bad\n")
     assert make_progress(quiet=True, stream=screen).__class__.__name__ == "Progress"
+
+
+# --- profile and serial against the device (issue 13) ----------------------------------------
+def test_a_profile_for_another_encoder_is_a_warning_and_with_strict_an_error(tmp_path, devices):
+    warned = run("--device", "sim://gbm2804", "--profile", "drone1306", "-o", str(tmp_path / "a.mcap"),
+                 "--points", "8", "--creep", "0.05", "-q")
+    assert warned.exit_code == 0 and "warning: profile 'drone1306' says 4096 encoder counts" in warned.stderr
+    refused = run("--device", "sim://gbm2804", "--profile", "drone1306", "-o", str(tmp_path / "b.mcap"),
+                  "--points", "8", "--strict")
+    assert refused.exit_code == 2 and "refused with --strict" in refused.stderr
+    assert not (tmp_path / "b.mcap").exists() and all(not d.motor.armed for d in devices)
+
+
+def test_resuming_on_another_unit_names_both_serials(tmp_path, devices):
+    broken = tmp_path / "broken.mcap"
+    run("--device", "sim://gbm2804?seed=2&inject=overcurrent@cmd40", "-o", str(broken), *FAST_HOLD, "-q")
+    other = run("--device", "sim://gbm2804?unit=7", "--resume", str(broken), "-o", str(tmp_path / "x.mcap"),
+                "--strict")
+    assert other.exit_code == 2, other.output
+    assert "was made on device serial SIM-GBM2804-00000, this device is SIM-GBM2804-00007" in other.stderr
+    assert not (tmp_path / "x.mcap").exists()

@@ -138,3 +138,14 @@ def test_bad_table_file_exits_2(tmp_path, run_cli):
     result = run_cli("verify", "--device", URL, bad)
     assert result.exit_code == 2 and result.output.count("\n") == 1
     assert run_cli("verify", "--device", "serial:///dev/nonexistent", bad).exit_code == 2
+
+
+def test_a_profile_for_another_motor_is_refused_with_strict_before_the_upload(tmp_path, run_cli, monkeypatch):
+    from mavcal.device.sim import SimDevice
+
+    uploads = []
+    monkeypatch.setattr(SimDevice, "upload_table", lambda self, table: uploads.append(table))
+    table = truth_model_file(tmp_path, URL)
+    result = run_cli("verify", "--device", URL, "--profile", "drone1306", table, "--strict", "--points", "8")
+    assert result.exit_code == 2 and "says 4096 encoder counts per revolution" in result.output
+    assert uploads == []
