@@ -140,9 +140,9 @@ def drawn(monkeypatch):
 
 
 def test_report_header_units_order_and_table_error(run_cli, tmp_path, model_path):
+    from mavcal.export import write_table
     from mavcal.model import CoggingModel
     from mavcal.table import build_table
-    from mavcal.export import write_table
 
     model = CoggingModel.load(model_path)
     model.kt_nm_per_a = 0.095

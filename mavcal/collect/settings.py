@@ -13,7 +13,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
-
 from ..device.base import Gains
 from ..errors import InputError
 from ..profiles import Profile

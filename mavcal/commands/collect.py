@@ -10,8 +10,8 @@ import click
 from ..collect import HoldSettings, SweepSettings, collect, settings_from_recording
 from ..device import open_device
 from ..errors import InputError
-from ..profiles import from_document, load_profile
 from ..profile_checks import profile_vs_device, serial_vs_device, settle
+from ..profiles import from_document, load_profile
 from ..progress import make_progress
 from ..recording import read_recording
 from .options import (

@@ -8,16 +8,21 @@ from dataclasses import asdict
 import click
 
 from ..errors import InputError
-from ..export import DEFAULT_NAME, FORMATS, VENDOR_FORMATS, VENDOR_UNITS, LossyExport, format_for_path, \
-    vendor_map_error, write_table
+from ..export import (
+    DEFAULT_NAME,
+    FORMATS,
+    VENDOR_FORMATS,
+    VENDOR_UNITS,
+    LossyExport,
+    format_for_path,
+    vendor_map_error,
+    write_table,
+)
 from ..export.c_header import check_name
 from ..export.trace import describe, table_trace
 from ..model import CoggingModel
 from ..table import DTYPES, UNITS, build_smallest_table, build_table
-from .options import json_option, quiet_option
-
-_POSITIVE = click.FloatRange(min=0.0, min_open=True)
-
+from .options import POSITIVE, json_option, quiet_option
 
 def _choice(value: str | None, choices, flag: str) -> str | None:
     """Validate here, not with click.Choice, so a bad value is one line and exit 2."""
@@ -76,8 +81,8 @@ def _number(text: str | None, flag: str) -> float | None:
               "--max-interp-error [default: exit 5, nothing written].")
 @click.option("--scale", metavar="LSB", help="LSB of an integer table [--units per LSB; default: the finest that "
               "holds the range].")
-@click.option("--bus-voltage", type=_POSITIVE, help="Bus voltage, for duty tables [V].")
-@click.option("--phase-resistance", type=_POSITIVE, help="Phase resistance, for duty tables [ohm].")
+@click.option("--bus-voltage", type=POSITIVE, help="Bus voltage, for duty tables [V].")
+@click.option("--phase-resistance", type=POSITIVE, help="Phase resistance, for duty tables [ohm].")
 @quiet_option
 @json_option
 def command(model_path, output, fmt, size, dtype, units, name, split, max_interp_error, allow_lossy, scale,

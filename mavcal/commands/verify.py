@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from ..device import open_device
+from ..profile_checks import profile_vs_device, settle
 from ..progress import make_progress
 from ..table import load_table
 from ..verify import (
@@ -19,8 +20,14 @@ from ..verify import (
     VerifySettings,
     verify_table,
 )
-from ..profile_checks import profile_vs_device, settle
-from .options import device_option, json_option, profile_for_device, profile_option, quiet_option, strict_option
+from .options import (
+    device_option,
+    json_option,
+    profile_for_device,
+    profile_option,
+    quiet_option,
+    strict_option,
+)
 
 
 def print_verify(result: VerifyResult, echo=click.echo) -> None:

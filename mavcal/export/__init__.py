@@ -15,7 +15,13 @@ from ..fileio import atomic_write
 from ..table import LookupTable
 from . import binary, c_header, csv_table, json_table
 from .c_header import DEFAULT_NAME
-from .vendor_error import VENDOR_FORMATS, VENDOR_UNITS, LossyExport, VendorMapError, vendor_map_error
+from .vendor_error import (
+    VENDOR_FORMATS,
+    VENDOR_UNITS,
+    LossyExport,
+    VendorMapError,
+    vendor_map_error,
+)
 
 FORMATS = ("c", "json", "csv", "bin", "moteus", "odrive")
 _BY_SUFFIX = {".h": "c", ".json": "json", ".csv": "csv", ".bin": "bin"}
