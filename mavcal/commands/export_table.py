@@ -24,6 +24,7 @@ from ..model import CoggingModel
 from ..table import DTYPES, UNITS, build_smallest_table, build_table
 from .options import POSITIVE, json_option, quiet_option
 
+
 def _choice(value: str | None, choices, flag: str) -> str | None:
     """Validate here, not with click.Choice, so a bad value is one line and exit 2."""
     if value is not None and value not in choices:
