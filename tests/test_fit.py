@@ -294,3 +294,18 @@ def test_repeated_measurements_give_the_noise_floor_and_keep_dense_small_orders(
         assert low <= model.quality["remaining_ripple_rms_predicted"] <= high
 
 
+
+
+def test_fit_warns_when_the_spectrum_does_not_fit_the_profile(tmp_path):
+    """A 12N14P recording fitted with a 9N12P profile: its strongest order (84) is not one 9N12P predicts."""
+    from click.testing import CliRunner
+
+    from mavcal.cli import cli
+
+    from .conftest import FIXTURES
+
+    csv = FIXTURES / "csv" / "hold_both.csv"
+    runs = {name: CliRunner().invoke(cli, ["fit", str(csv), "--profile", name, "-o", str(tmp_path / f"{name}.json"),
+                                           "-q"]) for name in ("drone1306", "gbm2804")}
+    assert runs["drone1306"].exit_code == 0 and "the measured cogging peaks at order 84" in runs["drone1306"].output
+    assert runs["gbm2804"].exit_code == 0 and "peaks at order" not in runs["gbm2804"].output

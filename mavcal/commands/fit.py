@@ -16,6 +16,7 @@ from ..errors import InputError
 from ..fileio import atomic_write
 from ..importers import ANGLE_UNITS, EFFORT_UNITS, read_input
 from ..model import CoggingModel
+from ..profile_checks import spectrum_vs_profile
 from ..profiles import load_profile
 from .options import json_option, profile_option, quiet_option
 
@@ -68,7 +69,11 @@ def command(inputs, output, profile, slots, poles, max_order, angle_unit, cpr, e
     waveforms = [read_input(path, **units) for path in inputs]
     model = analyze(waveforms, **options).model
     model.save(output)
-    _report(model.to_json() if as_json else "\n".join(describe(model)), model.warnings, quiet and not as_json)
+    warnings = list(model.warnings)
+    if profile is not None and slots is None:  # does the measured spectrum fit the profile's slots and poles?
+        warnings += spectrum_vs_profile([h.order for h in model.harmonics], [h.amplitude for h in model.harmonics],
+                                        profile)
+    _report(model.to_json() if as_json else "\n".join(describe(model)), warnings, quiet and not as_json)
     if not quiet and not as_json:
         click.echo(f"wrote {output}")
 
