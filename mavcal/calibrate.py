@@ -70,7 +70,6 @@ class CalibrateSettings:
     report: bool = True
     collect_overrides: dict[str, Any] = field(default_factory=dict)
     strict: bool = False  # profile/spectrum mismatches are errors (exit 2), not warnings
-    allow_lossy: bool = False  # vendor maps over the error budget are written without failing
 
 
 @dataclass

@@ -12,18 +12,13 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from .profiles import REAL_SECTIONS
+from .profiles import REAL_SECTIONS, shipped_profiles, tomllib
 
 # Conservative starting values for safety limits a device does not report (written active,
 # marked "check"): they only ever stop a run early.
 SAFE_DEFAULTS = {("limits", "temperature"): "70 degC", ("limits", "position_error"): "0.5 rad"}
-# Illustrative values for commented-out optional lines (a 12N14P gimbal motor).
-EXAMPLES = {"slots": 12, "poles": 14, "kt": "0.095 Nm/A", "inertia": "6.0e-6 kg m^2", "phase_resistance": "10 ohm",
-            "phase_inductance": "2.5 mH", "viscous": "1.0e-6 Nm s/rad", "magnet_temp_coeff": "-0.12 %/K",
-            "cpr": 16384, "current": "1.0 A", "overcurrent_trip": "1.5 A", "loop_rate": "8 kHz",
-            "pos_gain": "60 1/s", "vel_gain": "0.02 A s/rad", "vel_integrator_gain": "1.0 A/rad",
-            "vel_estimator_bandwidth": "160 Hz", "current_bandwidth": "1 kHz", "effort_unit": "A",
-            "bus_voltage": "12 V"}
+# Illustrative values for commented-out lines: a shipped profile's, as written there.
+EXAMPLE_PROFILE = "gbm2804"
 
 
 def _toml_value(value: Any) -> str:
@@ -43,6 +38,7 @@ def template_text(name: str, known: dict[tuple[str, str], Any], origin: str) -> 
         'description = ""',
         "",
     ]
+    examples = tomllib.loads(shipped_profiles()[EXAMPLE_PROFILE].read_text(encoding="utf-8"))
     for section, cls in REAL_SECTIONS.items():
         lines.append(f"[{section}]")
         for f in dataclasses.fields(cls):
@@ -55,7 +51,8 @@ def template_text(name: str, known: dict[tuple[str, str], Any], origin: str) -> 
                 lines.append(f"{key} = {_toml_value(SAFE_DEFAULTS[(section, key)])}  # {tag}{f.metadata['doc']}; "
                              "a conservative default: check")
             else:
-                lines.append(f"# {key} = {_toml_value(EXAMPLES[key])}  # {tag}{f.metadata['doc']}")
+                example = _toml_value(examples[section][key]) if key in examples.get(section, {}) else "..."
+                lines.append(f"# {key} = {example}  # {tag}{f.metadata['doc']} (e.g. {EXAMPLE_PROFILE}'s)")
         lines.append("")
     return "\n".join(lines)
 

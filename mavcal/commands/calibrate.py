@@ -85,7 +85,7 @@ def command(ctx, device_url, profile, outdir, force, formats, dtype, size, name,
     settings = CalibrateSettings(
         method=options["method"], until_converged=options["until_converged"],
         formats=tuple(formats) or CalibrateSettings.formats, size=size, dtype=dtype, name=name, verify=verify,
-        report=report, collect_overrides=overrides, strict=strict, allow_lossy=allow_lossy,
+        report=report, collect_overrides=overrides, strict=strict,
         verify_settings=VerifySettings(points=verify_points, require_reduction_percent=require_reduction),
     )
     prepare_output_dir(outdir, force)
