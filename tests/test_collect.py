@@ -200,6 +200,9 @@ def test_safety_limit_aborts_with_exit_4(tmp_path, devices):
     (["--speed", "1"], "--speed"),  # a sweep flag given to a hold
     (["--method", "sweep", "--speed", "-1"], "--speed"),
     (["--passes", "3"], "--passes"),
+    (["--points", "1000000000"], "2<=x<=65536"),  # bounds on what sizes the run (issue 13)
+    (["--method", "sweep", "--revolutions", "100000"], "1<=x<=100"),
+    (["--max-order", "99999999"], "1<=x<=12288"),
 ])
 def test_bad_flags_exit_2_with_one_line(tmp_path, devices, flags, message):
     result = run("--device", "sim://gbm2804", "-o", str(tmp_path / "x.mcap"), *flags)

@@ -13,7 +13,7 @@ import click
 
 from ..device import DeviceURL
 from ..errors import InputError
-from ..profiles import Profile, load_profile
+from ..profiles import MAX_COGGING_FUNDAMENTAL, Profile, load_profile
 
 
 def device_option(required: bool = True):
@@ -49,6 +49,9 @@ _FIELDS = {"points": "points", "passes": "passes", "approach_speed": "approach_s
            "average": "average_s", "speed": "speed_rad_s", "revolutions": "revolutions", "runup": "runup_s",
            "directions": "directions", "tolerance": "tolerance", "max_order": "max_order",
            "move_speed": "move_speed_rad_s", "sample_rate": "sample_rate_hz"}
+# Bounds on the flags that size a collection (a typo must not start a week-long run).
+MAX_POINTS = 65536  # hold grid: as fine as the finest table
+MAX_REVOLUTIONS = 100
 POSITIVE = click.FloatRange(min=0.0, min_open=True)  # a quantity that must be > 0
 
 
@@ -62,18 +65,18 @@ def collection_options(method_default: str, converge_default: bool, sweep_speed_
                           "(up to 4 passes); --no-until-converged: exactly --passes / --revolutions."),
         click.option("--directions", type=click.Choice(["both", "fwd", "bwd"]), default="both", show_default=True,
                      help="Directions to measure (both cancels friction)."),
-        click.option("--points", type=click.IntRange(min=2), default=None,
+        click.option("--points", type=click.IntRange(2, MAX_POINTS), default=None,
                      help="Hold: grid size N [default: >= 4x 3*LCM(slots, poles), a power of 2]."),
         click.option("--passes", type=click.IntRange(min=1), default=None,
                      help="Hold: visit the grid in this many interleaved passes [default: 1; 4 with --until-converged]."),
         click.option("--speed", type=POSITIVE, default=None, help=f"Sweep: speed [rad/s; default: {sweep_speed_default}]."),
-        click.option("--revolutions", type=click.IntRange(min=1), default=None,
+        click.option("--revolutions", type=click.IntRange(1, MAX_REVOLUTIONS), default=None,
                      help="Sweep: passes of one revolution each way [default: 1; at most 4 with --until-converged]."),
         click.option("--runup", type=POSITIVE, default=None,
                      help="Sweep: time at speed before and after each revolution [s; default: 0.3]."),
         click.option("--tolerance", type=POSITIVE, default=None,
                      help="Relative change between passes that counts as converged [fraction; default: 0.02]."),
-        click.option("--max-order", type=click.IntRange(min=1), default=None,
+        click.option("--max-order", type=click.IntRange(1, 3 * MAX_COGGING_FUNDAMENTAL), default=None,
                      help="Highest cogging order to resolve [default: 3*LCM(slots, poles)]."),
         click.option("--approach-speed", type=POSITIVE, default=None,
                      help="Hold: ramp speed onto each point [rad/s; default: 0.5]."),
