@@ -80,9 +80,10 @@ def _summary_rows(model: CoggingModel, verify: dict | None) -> list[tuple[str, s
     ]
     if (q.get("residual_fraction") or 0) > 0.1 and q.get("ripple_reduction_predicted_percent") is not None:
         rows.append(("Residual vs predicted reduction",
-                     "the residual is what the model does not explain (noise, friction that varies with angle, "
-                     "orders too weak to keep); a table cannot remove it, so the predicted reduction is of the "
-                     "cogging the model found, and the measured one (Verification) is the figure that counts"))
+                     "the residual is the per-sample scatter around the model (measurement noise, friction that "
+                     "varies with angle, orders too weak to keep): noise averages out of a held effort and a table "
+                     "cannot remove the rest, so the predicted reduction counts the cogging the model found; the "
+                     "measured reduction (Verification) is the figure that confirms it"))
     ratio = q.get("torque_ripple_ratio")
     if ratio:
         rows.append(("Torque ripple ratio", f"{100 * ratio['before']:.3g}% before, {100 * ratio['after_predicted']:.3g}% "
