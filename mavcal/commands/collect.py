@@ -38,8 +38,7 @@ from .options import (
 @collection_options("hold", False, "from the velocity-loop bandwidth and LCM(slots, poles), 0.2-2 rad/s")
 @click.option("--resume", "resume_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Continue this interrupted recording (its own settings) without redoing finished points.")
-@click.option("--force", is_flag=True, help="Overwrite an existing output recording (replaced only once the new "
-              "one is complete).")
+@click.option("--force", is_flag=True, help="Overwrite an existing output recording.")
 @strict_option
 @quiet_option
 @json_option

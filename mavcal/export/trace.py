@@ -11,6 +11,8 @@ from __future__ import annotations
 import datetime
 from typing import Any
 
+from ..table.build import model_sha256
+
 TRACE_KEYS = ("serial_number", "calibrated_utc", "temperature_c", "mavcal_version", "model_sha256")
 
 
@@ -45,8 +47,6 @@ def table_trace(table) -> dict[str, Any]:
 
 def model_trace(model) -> dict[str, Any]:
     """The record of a :class:`~mavcal.model.CoggingModel`."""
-    from ..table.build import model_sha256
-
     return trace_of(model.provenance, model.provenance.get("mavcal_version"), model_sha256(model))
 
 
