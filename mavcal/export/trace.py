@@ -11,6 +11,8 @@ from __future__ import annotations
 import datetime
 from typing import Any
 
+from ..model import CoggingModel
+from ..table import LookupTable
 from ..table.build import model_sha256
 
 TRACE_KEYS = ("serial_number", "calibrated_utc", "temperature_c", "mavcal_version", "model_sha256")
@@ -39,13 +41,13 @@ def _utc_seconds(text: str | None) -> str | None:
     return stamp.strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-def table_trace(table) -> dict[str, Any]:
+def table_trace(table: LookupTable) -> dict[str, Any]:
     """The record of a :class:`~mavcal.table.LookupTable` (from the provenance it was built with)."""
     p = table.provenance
     return trace_of(p.get("model") or {}, p.get("mavcal_version"), p.get("model_sha256"))
 
 
-def model_trace(model) -> dict[str, Any]:
+def model_trace(model: CoggingModel) -> dict[str, Any]:
     """The record of a :class:`~mavcal.model.CoggingModel`."""
     return trace_of(model.provenance, model.provenance.get("mavcal_version"), model_sha256(model))
 
