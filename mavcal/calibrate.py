@@ -65,6 +65,7 @@ class CalibrateSettings:
     size: int | str = "auto"
     dtype: str = "auto"  # "auto": the narrowest dtype within the table error target
     name: str = "mavcal_cogging"
+    split_c: bool = False  # table.h declares the table extern; table.c defines it once
     verify: bool = True
     verify_settings: VerifySettings = field(default_factory=VerifySettings)
     report: bool = True
@@ -152,8 +153,11 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     table_info = {"size": table.size, "dtype": table.dtype, "bytes": int(table.stored.nbytes),
                   "crc32": f"0x{table.crc32:08x}", "budget": table.budget.summary_lines(table.units)}
     for fmt in settings.formats:
-        write_table(table, outdir / FORMATS[fmt], fmt, name=settings.name)
+        split = settings.split_c and fmt == "c"
+        write_table(table, outdir / FORMATS[fmt], fmt, name=settings.name, split=split)
         files[f"table_{fmt}"] = FORMATS[fmt]
+        if split:
+            files["table_c_source"] = Path(FORMATS[fmt]).with_suffix(".c").name
         if fmt in VENDOR_FORMATS:
             error = vendor_map_error(model, table, fmt)
             table_info[f"{fmt}_map"] = error.as_dict()

@@ -76,7 +76,7 @@ def test_a_used_output_directory_needs_force_which_clears_the_earlier_run(run_cl
 
 def test_summary_and_tables_say_which_motor_they_belong_to(run_cli, tmp_path):
     out = tmp_path / "cal"
-    result = run_cli("calibrate", "--device", "sim://gbm2804?unit=4", "-o", out, *FAST, "-q")
+    result = run_cli("calibrate", "--device", "sim://gbm2804?unit=4", "-o", out, *FAST, "-q", "--split")
     assert result.exit_code == 0, result.output
     trace = json.loads((out / "summary.json").read_text())["trace"]
     model_doc = CoggingModel.load(out / "model.json")
@@ -88,6 +88,8 @@ def test_summary_and_tables_say_which_motor_they_belong_to(run_cli, tmp_path):
     assert '#define MAVCAL_COGGING_SERIAL "SIM-GBM2804-00004"' in header
     assert f'#define MAVCAL_COGGING_MODEL_SHA256 "{trace["model_sha256"]}"' in header
     assert json.loads((out / "table.json").read_text())["trace"] == trace
+    assert "extern const int8_t mavcal_cogging_table[" in header  # --split: one definition, in table.c
+    assert "const int8_t mavcal_cogging_table[MAVCAL_COGGING_SIZE] = {" in (out / "table.c").read_text()
 
 
 def test_a_profile_for_another_motor_is_warned_about_and_refused_with_strict(run_cli, tmp_path):

@@ -49,6 +49,8 @@ from .options import (
 @click.option("--size", default="auto", show_default=True, help="Table entries, a power of two, or auto (the "
               "smallest meeting 1 % of the cogging RMS).")
 @click.option("--name", default="mavcal_cogging", show_default=True, help="C identifier prefix.")
+@click.option("--split", is_flag=True, help="table.h declares the table extern and table.c defines it once, so "
+              "several files including the header share one copy in flash.")
 @click.option("--allow-lossy", is_flag=True, help="Accept a moteus/ODrive map whose own lookup error exceeds "
               "1 % of the cogging RMS (default: exit 5, files kept).")
 @click.option("--verify/--no-verify", default=True, show_default=True, help="Verify the table on the device.")
@@ -61,7 +63,7 @@ from .options import (
 @quiet_option
 @json_option
 @click.pass_context
-def command(ctx, device_url, profile, outdir, force, formats, dtype, size, name, allow_lossy, verify, verify_points,
+def command(ctx, device_url, profile, outdir, force, formats, dtype, size, name, split, allow_lossy, verify, verify_points,
             require_reduction, report, strict, quiet, as_json, **options) -> None:
     """Calibrate a motor end to end and print a summary table.
 
@@ -85,7 +87,7 @@ def command(ctx, device_url, profile, outdir, force, formats, dtype, size, name,
     settings = CalibrateSettings(
         method=options["method"], until_converged=options["until_converged"],
         formats=tuple(formats) or CalibrateSettings.formats, size=size, dtype=dtype, name=name, verify=verify,
-        report=report, collect_overrides=overrides, strict=strict,
+        report=report, collect_overrides=overrides, strict=strict, split_c=split,
         verify_settings=VerifySettings(points=verify_points, require_reduction_percent=require_reduction),
     )
     prepare_output_dir(outdir, force)
