@@ -61,7 +61,7 @@ class MavcalGroup(click.Group):
     def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
         if name not in COMMANDS:
             return None
-        module, _ = _entry(name)
+        module, _ = command_entry(name)
         return importlib.import_module(f"mavcal.commands.{module}").command
 
     def resolve_command(self, ctx: click.Context, args: list[str]):
@@ -72,7 +72,7 @@ class MavcalGroup(click.Group):
         return super().resolve_command(ctx, args)
 
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
-        rows = [(name, _entry(name)[1] or self.get_command(ctx, name).get_short_help_str()) for name in COMMANDS]
+        rows = [(name, command_entry(name)[1] or self.get_command(ctx, name).get_short_help_str()) for name in COMMANDS]
         with formatter.section("Commands"):
             formatter.write_dl(sorted(rows))
 
@@ -110,7 +110,7 @@ class MavcalGroup(click.Group):
                 signal.signal(signal.SIGTERM, previous)
 
 
-def _entry(name: str) -> tuple[str, str | None]:
+def command_entry(name: str) -> tuple[str, str | None]:
     """(module, summary) of a COMMANDS entry; a bare module name has its summary read from it."""
     entry = COMMANDS[name]
     return (entry, None) if isinstance(entry, str) else entry

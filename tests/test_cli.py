@@ -11,7 +11,7 @@ import click
 import pytest
 
 from mavcal import __version__
-from mavcal.cli import COMMANDS, cli
+from mavcal.cli import COMMANDS, cli, command_entry
 
 
 def _all_commands(group: click.Group, prefix=()):
@@ -119,9 +119,11 @@ def test_top_level_help_imports_no_command_and_no_heavy_library():
 
 
 def test_command_summaries_are_the_commands_own_first_lines():
+    """An entry may give just the module; then --help imports it for its summary (slower, still right)."""
     ctx = click.Context(cli)
-    for name, (_, summary) in COMMANDS.items():
-        assert cli.get_command(ctx, name).help.splitlines()[0] == summary, name
+    for name in COMMANDS:
+        _, summary = command_entry(name)
+        assert summary is None or cli.get_command(ctx, name).help.splitlines()[0] == summary, name
 
 
 def test_python_dash_m_mavcal_runs_the_cli():
