@@ -243,7 +243,9 @@ class Profile:
         for name in REAL_SECTIONS:
             doc[name] = _dump(getattr(self, name))
         if self.sim is not None:
-            doc["sim"] = {name: _dump(getattr(self.sim, name)) for name in _SIM_SECTIONS}
+            # broadband is not part of most profiles, and older readers do not know the section
+            doc["sim"] = {name: _dump(getattr(self.sim, name)) for name in _SIM_SECTIONS
+                          if not (name == "broadband" and self.sim.broadband.share == 0)}
             doc["sim"]["cogging"] = [_dump(h) for h in self.sim.cogging]
         return doc
 
