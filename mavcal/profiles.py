@@ -11,9 +11,10 @@ friction, PWM, thermal model, unit-to-unit spread). Nothing outside :mod:`mavcal
 a profile for a real motor has no ``[sim]`` and needs none.
 
 Dimensional values carry their unit (``"0.045 Nm/A"``), converted to SI on load (attribute
-names say the unit). Each field declares its TOML key, unit, bounds and description, so one
-loader validates every section, one writer dumps a document that loads again, and
-``profiles init`` writes its template from the same declarations.
+names say the unit). Each field declares its TOML key, unit, bounds and description
+(:mod:`mavcal.profile_fields`), so one loader validates every section, one writer dumps a
+document that loads again, and ``profiles init`` writes its template from the same declarations.
+The flat layout of earlier recordings is upgraded on load (:mod:`mavcal.profile_upgrade`).
 """
 
 from __future__ import annotations
@@ -27,8 +28,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from . import profile_upgrade
 from .errors import ProfileError
-from .units import parse_quantity
+from .profile_fields import build, dump
+from .profile_fields import plain as _n
+from .profile_fields import quantity as _q
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -40,19 +44,6 @@ else:  # pragma: no cover
 # at the loop rate.
 MAX_COGGING_FUNDAMENTAL = 4096
 MAX_SIM_HARMONICS = 1000
-
-
-def _q(key: str, unit: str, minimum: float | None = None, exclusive: bool = False, default: Any = dataclasses.MISSING,
-       maximum: float | None = None, doc: str = ""):
-    """A dimensional field written in TOML as ``"<number> <unit>"``."""
-    meta = {"toml": key, "unit": unit, "min": minimum, "exclusive": exclusive, "max": maximum, "doc": doc}
-    return field(default=default, metadata=meta)
-
-
-def _n(key: str, kind: type, minimum: float | None = None, default: Any = dataclasses.MISSING,
-       maximum: float | None = None, doc: str = ""):
-    """A plain number or string field (counts, orders, names)."""
-    return field(default=default, metadata={"toml": key, "kind": kind, "min": minimum, "max": maximum, "doc": doc})
 
 
 # --- what a real motor has ---------------------------------------------------------------
@@ -241,12 +232,12 @@ class Profile:
         """The profile as a TOML-shaped dict in SI units; :func:`from_document` reads it back."""
         doc: dict[str, Any] = {"profile": {"name": self.name, "description": self.description}}
         for name in REAL_SECTIONS:
-            doc[name] = _dump(getattr(self, name))
+            doc[name] = dump(getattr(self, name))
         if self.sim is not None:
             # broadband is not part of most profiles, and older readers do not know the section
-            doc["sim"] = {name: _dump(getattr(self.sim, name)) for name in _SIM_SECTIONS
+            doc["sim"] = {name: dump(getattr(self.sim, name)) for name in _SIM_SECTIONS
                           if not (name == "broadband" and self.sim.broadband.share == 0)}
-            doc["sim"]["cogging"] = [_dump(h) for h in self.sim.cogging]
+            doc["sim"]["cogging"] = [dump(h) for h in self.sim.cogging]
         return doc
 
 
@@ -262,66 +253,6 @@ _SIM_NEEDS = {"motor": ("kt", "inertia", "phase_resistance", "phase_inductance",
               "controller": ("loop_rate", "pos_gain", "vel_gain", "vel_integrator_gain", "vel_estimator_bandwidth",
                              "current_bandwidth"),
               "driver": ("bus_voltage",)}
-
-
-def _dump(obj: Any) -> dict[str, Any]:
-    out = {}
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        if value is None:
-            continue
-        out[f.metadata["toml"]] = f"{value!r} {f.metadata['unit']}" if "unit" in f.metadata else value
-    return out
-
-
-def _check_bounds(f: dataclasses.Field, name: str, value: Any, raw: Any) -> None:
-    minimum, maximum = f.metadata.get("min"), f.metadata.get("max")
-    if not kind_is_number(value):
-        return
-    if minimum is not None and (value < minimum or (f.metadata.get("exclusive") and value == minimum)):
-        relation = ">" if f.metadata.get("exclusive") else ">="
-        raise ProfileError(f"{name}: must be {relation} {minimum:g}, got {raw!r}")
-    if maximum is not None and value > maximum:
-        raise ProfileError(f"{name}: must be <= {maximum:g}, got {raw!r}")
-
-
-def _build(cls: type, table: Any, where: str) -> Any:
-    """Validate one TOML table against ``cls``'s field metadata and construct it."""
-    if not isinstance(table, dict):
-        raise ProfileError(f"{where}: expected a table")
-    by_key = {f.metadata["toml"]: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(table) - set(by_key))
-    if unknown:
-        raise ProfileError(f"{where}.{unknown[0]}: unknown key (known: {', '.join(sorted(by_key))})")
-    values = {}
-    for key, f in by_key.items():
-        name = f"{where}.{key}"
-        if key not in table:
-            if f.default is dataclasses.MISSING:
-                raise ProfileError(f"{name}: missing")
-            continue
-        raw = table[key]
-        if "unit" in f.metadata:
-            try:
-                value = parse_quantity(raw, f.metadata["unit"])
-            except ValueError as exc:
-                raise ProfileError(f"{name}: {exc}") from None
-        else:
-            kind = f.metadata["kind"]
-            if kind is int and (isinstance(raw, bool) or not isinstance(raw, int)):
-                raise ProfileError(f"{name}: expected a whole number, got {raw!r}")
-            if kind is str and not isinstance(raw, str):
-                raise ProfileError(f"{name}: expected a string, got {raw!r}")
-            if kind is float and not kind_is_number(raw):
-                raise ProfileError(f"{name}: expected a number, got {raw!r}")
-            value = raw
-        _check_bounds(f, name, value, raw)
-        values[f.name] = value
-    return cls(**values)
-
-
-def kind_is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def _known(where: str, doc: dict, known: set[str]) -> None:
@@ -343,20 +274,23 @@ def _build_sim(doc: Any, real: dict[str, Any]) -> SimPhysics:
     for name, cls in _SIM_SECTIONS.items():
         if name not in doc and name not in _SIM_OPTIONAL:
             raise ProfileError(f"sim.{name}: missing section")
-        parts[name] = _build(cls, doc.get(name, {}), f"sim.{name}")
+        parts[name] = build(cls, doc.get(name, {}), f"sim.{name}")
     cogging_doc = doc.get("cogging", [])
     if not isinstance(cogging_doc, list) or not cogging_doc:
         raise ProfileError("sim.cogging: expected at least one [[sim.cogging]] harmonic")
     if len(cogging_doc) > MAX_SIM_HARMONICS:
         raise ProfileError(f"sim.cogging: at most {MAX_SIM_HARMONICS} harmonics, got {len(cogging_doc)}")
-    cogging = tuple(_build(Harmonic, h, f"sim.cogging[{i}]") for i, h in enumerate(cogging_doc))
+    cogging = tuple(build(Harmonic, h, f"sim.cogging[{i}]") for i, h in enumerate(cogging_doc))
     if parts["broadband"].share >= 1.0:
         raise ProfileError("sim.broadband.share: must be < 1 (a fraction of the whole cogging RMS)")
     return SimPhysics(cogging=cogging, **parts)
 
 
 def from_document(doc: dict[str, Any], source: str = "") -> Profile:
-    """Validate a parsed profile document; every error names the offending field."""
+    """Validate a parsed profile document (the flat layout of earlier mavcal is upgraded first);
+    every error names the offending field."""
+    if isinstance(doc, dict) and "sim" not in doc and profile_upgrade.is_flat(doc):
+        doc = profile_upgrade.upgrade(doc)
     _known("", doc, set(REAL_SECTIONS) | {"profile", "sim"})
     head = doc.get("profile", {})
     if not isinstance(head, dict) or not isinstance(head.get("name"), str) or not head["name"]:
@@ -368,7 +302,7 @@ def from_document(doc: dict[str, Any], source: str = "") -> Profile:
     for name, cls in REAL_SECTIONS.items():
         if name not in doc and name not in _OPTIONAL_SECTIONS:
             raise ProfileError(f"{name}: missing section")
-        sections[name] = _build(cls, doc.get(name, {}), name)
+        sections[name] = build(cls, doc.get(name, {}), name)
     motor, limits = sections["motor"], sections["limits"]
     if motor.poles % 2:
         raise ProfileError(f"motor.poles: must be even (pole pairs), got {motor.poles}")

@@ -201,3 +201,9 @@ def test_profiles_init_fills_in_what_the_device_reports(tmp_path, run_cli):
     profile = load_profile(out)
     assert (profile.motor.slots, profile.motor.poles, profile.encoder.cpr) == (9, 12, 4096)
     assert profile.controller.vel_gain_a_s_per_rad == pytest.approx(0.10) and profile.sim is None
+
+
+def test_a_profile_in_the_flat_layout_of_earlier_recordings_still_loads():
+    """Recordings made before the [sim] section carry the flat layout; they load as the same motor."""
+    old = load_profile(REPO / "fixtures" / "profiles" / "gbm2804-flat-layout.toml")
+    assert old.to_document() == load_profile("gbm2804").to_document()
