@@ -98,7 +98,8 @@ def collection_options(method_default: str, converge_default: bool, sweep_speed_
         click.option("--move-speed", type=POSITIVE, default=None,
                      help="Speed of moves between measurements [rad/s; default: 1.0]."),
         click.option("--sample-rate", type=POSITIVE, default=None,
-                     help="Recorded sample rate [Hz; default: hold 1000, sweep every control cycle]."),
+                     help="Recorded sample rate [Hz; default: hold 1000, sweep every control cycle, at most what the "
+                          "link carries]."),
         click.option("--effort-limit", type=POSITIVE, default=None,
                      help="Abort above this |effort| for 0.1 s [device effort unit, A/Nm/duty; default: the "
                           "profile's limits.current]."),
