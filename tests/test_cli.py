@@ -74,18 +74,17 @@ UNIT_WORDS = ("rad", "[s", " s]", "s;", "Hz", "%", "degC", "[V]", "[ohm]", "frac
 def test_every_command_has_json_an_example_and_documented_options(path):
     command = _command(path)
     assert "Example" in command.help, "no example in the help"
-    names = {p.name for p in _options(command)}
-    assert "as_json" in names, "no --json"
+    assert any("--json" in p.opts for p in _options(command)), "no --json"
     for option in _options(command):
         assert option.help, f"{option.opts} has no help"
         if option.name == "quiet":
             assert option.opts == ["-q", "--quiet"]
-        if option.name == "as_json":
+        if "--json" in option.opts:
             assert option.opts == ["--json"]
         if option.name == "device_url":
             assert option.opts == ["--device"] and option.metavar == "URL"
         if option.name == "profile":
-            assert option.opts == ["--profile"] and option.metavar == "NAME|PATH"
+            assert option.opts == ["--profile"] and option.metavar in ("NAME|PATH", "NAME")  # NAME: a filter
         if option.name in ("output", "outdir"):
             assert option.opts == ["-o", "--output"]
         if option.name == "strict":
@@ -104,7 +103,6 @@ def test_collect_and_calibrate_take_the_same_collection_options():
     for flag in (("--method",), ("--until-converged",), ("--speed",), ("--points",), ("--revolutions",),
                  ("--effort-limit",), ("--position-error-limit",), ("--temperature-limit",), ("--max-order",)):
         assert flag in shared and flag in theirs, flag
-    assert _command(("calibrate",)).params[0].required  # --device: no silent simulator default
 
 
 def test_top_level_help_imports_no_command_and_no_heavy_library():

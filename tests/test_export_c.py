@@ -135,11 +135,11 @@ def test_cli_header_with_custom_name_compiles_and_checks_its_crc(tmp_path):
 
 
 def test_split_header_defines_the_table_once_for_every_file_that_includes_it(tmp_path):
-    """--split: table.c holds the one definition; two files including table.h share it (static const
+    """--c-source: table.c holds the one definition; two files including table.h share it (static const
     would give each translation unit its own copy of the table in flash)."""
     model(AngleFrame(cpr=16384)).save(tmp_path / "model.json")
     result = CliRunner().invoke(cli, ["export-table", str(tmp_path / "model.json"), "-o", str(tmp_path / "table.h"),
-                                      "--split", "--dtype", "int16", "--size", "1024"])
+                                      "--c-source", "--dtype", "int16", "--size", "1024"])
     assert result.exit_code == 0, result.output
     users = []
     for n in (1, 2):

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
-from ..device.base import Gains
+from ..device.base import Device, DeviceUnsupported, Gains
 from ..errors import InputError
 from ..profiles import Profile
 
@@ -30,6 +30,29 @@ SWEEP_INERTIAL_ERROR = 0.01
 # sliding friction, which cancels between directions), below where inertia dominates.
 FALLBACK_SWEEP_SPEED_RAD_S = 0.5
 SWEEP_SPEED_RANGE_RAD_S = (0.2, 2.0)
+# Calibration sweeps correct the inertial share (J * measured angle'') in the fit, so they may
+# run where the *uncorrected* share is this large on a 16384-count encoder; the correction's
+# error scales with the count size (the angle's second derivative amplifies quantization), so
+# the share allowed shrinks in proportion on coarser encoders. Measured on the shipped
+# profiles (bench/calibration.py): at these speeds the fitted model stays within ~1.5 % of
+# the simulator's truth on gbm2804, arm5208 and drone1306.
+CORRECTED_INERTIAL_SHARE = 0.06
+REFERENCE_CPR = 16384
+# Noise part of the error budget: a pass's estimate is good enough when its standard error
+# (from the in-pass residual) is below this fraction of the estimated cogging RMS. Half the
+# 1.5 % model-error budget: in quadrature with a dynamics error of 1.3 % it stays within it.
+# Measured (bench/results/2026-12-15): one pass is as good as two on drone1306 (standard
+# error 0.6 %; model error 1.2-1.5 % either way); on joint24n22p unit 1 (0.57 %) the model
+# is 3.0 % off after one pass against 1.9 % after two, a gap the noise does not explain.
+NOISE_BUDGET = 0.0075
+# ... and never slower than this [rad/s]: one pass each way then takes 26 s of device time,
+# which with the verification keeps a calibration inside 40 s (the correction's error at
+# this speed is the fit's floor on the stiffest profile, joint24n22p: 1.8-1.9 % at 0.25-0.5).
+MIN_CALIBRATION_SPEED_RAD_S = 0.5
+# Run-up [s] of calibration and verification sweeps: six time constants of the slowest shipped
+# position loop (pos_gain 40/s: 25 ms), so the turnaround transient is below 0.3 % when the
+# measured window starts (the general default, 0.3 s, is generous for unknown tunings).
+CALIBRATION_RUNUP_S = 0.15
 
 
 @dataclass(frozen=True)
@@ -61,6 +84,7 @@ class _Common:
     directions: str = "both"  # "both", "fwd" or "bwd"
     until_converged: bool = False  # stop once the harmonic estimate changes less than `tolerance`
     tolerance: float = 0.02  # relative RMS change of the estimated cogging between passes
+    noise_budget: float = NOISE_BUDGET  # ... or relative standard error of one pass's estimate
     max_order: int = 252  # highest cogging order to resolve (mechanical cycles per revolution)
     move_speed_rad_s: float = 1.0  # speed of moves that are not measurements
     sample_rate_hz: float | None = None  # recorded (and averaged) sample rate; None: every control cycle
@@ -72,6 +96,7 @@ class _Common:
         if self.directions not in DIRECTIONS:
             raise InputError(f"--directions: must be one of {', '.join(DIRECTIONS)}, got {self.directions!r}")
         _positive("--tolerance", self.tolerance)
+        _positive("noise budget", self.noise_budget)
         if self.max_order < 1:
             raise InputError(f"--max-order: must be >= 1, got {self.max_order}")
         _positive("--move-speed", self.move_speed_rad_s)
@@ -183,8 +208,6 @@ class SweepSettings(_Common):
         _positive("--speed", self.speed_rad_s)
         if self.revolutions < 1:
             raise InputError(f"--revolutions: must be >= 1, got {self.revolutions}")
-        if self.until_converged and self.revolutions < 2:
-            raise InputError("--until-converged needs --revolutions >= 2 (the estimate is compared between passes)")
         _positive("--runup", self.runup_s)
         _positive("chunk", self.chunk_s)
 
@@ -202,6 +225,14 @@ class SweepSettings(_Common):
 def default_points(max_order: int) -> int:
     """Hold grid size: at least 4x the highest order to resolve, rounded up to a power of two."""
     return 1 << max(3, math.ceil(math.log2(4 * max_order)))
+
+
+def known_gains(device: Device) -> Gains | None:
+    """The device's controller gains, or None if it cannot report them (the profile's apply)."""
+    try:
+        return device.gains()
+    except DeviceUnsupported:
+        return None
 
 
 def velocity_bandwidth_rad_s(profile: Profile, gains: Gains | None = None) -> float | None:
@@ -226,24 +257,47 @@ def velocity_bandwidth_rad_s(profile: Profile, gains: Gains | None = None) -> fl
     return vel_gain * nm_per_effort / m.inertia_kg_m2
 
 
-def default_sweep_speed(profile: Profile, gains: Gains | None = None) -> float:
-    """Sweep speed [rad/s] keeping the inertial share of the measured cogging small.
+def _inertial_speed(profile: Profile, gains: Gains | None, share: float) -> float | None:
+    """Speed [rad/s] at which the inertial share of the measured cogging is ``share``.
 
     Order-k cogging at speed v is a disturbance at k*v rad/s; the controller delivers a
     fraction 1/(1 + j k v / wc) of it and the rotor's inertia the rest (speed ripple). After
     averaging forward and backward the phase error cancels to first order and the amplitude
-    loss is about (k v / wc)^2; for the ideal motor's cogging order k = LCM(slots, poles),
-    solve it for SWEEP_INERTIAL_ERROR. Clamped to SWEEP_SPEED_RANGE_RAD_S, two significant
-    figures; FALLBACK_SWEEP_SPEED_RAD_S when the bandwidth is unknown.
+    loss is about (k v / wc)^2; for the ideal motor's cogging order k = LCM(slots, poles) (from the
+    real-motor part of the profile: the simulator's [sim] amplitudes are never read) this solves it
+    for ``share``. None when the bandwidth is unknown (no gains, Kt or inertia).
     """
     wc = velocity_bandwidth_rad_s(profile, gains)
     if wc is None:
-        return FALLBACK_SWEEP_SPEED_RAD_S
-    speed = wc * math.sqrt(SWEEP_INERTIAL_ERROR) / profile.motor.cogging_fundamental
+        return None
+    return wc * math.sqrt(share) / profile.motor.cogging_fundamental
+
+
+def _clamped(speed: float | None) -> float:
+    """Within SWEEP_SPEED_RANGE_RAD_S (FALLBACK_SWEEP_SPEED_RAD_S when unknown); two significant
+    figures, rounded down."""
     low, high = SWEEP_SPEED_RANGE_RAD_S
-    speed = min(max(speed, low), high)
+    speed = min(max(FALLBACK_SWEEP_SPEED_RAD_S if speed is None else speed, low), high)
     digits = 1 - math.floor(math.log10(speed))
     return math.floor(speed * 10**digits) / 10**digits
+
+
+def default_sweep_speed(profile: Profile, gains: Gains | None = None) -> float:
+    """Sweep speed [rad/s] keeping the raw (uncorrected) inertial share of the measured
+    cogging at SWEEP_INERTIAL_ERROR: for data used without a dynamics correction."""
+    return _clamped(_inertial_speed(profile, gains, SWEEP_INERTIAL_ERROR))
+
+
+def calibration_sweep_speed(profile: Profile, gains: Gains | None = None) -> float:
+    """Sweep speed [rad/s] of ``calibrate``: from the velocity-loop bandwidth and the encoder.
+
+    The fit removes the inertial term, so the speed may be where the uncorrected share is
+    CORRECTED_INERTIAL_SHARE x (cpr / 16384): what the correction leaves grows with the speed
+    and with the encoder's count size. Never below MIN_CALIBRATION_SPEED_RAD_S.
+    """
+    share = CORRECTED_INERTIAL_SHARE * min(1.0, profile.encoder.cpr / REFERENCE_CPR)
+    speed = _inertial_speed(profile, gains, share)
+    return _clamped(MIN_CALIBRATION_SPEED_RAD_S if speed is None else max(MIN_CALIBRATION_SPEED_RAD_S, speed))
 
 
 def _positive(flag: str, value: float) -> None:

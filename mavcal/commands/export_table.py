@@ -11,17 +11,20 @@ from ..errors import InputError
 from ..export import (
     DEFAULT_NAME,
     FORMATS,
+    SERIES_FORMATS,
     VENDOR_FORMATS,
     VENDOR_UNITS,
     LossyExport,
     format_for_path,
     vendor_map_error,
+    write_series,
     write_table,
 )
 from ..export.c_header import check_name
+from ..export.c_series import build_series, summary_lines
 from ..export.trace import describe, table_trace
 from ..model import CoggingModel
-from ..table import DTYPES, UNITS, build_smallest_table, build_table
+from ..table import DTYPES, UNITS, EffortConversion, build_smallest_table, build_table
 from .options import POSITIVE, json_option, quiet_option
 
 
@@ -61,6 +64,23 @@ def _number(text: str | None, flag: str) -> float | None:
         raise InputError(f"{flag} {text!r} is not a number") from None
 
 
+def _series(model_path, output, units, name, max_interp_error, c_source, size, dtype, scale, bus_voltage,
+            phase_resistance) -> None:
+    """``--format c-series``: the harmonic series header (and .c)."""
+    fixed = {"--size": size, "--dtype": None if dtype == "auto" else dtype, "--scale": scale}
+    given = [flag for flag, value in fixed.items() if value is not None]
+    if given:
+        raise InputError(f"c-series is not a table: drop {', '.join(given)}")
+    model = CoggingModel.load(model_path)
+    motor = EffortConversion(model.kt_nm_per_a, bus_voltage, phase_resistance)
+    series = build_series(model, units=units, motor=motor, max_error=_fraction(max_interp_error))
+    click.echo(f"model: {model_path} ({len(model.harmonics)} harmonics, cogging RMS {series.cogging_rms:.4g} {series.units})")
+    for line in summary_lines(series):
+        click.echo(line)
+    for path in write_series(series, output, name, source=c_source):
+        click.echo(f"wrote {path} (c-series)")
+
+
 @click.command(name="export-table")
 @click.argument("model_path", metavar="MODEL.json")
 @click.option("-o", "--output", required=True, metavar="OUT", help="File to write (atomically).")
@@ -72,12 +92,13 @@ def _number(text: str | None, flag: str) -> float | None:
               help="Entry type; auto: the narrowest whose interpolation + quantization error stays within 2 % of "
                    "the cogging RMS (as calibrate picks it); integers carry a scale.")
 @click.option("--units", metavar="|".join(UNITS), help="Effort unit of the table [default: the model's].")
-@click.option("--name", default=DEFAULT_NAME, show_default=True, help="C identifier prefix (format c).")
-@click.option("--split", is_flag=True, help="Format c: define the table once in OUT with a .c suffix and "
-              "declare it extern in OUT, so several files including the header share one copy in flash.")
+@click.option("--name", default=DEFAULT_NAME, show_default=True, help="C identifier prefix (formats c, c-series).")
+@click.option("--c-source", is_flag=True, help="Formats c and c-series: also write OUT with .c, the single "
+              "definition (the header declares it extern), so several files including the header share one copy "
+              "in flash.")
 @click.option("--max-interp-error", default="1%", show_default=True,
-              help="Error budget: interpolation error target for --size auto, and the most a moteus/ODrive map "
-                   "may lose; fraction or % of the cogging RMS (max over angle).")
+              help="Error budget: interpolation error target for --size auto, the most a moteus/ODrive map may "
+                   "lose, c-series: the series' budget; fraction or % of the cogging RMS (max over angle).")
 @click.option("--allow-lossy", is_flag=True, help="Write a moteus/ODrive map even when its own lookup error exceeds "
               "--max-interp-error [default: exit 5, nothing written].")
 @click.option("--scale", metavar="LSB", help="LSB of an integer table [--units per LSB; default: the finest that "
@@ -86,27 +107,32 @@ def _number(text: str | None, flag: str) -> float | None:
 @click.option("--phase-resistance", type=POSITIVE, help="Phase resistance, for duty tables [ohm].")
 @quiet_option
 @json_option
-def command(model_path, output, fmt, size, dtype, units, name, split, max_interp_error, allow_lossy, scale,
+def command(model_path, output, fmt, size, dtype, units, name, c_source, max_interp_error, allow_lossy, scale,
             bus_voltage, phase_resistance, quiet, as_json):
     """Export a firmware lookup table from a cogging model.
 
     values[i] is the feedforward effort firmware ADDS at measured mechanical angle
     2*pi*i/size (model's encoder frame), interpolated linearly, wrapping at one revolution.
     Prints the chosen size and the error budget. Formats: c, json, csv, bin, moteus, odrive
-    (vendor maps: their own lookup's error against the model is the budget; exit 5 over it).
+    (vendor maps: their own lookup's error against the model is the budget; exit 5 over it);
+    c-series writes the model's fewest orders within the budget as C code instead of a table.
 
     \b
     Example:
-      mavcal export-table calibration/model.json -o cogging.h --split
+      mavcal export-table calibration/model.json -o cogging.h --c-source
       mavcal export-table calibration/model.json -o moteus.cfg --format moteus --allow-lossy
     """
     fmt = _choice(fmt, FORMATS, "--format") or format_for_path(output)
     _choice(dtype, ("auto", *DTYPES), "--dtype")
     _choice(units, UNITS, "--units")
-    if fmt == "c":
+    if fmt in ("c", *SERIES_FORMATS):
         check_name(name)
-    if split and fmt != "c":
-        raise InputError(f"--split goes with --format c, not {fmt}")
+    if fmt in SERIES_FORMATS:
+        _series(model_path, output, units, name, max_interp_error, c_source, size, dtype, scale,
+                bus_voltage, phase_resistance)
+        return
+    if c_source and fmt != "c":
+        raise InputError(f"--c-source goes with --format c or c-series, not {fmt}")
     if fmt in VENDOR_FORMATS:
         fixed = {"--size": size, "--dtype": None if dtype == "auto" else dtype, "--scale": scale}
         given = [flag for flag, value in fixed.items() if value is not None]
@@ -144,8 +170,8 @@ def command(model_path, output, fmt, size, dtype, units, name, split, max_interp
         _print(lines, quiet, as_json, table, output, fmt, vendor, written=False)
         raise LossyExport(f"{fmt} map over the error budget: nothing written (--allow-lossy writes it anyway; "
                           "docs/tables.md says what each device loses)")
-    written = [write_table(table, output, fmt, name, split=split)]
-    if split:
+    written = [write_table(table, output, fmt, name, source=c_source)]
+    if c_source:
         written.append(written[0].with_suffix(".c"))
     _print(lines + [f"wrote {' and '.join(str(p) for p in written)} ({fmt})"], quiet, as_json, table, output, fmt,
            vendor, written=True, paths=written)

@@ -61,8 +61,9 @@ def collection_options(method_default: str, converge_default: bool, sweep_speed_
         click.option("--method", type=click.Choice(["hold", "sweep"]), default=method_default, show_default=True,
                      help="hold: position holds on a grid (Piccoli & Yim); sweep: constant-velocity passes."),
         click.option("--until-converged/--no-until-converged", default=converge_default, show_default=True,
-                     help="Stop once the harmonic estimate changes less than --tolerance between passes "
-                          "(up to 4 passes); --no-until-converged: exactly --passes / --revolutions."),
+                     help="Stop once the harmonic estimate's in-pass standard error is within 0.75 % (sweeps: "
+                          "often after one pass) or it changes less than --tolerance between passes (up to 4 "
+                          "passes); --no-until-converged: exactly --passes / --revolutions."),
         click.option("--directions", type=click.Choice(["both", "fwd", "bwd"]), default="both", show_default=True,
                      help="Directions to measure (both cancels friction)."),
         click.option("--points", type=click.IntRange(2, MAX_POINTS), default=None,
@@ -136,9 +137,10 @@ def collection_overrides(profile: Profile, options: dict[str, Any], given: set[s
     if stray:
         raise InputError(f"{', '.join(stray)}: not an option of --method {method}")
     overrides = {field: options[name] for name, field in _FIELDS.items() if name in given}
-    overrides["limits"] = SafetyLimits.for_profile(profile, effort=options["effort_limit"],
-                                                   position_error_rad=options["position_error_limit"],
-                                                   temperature_c=options["temperature_limit"])
+    if given & {"effort_limit", "position_error_limit", "temperature_limit"}:  # else the profile's, per unit
+        overrides["limits"] = SafetyLimits.for_profile(profile, effort=options["effort_limit"],
+                                                       position_error_rad=options["position_error_limit"],
+                                                       temperature_c=options["temperature_limit"])
     return overrides
 
 
@@ -150,3 +152,26 @@ def profile_for_device(url: str, profile: str | None) -> Profile:
     if parsed.scheme == "sim" and parsed.target:
         return load_profile(parsed.target)
     raise InputError(f"--profile is required for device {url!r} (which motor is it?)")
+
+
+def db_option(command):
+    """``--db [URL]``: record the run in the results database (``--db`` alone: the default
+    file, see docs/fleet.md; ``$MAVCAL_DB`` when the flag is absent)."""
+    return click.option("--db", "db", is_flag=False, flag_value="", default=None, envvar="MAVCAL_DB",
+                        metavar="[URL]", help="Record the run in this results database (sqlite:///PATH, a file path, "
+                        "or postgresql://USER@HOST/DB; alone: the default SQLite file).")(command)
+
+
+def tag_option(command):
+    """``--tag key=value`` (repeatable): operator tags recorded with the run."""
+    return click.option("--tag", "tags", multiple=True, metavar="KEY=VALUE",
+                        help="Tag recorded with the run, e.g. price=12.50 or batch=A7 (repeat).")(command)
+
+
+def store_url(db: str | None) -> str | None:
+    """The database ``--db`` names: None (do not record), or a URL/path ("" is the default)."""
+    if db is None:
+        return None
+    from ..store import default_url  # SQLAlchemy loads only for commands that record
+
+    return db or default_url()

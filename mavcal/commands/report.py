@@ -54,7 +54,7 @@ def command(model_path, recordings, output, fmt, verify_path, table_path, profil
     waveforms = [read_input(p, angle_unit=angle_unit, cpr=cpr, effort_unit=effort_unit) for p in recordings]
     motor = MotorConstants.from_profile(load_profile(profile)) if profile else None
     table = load_table(table_path) if table_path else None
-    written = render_report(model, waveforms, verify, output, fmt, motor, table)
+    written = render_report(model, waveforms, verify, output, fmt, motor, table=table)
     if as_json:
         click.echo(json.dumps({"files": [str(p) for p in written]}, indent=2))
     elif not quiet:

@@ -21,22 +21,25 @@ from ..verify import (
     verify_table,
 )
 from .options import (
+    db_option,
     device_option,
     json_option,
     profile_for_device,
     profile_option,
     quiet_option,
+    store_url,
     strict_option,
+    tag_option,
 )
 
 
 def print_verify(result: VerifyResult, echo=click.echo) -> None:
     """The human summary of a verification (also used by ``calibrate``)."""
-    h, unit = result.hold, result.effort_unit
-    echo(f"holding effort ripple, {h['points']} points x 2 directions [{unit}]:")
+    h, unit = result.ripple, result.effort_unit
+    echo(f"effort ripple, {h['measurement']}, off: {h['reference']} [{unit}]:")
     echo(f"  RMS  {h['rms_off']:.4g} -> {h['rms_on']:.4g}   reduction {h['reduction_rms_percent']:.1f} %")
     echo(f"  p2p  {h['p2p_off']:.4g} -> {h['p2p_on']:.4g}   reduction {h['reduction_p2p_percent']:.1f} %")
-    echo(f"  noise floor (from forward/backward spread) {h['noise_floor']:.3g} {unit}; "
+    echo(f"  noise floor (from the data) {h['noise_floor']:.3g} {unit}; "
          f"reduction above it {h['reduction_rms_above_floor_percent']:.1f} %")
     if result.sweep:
         s = result.sweep
@@ -56,22 +59,29 @@ def print_verify(result: VerifyResult, echo=click.echo) -> None:
 @profile_option()
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the result as JSON here [default: "
               "not written].")
+@click.option("--thorough", is_flag=True,
+              help="The long measurement: holds both ways and slow sweeps, compensation off and on "
+                   "(default: one revolution at constant velocity, off and on).")
 @click.option("--points", type=click.IntRange(min=8), default=DEFAULT_POINTS, show_default=True,
-              help="Hold points per direction (a prime spreads them over every harmonic's phase).")
+              help="--thorough: hold points per direction (a prime spreads them over every harmonic's phase).")
 @click.option("--require-reduction", type=click.FloatRange(0, 100), default=80.0, show_default=True,
               help="Pass when the RMS holding-effort ripple falls by at least this much [%].")
-@click.option("--sweep/--no-sweep", default=True, show_default=True, help="Also run the slow constant-velocity check.")
+@click.option("--sweep/--no-sweep", default=True, show_default=True,
+              help="--thorough: also run the slow constant-velocity check.")
 @click.option("--sweep-speed", type=click.FloatRange(min=0, min_open=True),
-              help="Speed of that run [rad/s; default: the profile's sweep speed].")
+              help="Speed of the constant-velocity run [rad/s; default: calibrate's, or the slow one with "
+                   "--thorough].")
 @click.option("--keep/--restore", default=True, show_default=True,
               help="On a pass, leave the table enabled (--keep) or put the previous compensation back.")
 @click.option("--record-dir", type=click.Path(file_okay=False), help="Keep the verification recordings here "
               "[default: a temporary directory, removed].")
+@db_option
+@tag_option
 @strict_option
 @quiet_option
 @json_option
-def command(table_path, device_url, profile, output, points, require_reduction, sweep, sweep_speed, keep,
-            record_dir, strict, quiet, as_json) -> None:
+def command(table_path, device_url, profile, output, thorough, points, require_reduction, sweep, sweep_speed, keep,
+            record_dir, db, tags, strict, quiet, as_json) -> None:
     """Upload TABLE.json to the device, measure ripple with compensation off and on, report.
 
     Exit 5 when the reduction misses --require-reduction; the device's previous compensation
@@ -81,26 +91,35 @@ def command(table_path, device_url, profile, output, points, require_reduction, 
     Example:
       mavcal verify --device sim://gbm2804 calibration/table.json -o verify.json
     """
+    from ..analysis.quality import rated_effort
+    from ..store import RunContext, RunLog, open_store, parse_tags, verify_record
+
+    tags = parse_tags(tags)
     table = load_table(table_path)
     motor = profile_for_device(device_url, profile)
-    settings = VerifySettings(points=points, require_reduction_percent=require_reduction,
+    settings = VerifySettings(thorough=thorough, points=points, require_reduction_percent=require_reduction,
                               sweep_speed_rad_s=sweep_speed, sweep=sweep, keep=keep)
     progress = make_progress(quiet or as_json, sys.stderr)
-    with tempfile.TemporaryDirectory(prefix="mavcal-verify-") as scratch:
+    # a bad database is reported before the motor moves
+    with open_store(store_url(db)) as store, tempfile.TemporaryDirectory(prefix="mavcal-verify-") as scratch:
         workdir = Path(record_dir) if record_dir else Path(scratch)
         workdir.mkdir(parents=True, exist_ok=True)
         with open_device(device_url) as device:
             for warning in settle(profile_vs_device(motor, device.info()), strict):
                 click.echo(f"warning: {warning}", err=True)
-            upload = table.to_compensation_table(device.info().effort_unit)
+            context = RunContext("verify", device.info(), motor.name, tags)
+            upload = table.to_compensation_table(context.info.effort_unit)
             try:
-                result = verify_table(device, motor, upload, settings, workdir, progress)
+                with RunLog(store, context) as log:
+                    result = verify_table(device, motor, upload, settings, workdir, progress)
+                    reference = rated_effort(motor, result.effort_unit).effort
+                    log.finish(verify_record(context, result, reference, str(Path(table_path).resolve())))
             finally:
                 progress.close()
     if output:
         result.save(output)
     if as_json:
-        click.echo(json.dumps({k: v for k, v in result.as_dict().items() if k not in ("hold", "sweep")}
+        click.echo(json.dumps({k: v for k, v in result.as_dict().items() if k not in ("ripple", "sweep")}
                               | {"reduction_rms_percent": result.reduction_rms_percent}, default=float))
     elif not quiet:
         print_verify(result)

@@ -4,6 +4,9 @@
 ``json`` (what ``load_table`` reads), ``csv``, ``bin`` (bootloader image), ``moteus``
 (``conf set`` lines), ``odrive`` (3600-float list). The vendor formats resample the table
 at the vendor's own positions and units (see ``docs/tables.md`` for what each loses).
+
+``c-series`` is not a table: :func:`write_series` writes the model's fewest orders that meet an
+error budget as a C harmonic series (:mod:`mavcal.export.c_series`, ``docs/c-series.md``).
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from pathlib import Path
 from ..errors import InputError
 from ..fileio import atomic_write
 from ..table import LookupTable
-from . import binary, c_header, csv_table, json_table
+from . import binary, c_header, c_series, csv_table, json_table
 from .c_header import DEFAULT_NAME
 from .vendor_error import (
     VENDOR_FORMATS,
@@ -23,7 +26,8 @@ from .vendor_error import (
     vendor_map_error,
 )
 
-FORMATS = ("c", "json", "csv", "bin", "moteus", "odrive")
+FORMATS = ("c", "json", "csv", "bin", "moteus", "odrive", "c-series")
+SERIES_FORMATS = ("c-series",)  # written from the model, not from a table
 _BY_SUFFIX = {".h": "c", ".json": "json", ".csv": "csv", ".bin": "bin"}
 
 
@@ -46,17 +50,30 @@ def render_table(table: LookupTable, fmt: str, name: str = DEFAULT_NAME) -> byte
 
 
 def write_table(table: LookupTable, path: str | Path, fmt: str, name: str = DEFAULT_NAME,
-                split: bool = False) -> Path:
-    """Render, then write atomically: never a half-written table on disk. ``split`` (format c):
-    also write the table's single definition beside the header, as ``<path stem>.c``."""
-    if not split:
+                source: bool = False) -> Path:
+    """Render, then write atomically: never a half-written table on disk. ``source`` (format c):
+    also write the table's single definition beside the header, as ``<path stem>.c``, the header
+    declaring it ``extern``."""
+    if fmt in SERIES_FORMATS:
+        raise InputError(f"{fmt} is written from the model (write_series), not from a table")
+    if not source:
         return atomic_write(path, render_table(table, fmt, name))
     if fmt != "c":
-        raise InputError(f"split output is for format c, not {fmt}")
+        raise InputError(f"a .c source is for format c (or c-series), not {fmt}")
     path = Path(path)
     atomic_write(path.with_suffix(".c"), c_header.render_source(table, name, path.name))
     return atomic_write(path, c_header.render(table, name, split=True))
 
 
-__all__ = ["DEFAULT_NAME", "FORMATS", "LossyExport", "VENDOR_FORMATS", "VENDOR_UNITS", "VendorMapError", "format_for_path",
-           "render_table", "vendor_map_error", "write_table"]
+def write_series(series: c_series.HarmonicSeries, path: str | Path, name: str = DEFAULT_NAME,
+                 source: bool = False) -> list[Path]:
+    """The c-series header at ``path`` and, with ``source``, the ``.c`` of one definition beside it."""
+    path = Path(path)
+    written = [atomic_write(path, c_series.render(series, name))]
+    if source:
+        written.append(atomic_write(path.with_suffix(".c"), c_series.render_source(name, path.name)))
+    return written
+
+
+__all__ = ["DEFAULT_NAME", "FORMATS", "LossyExport", "SERIES_FORMATS", "VENDOR_FORMATS", "VENDOR_UNITS",
+           "VendorMapError", "format_for_path", "render_table", "vendor_map_error", "write_series", "write_table"]

@@ -11,6 +11,7 @@ import html
 from pathlib import Path
 
 from ..analysis.diagnostics import diagnose
+from ..analysis.fit import FitResult
 from ..analysis.sweep import MotorConstants
 from ..errors import InputError
 from ..export.trace import describe, model_trace
@@ -24,9 +25,12 @@ FORMATS = ("html", "md")
 
 
 def build_figures(model: CoggingModel, recordings: list[Waveform], verify: dict | None,
-                  motor: MotorConstants | None = None, table: LookupTable | None = None) -> list[fg.Figure]:
-    """Every figure the inputs allow, in report order."""
-    diag = diagnose(model, recordings, motor) if recordings else None
+                  motor: MotorConstants | None = None, fit: FitResult | None = None,
+                  table: LookupTable | None = None) -> list[fg.Figure]:
+    """Every figure the inputs allow, in report order. ``fit``: the fit that made ``model``
+    from ``recordings`` (``calibrate`` has it), so their data are not prepared again; ``table``:
+    the exported table, for the table-error figure."""
+    diag = diagnose(model, recordings, motor, fit=fit) if recordings else None
     candidates = [fg.waveform_figure(model, diag), fg.friction_figure(model, diag), fg.spectrum_figure(model, diag),
                   fg.residual_figure(model, diag), fg.table_error_figure(model, table),
                   fg.verify_figure(verify, model.kt_nm_per_a)]
@@ -34,14 +38,14 @@ def build_figures(model: CoggingModel, recordings: list[Waveform], verify: dict 
 
 
 def render_report(model: CoggingModel, recordings: list[Waveform], verify: dict | None, out_path: str | Path,
-                  fmt: str = "html", motor: MotorConstants | None = None,
+                  fmt: str = "html", motor: MotorConstants | None = None, fit: FitResult | None = None,
                   table: LookupTable | None = None) -> list[Path]:
-    """Write the report and its PNGs; returns the paths written (report first). ``table``: the
-    exported table, for the table-error figure."""
+    """Write the report and its PNGs; returns the paths written (report first). ``fit``,
+    ``table``: as for :func:`build_figures`."""
     if fmt not in FORMATS:
         raise InputError(f"report format must be one of {', '.join(FORMATS)} (got {fmt!r})")
     out_path = Path(out_path)
-    figures = build_figures(model, recordings, verify, motor, table)
+    figures = build_figures(model, recordings, verify, motor, fit, table)
     written = [out_path]
     png_names = {}
     for figure in figures:
@@ -89,7 +93,7 @@ def _summary_rows(model: CoggingModel, verify: dict | None) -> list[tuple[str, s
         rows.append(("Torque ripple ratio", f"{100 * ratio['before']:.3g}% before, {100 * ratio['after_predicted']:.3g}% "
                                             f"predicted after (p2p / {ratio['reference']})"))
     if verify is not None:
-        hold = verify.get("hold") or {}
+        hold = verify.get("ripple") or {}
         rows.append(("Verification", f"{'PASS' if verify.get('pass') else 'FAIL'}: RMS {hold.get('rms_off', float('nan')):.4g} -> "
                                      f"{hold.get('rms_on', float('nan')):.4g} {verify.get('effort_unit', '')} "
                                      f"({hold.get('reduction_rms_percent', float('nan')):.1f}% reduction)"))
