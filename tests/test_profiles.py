@@ -151,10 +151,11 @@ def test_collection_never_reads_the_simulator_section(name):
 
 
 def test_sweep_speed_follows_the_velocity_bandwidth_and_the_cogging_order():
-    p = load_profile("gbm2804")  # vel_gain 0.02 A s/rad * Kt 0.095 / J 6e-6 = 316.7 rad/s; order 84
-    assert SweepSettings.for_profile(p).speed_rad_s == pytest.approx(0.37)  # 0.1 * 316.7 / 84, 2 figures
+    p = load_profile("gbm2804")  # vel_gain 0.02 A s/rad * Kt 0.095 / J 6e-6 = 316.7 rad/s; LCM 84
+    # orders 84, 168, 252 at 1, 1/4, 1/9 of the amplitude: effective order 84 * (3 / 1.0748)**0.25 = 108.6
+    assert SweepSettings.for_profile(p).speed_rad_s == pytest.approx(0.29)  # 0.1 * 316.7 / 108.6, 2 figures
     stiffer = dataclasses.replace(p, controller=dataclasses.replace(p.controller, vel_gain_a_s_per_rad=0.04))
-    assert SweepSettings.for_profile(stiffer).speed_rad_s == pytest.approx(0.75)
+    assert SweepSettings.for_profile(stiffer).speed_rad_s == pytest.approx(0.58)
 
 
 BOUNDS = [

@@ -13,6 +13,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
+import numpy as np
+
 from ..device.base import Device, DeviceUnsupported, Gains
 from ..errors import InputError
 from ..profiles import Profile
@@ -29,6 +31,10 @@ SWEEP_INERTIAL_ERROR = 0.01
 # range any default stays in: above the Stribeck region of small motors' bearings (steady
 # sliding friction, which cancels between directions), below where inertia dominates.
 FALLBACK_SWEEP_SPEED_RAD_S = 0.5
+# Assumed spectrum of an ideal motor's cogging for the sweep speed: the m-th multiple of
+# LCM(slots, poles) has m**-2 of the fundamental's amplitude (the shipped profiles' listed
+# multiples fall at least that fast).
+COGGING_MULTIPLE_FALLOFF = 2.0
 SWEEP_SPEED_RANGE_RAD_S = (0.2, 2.0)
 # Calibration sweeps correct the inertial share (J * measured angle'') in the fit, so they may
 # run where the *uncorrected* share is this large on a 16384-count encoder; the correction's
@@ -263,14 +269,19 @@ def _inertial_speed(profile: Profile, gains: Gains | None, share: float) -> floa
     Order-k cogging at speed v is a disturbance at k*v rad/s; the controller delivers a
     fraction 1/(1 + j k v / wc) of it and the rotor's inertia the rest (speed ripple). After
     averaging forward and backward the phase error cancels to first order and the amplitude
-    loss is about (k v / wc)^2; for the ideal motor's cogging order k = LCM(slots, poles) (from the
-    real-motor part of the profile: the simulator's [sim] amplitudes are never read) this solves it
-    for ``share``. None when the bandwidth is unknown (no gains, Kt or inertia).
+    loss is about (k v / wc)^2, so over harmonics a_k the RMS share is
+    sqrt(sum a_k^2 (k v/wc)^4 / sum a_k^2); this solves it for ``share``. The harmonics are
+    the ideal motor's, from the real-motor part of the profile only (the simulator's [sim]
+    amplitudes are never read): the first three multiples m of LCM(slots, poles), amplitude
+    falling as m**-COGGING_MULTIPLE_FALLOFF. None when the bandwidth is unknown.
     """
     wc = velocity_bandwidth_rad_s(profile, gains)
     if wc is None:
         return None
-    return wc * math.sqrt(share) / profile.motor.cogging_fundamental
+    m = np.arange(1, 4, dtype=float)
+    weight = m ** (-2 * COGGING_MULTIPLE_FALLOFF)  # a_m^2
+    order = profile.motor.cogging_fundamental * (np.sum(weight * m**4) / np.sum(weight)) ** 0.25
+    return float(wc * math.sqrt(share) / order)
 
 
 def _clamped(speed: float | None) -> float:
