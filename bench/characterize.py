@@ -86,7 +86,7 @@ def main() -> None:
           "| eccentricity [mrad] measured | truth |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for name, doc, pr, t in (("gbm2804", base, profile, 100e-9), ("gbm2804 dead time x2", double, profile, 200e-9),
-                             ("drone1306", drone, drone_profile, drone_profile.driver.deadtime_s)):
+                             ("drone1306", drone, drone_profile, drone_profile.sim.driver.deadtime_s)):
         p, e = doc["model"]["params"], doc["model"]["uncertainties"]
         truth = draw_unit(pr, 0)
         keep = truth.cogging_orders > 1
@@ -108,7 +108,7 @@ def main() -> None:
     print(f"| viscous [µNm s/rad] | {fr['viscous_nm_s_per_rad']['value'] * 1e6:.3g} ± "
           f"{fr['viscous_nm_s_per_rad']['stderr'] * 1e6:.2g} | {truth.viscous_nm_s_per_rad * 1e6:.3g} |")
     print(f"| Stribeck | {'resolved' if fr['stribeck_excess_nm'] else fr['note']} | "
-          f"{(truth.stiction_nm - truth.coulomb_nm) * 1e3:.3g} mNm at {profile.friction.stribeck_velocity_rad_s:g} rad/s |")
+          f"{(truth.stiction_nm - truth.coulomb_nm) * 1e3:.3g} mNm at {profile.sim.friction.stribeck_velocity_rad_s:g} rad/s |")
     print(f"| device time [s] | {fr['device_time_s']:.1f} | |")
     per_f = np.mean([row["device_time_s"] for row in base["pwm_sweep"]])
     print(f"\ndevice time per frequency (gbm2804, defaults): {per_f:.1f} s; "

@@ -19,9 +19,12 @@ from .collect import HoldSettings, SweepSettings, collect
 from .collect.settings import CALIBRATION_RUNUP_S, calibration_sweep_speed, known_gains, velocity_bandwidth_rad_s
 from .device import Device
 from .device.base import Gains
-from .export import write_table
+from .errors import InputError
+from .export import VENDOR_FORMATS, vendor_map_error, write_table
+from .export.trace import model_trace
 from .fileio import atomic_write
 from .model import CoggingModel
+from .profile_checks import profile_vs_device, settle, spectrum_vs_profile
 from .profiles import Profile
 from .progress import Progress
 from .report import render_report
@@ -31,6 +34,26 @@ from .verify import VerifyResult, VerifySettings, verify_table
 FORMATS = {"c": "table.h", "json": "table.json", "csv": "table.csv", "bin": "table.bin",
            "moteus": "table.moteus.txt", "odrive": "table.odrive.json"}
 DEFAULT_FORMATS = ("c", "json", "csv", "bin")
+# Every file a calibration writes into its directory: what --force clears before a new run.
+OUTPUT_PATTERNS = ("recording.mcap", "model.json", "table.*", "verify.json",
+                   "verify-*.mcap", "report.html", "report-*.png", "summary.json")
+
+
+def prepare_output_dir(outdir: str | Path, force: bool) -> list[Path]:
+    """Refuse a non-empty output directory (exit 2) unless ``force``; with ``force`` remove the
+    files an earlier calibration wrote there (nothing else), so no stale verify.json or report
+    sits beside the new table. Returns the files removed."""
+    outdir = Path(outdir)
+    if outdir.exists() and not outdir.is_dir():
+        raise InputError(f"-o {outdir}: exists and is not a directory")
+    present = sorted(outdir.iterdir()) if outdir.is_dir() else []
+    if present and not force:
+        raise InputError(f"-o {outdir}: not empty ({len(present)} entries; --force replaces an earlier "
+                         "calibration's files)")
+    stale = sorted({p for pattern in OUTPUT_PATTERNS for p in outdir.glob(pattern) if p.is_file()}) if present else []
+    for path in stale:
+        path.unlink()
+    return stale
 
 
 @dataclass(frozen=True)
@@ -43,10 +66,12 @@ class CalibrateSettings:
     size: int | str = "auto"
     dtype: str = "auto"  # "auto": the narrowest dtype within the table error target
     name: str = "mavcal_cogging"
+    c_source: bool = False  # table.h declares the table extern; table.c defines it once
     verify: bool = True
     verify_settings: VerifySettings = field(default_factory=VerifySettings)
     report: bool = True
     collect_overrides: dict[str, Any] = field(default_factory=dict)
+    strict: bool = False  # profile/spectrum mismatches are errors (exit 2), not warnings
 
 
 @dataclass
@@ -59,6 +84,9 @@ class CalibrationSummary:
     verify: VerifyResult | None
     wall_s: float
     sweep_speed_rad_s: float | None = None  # the collection's sweep speed (None for holds)
+    trace: dict[str, Any] = field(default_factory=dict)  # serial, UTC time, temperature, version, model sha256
+    warnings: list[str] = field(default_factory=list)  # model warnings and profile/device mismatches
+    lossy: list[str] = field(default_factory=list)  # vendor maps over the error budget
 
     @property
     def device_time(self) -> dict[str, float]:
@@ -70,6 +98,7 @@ class CalibrationSummary:
     def as_dict(self) -> dict[str, Any]:
         q = self.model.quality
         return {
+            "trace": self.trace,
             "files": self.files,
             "device_time": self.device_time,
             "collect": self.collect | {"sweep_speed_rad_s": self.sweep_speed_rad_s},
@@ -85,6 +114,7 @@ class CalibrationSummary:
                 "reference": self.verify.ripple["reference"],
                 "device_time_s": self.verify.device_time_s,
             },
+            "warnings": self.warnings,
             "wall_s": self.wall_s,
         }
 
@@ -120,6 +150,7 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     files: dict[str, str] = {}
+    warnings = settle(profile_vs_device(profile, device.info()), settings.strict)
 
     recording_path = outdir / "recording.mcap"
     gains = known_gains(device)
@@ -134,16 +165,27 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     model = fit.model
     model.save(outdir / "model.json")
     files["model"] = "model.json"
+    warnings = model.warnings + warnings + settle(spectrum_vs_profile(
+        [h.order for h in model.harmonics], [h.amplitude for h in model.harmonics], profile), settings.strict)
 
     if settings.dtype == "auto":
         table = build_smallest_table(model, size=settings.size)
     else:
         table = build_table(model, size=settings.size, dtype=settings.dtype)
-    for fmt in settings.formats:
-        write_table(table, outdir / FORMATS[fmt], fmt, name=settings.name)
-        files[f"table_{fmt}"] = FORMATS[fmt]
+    lossy = []
     table_info = {"size": table.size, "dtype": table.dtype, "bytes": int(table.stored.nbytes),
                   "crc32": f"0x{table.crc32:08x}", "budget": table.budget.summary_lines(table.units)}
+    for fmt in settings.formats:
+        source = settings.c_source and fmt == "c"
+        write_table(table, outdir / FORMATS[fmt], fmt, name=settings.name, source=source)
+        files[f"table_{fmt}"] = FORMATS[fmt]
+        if source:
+            files["table_c_source"] = Path(FORMATS[fmt]).with_suffix(".c").name
+        if fmt in VENDOR_FORMATS:
+            error = vendor_map_error(model, table, fmt)
+            table_info[f"{fmt}_map"] = error.as_dict()
+            if not error.within_budget:
+                lossy.append(error.describe())
 
     verified = None
     if settings.verify:
@@ -156,11 +198,13 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     if settings.report:
         motor = MotorConstants.from_profile(profile)
         verify_doc = None if verified is None else verified.as_document()
-        written = render_report(model, [waveform], verify_doc, outdir / "report.html", "html", motor, fit=fit)
+        written = render_report(model, [waveform], verify_doc, outdir / "report.html", "html", motor, fit=fit,
+                                table=table)
         files["report"] = written[0].name
 
     summary = CalibrationSummary(outdir, files, collected.as_dict(), model, table_info, verified,
-                                 time.monotonic() - started, getattr(chosen, "speed_rad_s", None))
+                                 time.monotonic() - started, getattr(chosen, "speed_rad_s", None),
+                                 model_trace(model), warnings, lossy)
     atomic_write(outdir / "summary.json", json.dumps(summary.as_dict(), indent=2, default=float) + "\n")
     files["summary"] = "summary.json"
     return summary

@@ -86,6 +86,9 @@ def default_fast_speed(profile: Profile) -> float:
     headroom stays), and 6x the electrical frequency stays within the current loop's bandwidth
     (where the dead-time residual grows with speed); two significant figures."""
     m, d = profile.motor, profile.driver
+    if m.kt_nm_per_a is None:
+        raise InputError(f"profile {profile.name}: characterize needs the torque constant (motor.kt) to report Nm "
+                         "and to pick the fast speed")
     emf_limited = 0.5 * d.bus_voltage_v / math.sqrt(3.0) * 1.5 / m.kt_nm_per_a
     loop_limited = 2 * math.pi * profile.controller.current_bandwidth_hz / (6 * m.pole_pairs)
     speed = min(emf_limited, loop_limited)
@@ -244,9 +247,10 @@ def analyze(m: Measurements, profile: Profile, settings: CharacterizeSettings) -
     offline on saved measurements; ``settings`` gives the load and the recommendation's range
     and weight)."""
     fundamental = math.lcm(profile.motor.slots, profile.motor.poles)
-    max_order = max(3 * fundamental, *(h.order for h in profile.cogging))
+    max_order = 3 * fundamental
     predicted = list(predicted_orders(profile.motor.slots, profile.motor.poles, max_order))
-    load_order = settings.load_nm is not None or profile.load.gravity_moment_kg_m > 0
+    # a known load's order 1 is not ripple: given (--load-torque), or a simulated arm the profile's [sim] carries
+    load_order = settings.load_nm is not None or (profile.sim is not None and profile.sim.load.gravity_moment_kg_m > 0)
 
     def mechanical(runs):
         return ripple.mechanical_ripple(*_joined(runs, "effort_a"), predicted, fundamental, max_order, load_order)

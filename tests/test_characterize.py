@@ -41,7 +41,7 @@ def _profile_with_deadtime(tmp_path, factor):
     text = shipped_profiles()["gbm2804"].read_text()
     path = tmp_path / f"gbm2804-dt{factor:g}.toml"
     path.write_text(re.sub(r'deadtime = "100 ns"', f'deadtime = "{100 * factor:g} ns"', text))
-    assert load_profile(path).driver.deadtime_s == pytest.approx(100e-9 * factor)
+    assert load_profile(path).sim.driver.deadtime_s == pytest.approx(100e-9 * factor)
     return path
 
 
@@ -101,7 +101,7 @@ def test_components_match_the_simulators_truth(doubled):
     leak = min(1.0, 6 * pr.motor.pole_pairs * fast / (2 * math.pi * pr.controller.current_bandwidth_hz))
     f = np.array(FREQS)
     v, r, inductance = pr.driver.bus_voltage_v, pr.motor.phase_resistance_ohm, pr.motor.phase_inductance_h
-    dead_time_truth = v * pr.driver.deadtime_s * f / r * leak / math.sqrt(2) * kt  # 6x harmonic, RMS, Nm
+    dead_time_truth = v * pr.sim.driver.deadtime_s * f / r * leak / math.sqrt(2) * kt  # 6x harmonic, RMS, Nm
     assert np.allclose(_components(result, "dead_time"), dead_time_truth, rtol=0.1)
     ripple_truth = v / (8 * math.sqrt(3) * inductance * f) * kt  # uniform within +-V/(8 L f)
     # near and below the sensor's noise the floor's own error dominates: within 3 sigma or 5 %
@@ -109,7 +109,7 @@ def test_components_match_the_simulators_truth(doubled):
     assert np.all(np.abs(_components(result, "current_ripple") - ripple_truth) < 3 * error + 0.05 * ripple_truth)
     params = doc["model"]["params"]
     assert params["inductance_effective_h"] == pytest.approx(inductance, rel=0.05)
-    assert params["deadtime_effective_s"] == pytest.approx(pr.driver.deadtime_s, rel=0.1)
+    assert params["deadtime_effective_s"] == pytest.approx(pr.sim.driver.deadtime_s, rel=0.1)
     assert doc["encoder_eccentricity_rad"]["value"] == pytest.approx(truth.eccentricity_rad, rel=0.03)
     # every component comes with a finite, positive uncertainty
     for row in doc["pwm_sweep"]:
@@ -118,7 +118,7 @@ def test_components_match_the_simulators_truth(doubled):
 
 def test_the_pwm_frequency_is_restored_after_a_run(doubled):
     (result, motor), _ = doubled
-    assert motor.pwm_frequency_hz == load_profile("gbm2804").driver.pwm_frequency_hz
+    assert motor.pwm_frequency_hz == load_profile("gbm2804").sim.driver.pwm_frequency_hz
     assert not motor.armed
     assert result.document["provenance"]["original_pwm_hz"] == motor.pwm_frequency_hz
 

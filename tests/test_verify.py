@@ -96,7 +96,7 @@ def test_previous_compensation_is_restored_on_interruption(tmp_path, monkeypatch
 def test_cli_pass_writes_the_result(tmp_path, run_cli):
     table = truth_model_file(tmp_path, URL)
     out = tmp_path / "verify.json"
-    result = run_cli("verify", "--device", URL, table, "-o", out, "--thorough", "--points", "31", "--quiet")
+    result = run_cli("verify", "--device", URL, table, "-o", out, "--thorough", "--points", "31")
     assert result.exit_code == 0, result.output
     assert "PASS" in result.output
     doc = json.loads(out.read_text())
@@ -109,7 +109,7 @@ def test_cli_pass_writes_the_result(tmp_path, run_cli):
 
 def test_cli_fail_exits_5(tmp_path, run_cli):
     table = truth_model_file(tmp_path, URL, scale=0.3)
-    result = run_cli("verify", "--device", URL, table, "--quiet",
+    result = run_cli("verify", "--device", URL, table,
                      "--require-reduction", "90")
     assert result.exit_code == 5, result.output
     assert "FAIL" in result.output and "below the required 90 %" in result.output
@@ -138,6 +138,17 @@ def test_bad_table_file_exits_2(tmp_path, run_cli):
     result = run_cli("verify", "--device", URL, bad)
     assert result.exit_code == 2 and result.output.count("\n") == 1
     assert run_cli("verify", "--device", "serial:///dev/nonexistent", bad).exit_code == 2
+
+
+def test_a_profile_for_another_motor_is_refused_with_strict_before_the_upload(tmp_path, run_cli, monkeypatch):
+    from mavcal.device.sim import SimDevice
+
+    uploads = []
+    monkeypatch.setattr(SimDevice, "upload_table", lambda self, table: uploads.append(table))
+    table = truth_model_file(tmp_path, URL)
+    result = run_cli("verify", "--device", URL, "--profile", "drone1306", table, "--strict", "--points", "8")
+    assert result.exit_code == 2 and "says 4096 encoder counts per revolution" in result.output
+    assert uploads == []
 
 
 # --- the short (default) measurement: one revolution forward, off and on -------------------

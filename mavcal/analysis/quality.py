@@ -46,7 +46,7 @@ def rated_effort(profile: Profile | None, effort_unit: str) -> Reference:
         return Reference(None, "no profile: rated effort unknown")
     if effort_unit == "A":
         return Reference(profile.limits.current_a, "profile current limit")
-    if effort_unit == "Nm":
+    if effort_unit == "Nm" and profile.motor.kt_nm_per_a:  # Kt is optional in a real motor's profile
         return Reference(profile.limits.current_a * profile.motor.kt_nm_per_a, "profile current limit x Kt")
     return Reference(None, f"rated effort in {effort_unit} unknown")
 

@@ -14,7 +14,13 @@ from ..errors import InputError
 from ..profiles import load_profile
 from ..progress import make_progress
 from ..report.characterize import render_characterize, summary_rows, sweep_table
-from .options import profile_for_device
+from .options import (
+    device_option,
+    json_option,
+    profile_for_device,
+    profile_option,
+    quiet_option,
+)
 
 
 def _numbers(text: str | None, flag: str, allow_none: bool = False) -> tuple[float, ...] | None:
@@ -35,24 +41,28 @@ def _numbers(text: str | None, flag: str, allow_none: bool = False) -> tuple[flo
 
 
 @click.command(name="characterize")
-@click.option("--device", "device_url", help="Device URL, e.g. sim://gbm2804.")
+@device_option(required=False)
 @click.option("--input", "runs_path", type=click.Path(dir_okay=False),
               help="Analyze a saved characterize-runs.npz again instead of measuring (no device).")
-@click.option("--profile", help="Motor profile (name or file); sim:// devices and --input default to their own.")
+@profile_option()
 @click.option("--pwm-frequencies", help="PWM frequencies to measure at [Hz], e.g. 24k,48k,96k.")
 @click.option("-o", "--output", "outdir", required=True, type=click.Path(file_okay=False),
               help="Directory for characterize.json, characterize.html and characterize-runs.npz.")
-@click.option("--slow-speed", type=float, help="Speed of the cogging/friction runs [rad/s] (default: the profile's sweep speed).")
-@click.option("--fast-speed", type=float, help="Speed of the dead-time/current-ripple runs [rad/s] (default from the profile).")
+@click.option("--slow-speed", type=click.FloatRange(min=0, min_open=True),
+              help="Speed of the cogging/friction runs [rad/s] (default: the profile's sweep speed).")
+@click.option("--fast-speed", type=click.FloatRange(min=0, min_open=True),
+              help="Speed of the dead-time/current-ripple runs [rad/s] (default: from bus voltage, Kt and current loop).")
 @click.option("--slow-revolutions", type=int, default=1, show_default=True, help="Slow-run revolutions each way.")
-@click.option("--fast-time", type=float, default=4.0, show_default=True, help="Fast run length each way [s of device time].")
+@click.option("--fast-time", type=click.FloatRange(min=0, min_open=True), default=4.0, show_default=True,
+              help="Fast run length each way [s of device time].")
 @click.option("--friction-speeds", help="Speeds for friction against speed [rad/s], or 'none' (default: 6 from slow to fast).")
-@click.option("--load-torque", type=float, help="Known gravity load amplitude m*g*l [Nm]: estimate Kt from it.")
+@click.option("--load-torque", type=float,
+              help="Known gravity load amplitude m*g*l [Nm]: estimate Kt from it (default: none, Kt from the profile).")
 @click.option("--pwm-range", help="LOW,HIGH [Hz] the driver allows, for the recommendation (default: the swept range).")
 @click.option("--switching-weight", type=float, default=0.0, show_default=True,
-              help="Cost of switching losses: the recommendation minimizes ripple x (1 + W f / 100 kHz).")
-@click.option("--quiet", is_flag=True, help="No progress display.")
-@click.option("--json", "as_json", is_flag=True, help="Print characterize.json on stdout.")
+              help="Cost of switching losses: the recommendation minimizes ripple x (1 + W f / 100 kHz) [fraction].")
+@quiet_option
+@json_option
 def command(device_url, runs_path, profile, pwm_frequencies, outdir, slow_speed, fast_speed, slow_revolutions, fast_time, friction_speeds,
             load_torque, pwm_range, switching_weight, quiet, as_json) -> None:
     """Measure torque ripple at each PWM frequency, decompose it into cogging, friction, dead
@@ -61,6 +71,10 @@ def command(device_url, runs_path, profile, pwm_frequencies, outdir, slow_speed,
     The device's PWM frequency is restored at the end, however the run ends. Devices that
     cannot change their PWM frequency (ODrive over CAN Simple) exit 6 before anything moves.
     Every run is kept in OUTPUT/characterize-runs.npz; --input analyzes such a file again.
+
+    Example:
+      mavcal characterize --device sim://gbm2804 --pwm-frequencies 32k,64k,96k,128k -o characterize
+      mavcal characterize --input characterize/characterize-runs.npz -o again
     """
     if (device_url is None) == (runs_path is None):
         raise InputError("give --device to measure or --input to analyze saved runs (one of them)")

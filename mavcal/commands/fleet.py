@@ -38,7 +38,7 @@ def _when(value: str | None, option: str) -> datetime | None:
 def _filters(command):
     for option in reversed([
         click.option("--serial", help="Only this unit."),
-        click.option("--profile", help="Only this motor profile."),
+        click.option("--profile", metavar="NAME", help="Only this motor profile."),
         click.option("--kind", type=click.Choice(["calibrate", "verify"]), help="Only this kind of run."),
         click.option("--tag", "tags", multiple=True, metavar="KEY=VALUE", help="Only runs with this tag (repeat: all)."),
         click.option("--since", help="Only runs started at or after this time (ISO; UTC unless it says)."),
@@ -84,7 +84,12 @@ def command() -> None:
 @_filters
 @click.option("--json", "as_json", is_flag=True, help="Print the runs as JSON.")
 def list_runs(db, serial, profile, kind, tags, since, until, as_json) -> None:
-    """List recorded runs, oldest first."""
+    """List recorded runs, oldest first.
+
+    \b
+    Example:
+      mavcal fleet list --db results.sqlite --kind calibrate --since 2026-12-01
+    """
     runs = _runs(db, serial, profile, kind, tags, since, until)
     if as_json:
         click.echo(json.dumps([r.as_dict() for r in runs], indent=2))
@@ -99,7 +104,12 @@ def list_runs(db, serial, profile, kind, tags, since, until, as_json) -> None:
 @_db
 @click.option("--json", "as_json", is_flag=True, help="Print the unit's runs as JSON.")
 def show(serial, db, as_json) -> None:
-    """The history of one unit: every run recorded for SERIAL."""
+    """The history of one unit: every run recorded for SERIAL.
+
+    \b
+    Example:
+      mavcal fleet show SIM-GBM2804-00001 --db results.sqlite
+    """
     runs = _runs(db, serial=serial)
     if not runs:
         raise InputError(f"no runs recorded for serial {serial!r}")
@@ -124,7 +134,12 @@ def show(serial, db, as_json) -> None:
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), help="Write fleet.json here ('-': stdout).")
 @click.option("--x", "x_tag", metavar="TAG", help="Plot TRR against this numeric tag (Fig 5.8), e.g. price.")
 def report(db, serial, profile, kind, tags, since, until, output, json_path, x_tag) -> None:
-    """Compare units: Table 5.1, TRR after vs before (Fig 5.13), TRR vs a tag (Fig 5.8), yield."""
+    """Compare units: Table 5.1, TRR after vs before (Fig 5.13), TRR vs a tag (Fig 5.8), yield.
+
+    \b
+    Example:
+      mavcal fleet report --db results.sqlite -o fleet.html --x price
+    """
     from ..fileio import atomic_write
     from ..report.fleet import fleet_document, render_fleet_report, table_rows
 
@@ -157,8 +172,14 @@ def report(db, serial, profile, kind, tags, since, until, output, json_path, x_t
 @click.option("-o", "--output", type=click.Path(dir_okay=False), required=True, help="Output file.")
 @click.option("--format", "fmt", type=click.Choice(["csv", "parquet"]),
               help="File format (default: from the file name, else csv).")
-def export(db, serial, profile, kind, tags, since, until, output, fmt) -> None:
-    """Every matching run as one table row (tags as tag_<key> columns), for pandas and friends."""
+@click.option("--json", "as_json", is_flag=True, help="Print what was written as JSON.")
+def export(db, serial, profile, kind, tags, since, until, output, fmt, as_json) -> None:
+    """Every matching run as one table row (tags as tag_<key> columns), for pandas and friends.
+
+    \b
+    Example:
+      mavcal fleet export --db results.sqlite -o runs.csv
+    """
     import pandas as pd
 
     from ..fileio import atomic_write
@@ -180,4 +201,7 @@ def export(db, serial, profile, kind, tags, since, until, output, fmt) -> None:
         buffer = io.BytesIO()
         frame.to_parquet(buffer, index=False)
         atomic_write(output, buffer.getvalue())
-    click.echo(f"{len(frame)} runs -> {output} ({fmt})")
+    if as_json:
+        click.echo(json.dumps({"runs": len(frame), "output": str(output), "format": fmt}))
+    else:
+        click.echo(f"{len(frame)} runs -> {output} ({fmt})")

@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from ..device import open_device
+from ..profile_checks import profile_vs_device, settle
 from ..progress import make_progress
 from ..table import load_table
 from ..verify import (
@@ -19,7 +20,17 @@ from ..verify import (
     VerifySettings,
     verify_table,
 )
-from .options import db_option, profile_for_device, store_url, tag_option
+from .options import (
+    db_option,
+    device_option,
+    json_option,
+    profile_for_device,
+    profile_option,
+    quiet_option,
+    store_url,
+    strict_option,
+    tag_option,
+)
 
 
 def print_verify(result: VerifyResult, echo=click.echo) -> None:
@@ -44,33 +55,41 @@ def print_verify(result: VerifyResult, echo=click.echo) -> None:
 
 @click.command(name="verify")
 @click.argument("table_path", metavar="TABLE.json", type=click.Path(dir_okay=False))
-@click.option("--device", "device_url", required=True, help="Device URL, e.g. sim://gbm2804?unit=3.")
-@click.option("--profile", help="Motor profile (name or file); sim:// devices default to their own.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the result as JSON here.")
+@device_option()
+@profile_option()
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the result as JSON here [default: "
+              "not written].")
 @click.option("--thorough", is_flag=True,
               help="The long measurement: holds both ways and slow sweeps, compensation off and on "
                    "(default: one revolution at constant velocity, off and on).")
 @click.option("--points", type=click.IntRange(min=8), default=DEFAULT_POINTS, show_default=True,
               help="--thorough: hold points per direction (a prime spreads them over every harmonic's phase).")
 @click.option("--require-reduction", type=click.FloatRange(0, 100), default=80.0, show_default=True,
-              help="Pass when the RMS holding-effort ripple falls by at least this many percent.")
+              help="Pass when the RMS holding-effort ripple falls by at least this much [%].")
 @click.option("--sweep/--no-sweep", default=True, show_default=True,
               help="--thorough: also run the slow constant-velocity check.")
 @click.option("--sweep-speed", type=click.FloatRange(min=0, min_open=True),
-              help="Speed of the constant-velocity run [rad/s] (default: calibrate's, or the slow one with --thorough).")
+              help="Speed of the constant-velocity run [rad/s; default: calibrate's, or the slow one with "
+                   "--thorough].")
 @click.option("--keep/--restore", default=True, show_default=True,
               help="On a pass, leave the table enabled (--keep) or put the previous compensation back.")
-@click.option("--record-dir", type=click.Path(file_okay=False), help="Keep the verification recordings here.")
+@click.option("--record-dir", type=click.Path(file_okay=False), help="Keep the verification recordings here "
+              "[default: a temporary directory, removed].")
 @db_option
 @tag_option
-@click.option("--quiet", is_flag=True, help="No progress display.")
-@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON on stdout.")
+@strict_option
+@quiet_option
+@json_option
 def command(table_path, device_url, profile, output, thorough, points, require_reduction, sweep, sweep_speed, keep,
-            record_dir, db, tags, quiet, as_json) -> None:
+            record_dir, db, tags, strict, quiet, as_json) -> None:
     """Upload TABLE.json to the device, measure ripple with compensation off and on, report.
 
     Exit 5 when the reduction misses --require-reduction; the device's previous compensation
     is restored on failure or interruption.
+
+    \b
+    Example:
+      mavcal verify --device sim://gbm2804 calibration/table.json -o verify.json
     """
     from ..analysis.quality import rated_effort
     from ..store import RunContext, RunLog, open_store, parse_tags, verify_record
@@ -86,6 +105,8 @@ def command(table_path, device_url, profile, output, thorough, points, require_r
         workdir = Path(record_dir) if record_dir else Path(scratch)
         workdir.mkdir(parents=True, exist_ok=True)
         with open_device(device_url) as device:
+            for warning in settle(profile_vs_device(motor, device.info()), strict):
+                click.echo(f"warning: {warning}", err=True)
             context = RunContext("verify", device.info(), motor.name, tags)
             upload = table.to_compensation_table(context.info.effort_unit)
             try:
@@ -100,7 +121,7 @@ def command(table_path, device_url, profile, output, thorough, points, require_r
     if as_json:
         click.echo(json.dumps({k: v for k, v in result.as_dict().items() if k not in ("ripple", "sweep")}
                               | {"reduction_rms_percent": result.reduction_rms_percent}, default=float))
-    else:
+    elif not quiet:
         print_verify(result)
     if not result.passed:
         raise VerificationFailed(f"{result.reduction_rms_percent:.1f} % reduction is below the required "
