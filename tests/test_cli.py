@@ -139,7 +139,7 @@ def test_broken_pipe_exits_quietly():
 
 
 @pytest.mark.parametrize("args, hint", [
-    (["calbrate"], "Did you mean 'calibrate'?"),
+    (["calbrate"], "Did you mean one of: 'calibrate'"),  # characterize is close too
     (["profiles", "lst"], "Did you mean 'list'?"),
     (["profiles", "show", "gbm280"], "did you mean 'gbm2804'?"),
     (["collect", "--devce", "sim://gbm2804"], "Did you mean '--device'?"),
