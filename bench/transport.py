@@ -5,7 +5,7 @@ collection costs over each transport against in-process (``sim://``); then colle
 The first tables run the lockstep simulator firmware on a thread of this process (so the
 host and the device share the GIL and the 2 cores: the numbers are a floor for a real
 link, where the device is another computer). The real-time tables run ``mavcal sim serve
---speed 1`` in its own process (a device with its own clock), each collection beside the
+--pace 1`` in its own process (a device with its own clock), each collection beside the
 same one against the lock-stepped server on the same transport. Prints Markdown tables.
 
     python bench/transport.py [--quick] [--realtime-only | --lockstep-only]
@@ -149,7 +149,7 @@ def _cli(*args) -> tuple[float, object]:
 
 def served_collection(transport: tuple[str, ...], realtime: bool, options: tuple[str, ...], out: Path) -> dict:
     """Collect and fit against a served simulator: wall and device time, the model, the outcome."""
-    server = Served(*transport, *(("--speed", "1") if realtime else ()))
+    server = Served(*transport, *(("--pace", "1") if realtime else ()))
     try:
         wall, result = _cli("collect", "--device", server.url, "--profile", "gbm2804", "-o", out / "rec.mcap",
                             "--quiet", "--json", "--force", *options)
@@ -175,7 +175,7 @@ REALTIME_METHODS = {"sweep (defaults: 1 revolution each way at 0.31 rad/s)": ("-
 
 
 def realtime_tables() -> None:
-    print("\nReal time (`mavcal sim serve --speed 1`, line modelled: 921600 baud 8N1, or CAN 1 Mbit/s with "
+    print("\nReal time (`mavcal sim serve --pace 1`, line modelled: 921600 baud 8N1, or CAN 1 Mbit/s with "
           "worst-case stuffing; 0.1 s TX queue) against lock-stepped, same transport, gbm2804 seed 1. "
           "A lost sample ends a collection with exit 3, so a completed run lost none.\n")
     print("| transport | method | outcome | lost samples | model vs lock-stepped [%] | friction vs lock-stepped [%] "
@@ -196,7 +196,7 @@ def realtime_tables() -> None:
                 f_rt, f_ls = rt["model"]["friction"]["scalar"], ls["model"]["friction"]["scalar"]
                 print(f"| {tname} | {mname} | complete | 0 | {100 * _model_difference(rt['model'], ls['model']):.2f} | "
                       f"{100 * (f_rt - f_ls) / f_ls:+.1f} | {rt['wall_s'] / rt['device_s']:.3f} |")
-        server = Served("--serial", "--speed", "1")
+        server = Served("--serial", "--pace", "1")
         try:
             wall, result = _cli("calibrate", "--device", server.url, "--profile", "gbm2804", "-o", Path(tmp) / "cal",
                                 "--verify-points", "31", "--quiet")

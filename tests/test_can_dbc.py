@@ -50,7 +50,7 @@ def _args(command):
               "angle_rad": 2.718281828459045, "velocity_rad_s": -0.5, "effort": 0.0625, "decimation": 8, "count": 4000,
               "size": 1001, "units": 0, "offset": 992, "crc32": 0xCAFEF00D, "enabled": 1,
               "values": np.array([0.5, -0.25, 0.125]), "average": 1, "target_rad": -7.25, "speed_rad_s": 0.375,
-              "accel_rad_s2": 40.5}
+              "accel_rad_s2": 40.5, "param": 2, "value": 1.25e-7}
     args = {name: values[name] for name in REQUEST_ARGS[command]}
     if command is Command.TABLE_READ:
         args["count"] = 9
@@ -84,7 +84,8 @@ def test_every_request_the_host_sends_decodes_with_the_dbc(dbc, command):
                  "VelocityRadS": "velocity_rad_s", "Effort": "effort", "StreamDecimation": "decimation",
                  "StreamCount": "count", "TableSize": "size", "TableUnits": "units", "ChunkOffset": "offset",
                  "ChunkCrc": "crc32", "TableCrc": "crc32", "ReadOffset": "offset", "ReadCount": "count",
-                 "Enabled": "enabled", "StreamAverage": "average", "AccelRadS2": "accel_rad_s2"}
+                 "Enabled": "enabled", "StreamAverage": "average", "AccelRadS2": "accel_rad_s2",
+                 "SetParamId": "param", "GetParamId": "param", "ParamValue": "value"}
     if command is Command.MOVE:  # MOVE stages its target and speed in SetAngle and SetVelocity
         by_signal.update({"AngleRad": "target_rad", "VelocityRadS": "speed_rad_s"})
     for signal, value in carried.items():
@@ -124,6 +125,7 @@ def test_device_frames_decode_with_the_dbc(dbc):
         Reply(Command.GET_COMPENSATION, 5, {"size": 1024, "enabled": 1, "crc32": 0xFFFFFFFF}),
         Reply(Command.HELLO, 6, {"protocol_version": 1, "capabilities": 63, "watchdog_ms": 500, "max_table_size": 16384}),
         Reply(Command.STREAM, 7, {"cycles": 9, "average": 1}),
+        Reply(Command.GET_PARAM, 8, {"param": 1, "value": 48000.0}),
     ]
     names = set()
     for message in messages:

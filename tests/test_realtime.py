@@ -1,4 +1,4 @@
-"""Collections against the simulator running in real time (``mavcal sim serve --speed 1``) with
+"""Collections against the simulator running in real time (``mavcal sim serve --pace 1``) with
 the line modelled (921600 baud on a pty; slcan at 1 Mbit/s), compared with the same collection
 against the lock-stepped simulator on the same transport: the device runs the moves on its own
 clock, the host asks only for what the line carries, and nothing is lost.
@@ -42,7 +42,7 @@ def _served(*args):
 def test_a_real_time_sweep_loses_nothing_and_matches_lockstep(run_cli, tmp_path, transport):
     fits = {}
     for pacing in ("lockstep", "real time"):
-        server = _served(*transport, *(("--speed", "1") if pacing == "real time" else ()))
+        server = _served(*transport, *(("--pace", "1") if pacing == "real time" else ()))
         try:
             (tmp_path / pacing).mkdir()
             fits[pacing] = _collect_and_fit(run_cli, server.url, tmp_path / pacing, SWEEP)
@@ -66,7 +66,7 @@ def test_a_real_time_sweep_loses_nothing_and_matches_lockstep(run_cli, tmp_path,
 def test_a_real_time_hold_recovers_the_lockstep_friction(run_cli, tmp_path):
     fits = {}
     for pacing in ("lockstep", "real time"):
-        server = _served("--serial", *(("--speed", "1") if pacing == "real time" else ()))
+        server = _served("--serial", *(("--pace", "1") if pacing == "real time" else ()))
         try:
             (tmp_path / pacing).mkdir()
             fits[pacing] = _collect_and_fit(run_cli, server.url, tmp_path / pacing, HOLD)
@@ -80,7 +80,7 @@ def test_a_real_time_hold_recovers_the_lockstep_friction(run_cli, tmp_path):
 def test_a_host_asking_for_more_than_the_line_carries_sees_the_loss(run_cli, tmp_path):
     """The line model drops what does not fit, as hardware does: a host told the line is ten
     times faster asks for every cycle, and the loss is reported (exit 3), never hidden."""
-    server = _served("--serial", "--speed", "1")
+    server = _served("--serial", "--pace", "1")
     try:
         result = run_cli("collect", "--device", server.url + "?baud=9216000", "--profile", "gbm2804",
                          "-o", tmp_path / "x.mcap", "--quiet", *SWEEP)

@@ -76,7 +76,7 @@ def _example_args(command):
               "angle_rad": 1.2345678901234567, "velocity_rad_s": -2.0, "effort": 0.125, "decimation": 8, "count": 1000,
               "size": 1024, "units": 0, "offset": 64, "crc32": 0xDEADBEEF, "enabled": 1,
               "values": np.array([0.5, -0.25, 1.0]), "average": 1, "target_rad": 4.5, "speed_rad_s": 0.25,
-              "accel_rad_s2": 12.5}
+              "accel_rad_s2": 12.5, "param": 1, "value": 48000.0}
     args = {name: values[name] for name in REQUEST_ARGS[command]}
     if command is Command.TABLE_READ:
         args["count"] = 32
@@ -117,6 +117,7 @@ def test_device_messages_round_trip():
         Reply(Command.GET_STATE, 4, {"sample": record}),
         Reply(Command.TABLE_READ, 5, {"crc32": 7, "values": np.array([1.0, 2.0])}),
         Reply(Command.ARM, 6),
+        Reply(Command.SET_PARAM, 7, {"param": 2, "value": 1.5e-7}),
     ]
     for message in messages:
         decoded = decode_device(encode_device(message))

@@ -18,6 +18,10 @@ def command(recording: Path, as_json: bool) -> None:
 
     A truncated recording (the collecting process was killed) is shown with what it holds; a
     corrupt one (damaged inside a finished file) with what was skipped.
+
+    \b
+    Example:
+      mavcal inspect calibration/recording.mcap
     """
     rec = read_recording(recording, recover=True)
     info = rec.summary()

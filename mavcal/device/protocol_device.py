@@ -24,6 +24,7 @@ from ..errors import InputError
 from ..protocol.messages import (
     CAPABILITY_BITS,
     MIN_PROTOCOL_VERSION,
+    PARAM_CODES,
     PROTOCOL_VERSION,
     UNIT_NAMES,
     Boot,
@@ -51,6 +52,7 @@ from .base import (
     DeviceProtocolError,
     DeviceTimeout,
     DeviceUnsupported,
+    DriverParameter,
     Fault,
     Gains,
     cycles_for_rate,
@@ -211,12 +213,15 @@ class ProtocolDevice(TableTransfer, Device):
             self._device_reset(handshake)
         if error.code == ErrorCode.FAULTED:
             raise DeviceFault(Fault(error.detail), f"{where}: device faulted ({Fault(error.detail).describe()})")
-        if error.code == ErrorCode.UNSUPPORTED:
-            raise DeviceUnsupported(f"{where}: not supported by the device")
+        if error.code == ErrorCode.UNSUPPORTED or (error.code == ErrorCode.UNKNOWN_COMMAND
+                                                   and command in (Command.SET_PARAM, Command.GET_PARAM)):
+            raise DeviceUnsupported(f"{where}: not supported by the device")  # the parameter commands are optional
         if error.code == ErrorCode.BAD_ARGUMENT:
             raise InputError(f"{where}: device rejected the arguments ({text})")
         if error.code == ErrorCode.BAD_STATE and command is Command.SET_COMPENSATION:
             raise InputError("no compensation table on the device: upload one first")
+        if error.code == ErrorCode.BAD_STATE and command is Command.SET_PARAM:
+            raise InputError(f"{where}: disarm before changing a driver parameter")
         if error.code == ErrorCode.BAD_CRC:
             raise TableCrcError(f"{where}: the device found a bad CRC ({text})")
         raise DeviceProtocolError(f"{where}: device answered {text}")
@@ -403,3 +408,10 @@ class ProtocolDevice(TableTransfer, Device):
 
     def clear_faults(self) -> None:
         self._request(Command.CLEAR_FAULTS)
+
+    # --- driver parameters ------------------------------------------------------------
+    def driver_parameter(self, parameter: DriverParameter) -> float:
+        return float(self._request(Command.GET_PARAM, param=PARAM_CODES[parameter]).data["value"])
+
+    def set_driver_parameter(self, parameter: DriverParameter, value: float) -> float:
+        return float(self._request(Command.SET_PARAM, param=PARAM_CODES[parameter], value=float(value)).data["value"])

@@ -28,6 +28,7 @@ from .base import (
     DeviceDisconnected,
     DeviceFault,
     DeviceInfo,
+    DriverParameter,
     Fault,
     Gains,
     cycles_for_rate,
@@ -183,3 +184,17 @@ class SimDevice(Device):
 
     def clear_faults(self) -> None:
         self._link().clear_faults()
+
+    # --- driver parameters ------------------------------------------------------------
+    def driver_parameter(self, parameter: DriverParameter) -> float:
+        return float(getattr(self._link(), parameter.value))  # SimMotor.pwm_frequency_hz, .deadtime_s
+
+    def set_driver_parameter(self, parameter: DriverParameter, value: float) -> float:
+        motor = self._link()
+        if motor.armed:
+            raise InputError(f"simulated {motor.profile.name}: disarm before changing the {parameter.label}")
+        try:
+            motor.set_driver(**{parameter.value: value})
+        except ValueError as exc:
+            raise InputError(f"simulated {motor.profile.name}: {exc}") from None
+        return self.driver_parameter(parameter)

@@ -16,12 +16,18 @@ from pathlib import Path
 from ..errors import InputError
 from ..fileio import atomic_write
 from ..table import LookupTable
-from . import binary, c_header, c_series, csv_table, json_table, moteus, odrive
+from . import binary, c_header, c_series, csv_table, json_table
 from .c_header import DEFAULT_NAME
+from .vendor_error import (
+    VENDOR_FORMATS,
+    VENDOR_UNITS,
+    LossyExport,
+    VendorMapError,
+    vendor_map_error,
+)
 
 FORMATS = ("c", "json", "csv", "bin", "moteus", "odrive", "c-series")
 SERIES_FORMATS = ("c-series",)  # written from the model, not from a table
-VENDOR_FORMATS = {"moteus": moteus, "odrive": odrive}
 _BY_SUFFIX = {".h": "c", ".json": "json", ".csv": "csv", ".bin": "bin"}
 
 
@@ -43,11 +49,20 @@ def render_table(table: LookupTable, fmt: str, name: str = DEFAULT_NAME) -> byte
     return writers[fmt].render(table)
 
 
-def write_table(table: LookupTable, path: str | Path, fmt: str, name: str = DEFAULT_NAME) -> Path:
-    """Render, then write atomically: never a half-written table on disk."""
+def write_table(table: LookupTable, path: str | Path, fmt: str, name: str = DEFAULT_NAME,
+                source: bool = False) -> Path:
+    """Render, then write atomically: never a half-written table on disk. ``source`` (format c):
+    also write the table's single definition beside the header, as ``<path stem>.c``, the header
+    declaring it ``extern``."""
     if fmt in SERIES_FORMATS:
         raise InputError(f"{fmt} is written from the model (write_series), not from a table")
-    return atomic_write(path, render_table(table, fmt, name))
+    if not source:
+        return atomic_write(path, render_table(table, fmt, name))
+    if fmt != "c":
+        raise InputError(f"a .c source is for format c (or c-series), not {fmt}")
+    path = Path(path)
+    atomic_write(path.with_suffix(".c"), c_header.render_source(table, name, path.name))
+    return atomic_write(path, c_header.render(table, name, split=True))
 
 
 def write_series(series: c_series.HarmonicSeries, path: str | Path, name: str = DEFAULT_NAME,
@@ -60,5 +75,5 @@ def write_series(series: c_series.HarmonicSeries, path: str | Path, name: str = 
     return written
 
 
-__all__ = ["DEFAULT_NAME", "FORMATS", "SERIES_FORMATS", "VENDOR_FORMATS", "format_for_path", "render_table",
-           "write_series", "write_table"]
+__all__ = ["DEFAULT_NAME", "FORMATS", "LossyExport", "SERIES_FORMATS", "VENDOR_FORMATS", "VENDOR_UNITS",
+           "VendorMapError", "format_for_path", "render_table", "vendor_map_error", "write_series", "write_table"]

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..device.base import SAMPLE_DTYPE, Capability
+from ..device.base import SAMPLE_DTYPE, Capability, DriverParameter
 
 PROTOCOL_VERSION = 2  # the newest revision mavcal speaks; HELLO negotiates down to what the device speaks
 MIN_PROTOCOL_VERSION = 1
@@ -44,6 +44,9 @@ class Command(enum.IntEnum):
     GET_COMPENSATION = 19
     CLEAR_FAULTS = 20
     MOVE = 24  # v2: ramp the position setpoint to a target on the device's clock
+    # Driver parameters (numbered apart from the core set so other additions do not collide).
+    SET_PARAM = 40
+    GET_PARAM = 41
 
 
 class ErrorCode(enum.IntEnum):
@@ -82,6 +85,10 @@ CAPABILITY_BITS = {
     Capability.COMPENSATION: 32,
 }
 
+# Driver parameter codes (SET_PARAM / GET_PARAM ``param``); values are f64 in the unit the name says.
+PARAM_CODES = {DriverParameter.PWM_FREQUENCY_HZ: 1, DriverParameter.DEADTIME_S: 2}
+PARAM_NAMES = {code: parameter for parameter, code in PARAM_CODES.items()}
+
 # Effort / table unit codes.
 UNIT_CODES = {"A": 0, "Nm": 1, "duty": 2}
 UNIT_NAMES = {code: name for name, code in UNIT_CODES.items()}
@@ -116,6 +123,8 @@ REQUEST_ARGS: dict[Command, tuple[str, ...]] = {
     Command.GET_COMPENSATION: (),
     Command.CLEAR_FAULTS: (),
     Command.MOVE: ("target_rad", "speed_rad_s", "accel_rad_s2"),
+    Command.SET_PARAM: ("param", "value"),
+    Command.GET_PARAM: ("param",),
 }
 
 # Data each successful reply carries, by name.
@@ -127,6 +136,8 @@ REPLY_DATA: dict[Command, tuple[str, ...]] = {
     Command.STREAM: ("cycles", "average"),  # v2 only: what each sample is (v1 replies carry nothing)
     Command.TABLE_READ: ("crc32", "values"),
     Command.GET_COMPENSATION: ("size", "enabled", "crc32"),
+    Command.SET_PARAM: ("param", "value"),  # the value the driver applied (it may round)
+    Command.GET_PARAM: ("param", "value"),
 }
 
 

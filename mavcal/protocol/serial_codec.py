@@ -1,7 +1,7 @@
 """Serial protocol v2 (and its subset v1): protocol messages <-> frame payloads (``[kind u8][tag u8][body]``).
 
 Framing (COBS + CRC-16) is :mod:`mavcal.protocol.framing`; this module lays out the body of
-each message, little-endian throughout. Kinds 1-20 are the :class:`Command` requests,
+each message, little-endian throughout. Kinds 1-20 and 40-41 are the :class:`Command` requests,
 0x00 is the host heartbeat, 0xA0-0xA4 are what the device sends.
 """
 
@@ -55,6 +55,8 @@ _REQUEST_BODY = {
     Command.TABLE_READ: "<HB",
     Command.SET_COMPENSATION: "<B",
     Command.MOVE: "<3d",
+    Command.SET_PARAM: "<Bd",
+    Command.GET_PARAM: "<B",
 }
 _REQUEST_FIELDS = {
     Command.HELLO: ("protocol_version",),
@@ -70,6 +72,8 @@ _REQUEST_FIELDS = {
     Command.TABLE_READ: ("offset", "count"),
     Command.SET_COMPENSATION: ("enabled",),
     Command.MOVE: ("target_rad", "speed_rad_s", "accel_rad_s2"),
+    Command.SET_PARAM: ("param", "value"),
+    Command.GET_PARAM: ("param",),
 }
 _STREAM_AVERAGE = struct.Struct("<B")  # v2: STREAM's optional last byte
 _REPLY_BODY = {
@@ -79,6 +83,8 @@ _REPLY_BODY = {
     Command.TABLE_READ: ("<I", ("crc32",)),
     Command.GET_COMPENSATION: ("<HBI", ("size", "enabled", "crc32")),
     Command.STREAM: ("<HB", ("cycles", "average")),  # v2; a v1 reply is empty
+    Command.SET_PARAM: ("<Bd", ("param", "value")),
+    Command.GET_PARAM: ("<Bd", ("param", "value")),
 }
 # Bytes a sample occupies on the line: kind, tag, seq and the fields, CRC-16, one COBS code
 # byte (the payload is under 254 bytes) and the delimiter.
