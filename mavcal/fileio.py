@@ -10,9 +10,20 @@ from pathlib import Path
 from .errors import InputError
 
 
+def check_replaceable(path: str | Path) -> Path:
+    """``path`` as an output mavcal may replace whole (a temporary file renamed over it): it must
+    not be a device, pipe or directory. Renaming over ``/dev/null`` as root would destroy the
+    device node for every program on the machine."""
+    path = Path(path)
+    if path.exists() and not path.is_file():
+        raise InputError(f"{path}: not a regular file (mavcal writes its outputs whole, by renaming a finished "
+                         "file over the old one); give a file path")
+    return path
+
+
 def atomic_write(path: str | Path, data: bytes | str) -> Path:
     """Write ``data`` to a temporary file beside ``path``, fsync it, then rename over ``path``."""
-    path = Path(path)
+    path = check_replaceable(path)
     raw = data.encode("utf-8") if isinstance(data, str) else data
     directory = path.parent if str(path.parent) else Path(".")
     try:

@@ -325,3 +325,22 @@ def test_angles_that_round_to_a_full_turn_are_one_angle_and_the_grid_keeps_no_em
     result = analyze([w], slots=12, poles=14)
     assert result.sampling.n_distinct == n - 1 and result.sampling.uniform_points is None
     assert relative_error(result.model) < 0.05
+
+
+def test_millions_of_points_are_binned_and_fit_as_well():
+    """A torque-sensor log with far more points than angles matter: binned per direction, said so,
+    and the model as good as from fewer points."""
+    many = hold_waveform(n=70000, noise=0.002, seed=8)
+    result = analyze([many], slots=12, poles=14)
+    assert len(result.points) <= 2 * 16384
+    assert any("points averaged into" in note for note in result.model.warnings)
+    assert relative_error(result.model) < 0.01
+
+
+def test_a_flat_map_gives_an_empty_model():
+    """Equal values everywhere: rounding is not signal (it used to keep 2000 orders of it, slowly)."""
+    n = 4096
+    w = Waveform(angle_rad=np.arange(n) * 2 * math.pi / n, direction=np.ones(n, dtype=np.int8), effort=np.full(n, 0.5),
+                 effort_unit="A", kind="hold", source="flat")
+    model = analyze([w]).model
+    assert model.harmonics == [] and "the model is empty" in " ".join(model.warnings)

@@ -10,6 +10,7 @@ import hashlib
 import io
 import json
 import os
+import stat
 import subprocess
 import sys
 import zlib
@@ -410,3 +411,18 @@ def test_a_device_with_an_unusable_encoder_is_refused_before_it_moves(tmp_path, 
     assert result.exit_code == 2
     assert "cpr" in _error_line(result)
     assert not (tmp_path / "r.mcap").exists()
+
+
+@pytest.mark.parametrize("command", [["fit", "{npy}", "--cpr", "32768"], ["collect", "--device", "sim://gbm2804", "--force"]])
+def test_an_output_that_is_not_a_regular_file_is_refused_not_replaced(run_cli, tmp_path, command):
+    """mavcal replaces outputs whole (a finished temporary file renamed over the old one); over a
+    FIFO or a device node (``-o /dev/null`` as root) that would destroy it. So it is exit 2, and the
+    special file is still there, untouched."""
+    fifo = tmp_path / "out.pipe"
+    os.mkfifo(fifo)
+    npy = tmp_path / "map.npy"
+    np.save(npy, np.cos(84 * np.arange(512) * 2 * np.pi / 512))
+    args = [a.format(npy=npy) for a in command]
+    result = run_cli(*args, "-o", fifo)
+    assert result.exit_code == 2 and "not a regular file" in result.output
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)

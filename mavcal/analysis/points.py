@@ -16,9 +16,10 @@ import numpy as np
 from ..angles import AngleFrame, wrap_angle
 from ..errors import InputError
 from ..waveform import Waveform
-from .sweep import MotorConstants, correct_sweep
+from .sweep import SWEEP_BINS, MotorConstants, correct_sweep, thin
 
 MIN_POINTS = 8  # distinct angles below which no harmonic model is attempted
+THIN_POINTS_ABOVE = 4 * SWEEP_BINS  # points per direction beyond which non-sweep inputs are binned too
 
 
 @dataclass
@@ -122,7 +123,14 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
             if w.effort_std is not None and w.n_samples is not None:
                 sem = np.asarray(w.effort_std, float) / np.sqrt(np.maximum(np.asarray(w.n_samples, float), 1.0))
             temperature = nan if w.temperature_c is None else np.asarray(w.temperature_c, float)
-            parts.append((wrap_angle(w.angle_rad), w.direction.astype(np.int8), w.effort, temperature, sem))
+            if max((w.direction == d).sum() for d in (1, -1)) > THIN_POINTS_ABOVE:
+                # millions of points (a torque-sensor log): their means in fine angle bins, as for sweeps
+                angle, direction, effort, temperature = thin(wrap_angle(w.angle_rad), w.direction, w.effort.astype(float),
+                                                             temperature)
+                notes.append(f"{w.source}: {len(w)} points averaged into {angle.size} angle bins")
+                parts.append((angle, direction.astype(np.int8), effort, temperature, np.full(angle.size, np.nan)))
+            else:
+                parts.append((wrap_angle(w.angle_rad), w.direction.astype(np.int8), w.effort, temperature, sem))
         notes += list(w.metadata.get("notes", []))
     angle, direction, effort, temperature, sem = (np.concatenate(column) for column in zip(*parts))
     points = Points(angle, direction.astype(np.int8), effort, units.pop(), frame, temperature, sem, notes, sweep)

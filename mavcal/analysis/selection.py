@@ -23,6 +23,7 @@ from .points import Points
 from .spectrum import Sampling, amplitude_spectrum, noise_floor, rayleigh_threshold
 
 FALSE_ALARM = 1e-3
+ROUNDING = 1e-12  # of the largest effort: the smallest noise floor taken for real
 REPEATED_FRACTION = 0.5  # share of points measured twice above which repeats give the noise floor
 EVIDENCE_ONLY = "evidence only (not predicted)"
 _MAX_ROUNDS = 30
@@ -130,6 +131,8 @@ def _evaluate(points: Points, kept: tuple[int, ...], searched: int, weights: np.
     fit = joint_fit(points, kept)
     spectrum = amplitude_spectrum(points.angle_rad, residual(points, fit), searched, weights)
     floor = repeat_floor if repeat_floor is not None else noise_floor(spectrum, exclude=set(kept))
+    # rounding is no signal: a flat map's residual is 1e-17, and would otherwise pass every test
+    floor = np.maximum(floor, ROUNDING * float(np.max(np.abs(points.effort))))
     amplitude = spectrum.copy()
     amplitude[list(fit.orders)] = fit.amplitudes
     return fit, spectrum, floor, amplitude

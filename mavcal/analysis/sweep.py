@@ -95,7 +95,7 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int) -> 
         else:
             notes.append(f"{waveform.source}: viscous drag unknown (give --profile): it stays in the friction estimate")
     temperature = waveform.temperature_c if waveform.temperature_c is not None else np.full(len(waveform), np.nan)
-    angle, direction, effort, temperature = _thin(wrap_angle(waveform.angle_rad), waveform.direction, effort, temperature)
+    angle, direction, effort, temperature = thin(wrap_angle(waveform.angle_rad), waveform.direction, effort, temperature)
     return SweepPoints(angle, direction, effort, temperature, notes, inertial_rms, viscous)
 
 
@@ -152,8 +152,8 @@ def _velocity_and_acceleration(waveform: Waveform, max_order: int) -> tuple[np.n
     return velocity, acceleration
 
 
-def _thin(angle, direction, effort, temperature):
-    """Average each direction of a long sweep into ``SWEEP_BINS`` angle bins (empty bins dropped)."""
+def thin(angle, direction, effort, temperature):
+    """Average each direction of many points into ``SWEEP_BINS`` angle bins (empty bins dropped)."""
     out = ([], [], [], [])
     for d in (1, -1):
         mask = direction == d

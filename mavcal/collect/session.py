@@ -22,6 +22,7 @@ from .. import __version__
 from ..angles import AngleFrame
 from ..device.base import Capability, ControlMode, Device, DeviceInfo
 from ..errors import InputError, MavcalError, Terminated
+from ..fileio import check_replaceable
 from ..profiles import Profile
 from ..progress import Progress
 from ..recording import FORMAT_VERSION, Recording, RecordingWriter, read_recording
@@ -86,7 +87,7 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
     Terminated propagate after the motor is disarmed and the recording finished.
     """
     progress = progress or Progress()
-    path = Path(path)
+    path = check_replaceable(path)  # before anything moves
     info = device.info()
     for capability in (Capability.POSITION, Capability.STREAM):
         device.require(capability)
