@@ -135,7 +135,7 @@ def drawn(monkeypatch):
     from mavcal.report import figures
 
     captured = []
-    monkeypatch.setattr(figures, "_png", lambda fig: captured.append(fig) or PNG_MAGIC)
+    monkeypatch.setattr(figures, "png", lambda fig: captured.append(fig) or PNG_MAGIC)
     return captured
 
 

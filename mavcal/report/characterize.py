@@ -6,17 +6,16 @@ Drawn from the ``characterize.json`` document alone, so it can be re-rendered of
 
 from __future__ import annotations
 
-import base64
 import html
 from pathlib import Path
 
 import numpy as np
-
 from matplotlib.ticker import FuncFormatter
 
 from ..analysis.ripple import COMPONENTS
 from ..fileio import atomic_write
-from .figures import Figure, _png, plt
+from .figures import Figure, plt, png
+from .page import figures_html, page
 
 _plain = FuncFormatter(lambda x, _: f"{x:g}")
 _COLORS = {"cogging": "#1f77b4", "friction": "#8c564b", "dead_time": "#d62728", "current_ripple": "#2ca02c",
@@ -50,7 +49,7 @@ def ripple_figure(doc: dict) -> Figure:
     fig.tight_layout()
     return Figure("ripple", "Torque ripple against PWM frequency",
                   "RMS of each cause (1-sigma error bars), the measured total and the model "
-                  "total^2 = constant^2 + (a f)^2 + (b / f)^2 fitted to the components.", _png(fig))
+                  "total^2 = constant^2 + (a f)^2 + (b / f)^2 fitted to the components.", png(fig))
 
 
 def friction_figure(doc: dict) -> Figure | None:
@@ -71,7 +70,7 @@ def friction_figure(doc: dict) -> Figure | None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    return Figure("friction", "Friction against speed", fr.get("note", "Half the forward - backward effort."), _png(fig))
+    return Figure("friction", "Friction against speed", fr.get("note", "Half the forward - backward effort."), png(fig))
 
 
 def _g(x, digits: int = 4) -> str:
@@ -130,24 +129,13 @@ def render_characterize(doc: dict, out_path: str | Path) -> Path:
     head, rows = sweep_table(doc)
     table = "<tr>" + "".join(f"<th>{e(h)}</th>" for h in head) + "</tr>" + "".join(
         "<tr>" + "".join(f"<td>{e(c)}</td>" for c in row) + "</tr>" for row in rows)
-    figs = "".join(f'<figure id="{e(f.name)}"><h2>{e(f.title)}</h2><img alt="{e(f.title)}" '
-                   f'src="data:image/png;base64,{base64.b64encode(f.png).decode()}"><figcaption>{e(f.caption)}</figcaption></figure>'
-                   for f in figures)
+    figs = figures_html(figures)
     prov = doc["provenance"]
-    text = f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>mavcal characterize report</title>
-<style>
-body {{ font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; color: #222; }}
-table {{ border-collapse: collapse; margin: 1em 0; }} th, td {{ padding: 0.25em 0.8em; text-align: left; border-bottom: 1px solid #ddd; }}
-figure {{ margin: 2em 0; }} img {{ max-width: 100%; }} figcaption {{ color: #555; font-size: 0.9em; }}
-</style></head><body>
-<h1>Torque ripple against PWM frequency</h1>
+    text = page("mavcal characterize report", f"""<h1>Torque ripple against PWM frequency</h1>
 <table class="summary">{summary}</table>
 {figs}
 <h2>Ripple at each PWM frequency (RMS, m{e(doc['unit'])})</h2>
 <table class="sweep">{table}</table>
 <h2>Provenance</h2><ul><li>{e(prov['device']['model'])}, serial {e(prov['device']['serial_number'])}; profile
-{e(prov['profile'])}; original PWM {prov['original_pwm_hz'] / 1e3:g} kHz (restored); mavcal {e(prov['mavcal'])}</li></ul>
-</body></html>
-"""
+{e(prov['profile'])}; original PWM {prov['original_pwm_hz'] / 1e3:g} kHz (restored); mavcal {e(prov['mavcal'])}</li></ul>""")
     return atomic_write(out_path, text)

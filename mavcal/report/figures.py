@@ -32,7 +32,8 @@ class Figure:
     png: bytes
 
 
-def _png(fig) -> bytes:
+def png(fig) -> bytes:
+    """The figure as PNG bytes (no timestamp: byte-stable), closed afterwards."""
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
     plt.close(fig)
@@ -99,7 +100,7 @@ def waveform_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure:
     caption = ("Forward and backward holding effort (mean removed, friction included), their direction average "
                "and the harmonic model." if diag is not None else
                "The harmonic model (pass the recordings to `mavcal report` to see the data).")
-    return Figure("waveform", "Waveforms and model", caption, _png(fig))
+    return Figure("waveform", "Waveforms and model", caption, png(fig))
 
 
 def _unwrap_into(angle: np.ndarray, lo: float) -> np.ndarray:
@@ -134,7 +135,7 @@ def friction_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure | N
     ax.set_title("Friction estimate")
     fig.tight_layout()
     return Figure("friction", "Friction", "Friction is half the difference between forward and backward effort "
-                  "(cogging removed); positive opposes motion.", _png(fig))
+                  "(cogging removed); positive opposes motion.", png(fig))
 
 
 def spectrum_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure:
@@ -184,7 +185,7 @@ def spectrum_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure:
            f"LCM({model.slots}, {model.poles}) = {math.lcm(model.slots, model.poles)}, of the slot and pole counts, "
            "and orders 1-2); the strongest are numbered above the plot." if model.slots and model.poles else "")
     return Figure("spectrum", "Harmonic spectrum", "Amplitude of each order; an order is kept only if it stands "
-                  "significantly above the noise floor measured from the residual." + why, _png(fig))
+                  "significantly above the noise floor measured from the residual." + why, png(fig))
 
 
 def residual_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure | None:
@@ -211,7 +212,7 @@ def residual_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure | N
     ax.set_title("Residual (includes friction that varies with angle)")
     fig.tight_layout()
     return Figure("residual", "Residual", "What the model does not explain: noise, friction that varies with "
-                  "angle, and any orders left out.", _png(fig))
+                  "angle, and any orders left out.", png(fig))
 
 
 def verify_figure(verify: dict | None, kt_nm_per_a: float | None = None) -> Figure | None:
@@ -251,7 +252,7 @@ def verify_figure(verify: dict | None, kt_nm_per_a: float | None = None) -> Figu
     verdict = "passed" if verify.get("pass") else "failed"
     return Figure("verify", "Before / after compensation",
                   f"Verification on the device {verdict} (required reduction "
-                  f"{verify.get('require_reduction_percent', 'n/a')}%).", _png(fig))
+                  f"{verify.get('require_reduction_percent', 'n/a')}%).", png(fig))
 
 
 def table_error_figure(model: CoggingModel, table) -> Figure | None:
@@ -279,4 +280,4 @@ def table_error_figure(model: CoggingModel, table) -> Figure | None:
                  "cogging RMS")
     fig.tight_layout()
     return Figure("table", "Table error", "What the exported table adds minus what the model says, at every angle: "
-                  "linear interpolation between entries plus the entry type's rounding.", _png(fig))
+                  "linear interpolation between entries plus the entry type's rounding.", png(fig))

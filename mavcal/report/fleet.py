@@ -8,7 +8,6 @@ share of units whose latest calibration passed. The same figures go to ``fleet.j
 
 from __future__ import annotations
 
-import base64
 import html
 import math
 from pathlib import Path
@@ -19,7 +18,8 @@ import numpy as np
 from ..analysis.fleet import fit_through_origin, fleet_yield, residual_outliers
 from ..fileio import atomic_write
 from ..store import RunRecord
-from .figures import Figure, _png, plt
+from .figures import Figure, plt, png
+from .page import figures_html, page
 
 SCHEMA = "mavcal.fleet-report"
 VERSION = 1
@@ -103,7 +103,7 @@ def _scatter_figure(doc: dict) -> Figure | None:
     ax.grid(alpha=0.3)
     return Figure("trr-scatter", "TRR after vs before compensation (Fig 5.13)",
                   f"{fit['points']} units; least-squares line through the origin: slope {fit['slope']:.4f}, R² {r2}.",
-                  _png(fig))
+                  png(fig))
 
 
 def _tag_figure(doc: dict) -> Figure | None:
@@ -124,7 +124,7 @@ def _tag_figure(doc: dict) -> Figure | None:
     ax.grid(alpha=0.3)
     missing = f"; without a numeric {x_doc['tag']}: {', '.join(x_doc['missing'])}" if x_doc["missing"] else ""
     return Figure("trr-vs-tag", f"TRR against {x_doc['tag']} (Fig 5.8)",
-                  f"{len(units)} units{missing}.", _png(fig))
+                  f"{len(units)} units{missing}.", png(fig))
 
 
 def fleet_figures(doc: dict) -> list[Figure]:
@@ -179,23 +179,11 @@ def render_fleet_report(doc: dict, out_path: str | Path) -> list[Path]:
              f" ({fit['points']} units)",
              "outliers: " + (", ".join(doc["outliers"]) or "none"),
              f"TRR: {doc['trr']}"]
-    figs = "".join(
-        f'<figure id="{e(f.name)}"><h2>{e(f.title)}</h2>'
-        f'<img alt="{e(f.title)}" src="data:image/png;base64,{base64.b64encode(f.png).decode()}">'
-        f"<figcaption>{e(f.caption)}</figcaption></figure>" for f in figures)
-    text = f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>mavcal fleet report</title>
-<style>
-body {{ font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; color: #222; }}
-table {{ border-collapse: collapse; margin: 1em 0; }} th, td {{ padding: 0.25em 0.8em; text-align: left; border-bottom: 1px solid #ddd; }}
-figure {{ margin: 2em 0; }} img {{ max-width: 100%; }} figcaption {{ color: #555; font-size: 0.9em; }}
-</style></head><body>
-<h1>Fleet report</h1>
+    figs = figures_html(figures)
+    text = page("mavcal fleet report", f"""<h1>Fleet report</h1>
 <ul>{"".join(f"<li>{e(f)}</li>" for f in facts)}</ul>
 <h2>Anticogging results per unit (Table 5.1)</h2>
 <table class="units"><tr>{head}</tr>{body}</table>
-{figs}
-</body></html>
-"""
+{figs}""")
     atomic_write(out_path, text)
     return written

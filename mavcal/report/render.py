@@ -6,7 +6,6 @@ bytes as data URIs so the page can be mailed on its own, the Markdown links to t
 
 from __future__ import annotations
 
-import base64
 import html
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from ..model import CoggingModel
 from ..table import LookupTable
 from ..waveform import Waveform
 from . import figures as fg
+from .page import figures_html, page
 
 FORMATS = ("html", "md")
 
@@ -132,30 +132,16 @@ def _html(model, recordings, verify, figures) -> str:
     warnings = "".join(f"<li>{e(w)}</li>" for w in model.warnings) or "<li>none</li>"
     head = "".join(f"<th>{e(h)}</th>" for h in _HARMONIC_HEAD[:-1]) + "<th>why</th>"
     harmonics = "".join("<tr>" + "".join(f"<td>{e(c)}</td>" for c in row) + "</tr>" for row in _harmonic_rows(model))
-    figs = "".join(
-        f'<figure id="{e(f.name)}"><h2>{e(f.title)}</h2>'
-        f'<img alt="{e(f.title)}" src="data:image/png;base64,{base64.b64encode(f.png).decode()}">'
-        f"<figcaption>{e(f.caption)}</figcaption></figure>"
-        for f in figures)
+    figs = figures_html(figures)
     sources = "".join(f"<li>{e(s)}</li>" for s in _sources(model, recordings))
-    return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>mavcal cogging report</title>
-<style>
-body {{ font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto; color: #222; }}
-table {{ border-collapse: collapse; margin: 1em 0; }} th, td {{ padding: 0.25em 0.8em; text-align: left; border-bottom: 1px solid #ddd; }}
-.warnings li {{ color: #a04000; }} figure {{ margin: 2em 0; }} img {{ max-width: 100%; }}
-figcaption {{ color: #555; font-size: 0.9em; }}
-</style></head><body>
-<h1>Cogging calibration report</h1>
+    return page("mavcal cogging report", f"""<h1>Cogging calibration report</h1>
 <p class="trace">{e(describe(model_trace(model)))}</p>
 <table class="summary">{rows}</table>
 <h2>Warnings</h2><ul class="warnings">{warnings}</ul>
 {figs}
 <h2>Harmonics (effort unit {e(model.effort_unit)})</h2>
 <table class="harmonics"><tr>{head}</tr>{harmonics}</table>
-<h2>Provenance</h2><ul>{sources}</ul>
-</body></html>
-"""
+<h2>Provenance</h2><ul>{sources}</ul>""", extra_style=".warnings li { color: #a04000; }")
 
 
 def _markdown(model, recordings, verify, figures, png_names) -> str:
