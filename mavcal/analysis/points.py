@@ -116,7 +116,8 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
             s = correct_sweep(w, motor, max_order)
             notes += s.notes
             sweep[w.source] = {"inertial_rms_removed": None if math.isnan(s.inertial_rms) else s.inertial_rms,
-                               "viscous_per_rad_s": s.viscous_per_rad_s, "points_after_thinning": int(s.angle_rad.size)}
+                               "viscous_per_rad_s": s.viscous_per_rad_s, "points_after_thinning": int(s.angle_rad.size),
+                               "acceleration_window_periods": s.accel_window}
             parts.append((s.angle_rad, s.direction, s.effort, s.temperature_c, np.full(s.angle_rad.size, np.nan)))
         else:
             sem = nan

@@ -3,7 +3,10 @@
 During a sweep the controller's effort is not only cogging and friction: it also accelerates
 the rotor through the cogging-induced speed ripple (``J * dω/dt``) and overcomes viscous
 drag (``b * ω``). Both are subtracted per sample, before the direction average, when the
-motor's inertia, viscous coefficient and torque constant are known (from the profile). Long
+motor's inertia, viscous coefficient and torque constant are known (from the profile). The
+acceleration is the measured angle's second derivative, which needs a filter: too short a
+window lets encoder noise in (it grows as frequency squared), too long a one misses part of
+the inertial term at high orders; the data choose it (:func:`corrected_inertia`). Long
 sweeps are then averaged into narrow angle bins (2π/16384 wide: order 500 loses 0.2 % of
 its amplitude), so the analysis works on a bounded number of points.
 """
@@ -18,10 +21,20 @@ import numpy as np
 from ..angles import wrap_angle
 from ..profiles import Profile
 from ..waveform import Waveform
+from .spectrum import harmonic_coefficients
 
 SWEEP_BINS = 16384  # bins per revolution when a long sweep is thinned
 _THIN_ABOVE = SWEEP_BINS  # samples per direction beyond which a sweep is thinned
 BOXCAR_NOTE_ABOVE = 0.001  # boxcar attenuation of the highest order worth a note (0.1 %)
+# The acceleration filter: a quintic Savitzky-Golay second derivative of the measured angle,
+# within 0.7 % of the true one up to frequencies whose period is twice the window (a cubic
+# one is 4 % low at four times the window and 10 % low at 2.7: at the old fixed window of a
+# quarter period of max_order, gbm2804 unit 1's model was 0.4 rad off in phase at order 252,
+# 3 % model error). The window, in periods of max_order at the sweep speed, is one of these:
+# the one whose corrected forward and backward maps agree best.
+ACCEL_POLYORDER = 5
+ACCEL_WINDOWS = (0.125, 0.177, 0.25, 0.354, 0.5, 0.707, 1.0)  # steps of sqrt(2)
+DEFAULT_ACCEL_WINDOW = 0.25  # with one direction only (nothing to compare)
 
 
 @dataclass(frozen=True)
@@ -60,6 +73,7 @@ class SweepPoints:
     notes: list[str]
     inertial_rms: float  # RMS of the inertial effort removed [effort unit]; nan if not corrected
     viscous_per_rad_s: float | None  # drag coefficient removed [effort unit per rad/s]
+    accel_window: float | None  # acceleration filter window [periods of max_order]; None if not corrected
 
 
 def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int) -> SweepPoints:
@@ -74,19 +88,21 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int) -> 
                          f"the sweep speed that attenuates order {max_order} by {100 * loss:.2g} % at most (not corrected)")
     effort = waveform.effort.astype(float).copy()
     scale = motor.effort_per_nm(waveform.effort_unit)
-    velocity, acceleration = _velocity_and_acceleration(waveform, max_order)
+    velocity, inertia = _velocity(waveform), motor.inertia_kg_m2
     inertial_rms = float("nan")
-    viscous = None
+    viscous = window = None
     if velocity is None:
         notes.append(f"{waveform.source}: sweep has no time or velocity: inertial and drag terms not corrected")
     elif scale is None:
         notes.append(f"{waveform.source}: effort unit {waveform.effort_unit} cannot be converted from Nm "
                      "(no torque constant): inertial and drag terms not corrected")
     else:
-        if motor.inertia_kg_m2 and acceleration is not None:
-            inertial = motor.inertia_kg_m2 * acceleration * scale
+        if inertia and waveform.time_s is not None:
+            window, inertial = corrected_inertia(waveform, effort, inertia * scale, max_order)
             effort -= inertial
             inertial_rms = float(np.sqrt(np.mean(inertial**2)))
+        elif inertia:
+            notes.append(f"{waveform.source}: sweep has no time: inertial term not corrected")
         else:
             notes.append(f"{waveform.source}: rotor inertia unknown (give --profile): inertial term not corrected")
         if motor.viscous_nm_s_per_rad is not None:
@@ -96,7 +112,7 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int) -> 
             notes.append(f"{waveform.source}: viscous drag unknown (give --profile): it stays in the friction estimate")
     temperature = waveform.temperature_c if waveform.temperature_c is not None else np.full(len(waveform), np.nan)
     angle, direction, effort, temperature = thin(wrap_angle(waveform.angle_rad), waveform.direction, effort, temperature)
-    return SweepPoints(angle, direction, effort, temperature, notes, inertial_rms, viscous)
+    return SweepPoints(angle, direction, effort, temperature, notes, inertial_rms, viscous, window)
 
 
 def boxcar_gain(order: float | np.ndarray, speed_rad_s: float, cycles: int, loop_rate_hz: float) -> np.ndarray:
@@ -120,36 +136,70 @@ def _segments(waveform: Waveform) -> list[slice]:
     return [slice(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
-def _velocity_and_acceleration(waveform: Waveform, max_order: int) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Velocity [rad/s] (recorded or differentiated) and acceleration [rad/s^2] per sample.
+def _velocity(waveform: Waveform) -> np.ndarray | None:
+    """Velocity [rad/s] per sample: recorded, or the measured angle differentiated per segment."""
+    if waveform.velocity_rad_s is not None:
+        return waveform.velocity_rad_s.astype(float)
+    if waveform.time_s is None:
+        return None
+    velocity = np.zeros(len(waveform))
+    for seg in _segments(waveform):
+        if seg.stop - seg.start >= 2:
+            velocity[seg] = np.gradient(np.unwrap(waveform.angle_rad[seg]), waveform.time_s[seg])
+    return velocity
 
-    The acceleration is the second Savitzky-Golay (cubic) derivative of the *measured angle*
-    over a window of a quarter of the period of ``max_order`` at the sweep speed. Not the
-    derivative of the recorded velocity: that is the device's estimate (a PLL or filter) and
-    lags the rotor at cogging frequencies, which leaves a share of the inertial term in the
+
+def acceleration(waveform: Waveform, max_order: int, window: float) -> np.ndarray:
+    """Acceleration [rad/s^2] per sample: the quintic Savitzky-Golay second derivative of the
+    *measured angle* over ``window`` periods of ``max_order`` at the segment's speed.
+
+    Not the derivative of the recorded velocity: that is the device's estimate (a PLL or filter)
+    and lags the rotor at cogging frequencies, which leaves a share of the inertial term in the
     effort (on joint24n22p at 0.5 rad/s: 9 % model error from the velocity, 2 % from the angle).
     """
-    if waveform.time_s is None:
-        return (waveform.velocity_rad_s, None) if waveform.velocity_rad_s is not None else (None, None)
     from scipy.signal import savgol_filter  # scipy.signal loads scipy.stats: only sweeps pay for it
 
     t = waveform.time_s
-    velocity = np.zeros(len(waveform)) if waveform.velocity_rad_s is None else waveform.velocity_rad_s.astype(float)
-    acceleration = np.zeros(len(waveform))
+    out = np.zeros(len(waveform))
     for seg in _segments(waveform):
         ts = t[seg]
-        if ts.size < 7:
+        if ts.size < ACCEL_POLYORDER + 4:
             continue
         dt = float(np.median(np.diff(ts)))
         angle = np.unwrap(waveform.angle_rad[seg])
-        if waveform.velocity_rad_s is None:
-            velocity[seg] = np.gradient(angle, ts)
-        speed = max(float(np.median(np.abs(velocity[seg]))), 1e-9)
+        speed = max(abs(angle[-1] - angle[0]) / max(ts[-1] - ts[0], 1e-12), 1e-9)
         period_s = 2 * math.pi / (speed * max(1, max_order))
-        window = int(period_s / 4 / dt) | 1
-        window = min(max(window, 7), ts.size - (1 - ts.size % 2))
-        acceleration[seg] = savgol_filter(angle, window, 3, deriv=2, delta=dt)
-    return velocity, acceleration
+        size = int(period_s * window / dt) | 1
+        size = min(max(size, ACCEL_POLYORDER + 2 | 1), ts.size - (1 - ts.size % 2))
+        out[seg] = savgol_filter(angle, size, ACCEL_POLYORDER, deriv=2, delta=dt)
+    return out
+
+
+def corrected_inertia(waveform: Waveform, effort: np.ndarray, effort_per_accel: float,
+                      max_order: int) -> tuple[float, np.ndarray]:
+    """The inertial effort [effort unit] per sample, ``effort_per_accel`` (the inertia in effort
+    per rad/s^2) times the :func:`acceleration` over the window (of ACCEL_WINDOWS) after whose
+    removal the forward and backward maps differ least: the sum over orders 1..2 x ``max_order``
+    of the squared difference of their harmonic coefficients. Returns (window, inertial effort).
+
+    Both sides of the trade-off show in that difference: the inertial term a long window misses
+    has opposite phase in the two directions, and the encoder noise a short one lets in is
+    independent in them; cogging, drag and dead-time ripple are common to both or constant.
+    With one direction only (nothing to compare) the window is DEFAULT_ACCEL_WINDOW.
+    """
+    forward, backward = waveform.direction > 0, waveform.direction < 0
+    if not forward.any() or not backward.any():
+        return DEFAULT_ACCEL_WINDOW, effort_per_accel * acceleration(waveform, max_order, DEFAULT_ACCEL_WINDOW)
+    angle = wrap_angle(waveform.angle_rad)
+    best = (math.inf, DEFAULT_ACCEL_WINDOW, np.zeros(len(effort)))
+    for window in ACCEL_WINDOWS:
+        inertial = effort_per_accel * acceleration(waveform, max_order, window)
+        fwd = harmonic_coefficients(angle[forward], effort[forward] - inertial[forward], 2 * max_order)
+        bwd = harmonic_coefficients(angle[backward], effort[backward] - inertial[backward], 2 * max_order)
+        disagreement = float(np.sum(np.abs(fwd[1:] - bwd[1:]) ** 2))
+        if disagreement < best[0]:
+            best = (disagreement, window, inertial)
+    return best[1], best[2]
 
 
 def thin(angle, direction, effort, temperature):

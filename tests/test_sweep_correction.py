@@ -1,0 +1,90 @@
+"""The sweep's inertial correction: the acceleration filter and the choice of its window.
+
+Synthetic sweeps with a known position ripple (so the true acceleration is known exactly),
+an encoder that quantizes and adds noise, and cogging whose high orders the rotor's inertia
+dominates. The corrected, direction-averaged map must match the cogging order by order.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mavcal.analysis.sweep import ACCEL_WINDOWS, MotorConstants, correct_sweep
+from mavcal.harmonics import fit_harmonics
+from mavcal.waveform import Waveform
+
+RATE_HZ = 8000.0
+CPR = 16384
+KT = 0.1  # Nm/A
+ORDERS = np.array([84, 168, 252])
+COGGING_A = np.array([0.02, 0.005, 0.001])  # effort amplitude per order [A]
+COGGING_PHASE = np.array([0.4, 1.7, -2.2])
+
+
+def sweep(speed_rad_s: float, inertia: float, ripple_rad: np.ndarray, noise_counts: float, seed: int = 0,
+          lag_rad: float = 0.6) -> Waveform:
+    """One revolution forward and one back at ``speed_rad_s``. The rotor's position ripple at
+    each order (``ripple_rad``) lags by ``lag_rad``, a phase that flips with the direction, as
+    behind a controller; the effort is cogging + inertia * true acceleration / KT + friction."""
+    rng = np.random.default_rng(seed)
+    parts = []
+    for d in (1, -1):
+        t = np.arange(int(2 * math.pi / speed_rad_s * RATE_HZ)) / RATE_HZ
+        nominal = d * speed_rad_s * t
+        phase = ORDERS[:, None] * nominal + d * lag_rad
+        theta = nominal + np.sum(ripple_rad[:, None] * np.sin(phase), axis=0)
+        rate = (ORDERS * speed_rad_s)[:, None]
+        accel = -np.sum(ripple_rad[:, None] * rate**2 * np.sin(phase), axis=0)
+        cogging = np.sum(COGGING_A[:, None] * np.cos(ORDERS[:, None] * theta + COGGING_PHASE[:, None]), axis=0)
+        effort = cogging + inertia * accel / KT + d * 0.01
+        counts = np.floor(theta / (2 * math.pi) * CPR + noise_counts * rng.standard_normal(t.size) + 0.5)
+        parts.append((t + (0 if d > 0 else t[-1] + 1.0), counts * 2 * math.pi / CPR, np.full(t.size, d), effort))
+    time, angle, direction, effort = (np.concatenate(c) for c in zip(*parts))
+    return Waveform(angle, direction, effort, "A", "sweep", "synthetic", time_s=time)
+
+
+def order_errors(wave: Waveform, inertia: float, max_order: int = 168) -> np.ndarray:
+    """|fitted - true| of each cogging order in the corrected direction average, over its amplitude."""
+    out = correct_sweep(wave, MotorConstants(kt_nm_per_a=KT, inertia_kg_m2=inertia, viscous_nm_s_per_rad=None),
+                        max_order)
+    fits = [fit_harmonics(out.angle_rad[out.direction == d], out.effort[out.direction == d], ORDERS) for d in (1, -1)]
+    mean = sum(f.amplitudes * np.exp(1j * f.phases_rad) for f in fits) / 2
+    return np.abs(mean - COGGING_A * np.exp(1j * COGGING_PHASE)) / COGGING_A
+
+
+def test_inertial_term_at_orders_above_the_design_order_is_removed():
+    # gbm2804-like: light rotor, fine encoder; the inertial effort at order 252 (1.5 x the
+    # filter's design order) is 3 times the cogging there. A cubic filter over a quarter period
+    # of 168 (the earlier fixed choice) passes 90 % of it and more of the
+    # noise: 13 % error at that order.
+    inertia = 6e-6
+    ripple = np.array([5e-3, 1e-3, 1.6e-3])
+    wave = sweep(0.7, inertia, ripple, noise_counts=0.3)
+    inertial_252 = inertia * ripple[2] * (252 * 0.7) ** 2 / KT
+    assert inertial_252 > 2.5 * COGGING_A[2]
+    errors = order_errors(wave, inertia)
+    assert errors[0] < 0.002 and errors[1] < 0.01  # the cubic filter: 0.3 % and 3 %
+    assert errors[2] < 0.02  # the cubic filter: 13 % (3 % with the window chosen for it)
+
+
+def test_window_follows_the_encoder_noise():
+    # joint24n22p-like: heavy rotor and a noisy encoder, where the shortest window's noise
+    # swamps the small orders; a longer one is chosen and the map stays accurate.
+    inertia = 1.5e-4
+    ripple = np.array([2e-5, 2e-6, 2e-7])
+    wave = sweep(0.5, inertia, ripple, noise_counts=1.5, seed=3)
+    out = correct_sweep(wave, MotorConstants(kt_nm_per_a=KT, inertia_kg_m2=inertia, viscous_nm_s_per_rad=None), 168)
+    assert out.accel_window > min(ACCEL_WINDOWS)
+    errors = order_errors(wave, inertia)
+    assert errors[0] < 0.005 and errors[1] < 0.03 and errors[2] < 0.1  # the shortest window: 1.4, 10, 46 %
+
+
+def test_window_is_chosen_by_the_forward_backward_difference():
+    # a ripple in quadrature (the inertial term has opposite sign in the two directions) and
+    # little noise: only the difference of the directions shows what a long window misses
+    inertia = 6e-6
+    wave = sweep(0.7, inertia, np.array([5e-3, 1e-3, 1.6e-3]), noise_counts=0.1, lag_rad=math.pi / 2)
+    out = correct_sweep(wave, MotorConstants(kt_nm_per_a=KT, inertia_kg_m2=inertia, viscous_nm_s_per_rad=None), 168)
+    assert out.accel_window <= 0.354
