@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from mavcal.device import ControlMode, open_device
+from mavcal.device.sim import SimDevice
 from mavcal.motion import move_to
 from mavcal.profiles import load_profile
-from mavcal.sim import draw_unit
+from mavcal.sim import SimMotor, draw_unit
 
 
 def _effort_mode(url):
@@ -109,3 +111,31 @@ def test_every_unit_starts_at_rest(profile):
             assert device.motor.true_velocity_rad_s == 0.0
             samples = device.stream(0.2, rate_hz=100)
             assert np.ptp(samples["angle_rad"]) < 1e-2
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_holding_current_includes_the_torque_ripple(seed):
+    """The truth a calibration is judged against is the current that holds the rotor: cogging
+    over Kt times the driver's torque ripple (here exaggerated to 30 % at 6 x electrical; at
+    these rest angles it scales Kt by 0.74 and 1.27). Just inside the stiction band by that
+    current the rotor stays; just outside it breaks free."""
+    profile = load_profile("joint24n22p")
+    sim = profile.require_sim()
+    rippled = dataclasses.replace(profile, sim=dataclasses.replace(
+        sim, driver=dataclasses.replace(sim.driver, torque_ripple_6x_fraction=0.3)))
+    with SimDevice(SimMotor(rippled, unit=0, seed=seed)) as device:
+        device.set_mode(ControlMode.EFFORT)
+        device.arm()
+        motor, truth = device.motor, device.motor.truth
+        theta0 = motor.true_angle_rad
+        hold = float(truth.holding_torque_nm(theta0))
+        per_amp = float(truth.torque_per_amp(theta0))
+        assert abs(per_amp / truth.kt_nm_per_a - 1) > 0.2
+        assert truth.holding_effort_in_encoder_frame(truth.encoder_angle(theta0)) == pytest.approx(hold / per_amp)
+        for inside in (0.85, -0.85):
+            device.command_effort((hold + inside * truth.stiction_nm) / per_amp)
+            device.stream(0.5, rate_hz=100)
+            assert motor.true_angle_rad == theta0
+        device.command_effort((hold + 1.15 * truth.stiction_nm) / per_amp)
+        device.stream(0.2, rate_hz=100)
+        assert motor.true_angle_rad != theta0

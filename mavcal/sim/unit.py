@@ -62,13 +62,26 @@ class UnitTruth:
             theta = theta - residual / slope
         return theta
 
+    def torque_per_amp(self, theta_rad: np.ndarray | float) -> np.ndarray:
+        """Torque per amp [Nm/A] at true angle theta: Kt times the driver's torque ripple at 6 and
+        12 x the electrical angle (at 25 degC), as the simulator's motor makes it."""
+        theta = np.asarray(theta_rad, dtype=float)
+        driver, elec = self.profile.require_sim().driver, self.profile.motor.pole_pairs * theta
+        ripple6, ripple12 = self.ripple_phases_rad
+        return self.kt_nm_per_a * (1.0 + driver.torque_ripple_6x_fraction * np.cos(6.0 * elec + ripple6)
+                                   + driver.torque_ripple_12x_fraction * np.cos(12.0 * elec + ripple12))
+
     def holding_effort_in_encoder_frame(self, encoder_rad: np.ndarray | float) -> np.ndarray:
-        """What a perfect calibration finds: holding effort [A] indexed by measured angle."""
-        return self.holding_torque_nm(self.true_angle(encoder_rad)) / self.kt_nm_per_a
+        """What a perfect calibration finds: the current [A] that holds the rotor at rest against
+        cogging and load, indexed by measured angle. The torque ripple scales the torque per amp,
+        so cogging at order k needs current at k +- 6 and 12 x the pole pairs too."""
+        theta = self.true_angle(encoder_rad)
+        return self.holding_torque_nm(theta) / self.torque_per_amp(theta)
 
     def cogging_effort_in_encoder_frame(self, encoder_rad: np.ndarray | float) -> np.ndarray:
-        """Cogging-only holding effort [A] indexed by measured angle."""
-        return self.cogging_nm(self.true_angle(encoder_rad)) / self.kt_nm_per_a
+        """Cogging-only holding current [A] indexed by measured angle (torque ripple as above)."""
+        theta = self.true_angle(encoder_rad)
+        return self.cogging_nm(theta) / self.torque_per_amp(theta)
 
 
 def _with_broadband(bb: Broadband, orders, amps, phases, rng):
