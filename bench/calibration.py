@@ -11,7 +11,7 @@ the short one; the others verify nothing). "error vs truth": RMS of what the met
 play back (mavcal: its model; others: their table) minus the unit's true holding effort,
 over the truth's RMS, means removed.
 
-    python bench/calibration.py [--quick] [--out bench/results/DIR]
+    python bench/calibration.py [--quick] [--methods mavcal,...] [--no-real] [--out bench/results/DIR]
 
 Then a fit-only run on the measured data in fixtures/real/ (bench/fit_real.py): orders
 found, residual, and split-half prediction error of mavcal's model vs the raw map.
@@ -121,7 +121,14 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="one unit per profile, fewer verification points")
     parser.add_argument("--units", type=int, default=None, help="units per profile (default 3, quick 1)")
     parser.add_argument("--out", type=Path, default=None, help="write results.csv / results.json here")
+    parser.add_argument("--methods", default=",".join(METHODS),
+                        help=f"comma-separated subset of: {', '.join(METHODS)} (default: all)")
+    parser.add_argument("--no-real", action="store_true", help="skip the fit-only run on fixtures/real/")
     args = parser.parse_args()
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    unknown = sorted(set(methods) - set(METHODS))
+    if unknown:
+        parser.error(f"--methods: unknown {', '.join(unknown)}")
     units = args.units or (1 if args.quick else 3)
     points = 61 if args.quick else 127
     rows = []
@@ -133,7 +140,7 @@ def main() -> None:
         profile = load_profile(name)
         for unit in range(units):
             url = f"sim://{name}?unit={unit}&seed={100 + unit}"
-            for method in METHODS:
+            for method in methods:
                 with tempfile.TemporaryDirectory() as workdir:
                     run = RUNNERS[method](url, profile, workdir)
                     rms, p2p, floor = measure(url, profile, run.pop("table"), points, workdir)
@@ -150,7 +157,7 @@ def main() -> None:
     print("|---|---|---:|---:|---:|---:|")
     summary = []
     for name in shipped_profiles():
-        for method in METHODS:
+        for method in methods:
             sel = [r for r in rows if r["profile"] == name and r["method"] == method]
             med = {k: statistics.median(r[k] for r in sel) for k in ("device_s", "bytes", "reduction", "error",
                                                                      "rms_ratio", "p2p_ratio")}
@@ -161,7 +168,7 @@ def main() -> None:
                   f"{med['reduction']:.1f} % ({worst['reduction']:.1f} %) | {100 * med['error']:.2f} % "
                   f"({100 * worst['error']:.2f} %) |")
     print("\nSummary per method (median over every unit of every profile):\n")
-    for method in METHODS:
+    for method in methods:
         sel = [r for r in rows if r["method"] == method]
         print(f"- {method}: verified RMS reduction {statistics.median(r['reduction'] for r in sel):.1f} %, "
               f"p2p ratio {statistics.median(r['p2p_ratio'] for r in sel):.3f}, "
@@ -179,6 +186,8 @@ def main() -> None:
         (args.out / "results.json").write_text(json.dumps(
             {"date": datetime.date.today().isoformat(), "units": units, "verify_points": points,
              "rows": rows, "medians": summary}, indent=2) + "\n")
+    if args.no_real:
+        return
     print("\nMeasured data from other people's motors (fit only; bench/fit_real.py):\n")
     sys.argv = sys.argv[:1]  # fit_real parses its own (optional) arguments
     fit_real.main()

@@ -57,3 +57,19 @@ def test_sweep_stops_after_one_pass_when_the_noise_is_within_budget(tmp_path):
     assert quick.convergence == [None]
     assert full.finished == 4 and not full.converged
     assert full.standard_errors[1] < full.standard_errors[0]
+
+
+def test_standard_error_counts_the_orders_the_estimate_keeps():
+    """Predicted orders without signal drop out of the estimate (as the fit's selection drops
+    them), so searching up to 3 x LCM instead of LCM does not inflate the noise estimate, and
+    the estimate still predicts its own error."""
+    errors, actual = {}, []
+    for max_order in (84, 252, 420):
+        tracker = HarmonicConvergence(12, 14, max_order, tolerance=0.02, noise_budget=0.005)
+        truth = _pass(tracker, np.random.default_rng(4), 0.1)
+        tracker.estimate()
+        errors[max_order] = tracker.standard_errors[-1]
+        curve = tracker._last
+        actual.append(np.sqrt(np.mean((curve - truth(tracker._grid)) ** 2)) / np.sqrt(np.mean(curve**2)))
+    assert errors[420] == pytest.approx(errors[252], rel=0.1)
+    assert errors[420] < 1.4 * max(actual)

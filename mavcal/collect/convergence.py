@@ -10,9 +10,12 @@ both relative to the RMS of the estimate over a revolution:
   the model does not fit they are noise (correlated noise included, as it is at those
   frequencies), so the median of |Z_k|^2 over them (divided by ln 2: the median of an
   exponential distribution) is each fitted order's coefficient variance, and the curve's
-  RMS error is ``sqrt(K * var / 2 / directions)`` for K fitted orders. Unexplained
-  systematic orders are few, so the median ignores them. Below the noise budget the
-  collection stops after the first pass: another pass would only average noise down.
+  RMS error is ``sqrt(K * var / 2 / directions)`` for the K orders it keeps: the predicted
+  orders whose amplitude stands out of that noise at a false-alarm rate of 1e-3 (the others
+  are refitted away, as the fit's order selection drops them; counting them, 68 orders up to
+  3 x LCM on joint24n22p, made one pass look 2 % noisy where its kept orders are 0.6 %).
+  Unexplained systematic orders are few, so the median ignores them. Below the noise budget
+  the collection stops after the first pass: another pass would only average noise down.
 * the change since the previous estimate (RMS of the difference), below the tolerance.
 """
 
@@ -26,6 +29,8 @@ import numpy as np
 from ..harmonics import fit_harmonics, predicted_orders
 
 TWO_PI = 2.0 * math.pi
+FALSE_ALARM = 1e-3  # chance that a predicted order with no signal counts as kept
+_KEEP = math.sqrt(-2.0 * math.log(FALSE_ALARM))  # that Rayleigh quantile, in units of the noise scale
 
 
 class HarmonicConvergence:
@@ -72,10 +77,19 @@ class HarmonicConvergence:
         orders = self.orders[self.orders < covered / 2]  # only what the coverage can resolve
         if orders.size == 0:
             return None
-        fit = fit_harmonics(np.concatenate(angles), np.concatenate(values), orders, weights=np.concatenate(counts))
+        angle, value, weight = np.concatenate(angles), np.concatenate(values), np.concatenate(counts)
+        fit = fit_harmonics(angle, value, orders, weights=weight)
+        noise = self._coefficient_variance(fit, orders)
+        error = None
+        if noise is not None:
+            variance, directions = noise
+            keep = fit.amplitudes > _KEEP * math.sqrt(variance / directions / 2)
+            if keep.any() and not keep.all():
+                orders = orders[keep]
+                fit = fit_harmonics(angle, value, orders, weights=weight)
+            error = math.sqrt(orders.size * variance / 2 / directions)
         curve = fit.evaluate(self._grid)
         scale = float(np.sqrt(np.mean(curve**2)))
-        error = self._standard_error(fit, orders)
         self.standard_errors.append(error / scale if error is not None and scale > 0 else None)
         change = None
         if self._last is not None:
@@ -84,9 +98,10 @@ class HarmonicConvergence:
         self.changes.append(change)
         return change
 
-    def _standard_error(self, fit, orders: np.ndarray) -> float | None:
-        """RMS error of the fitted curve due to noise (module docstring), in effort units;
-        None unless a direction covers half the angle bins."""
+    def _coefficient_variance(self, fit, orders: np.ndarray) -> tuple[float, int] | None:
+        """Each fitted coefficient's noise variance per direction [effort unit^2] (module
+        docstring) and the number of directions it came from; None unless a direction covers
+        half the angle bins."""
         centres = (np.arange(self.bins) + 0.5) * TWO_PI / self.bins
         power, directions = [], 0
         for sums in self._sums.values():
@@ -107,8 +122,7 @@ class HarmonicConvergence:
         unfitted = ~fitted[1 : top + 1]
         if not unfitted.any():
             return None
-        variance = float(np.median(spectrum[1 : top + 1][unfitted])) / math.log(2)
-        return math.sqrt(orders.size * variance / 2 / directions)
+        return float(np.median(spectrum[1 : top + 1][unfitted])) / math.log(2), directions
 
     def converged(self, change: float | None) -> bool:
         """Good enough: the last estimate's standard error within the noise budget, or its

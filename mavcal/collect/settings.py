@@ -47,9 +47,9 @@ REFERENCE_CPR = 16384
 # Noise part of the error budget: a pass's estimate is good enough when its standard error
 # (from the in-pass residual) is below this fraction of the estimated cogging RMS. Half the
 # 1.5 % model-error budget: in quadrature with a dynamics error of 1.3 % it stays within it.
-# Measured (bench/results/2026-12-15): one pass is as good as two on drone1306 (standard
-# error 0.6 %; model error 1.2-1.5 % either way); on joint24n22p unit 1 (0.57 %) the model
-# is 3.0 % off after one pass against 1.9 % after two, a gap the noise does not explain.
+# Measured (bench/results/2026-12-15/calibration-accuracy.md): one pass reads 0.1-0.4 % on
+# arm5208, gbm2804 and drone1306, 0.71-0.73 % on joint24n22p (whose second pass would lower the
+# model error by 0.1-0.15 points: its error is the driver's dead-time ripple, not noise).
 NOISE_BUDGET = 0.0075
 # ... and never slower than this [rad/s]: one pass each way then takes 26 s of device time,
 # which with the verification keeps a calibration inside 40 s (the correction's error at
