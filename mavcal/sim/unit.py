@@ -62,13 +62,25 @@ class UnitTruth:
             theta = theta - residual / slope
         return theta
 
+    def torque_ripple_factor(self, theta_rad: np.ndarray | float) -> np.ndarray:
+        """Torque per ampere relative to Kt at true angle theta: the driver's 6x and 12x
+        electrical ripple, as the kernel applies it (torque = Kt * current * this factor)."""
+        elec = self.profile.motor.pole_pairs * np.asarray(theta_rad, dtype=float)
+        driver = self.profile.require_sim().driver
+        return (1.0 + driver.torque_ripple_6x_fraction * np.cos(6.0 * elec + self.ripple_phases_rad[0])
+                + driver.torque_ripple_12x_fraction * np.cos(12.0 * elec + self.ripple_phases_rad[1]))
+
     def holding_effort_in_encoder_frame(self, encoder_rad: np.ndarray | float) -> np.ndarray:
-        """What a perfect calibration finds: holding effort [A] indexed by measured angle."""
-        return self.holding_torque_nm(self.true_angle(encoder_rad)) / self.kt_nm_per_a
+        """What a perfect calibration finds: the current [A] that holds the rotor, indexed by
+        measured angle. The torque ripple modulates what each ampere gives, so the current
+        carries its sidebands (orders LCM +- 6 x pole pairs): a table must hold them too."""
+        theta = self.true_angle(encoder_rad)
+        return self.holding_torque_nm(theta) / (self.kt_nm_per_a * self.torque_ripple_factor(theta))
 
     def cogging_effort_in_encoder_frame(self, encoder_rad: np.ndarray | float) -> np.ndarray:
-        """Cogging-only holding effort [A] indexed by measured angle."""
-        return self.cogging_nm(self.true_angle(encoder_rad)) / self.kt_nm_per_a
+        """The current [A] that holds the rotor against cogging alone, indexed by measured angle."""
+        theta = self.true_angle(encoder_rad)
+        return self.cogging_nm(theta) / (self.kt_nm_per_a * self.torque_ripple_factor(theta))
 
 
 def _with_broadband(bb: Broadband, orders, amps, phases, rng):
