@@ -38,6 +38,8 @@ SEED = 1
 
 
 def truth_effort(profile: str, unit: int, theta: np.ndarray) -> np.ndarray:
+    """The current a perfect table holds [A], mean removed: cogging (arm5208: with its gravity
+    load), divided by the torque ripple factor as the kernel applies it."""
     truth = SimDevice(SimMotor(load_profile(profile), unit=unit, seed=SEED)).motor.truth
     true = (truth.holding_effort_in_encoder_frame(theta) if profile == "arm5208"
             else truth.cogging_effort_in_encoder_frame(theta))
@@ -45,8 +47,9 @@ def truth_effort(profile: str, unit: int, theta: np.ndarray) -> np.ndarray:
 
 
 def oracle_error(profile: str, unit: int, recording: Path, theta: np.ndarray, true: np.ndarray) -> float:
-    """RMS error / RMS truth of least squares on exactly the true orders, on the same corrected
-    points the fit uses: what a fit that knew the orders would get from these data."""
+    """RMS error / RMS truth of least squares on exactly the true orders (every order the true
+    waveform ``true`` holds), on the same corrected points the fit uses: what a fit that knew the
+    orders would get from these data."""
     from mavcal.analysis.fit import profile_of
     from mavcal.analysis.points import build_points
     from mavcal.analysis.selection import joint_fit
@@ -55,7 +58,11 @@ def oracle_error(profile: str, unit: int, recording: Path, theta: np.ndarray, tr
 
     waveform = read_input(recording)
     truth = SimDevice(SimMotor(load_profile(profile), unit=unit, seed=SEED)).motor.truth
-    orders = sorted(set(int(k) for k in truth.cogging_orders) | ({1} if profile == "arm5208" else set()))
+    # the truth's own orders: the cogging's, and whatever else the true waveform holds above 1e-4 of
+    # its largest order (the torque ripple's sidebands; arm5208's gravity)
+    spectrum = np.abs(np.fft.rfft(true))
+    orders = sorted({int(k) for k in truth.cogging_orders}
+                    | {int(k) for k in np.flatnonzero(spectrum > 1e-4 * spectrum.max()) if k > 0})
     prof = profile_of([waveform])
     # the same corrected points the fit works on (its sweep correction resolves up to 2 x LCM)
     points = build_points([waveform], MotorConstants.from_profile(prof), 2 * prof.motor.cogging_fundamental)
@@ -102,7 +109,7 @@ def main() -> int:
                 predicted = q.get("remaining_ripple_rms_predicted")
                 predicted = None if predicted is None else predicted / rms
                 key = f"{profile}/{method}/u{unit}"
-                oracle = oracle_error(profile, unit, rec, theta, true) if load_profile(profile).broadband.share > 0 else None
+                oracle = oracle_error(profile, unit, rec, theta, true) if load_profile(profile).require_sim().broadband.share > 0 else None
                 results[key] = {"error": error, "predicted": predicted, "orders": len(model.harmonics), "fit_s": wall,
                                 "oracle": oracle}
                 base = baseline.get(key, {}).get("error")

@@ -19,6 +19,10 @@ from ..angles import wrap_angle
 _GRID_TOLERANCE = 0.02  # fraction of the grid spacing a point may sit off a uniform grid
 _RAYLEIGH_MEDIAN = math.sqrt(2.0 * math.log(2.0))  # median / scale of a Rayleigh distribution
 _MIN_WINDOW = 40  # usable orders the running median of the noise floor spans at least
+# points x orders up to which the spectrum projects on the actual angles (exact): bin means alias
+# the noise above half the bin count into the band, and a sweep's noise rises with order (blue),
+# so binning overstates the floor the joint fit's coefficients actually have (drone1306: 1.6x)
+EXACT_POINT_ORDERS = 5e7
 
 
 @dataclass(frozen=True)
@@ -86,7 +90,7 @@ def harmonic_coefficients(angle_rad: np.ndarray, values: np.ndarray, max_order: 
     if max_order < 1 or theta.size == 0:
         return out
     cells = 1 << math.ceil(math.log2(8 * max_order))
-    if theta.size > cells:
+    if theta.size > cells and theta.size * max_order > EXACT_POINT_ORDERS:
         return _binned_coefficients(theta, y, w, max_order, cells)
     grid = sampling(theta).uniform_points
     if grid is not None and max_order < grid / 2:
@@ -99,20 +103,30 @@ def harmonic_coefficients(angle_rad: np.ndarray, values: np.ndarray, max_order: 
         return out
     # Per order, the weighted LS fit of a*cos + b*sin needs Z_k = sum w*y*e^{ik θ} and the
     # normal matrix, which follows from S_2k = sum w*e^{i2k θ}: a11 = (W + Re S)/2,
-    # a22 = (W - Re S)/2, a12 = Im S/2. e^{ik θ} is built by repeated multiplication.
-    wy, total = w * y, float(np.sum(w))
+    # a22 = (W - Re S)/2, a12 = Im S/2. e^{im θ} is built by repeated multiplication, up to
+    # m = 2 max_order; both sums come from one real (2 x N) @ (N x 2) product per m.
+    total = float(np.sum(w))
+    weights_2 = np.stack([w * y, w])  # rows: w*y (for Z), w (for S)
     step = np.exp(1j * theta)
     e = np.ones_like(step)
-    for k in range(1, max_order + 1):
+    e_real = e.view(np.float64).reshape(-1, 2)  # columns: cos, sin of m θ (a view of e)
+    z = np.zeros(max_order + 1, dtype=complex)
+    s = np.zeros(2 * max_order + 1, dtype=complex)
+    for m in range(1, 2 * max_order + 1):
         e *= step
-        z = np.dot(wy, e)
-        s2 = np.dot(w, e * e)
-        a11, a22, a12 = (total + s2.real) / 2, (total - s2.real) / 2, s2.imag / 2
-        det = a11 * a22 - a12 * a12
-        if det > 1e-12 * total * total:
-            cc = (a22 * z.real - a12 * z.imag) / det
-            ss = (a11 * z.imag - a12 * z.real) / det
-            out[k] = complex(cc, -ss)  # cc cos + ss sin = Re((cc - i ss) e^{ik θ})
+        sums = weights_2 @ e_real
+        s[m] = complex(sums[1, 0], sums[1, 1])
+        if m <= max_order:
+            z[m] = complex(sums[0, 0], sums[0, 1])
+    k = np.arange(1, max_order + 1)
+    s2 = s[2 * k]
+    a11, a22, a12 = (total + s2.real) / 2, (total - s2.real) / 2, s2.imag / 2
+    det = a11 * a22 - a12 * a12
+    ok = det > 1e-12 * total * total
+    safe = np.where(ok, det, 1.0)
+    cc = (a22 * z[k].real - a12 * z[k].imag) / safe
+    ss = (a11 * z[k].imag - a12 * z[k].real) / safe
+    out[1:] = np.where(ok, cc - 1j * ss, 0.0)  # cc cos + ss sin = Re((cc - i ss) e^{ik θ})
     return out
 
 
