@@ -12,13 +12,14 @@ every angle. This writes a C99 header whose functions sum the fewest of the mode
   result * ``PREFIX_Q_LSB``.
 
 No libm: an angle becomes a 32-bit phase (a turn is 2^32, so k * phase wraps exactly in
-unsigned arithmetic for any order k), and sin/cos of each k * phase come from one shared
-quarter-wave table of Q15 sines with 16-bit linear interpolation. Float and integer paths
-share that table. Functions are ``static inline`` by default; compile the optional ``.c``
-and define ``PREFIX_EXTERN`` where the header is included for a single definition.
+unsigned arithmetic for any order k), and sin/cos of each k * phase come from one quarter-wave
+table of Q15 sines with 16-bit linear interpolation. Both paths share one int32 sum over one table of int16
+coefficients (6 bytes per order): the integer path rounds it, the float path scales it once.
+Functions are ``static inline`` by default; compile the optional ``.c`` and define
+``PREFIX_EXTERN`` where the header is included for a single definition.
 
 The Python functions :func:`evaluate_float` and :func:`evaluate_q` do the C arithmetic step by
-step (float32 / int32), so the stated errors are those of the C code.
+step (int32 exactly, then float32), so the stated errors are those of the C code.
 """
 
 from __future__ import annotations
@@ -40,18 +41,18 @@ QUARTER = 64  # quarter-wave entries (+1 for pi/2, +1 pad read only with a zero 
 Q15 = 32767
 TURN = 1 << 32
 QUARTER_TURN = 1 << 30
-ACC_LIMIT = 64000  # sum |coefficient| [LSB]: sum |coef * Q15 sine| stays below 2^31 with room for rounding
+ACC_LIMIT = 64000  # sum |coefficient| [LSB]: sum |coef * Q15 sine| + rounding stays below 2^31 (checked)
 GRID_POINTS = 1 << 17  # phases the error is measured at: every 2^15 of a turn
-# Per-call cost, counted from the generated code: per order, the phase multiply and offset,
-# two table sines (mask, mirror, index, fraction, two loads, interpolate, sign: ~12 each),
-# three coefficient loads, two multiply-adds and the loop; plus the entry's range reduction.
+# Per-call cost, counted from the generated code: per order, three term loads, the phase multiply
+# and offset, two table sines (mask, mirror, index, fraction, two loads, interpolate, sign: ~12
+# each), two multiply-adds and the loop; plus the entry's range reduction and scaling or rounding.
 OPS_PER_ORDER = 36
-OPS_FIXED = {"float": 14, "q": 10}
+OPS_FIXED = {"float": 16, "q": 10}
 CYCLES_PER_OP_M4F = 1.15  # single-cycle ALU/FPU, 2-cycle loads (about 1 in 7 ops)
 
 
 def quarter_sine() -> np.ndarray:
-    """The shared table: round(32767 sin(pi/2 i/64)), i = 0..64, and a pad (= entry 63)."""
+    """The sine table: round(32767 sin(pi/2 i/64)), i = 0..64, and a pad (= entry 63)."""
     table = np.round(Q15 * np.sin(np.pi / 2 * np.arange(QUARTER + 1) / QUARTER)).astype(np.int64)
     return np.append(table, table[QUARTER - 1])
 
@@ -74,11 +75,15 @@ def sine_q15(phase: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class HarmonicSeries:
-    """The kept orders and their coefficients: effort = sum c_k cos(k a) + s_k sin(k a) [units]."""
+    """The kept orders and their coefficients: effort = sum c_k cos(k a) + s_k sin(k a) [units].
+
+    Both C paths share one table of int16 coefficients in LSB of ``q_lsb``: the integer path
+    rounds the int32 sum, the float path scales it by ``q_lsb / 2^15`` once.
+    """
 
     orders: np.ndarray  # int, largest amplitude first
-    cos_coef: np.ndarray  # [units]
-    sin_coef: np.ndarray  # [units]
+    cos_coef: np.ndarray  # [units], exact
+    sin_coef: np.ndarray  # [units], exact
     units: str
     frame: AngleFrame
     cogging_rms: float  # of the whole model [units]
@@ -86,7 +91,7 @@ class HarmonicSeries:
     max_error_float: float  # max |series - model| over angle [units], float path as compiled
     max_error_q: float  # the same for the integer path
     budget: float  # allowed max error [units]
-    q_lsb: float  # units per LSB of the integer path's result
+    q_lsb: float  # units per LSB of the integer path's result (float32)
     q_cos: np.ndarray = field(repr=False)  # int16 coefficients [q_lsb]
     q_sin: np.ndarray = field(repr=False)
     provenance: dict[str, Any] = field(default_factory=dict)
@@ -98,13 +103,9 @@ class HarmonicSeries:
         return int(self.frame.cpr)
 
     @property
-    def f32_cos(self) -> np.ndarray:
-        """Float coefficients as compiled: per unit of Q15 sine."""
-        return (self.cos_coef / Q15).astype(np.float32)
-
-    @property
-    def f32_sin(self) -> np.ndarray:
-        return (self.sin_coef / Q15).astype(np.float32)
+    def float_scale(self) -> np.float32:
+        """Units per unit of the int32 sum, as the float path multiplies it (exact: a power-of-two step)."""
+        return np.float32(self.q_lsb) / np.float32(1 << 15)
 
     def cost(self, variant: str) -> tuple[int, int]:
         """(operations, estimated Cortex-M4F cycles) per call of the ``float`` or ``q`` path."""
@@ -130,27 +131,22 @@ def phase_rad(angle_rad: np.ndarray | float) -> np.ndarray:
     return np.where(scaled >= np.float32(TURN), 0, scaled).astype(np.float64).astype(np.uint64)
 
 
-def _terms(orders: np.ndarray, phase: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Q15 cos and sin of k * phase: arrays (len(phase), len(orders))."""
-    p = (phase[:, None].astype(np.uint64) * orders[None, :].astype(np.uint64)) & np.uint64(TURN - 1)
-    return sine_q15(p + np.uint64(QUARTER_TURN)), sine_q15(p)
+def series_sum(series: HarmonicSeries, phase: np.ndarray) -> np.ndarray:
+    """The int32 sum both C paths share (``PREFIX_sum``), at 32-bit phases [q_lsb / 2^15]."""
+    phase = np.asarray(phase, dtype=np.uint64)
+    p = (phase[:, None] * series.orders[None, :].astype(np.uint64)) & np.uint64(TURN - 1)
+    cos_q, sin_q = sine_q15(p + np.uint64(QUARTER_TURN)), sine_q15(p)
+    return (cos_q * series.q_cos[None, :] + sin_q * series.q_sin[None, :]).sum(axis=1)
 
 
 def evaluate_float(series: HarmonicSeries, phase: np.ndarray) -> np.ndarray:
-    """The float path at 32-bit phases, in float32 operation by operation (C99, no contraction)."""
-    cos_q, sin_q = _terms(series.orders, np.asarray(phase))
-    acc = np.zeros(len(cos_q), np.float32)
-    for k in range(len(series.orders)):
-        term = (series.f32_cos[k] * cos_q[:, k].astype(np.float32)).astype(np.float32) + \
-               (series.f32_sin[k] * sin_q[:, k].astype(np.float32)).astype(np.float32)
-        acc = (acc + term.astype(np.float32)).astype(np.float32)
-    return acc.astype(np.float64)
+    """The float path at 32-bit phases: the sum to float32 (round to nearest), times the scale."""
+    return (series_sum(series, phase).astype(np.float32) * series.float_scale).astype(np.float64)
 
 
 def evaluate_q(series: HarmonicSeries, phase: np.ndarray) -> np.ndarray:
     """The integer path at 32-bit phases: int32 result [q_lsb], rounded half away from zero."""
-    cos_q, sin_q = _terms(series.orders, np.asarray(phase))
-    acc = (cos_q * series.q_cos[None, :] + sin_q * series.q_sin[None, :]).sum(axis=1)
+    acc = series_sum(series, phase)
     return np.where(acc >= 0, (acc + 16384) >> 15, -((16384 - acc) >> 15))
 
 
@@ -196,11 +192,13 @@ def _series(model, orders, cos_coef, sin_coef, units, cogging_rms, budget, phase
     lsb = max(np.sum(np.abs(cos_coef) + np.abs(sin_coef)) / ACC_LIMIT,
               np.max(np.abs(np.concatenate([cos_coef, sin_coef]))) / Q15)
     lsb = float(np.float32(lsb))
+    q_cos, q_sin = np.round(cos_coef / lsb).astype(np.int64), np.round(sin_coef / lsb).astype(np.int64)
+    if (np.sum(np.abs(q_cos)) + np.sum(np.abs(q_sin))) * Q15 + (1 << 14) >= 1 << 31:
+        raise InputError(f"{len(orders)} orders overflow the series' int32 sum: raise the budget")
     series = HarmonicSeries(
         orders=orders, cos_coef=cos_coef, sin_coef=sin_coef, units=units, frame=model.frame,
         cogging_rms=cogging_rms, model_orders=len(model.harmonics), max_error_float=0.0, max_error_q=0.0,
-        budget=budget, q_lsb=lsb, q_cos=np.round(cos_coef / lsb).astype(np.int64),
-        q_sin=np.round(sin_coef / lsb).astype(np.int64),
+        budget=budget, q_lsb=lsb, q_cos=q_cos, q_sin=q_sin,
         provenance={"model_sha256": model_sha256(model), "mavcal_version": __version__})
     error_float = float(np.max(np.abs(evaluate_float(series, phase) - exact)))
     error_q = float(np.max(np.abs(evaluate_q(series, phase) * lsb - exact)))
@@ -222,9 +220,9 @@ def summary_lines(series: HarmonicSeries) -> list[str]:
     ]
 
 
-def _array(c_type: str, ident: str, values, fmt) -> list[str]:
-    items = [fmt(v) for v in values]
-    rows = [", ".join(items[i:i + 8]) for i in range(0, len(items), 8)]
+def _array(c_type: str, ident: str, values) -> list[str]:
+    items = [str(int(v)) for v in values]
+    rows = [", ".join(items[i:i + 12]) for i in range(0, len(items), 12)]
     return [f"static const {c_type} {ident}[{len(items)}] = {{", ",\n".join("    " + r for r in rows), "};"]
 
 
@@ -247,13 +245,16 @@ def render(series: HarmonicSeries, name: str) -> bytes:
              *([f" * int32_t {name}_effort_q(int32_t raw)     integer only: effort = result * {p}_Q_LSB"] if f.cpr else []),
              f" * int32_t {name}_effort_q_phase(uint32_t ph)  integer path at a phase (2^32 per turn)",
              f" * Static inline by default; for one definition compile {name}.c and define {p}_EXTERN",
-             f" * wherever this header is included. {p}_NO_FLOAT / {p}_NO_Q leave out a path.",
+             f" * wherever this header is included. {p}_NO_FLOAT or {p}_NO_Q leaves a path out.",
              " */",
              f"#ifndef {p}_SERIES_H",
              f"#define {p}_SERIES_H",
              "",
              "#include <stdint.h>",
              "",
+             f"#if defined({p}_NO_FLOAT) && defined({p}_NO_Q)",
+             f"#error \"{p}_NO_FLOAT and {p}_NO_Q leave nothing\"",
+             "#endif",
              f"#define {p}_SERIES_ORDERS {len(series.orders)}u",
              f'#define {p}_UNITS "{series.units}"',
              f"#define {p}_Q_LSB {c_float(series.q_lsb)} /* {series.units} per LSB of {name}_effort_q */",
@@ -261,27 +262,28 @@ def render(series: HarmonicSeries, name: str) -> bytes:
     if f.cpr:
         lines += [f"#define {p}_CPR {f.cpr}u", f"#define {p}_ZERO_COUNTS {f.zero_counts % f.cpr}u /* mod cpr */",
                   f"#define {p}_DIRECTION {f.direction}"]
-    protos = [f"int32_t {name}_sine_q15(uint32_t phase)", f"uint32_t {name}_phase_rad(float angle_rad)",
-              f"float {name}_effort_phase(uint32_t phase)", f"float {name}_effort(float angle_rad)",
-              f"int32_t {name}_effort_q_phase(uint32_t phase)"]
-    if f.cpr:
-        protos += [f"uint32_t {name}_phase_counts(int32_t raw_counts)", f"float {name}_effort_counts(int32_t raw_counts)",
-                   f"int32_t {name}_effort_q(int32_t raw_counts)"]
-    lines += ["", f"#if defined({p}_EXTERN) && !defined({p}_IMPLEMENTATION)", *(f"{x};" for x in protos), "#else",
-              f"#ifdef {p}_EXTERN", f"#define {p}_FN", "#else", f"#define {p}_FN static inline", "#endif", ""]
-    lines += _array("int16_t", f"{name}_quarter_sine", _TABLE, str)
-    lines += _array("uint16_t", f"{name}_orders", series.orders, lambda v: f"{int(v)}u")
-    lines += [f"#ifndef {p}_NO_FLOAT"]
-    lines += _array("float", f"{name}_cos", series.f32_cos, c_float)
-    lines += _array("float", f"{name}_sin", series.f32_sin, c_float)
-    lines += ["#endif", f"#ifndef {p}_NO_Q"]
-    lines += _array("int16_t", f"{name}_q_cos", series.q_cos, lambda v: str(int(v)))
-    lines += _array("int16_t", f"{name}_q_sin", series.q_sin, lambda v: str(int(v)))
-    lines += ["#endif"]
+    protos = [(f"#ifndef {p}_NO_FLOAT", [f"float {name}_effort(float angle_rad)"]
+               + ([f"float {name}_effort_counts(int32_t raw_counts)"] if f.cpr else [])),
+              (f"#ifndef {p}_NO_Q", [f"int32_t {name}_effort_q_phase(uint32_t phase)"]
+               + ([f"int32_t {name}_effort_q(int32_t raw_counts)"] if f.cpr else []))]
+    lines += ["", f"#if defined({p}_EXTERN) && !defined({p}_IMPLEMENTATION)"]
+    for guard, decls in protos:
+        lines += [guard, *(f"{d};" for d in decls), "#endif"]
+    lines += ["#else", f"#ifdef {p}_EXTERN", f"#define {p}_FN", "#else", f"#define {p}_FN static inline", "#endif", ""]
+    terms = [f"{{{int(k)}u, {int(c)}, {int(s)}}}" for k, c, s in zip(series.orders, series.q_cos, series.q_sin)]
     lines += [
+        f"/* One term per kept order k: sum += cos_q * cos(k a) + sin_q * sin(k a), in {p}_Q_LSB / 2^15. */",
+        f"static const struct {name}_term {{",
+        "    uint16_t order;",
+        "    int16_t cos_q;",
+        "    int16_t sin_q;",
+        f"}} {name}_terms[{len(terms)}] = {{",
+        ",\n".join("    " + ", ".join(terms[i:i + 6]) for i in range(0, len(terms), 6)),
+        "};",
         "",
         "/* sin(2*pi*phase/2^32) in Q15: quarter-wave table, mirrored and signed, 16-bit interpolation. */",
-        f"{p}_FN int32_t {name}_sine_q15(uint32_t phase)",
+        *_array("int16_t", f"{name}_quarter_sine", _TABLE),
+        f"static inline int32_t {name}_sine_q15(uint32_t phase)",
         "{",
         "    uint32_t r = phase & 0x3FFFFFFFu;",
         "    if ((phase & 0x40000000u) != 0u) {",
@@ -294,9 +296,36 @@ def render(series: HarmonicSeries, name: str) -> bytes:
         "    return (phase & 0x80000000u) != 0u ? -v : v;",
         "}",
         "",
+        f"/* The series at a phase (2^32 per turn), in {p}_Q_LSB / 2^15: integer only, shared by both paths. */",
+        f"static inline int32_t {name}_sum(uint32_t phase)",
+        "{",
+        "    int32_t acc = 0; /* sum |q coefficient| * 32767 < 2^31 - 2^14 by construction */",
+        f"    for (uint32_t k = 0u; k < {p}_SERIES_ORDERS; ++k) {{",
+        f"        uint32_t ph = phase * (uint32_t){name}_terms[k].order;",
+        f"        acc += {name}_terms[k].cos_q * {name}_sine_q15(ph + 0x40000000u)"
+        f" + {name}_terms[k].sin_q * {name}_sine_q15(ph);",
+        "    }",
+        "    return acc;",
+        "}",
+        "",
+    ]
+    if f.cpr:
+        shift = _pow2_log(f.cpr)
+        to_phase = (f"    return c << {32 - shift}u;" if shift is not None and shift < 32 else
+                    f"    return (uint32_t)(((uint64_t)c << 32) / (uint64_t){p}_CPR);")
+        lines += [
+            "/* Raw encoder counts -> phase in the model's frame. */",
+            f"static inline uint32_t {name}_phase_counts(int32_t raw_counts)",
+            "{",
+            *_frame_counts_code(series, p),
+            to_phase,
+            "}",
+            "",
+        ]
+    lines += [
         f"#ifndef {p}_NO_FLOAT",
         "/* Mechanical angle [rad] -> phase (2^32 per turn). */",
-        f"{p}_FN uint32_t {name}_phase_rad(float angle_rad)",
+        f"static inline uint32_t {name}_phase_rad(float angle_rad)",
         "{",
         f"    float turns = angle_rad * {c_float(1.0 / (2.0 * np.pi))};",
         "    turns -= (float)(int32_t)turns;",
@@ -307,64 +336,40 @@ def render(series: HarmonicSeries, name: str) -> bytes:
         "    return scaled >= 4294967296.0f ? 0u : (uint32_t)scaled;",
         "}",
         "",
-        f"/* Effort [{series.units}] at a phase: float path. */",
-        f"{p}_FN float {name}_effort_phase(uint32_t phase)",
-        "{",
-        "    float acc = 0.0f;",
-        f"    for (uint32_t k = 0u; k < {p}_SERIES_ORDERS; ++k) {{",
-        f"        uint32_t ph = phase * (uint32_t){name}_orders[k];",
-        f"        acc += {name}_cos[k] * (float){name}_sine_q15(ph + 0x40000000u) + {name}_sin[k] * (float){name}_sine_q15(ph);",
-        "    }",
-        "    return acc;",
-        "}",
-        "",
+        f"/* Effort [{series.units}] at a mechanical angle: the shared sum, scaled once. */",
         f"{p}_FN float {name}_effort(float angle_rad)",
         "{",
-        f"    return {name}_effort_phase({name}_phase_rad(angle_rad));",
+        f"    return (float){name}_sum({name}_phase_rad(angle_rad)) * ({p}_Q_LSB / 32768.0f);",
         "}",
+    ]
+    if f.cpr:
+        lines += [
+            "",
+            f"{p}_FN float {name}_effort_counts(int32_t raw_counts)",
+            "{",
+            f"    return (float){name}_sum({name}_phase_counts(raw_counts)) * ({p}_Q_LSB / 32768.0f);",
+            "}",
+        ]
+    lines += [
         "#endif",
         "",
         f"#ifndef {p}_NO_Q",
         f"/* Effort at a phase, integer only, in LSB of {p}_Q_LSB (rounded half away from zero). */",
         f"{p}_FN int32_t {name}_effort_q_phase(uint32_t phase)",
         "{",
-        "    int32_t acc = 0; /* sum |q coefficient| * 32767 < 2^31 by construction */",
-        f"    for (uint32_t k = 0u; k < {p}_SERIES_ORDERS; ++k) {{",
-        f"        uint32_t ph = phase * (uint32_t){name}_orders[k];",
-        f"        acc += {name}_q_cos[k] * {name}_sine_q15(ph + 0x40000000u) + {name}_q_sin[k] * {name}_sine_q15(ph);",
-        "    }",
+        f"    int32_t acc = {name}_sum(phase);",
         "    return acc >= 0 ? (acc + 16384) >> 15 : -((16384 - acc) >> 15);",
         "}",
-        "#endif",
-        "",
     ]
     if f.cpr:
-        shift = _pow2_log(f.cpr)
-        to_phase = (f"    return c << {32 - shift}u;" if shift is not None and shift < 32 else
-                    f"    return (uint32_t)(((uint64_t)c << 32) / (uint64_t){p}_CPR);")
         lines += [
-            "/* Raw encoder counts -> phase in the model's frame. */",
-            f"{p}_FN uint32_t {name}_phase_counts(int32_t raw_counts)",
-            "{",
-            *_frame_counts_code(series, p),
-            to_phase,
-            "}",
             "",
-            f"#ifndef {p}_NO_FLOAT",
-            f"{p}_FN float {name}_effort_counts(int32_t raw_counts)",
-            "{",
-            f"    return {name}_effort_phase({name}_phase_counts(raw_counts));",
-            "}",
-            "#endif",
-            f"#ifndef {p}_NO_Q",
             f"{p}_FN int32_t {name}_effort_q(int32_t raw_counts)",
             "{",
             f"    return {name}_effort_q_phase({name}_phase_counts(raw_counts));",
             "}",
-            "#endif",
-            "",
         ]
-    lines += [f"#endif /* {p}_EXTERN && !{p}_IMPLEMENTATION */", f"#endif /* {p}_SERIES_H */", ""]
+    lines += ["#endif", "", f"#endif /* {p}_EXTERN && !{p}_IMPLEMENTATION */", f"#endif /* {p}_SERIES_H */", ""]
     return "\n".join(lines).encode("ascii")
 
 
