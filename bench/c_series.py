@@ -1,13 +1,15 @@
 """c-series size and accuracy: the calibration model of every shipped profile as a C harmonic
 series, compiled with gcc -Os, against the lookup table ``calibrate`` writes for it.
 
-For each profile (unit 0, simulator): calibrate (no verify, no report), build the series at
-the default budget (1 % of the cogging RMS, max over angle), write the header and its .c, and
-compile the .c with ``gcc -std=c99 -Os -c`` for the float path alone, the int32 Q path alone,
-and both; ``size`` gives text + data (+ bss) of the object (.eh_frame included, as ``size``
-counts it; also without unwind tables, as a firmware build would have it).
+For each profile and unit (``sim://PROFILE?unit=U``, the model ``mavcal calibrate`` writes;
+no verify, no report): build the series at the default budget (1 % of the cogging RMS, max over
+angle), write the header and its .c, and compile the .c as a user does, ``gcc -std=c99 -Os -c``
+(plus the house warnings), with both paths (the default), the float path alone
+(``-DSERIES_NO_Q``) and the int32 Q path alone (``-DSERIES_NO_FLOAT``); ``size`` gives text +
+data + bss of the object, .eh_frame included as ``size`` counts it, and without unwind tables
+(``-fno-asynchronous-unwind-tables``) as a firmware build would have it.
 
-    python bench/c_series.py [--profiles gbm2804,...]
+    python bench/c_series.py [--profiles gbm2804,...] [--units 0,1,2]
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from mavcal.profiles import load_profile, shipped_profiles  # noqa: E402
 from mavcal.table import load_table  # noqa: E402
 
 FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wconversion", "-Os", "-c"]
-VARIANTS = {"float": ["-DSERIES_NO_Q"], "int32 Q": ["-DSERIES_NO_FLOAT"], "both": []}
+VARIANTS = {"both": [], "float": ["-DSERIES_NO_Q"], "int32 Q": ["-DSERIES_NO_FLOAT"]}
 
 
 def object_bytes(source: Path, defines: list[str], extra: list[str]) -> int:
@@ -44,31 +46,33 @@ def object_bytes(source: Path, defines: list[str], extra: list[str]) -> int:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--profiles", default=",".join(shipped_profiles()))
+    parser.add_argument("--units", default="0,1,2")
     args = parser.parse_args()
-    print("gcc -std=c99 -Os, x86-64 objects; bytes = size(1) text + data + bss (with .eh_frame / "
+    print("gcc -std=c99 -Os -c, x86-64 objects; bytes = size(1) text + data + bss (with .eh_frame / "
           "with -fno-asynchronous-unwind-tables)\n")
-    print("| profile | model orders | series orders | max error float | max error int32 Q | float bytes "
-          "| int32 Q bytes | both bytes | ops/call float | M4F cycles (est.) | table.h entries x dtype |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    print("| profile | unit | model orders | series orders | max error float | max error int32 Q | both bytes "
+          "| float only | int32 Q only | ops/call float | M4F cycles (est.) | table.h entries x dtype |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.profiles.split(","):
-            workdir = Path(tmp) / name
-            with open_device(f"sim://{name}?unit=0&seed=100") as device:
-                calibrate(device, load_profile(name), workdir, CalibrateSettings(verify=False, report=False))
-            model = CoggingModel.load(workdir / "model.json")
-            table = load_table(workdir / "table.json")
-            series = build_series(model)
-            header = workdir / "series.h"
-            write_series(series, header, "series", source=True)
-            sizes = {v: "/".join(str(object_bytes(header.with_suffix(".c"), d, extra))
-                                 for extra in ([], ["-fno-asynchronous-unwind-tables"]))
-                     for v, d in VARIANTS.items()}
-            rms = series.cogging_rms
-            ops, cycles = series.cost("float")
-            print(f"| {name} | {series.model_orders} | {len(series.orders)} | "
-                  f"{100 * series.max_error_float / rms:.2f} % | {100 * series.max_error_q / rms:.2f} % | "
-                  f"{sizes['float']} | {sizes['int32 Q']} | {sizes['both']} | {ops} | {cycles} | "
-                  f"{table.size} x {table.dtype} = {table.stored.nbytes} B |", flush=True)
+            for unit in args.units.split(","):
+                workdir = Path(tmp) / f"{name}-{unit}"
+                with open_device(f"sim://{name}?unit={unit}") as device:
+                    calibrate(device, load_profile(name), workdir, CalibrateSettings(verify=False, report=False))
+                model = CoggingModel.load(workdir / "model.json")
+                table = load_table(workdir / "table.json")
+                series = build_series(model)
+                header = workdir / "series.h"
+                write_series(series, header, "series", source=True)
+                sizes = {v: "/".join(str(object_bytes(header.with_suffix(".c"), d, extra))
+                                     for extra in ([], ["-fno-asynchronous-unwind-tables"]))
+                         for v, d in VARIANTS.items()}
+                rms = series.cogging_rms
+                ops, cycles = series.cost("float")
+                print(f"| {name} | {unit} | {series.model_orders} | {len(series.orders)} | "
+                      f"{100 * series.max_error_float / rms:.2f} % | {100 * series.max_error_q / rms:.2f} % | "
+                      f"{sizes['both']} | {sizes['float']} | {sizes['int32 Q']} | {ops} | {cycles} | "
+                      f"{table.size} x {table.dtype} = {table.stored.nbytes} B |", flush=True)
     print("\nmax error: over 2^17 phases against the whole model, as a % of its cogging RMS; cycles: an "
           "estimate from the operation count, not a measurement")
 
