@@ -2,8 +2,8 @@
 
 The header must compile warning-free as C99 with -Wall -Wextra -Werror -pedantic -Wconversion,
 header-only and as one definition (the .c); its float path must stay within the stated max
-error of the model at many angles and raw counts, and do exactly what mavcal's float32
-emulation does; its integer path must equal the emulation bit for bit. For the gbm2804
+error of the model at many angles and raw counts, and both paths must equal mavcal's
+emulation bit for bit. For the gbm2804
 calibration model the .c with both paths, as a user compiles it (gcc -std=c99 -Os -c), must
 stay within 1 KiB (issue 16); PREFIX_NO_FLOAT / PREFIX_NO_Q must leave their path out.
 """
@@ -91,8 +91,9 @@ def test_series_matches_the_model(tmp_path, frame, single_definition):
     assert np.max(np.abs(by_angle - exact_angle)) <= bound + slack
     assert np.max(np.abs(by_counts - exact_counts)) <= bound + slack
     assert np.max(np.abs(q_counts * series.q_lsb - exact_counts)) <= bound + slack
-    # the C code is what the emulation (and so the stated error) says, operation by operation
-    assert np.allclose(by_angle, c_series.evaluate_float(series, c_series.phase_rad(angles)), rtol=0, atol=1e-7)
+    # the C code is what the emulation (and so the stated error) says, bit for bit
+    assert np.array_equal(by_angle, c_series.evaluate_float(series, c_series.phase_rad(angles)))
+    assert np.array_equal(by_counts, c_series.evaluate_float(series, series.phase_counts(counts)))
     assert np.array_equal(q_counts, c_series.evaluate_q(series, series.phase_counts(counts)))
     assert np.array_equal(q_phase, c_series.evaluate_q(series, phases))
 
