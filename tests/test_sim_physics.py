@@ -129,7 +129,7 @@ def test_holding_current_includes_the_torque_ripple(seed):
         motor, truth = device.motor, device.motor.truth
         theta0 = motor.true_angle_rad
         hold = float(truth.holding_torque_nm(theta0))
-        per_amp = float(truth.torque_per_amp(theta0))
+        per_amp = float(truth.kt_nm_per_a * truth.torque_ripple_factor(theta0))
         assert abs(per_amp / truth.kt_nm_per_a - 1) > 0.2
         assert truth.holding_effort_in_encoder_frame(truth.encoder_angle(theta0)) == pytest.approx(hold / per_amp)
         for inside in (0.85, -0.85):

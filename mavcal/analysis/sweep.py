@@ -190,12 +190,14 @@ def corrected_inertia(waveform: Waveform, effort: np.ndarray, effort_per_accel: 
     forward, backward = waveform.direction > 0, waveform.direction < 0
     if not forward.any() or not backward.any():
         return DEFAULT_ACCEL_WINDOW, effort_per_accel * acceleration(waveform, max_order, DEFAULT_ACCEL_WINDOW)
-    angle = wrap_angle(waveform.angle_rad)
-    best = (math.inf, DEFAULT_ACCEL_WINDOW, np.zeros(len(effort)))
+    angle, unused = wrap_angle(waveform.angle_rad), np.zeros(len(effort))
+    best = (math.inf, DEFAULT_ACCEL_WINDOW, unused)
     for window in ACCEL_WINDOWS:
         inertial = effort_per_accel * acceleration(waveform, max_order, window)
-        fwd = harmonic_coefficients(angle[forward], effort[forward] - inertial[forward], 2 * max_order)
-        bwd = harmonic_coefficients(angle[backward], effort[backward] - inertial[backward], 2 * max_order)
+        # the maps as the fit sees them: thinned to angle bins, per direction
+        a, d, e, _ = thin(angle, waveform.direction, effort - inertial, unused)
+        fwd = harmonic_coefficients(a[d > 0], e[d > 0], 2 * max_order)
+        bwd = harmonic_coefficients(a[d < 0], e[d < 0], 2 * max_order)
         disagreement = float(np.sum(np.abs(fwd[1:] - bwd[1:]) ** 2))
         if disagreement < best[0]:
             best = (disagreement, window, inertial)
