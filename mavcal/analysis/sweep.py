@@ -21,7 +21,6 @@ import numpy as np
 from ..angles import wrap_angle
 from ..profiles import Profile
 from ..waveform import Waveform
-from .spectrum import harmonic_coefficients
 
 SWEEP_BINS = 16384  # bins per revolution when a long sweep is thinned
 _THIN_ABOVE = SWEEP_BINS  # samples per direction beyond which a sweep is thinned
@@ -180,7 +179,8 @@ def corrected_inertia(waveform: Waveform, effort: np.ndarray, effort_per_accel: 
     """The inertial effort [effort unit] per sample, ``effort_per_accel`` (the inertia in effort
     per rad/s^2) times the :func:`acceleration` over the window (of ACCEL_WINDOWS) after whose
     removal the forward and backward maps differ least: the sum over orders 1..2 x ``max_order``
-    of the squared difference of their harmonic coefficients. Returns (window, inertial effort).
+    of the squared difference of their Fourier coefficients (cell means of each direction, by
+    FFT: the comparison needs no exact amplitudes). Returns (window, inertial effort).
 
     Both sides of the trade-off show in that difference: the inertial term a long window misses
     has opposite phase in the two directions, and the encoder noise a short one lets in is
@@ -190,18 +190,38 @@ def corrected_inertia(waveform: Waveform, effort: np.ndarray, effort_per_accel: 
     forward, backward = waveform.direction > 0, waveform.direction < 0
     if not forward.any() or not backward.any():
         return DEFAULT_ACCEL_WINDOW, effort_per_accel * acceleration(waveform, max_order, DEFAULT_ACCEL_WINDOW)
-    angle, unused = wrap_angle(waveform.angle_rad), np.zeros(len(effort))
-    best = (math.inf, DEFAULT_ACCEL_WINDOW, unused)
+    orders = 2 * max_order
+    cells = _common_cells(wrap_angle(waveform.angle_rad), (forward, backward), orders)
+    best = (math.inf, DEFAULT_ACCEL_WINDOW, np.zeros(len(effort)))
     for window in ACCEL_WINDOWS:
         inertial = effort_per_accel * acceleration(waveform, max_order, window)
-        # the maps as the fit sees them: thinned to angle bins, per direction
-        a, d, e, _ = thin(angle, waveform.direction, effort - inertial, unused)
-        fwd = harmonic_coefficients(a[d > 0], e[d > 0], 2 * max_order)
-        bwd = harmonic_coefficients(a[d < 0], e[d < 0], 2 * max_order)
-        disagreement = float(np.sum(np.abs(fwd[1:] - bwd[1:]) ** 2))
+        corrected = effort - inertial
+        fwd, bwd = (np.fft.rfft(_cell_means(cells, mask, corrected))[1 : orders + 1] for mask in (forward, backward))
+        disagreement = float(np.sum(np.abs(fwd - bwd) ** 2))
         if disagreement < best[0]:
             best = (disagreement, window, inertial)
     return best[1], best[2]
+
+
+def _common_cells(angle: np.ndarray, masks: tuple[np.ndarray, ...], orders: int) -> tuple[np.ndarray, int]:
+    """Uniform angle cells for comparing the directions' maps by FFT up to ``orders``: 8 per
+    period of the highest order, or fewer (down to 2.5) until every direction fills every cell
+    (a coarse encoder leaves fine cells empty). Returns (cell index per sample, cell count)."""
+    size = 1 << math.ceil(math.log2(8 * orders))
+    while True:
+        index = np.minimum((angle / (2 * math.pi) * size).astype(np.int64), size - 1)
+        full = all(np.bincount(index[m], minlength=size).min() > 0 for m in masks)
+        if full or size // 2 <= 2.5 * orders:
+            return index, size
+        size //= 2
+
+
+def _cell_means(cells: tuple[np.ndarray, int], mask: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Mean of ``values`` per cell over the samples in ``mask`` (empty cells: the overall mean)."""
+    index, size = cells
+    count = np.bincount(index[mask], minlength=size)
+    total = np.bincount(index[mask], weights=values[mask], minlength=size)
+    return np.where(count > 0, total / np.maximum(count, 1), values[mask].mean())
 
 
 def thin(angle, direction, effort, temperature):
