@@ -152,15 +152,28 @@ def baseline_prediction(mavcal: str, path: Path, every: int, n: int) -> np.ndarr
     return np.interp(theta, np.arange(values.size) * 2 * math.pi / values.size, values, period=2 * math.pi)
 
 
+def hindsight_error(train: np.ndarray, repeat: np.ndarray, half: int = 32) -> float:
+    """The repeat error of the best smooth per-order weights, chosen against the repeat itself:
+    weight_k = (cross-power / train power), each summed over orders k-half..k+half, clipped to
+    0..1. No method that sees only ``train`` can be expected to do better."""
+    a, b = np.fft.rfft(train - train.mean()), np.fft.rfft(repeat - repeat.mean())
+    box = np.ones(2 * half + 1)
+    weight = np.clip(np.convolve(np.real(b * np.conj(a)), box, "same") / np.convolve(np.abs(a) ** 2, box, "same"), 0, 1)
+    return repeat_error(np.fft.irfft(a * weight, train.size), repeat)
+
+
 def repeat_table(baseline: str | None) -> list[str]:
-    """Fit one map (or every 8th point of it), predict the repeat."""
+    """Fit one map (or every 8th point of it), predict the repeat: cm/cm1 (a repeat pair), and
+    cm0_raw_v2/cm2_raw (two later, noisier maps of the same motor: a harder pair)."""
     odrive = REAL / "siteks-odrive"
-    maps = {s: np.load(odrive / f"{s}.npy") for s in ("cm", "cm1")}
+    maps = {s: np.load(odrive / f"{s}.npy") for s in ("cm", "cm1", "cm0_raw_v2", "cm2_raw")}
     head = ["fit on -> predict", "points", "mavcal: repeat error", "raw map", "LS 1..200", "LS 1..200 shrunk",
-            *(["previous mavcal"] if baseline else []), "mavcal / raw map", "orders kept",
-            "predicted remaining", "repeat shows", "predicted / shown", "fit s"]
+            *(["previous mavcal"] if baseline else []), "best smooth weights in hindsight", "mavcal / raw map",
+            "orders kept", "predicted remaining", "repeat shows", "predicted / shown", "fit s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for src, dst, every in (("cm", "cm1", 1), ("cm1", "cm", 1), ("cm", "cm1", 8), ("cm1", "cm", 8)):
+    pairs = [(a, b, every) for a, b in (("cm", "cm1"), ("cm1", "cm"), ("cm0_raw_v2", "cm2_raw"), ("cm2_raw", "cm0_raw_v2"))
+             for every in (1, 8)]
+    for src, dst, every in sorted(pairs, key=lambda p: (p[0].startswith("cm0") or p[0].startswith("cm2"), p[2])):
         train_full, repeat = maps[src], maps[dst]
         n = repeat.size
         w = read_input(odrive / f"{src}.npy", cpr=32768)
@@ -178,6 +191,7 @@ def repeat_table(baseline: str | None) -> list[str]:
         plain = repeat_error(fourier_prediction(train, n, top, False), repeat)
         shrunk = repeat_error(fourier_prediction(train, n, top, True), repeat)
         old = [f"{repeat_error(baseline_prediction(baseline, odrive / f'{src}.npy', every, n), repeat):.3f}"] if baseline else []
+        floor = f"{hindsight_error(train_full, repeat):.3f}" if every == 1 else ""
         cog = model.quality["cogging_rms"]
         mse = float(np.var(repeat - model.evaluate(theta)))
         shown = math.sqrt(max(mse - np.var(train_full - repeat) / 2.0, 0.0)) / cog
@@ -185,7 +199,7 @@ def repeat_table(baseline: str | None) -> list[str]:
         lo, hi = (x / cog for x in model.quality["remaining_ripple_rms_interval"])
         name = f"{src}.npy{'' if every == 1 else f' every {every}th point'} -> {dst}.npy"
         lines.append("| " + " | ".join([
-            name, str(len(w)), f"**{ours:.3f}**", f"{raw:.3f}", f"{plain:.3f}", f"{shrunk:.3f}", *old,
+            name, str(len(w)), f"**{ours:.3f}**", f"{raw:.3f}", f"{plain:.3f}", f"{shrunk:.3f}", *old, floor,
             f"{ours / raw:.2f}", str(len(model.harmonics)), f"{predicted:.3f} ({lo:.3f}-{hi:.3f})", f"{shown:.3f}",
             f"{predicted / shown:.2f}", f"{seconds:.2f}"]) + " |")
     return lines

@@ -344,3 +344,46 @@ def test_a_flat_map_gives_an_empty_model():
                  effort_unit="A", kind="hold", source="flat")
     model = analyze([w]).model
     assert model.harmonics == [] and "the model is empty" in " ".join(model.warnings)
+
+
+def test_both_directions_measure_the_noise_under_dense_small_orders():
+    """A sweep-like recording (one sample per angle step, jittered, both directions) of a motor with dense small
+    orders up to 150, whose noise rises with order (differenced white noise, as a velocity
+    estimate makes it): the residual spectrum's floor and cross-validation over cells both
+    mistake it; half the two directions' difference measures it order by order. The model then
+    comes within 3x of least squares on exactly the true orders (the taper's slope costs the
+    orders just below the spectrum's sharp end), and predicts its own error within 35 %."""
+    rng = np.random.default_rng(4)
+    dense = {**TRUTH, **{k: (float(0.0015 * (k / 30.0) ** -0.7 * rng.rayleigh(1.0)), float(rng.uniform(-3, 3)))
+                         for k in range(2, 151) if k not in TRUTH}}
+    n = 4000
+    angle, direction, effort, noise = [], [], [], []
+    for d in (1, -1):
+        a = (np.arange(n) + 0.5 + rng.normal(0, 0.05, n)) * 2 * math.pi / n  # a sample every ~count
+        white = rng.normal(0, 0.0015, n + 1)
+        angle.append(a)
+        direction.append(np.full(n, d))
+        noise.append(np.diff(white))
+        effort.append(cogging(a, dense) + d * 0.004 + noise[-1])
+    w = Waveform(angle_rad=np.concatenate(angle), direction=np.concatenate(direction),
+                 effort=np.concatenate(effort), effort_unit="A", kind="sweep", source="synthetic")
+    result = analyze([w], slots=12, poles=14, max_order=400)
+    bb = result.model.quality["broadband"]
+    assert bb["cv_training_every_nth_cell"] == 0 and bb["orders"] > 100
+    # the noise it measured in the orders it may weight: that of the two directions' mean
+    free = [k for k in range(1, 401) if k not in result.selection.orders]
+    mean_noise = (np.fft.rfft(noise[0]) + np.fft.rfft(noise[1])) / n  # both on one grid of n angles, 2/n x 1/2
+    assert bb["noise_rms"] == pytest.approx(math.sqrt(np.sum(np.abs(mean_noise[free]) ** 2) / 2.0), rel=0.2)
+    theta = np.linspace(0, 2 * math.pi, 8192, endpoint=False)
+    true = cogging(theta, dense)
+    error = float(np.sqrt(np.mean((result.model.evaluate(theta) - true) ** 2)))
+    # the oracle: least squares on exactly the true orders, with both directions' friction
+    orders = sorted(dense)
+    cols = [np.ones_like(w.angle_rad), w.direction.astype(float)]
+    for k in orders:
+        cols += [np.cos(k * w.angle_rad), np.sin(k * w.angle_rad)]
+    coef, *_ = np.linalg.lstsq(np.stack(cols, 1), w.effort, rcond=None)
+    oracle = sum(coef[2 + 2 * i] * np.cos(k * theta) + coef[3 + 2 * i] * np.sin(k * theta) for i, k in enumerate(orders))
+    oracle_error = float(np.sqrt(np.mean((oracle - true) ** 2)))
+    assert error < 3.0 * oracle_error
+    assert result.model.quality["remaining_ripple_rms_predicted"] == pytest.approx(error, rel=0.35)

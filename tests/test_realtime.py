@@ -24,12 +24,16 @@ from .test_transport_e2e import ServedSimulator
 SEED = 1
 SWEEP = ("--method", "sweep", "--speed", "2")
 HOLD = ("--points", "16", "--approach-speed", "2", "--move-speed", "2")
+# 16 holds a direction resolve orders below 8, and gbm2804's cogging (84, 168, 252) aliases to 4, 8
+# and 12 with opposite signs on the two directions' interleaved grids, which a fit up to order 15
+# takes for friction: fit only what the holds resolve
+HOLD_FIT = ("--max-order", "3")
 
 
-def _collect_and_fit(run_cli, url, out, options):
+def _collect_and_fit(run_cli, url, out, options, fit_options=()):
     result = run_cli("collect", "--device", url, "--profile", "gbm2804", "-o", out / "rec.mcap", "--quiet", *options)
     assert result.exit_code == 0, result.output
-    assert run_cli("fit", out / "rec.mcap", "-o", out / "model.json").exit_code == 0
+    assert run_cli("fit", out / "rec.mcap", "-o", out / "model.json", *fit_options).exit_code == 0
     return read_recording(out / "rec.mcap"), json.loads((out / "model.json").read_text())
 
 
@@ -69,7 +73,7 @@ def test_a_real_time_hold_recovers_the_lockstep_friction(run_cli, tmp_path):
         server = _served("--serial", *(("--pace", "1") if pacing == "real time" else ()))
         try:
             (tmp_path / pacing).mkdir()
-            fits[pacing] = _collect_and_fit(run_cli, server.url, tmp_path / pacing, HOLD)
+            fits[pacing] = _collect_and_fit(run_cli, server.url, tmp_path / pacing, HOLD, HOLD_FIT)
         finally:
             server.stop()
     (rec, model), (_, ref_model) = fits["real time"], fits["lockstep"]

@@ -3,27 +3,34 @@
 Order selection (:mod:`.selection`) keeps the orders whose evidence is strong. Real motors
 also carry hundreds of small, repeatable orders (magnet-to-magnet spread, eccentricities,
 sidebands), each near the noise. Testing them one by one asks "is this order real?"; the
-table needs "which model predicts the next revolution best?". So after selection the
-residual is averaged into uniform angle cells and every remaining order is given a weight
-from a taper: full weight up to order ``k1``, falling linearly to zero at ``k2``, chosen by
-cross-validation and never beyond what the sampling resolves.
+table needs "which model predicts the next revolution best?". So after selection every
+remaining order of the residual is given a weight from a taper: full weight up to order
+``k1``, falling linearly to zero at ``k2``, never beyond what the sampling resolves.
 
-The cross-validation fits on one sub-grid (every ``m``-th cell) and predicts the cells in
-between. Neighbouring points of a measured map often share their noise (a slow integrator
+Where both directions were measured (holds and sweeps), half the difference of the two
+directions' coefficients holds no direction-independent cogging: its spectrum is the noise of
+their mean, order by order, even under dense signal. The taper is then the one of least
+estimated error against the truth (Stein's unbiased risk estimate: w^2 noise + (1 - w)^2
+(|c|^2 - noise) summed over orders), with the one-standard-error rule, and that same sum is the
+predicted error. Noise both directions share is not in their difference; no order's noise is
+taken lower than the level in the top half of the searched band, where signal is sparse.
+
+With one direction only (an ODrive map), the residual is averaged into uniform angle cells and
+the taper chosen by cross-validation: fit one sub-grid (every ``m``-th cell), predict the cells
+in between. Neighbouring points of a measured map often share their noise (a slow integrator
 or estimator), so a model fitted to a cell's neighbours predicts it unusually well; leaving
 out ``m - 1`` cells between training cells weakens that bias (``m`` = 4 where a quarter of the
 cells still resolve 256 orders, else 2). Training on fewer cells also makes each coefficient
 noisier, which biases the choice toward short tapers; so where the held-out errors of
-neighbouring cells show no shared noise (simulators, holds, averaged sweeps), every 2nd cell is used. The chosen model's expected error against the true
-waveform follows from the same folds: held-out error = noise of the held-out cells + bias^2 +
-m x the full-data estimation variance, so the full-data error is what is left after the noise
-and (m - 1) estimation variances are taken away.
+neighbouring cells show no shared noise, the full grid's leave-one-out is used. The noise under
+the signal band is taken as the level just above the taper.
 
 Pure functions on arrays; no I/O.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -36,6 +43,8 @@ MIN_CELLS = 64  # fewer uniform cells give too coarse a view for this stage
 WIDE_FOLD_CELLS = 2048  # from this many cells on, train on every 4th cell (else every 2nd)
 TAPER_RATIOS = (1.5, 2.0, 3.0)  # k2 / k1 of the candidate tapers
 TAPER_STARTS = 32  # candidate k1 values, geometric from 1 to the fold's limit
+FINE_TAPER_RATIOS = (1.1, 1.5, 2.0, 3.0)  # the same where the noise spectrum is measured (risk estimate)
+FINE_TAPER_STARTS = 96
 SHARED_NOISE = 0.25  # held-out errors of neighbouring cells correlating less than this share no noise
 EDGE = 0.9  # a chosen taper ending above this fraction of what the sub-grid resolves wants more orders
 
@@ -49,14 +58,15 @@ class Broadband:
     coefficients: np.ndarray  # complex: amplitude * exp(i phase) after the taper weight
     coefficient_stderr: np.ndarray  # standard error of each coefficient's amplitude, after weighting
     taper: tuple[float, float]  # (k1, k2): weight 1 up to order k1, 0 from k2; (0, 0): none kept
-    cells: int  # uniform angle cells the residual was averaged into
-    folds: int  # m: training sub-grid is every m-th cell; 1: leave-one-out on the full grid
+    cells: int  # uniform angle cells the residual was averaged into (0: each direction's coefficients)
+    folds: int  # m: training sub-grid is every m-th cell; 1: leave-one-out; 0: least estimated risk
     neighbour_noise_correlation: float  # of held-out errors of neighbouring cells (nan: not measured)
-    cell_noise_rms: float  # noise of one cell mean, from the residual spectrum above k2
-    cv_error_rms: float  # held-out RMS error of the chosen taper (trained on 1/m of the cells)
+    noise_rms: float  # RMS of the noise in the orders this stage may weight (what keeping them all would cost)
+    cv_error_rms: float  # held-out RMS error of the chosen taper (trained on 1/m of the cells; nan: no CV)
     cv_error_rms_none: float  # the same without any broadband order
     predicted_error_rms: float  # expected RMS of (this stage's part of the model - truth), full data
     predicted_error_interval: tuple[float, float]  # about 95 %, from the uncertainty of the noise level
+    selected_noise_rms: float = math.nan  # RMS noise of the selected orders, measured with the broadband's (nan: not measured)
 
     def evaluate(self, angle_rad: np.ndarray) -> np.ndarray:
         """The broadband part of the model at ``angle_rad`` [effort unit]."""
@@ -78,13 +88,16 @@ class Broadband:
             "cv_training_every_nth_cell": self.folds,
             "neighbour_noise_correlation": None if math.isnan(self.neighbour_noise_correlation)
             else self.neighbour_noise_correlation,
-            "cell_noise_rms": self.cell_noise_rms,
-            "cv_error_rms": self.cv_error_rms,
-            "cv_error_rms_without": self.cv_error_rms_none,
+            "noise_rms": self.noise_rms,
+            "cv_error_rms": None if math.isnan(self.cv_error_rms) else self.cv_error_rms,
+            "cv_error_rms_without": None if math.isnan(self.cv_error_rms_none) else self.cv_error_rms_none,
             "predicted_error_rms": self.predicted_error_rms,
             "predicted_error_interval": [lo, hi],
-            "method": "taper over all orders chosen by sub-grid cross-validation (fit every m-th angle cell, "
-                      "predict the cells between)",
+            "selected_orders_noise_rms": None if math.isnan(self.selected_noise_rms) else self.selected_noise_rms,
+            "method": ("taper over all orders chosen by least estimated error, the noise measured by the "
+                       "difference of the two directions" if self.folds == 0 else
+                       "taper over all orders chosen by cross-validation over angle cells (fit every m-th "
+                       "cell, predict the cells between; m = 1: leave-one-out)"),
         }
 
 
@@ -146,13 +159,112 @@ def _grid(index: np.ndarray, values: np.ndarray, direction: np.ndarray, size: in
 
 def fit_broadband(grid: CellGrid, max_order: int, exclude=()) -> Broadband:
     """Choose and fit the broadband part of the model from the residual ``grid`` (the data
-    minus the selected orders, offset and friction terms). ``exclude``: orders the model
-    already holds (they get no broadband weight)."""
+    minus the selected orders, offset and friction terms) by cross-validation over its cells.
+    ``exclude``: orders the model already holds (they get no broadband weight)."""
     r = grid.mean - np.average(grid.mean, weights=grid.weight)
-    cell_w = grid.weight / grid.weight.sum()
-    excluded = np.zeros(grid.size // 2 + 1, dtype=bool)
-    excluded[[k for k in exclude if k < excluded.size]] = True
+    excluded = _excluded(grid.size // 2, exclude)
+    coeff = 2.0 * np.fft.rfft(r) / grid.size
+    m, shared, tapers, best, cv_error, cv_none = _cross_validated_taper(r, grid, max_order, excluded)
+    noise, n_band = _coefficient_noise(coeff, tapers[best][1], excluded)
+    orders = np.arange(coeff.size)
+    # coefficients in the angle frame: cell 0 sits at start_rad, and a cell's width attenuates order k
+    frame = np.exp(-1j * orders * grid.start_rad) / (np.sinc(orders / grid.size) if grid.binned else 1.0)
+    free = ~excluded & (orders < grid.size // 2) & (orders <= max_order)
+    return _tapered(coeff, frame, noise, n_band, tapers[best], excluded, free, grid.size, m, shared, cv_error, cv_none)
+
+
+def fit_broadband_directions(forward: np.ndarray, backward: np.ndarray, max_order: int, exclude=()) -> Broadband:
+    """The broadband part from the residual's coefficients in each direction (complex, index =
+    order, 0..max_order, as :func:`.spectrum.harmonic_coefficients` gives them): the model takes
+    their mean, and half their difference, which holds none of the direction-independent
+    cogging, measures the mean's noise order by order. The taper is the one of least expected
+    error against the truth (an unbiased risk estimate with the one-standard-error rule):
+    cross-validation over cells is biased where neighbouring cells share noise, as a sweep's do,
+    and cells alias the noise above their count into the band, which rises with order in a sweep."""
+    coeff = (forward + backward) / 2.0
+    excluded = _excluded(coeff.size - 1, exclude)
+    orders = np.arange(coeff.size)
+    free = ~excluded
+    measured, n_band = _running_noise(np.abs((forward - backward) / 2.0) ** 2, excluded)
+    # noise common to both directions (drift, direction-independent dynamics) is missing from
+    # their difference, but shows in the top half of the searched band, where signal is sparse:
+    # no order's noise is taken as lower than that level
+    top = free & (orders > max_order / 2)
+    floor = float(np.median(np.abs(coeff[top]) ** 2)) / math.log(2.0) if top.sum() >= 16 else 0.0
+    noise = np.maximum(measured, floor)
+    # the risk estimate has no training-size bias and little variance: it can choose among finer tapers
+    tapers = _candidate_tapers(max_order, FINE_TAPER_STARTS, FINE_TAPER_RATIOS)
+    best = _least_risk(coeff, noise, [_taper(orders, k1, k2) * ~excluded for k1, k2 in tapers], free, tapers)
+    # the predicted error counts what both directions share as error: it is not noise of the mean
+    # but content the truth may not have (the floor only keeps the choice from fitting it)
+    result = _tapered(coeff, np.ones(coeff.size), measured, n_band, tapers[best], excluded, free, 0, 0, math.nan,
+                      math.nan, math.nan)
+    held = excluded.copy()
+    held[0] = False
+    return dataclasses.replace(result, selected_noise_rms=math.sqrt(float(np.sum(measured[held])) / 2.0))
+
+
+def _excluded(top: int, exclude) -> np.ndarray:
+    """Orders 0..top that get no broadband weight: the offset and the orders the model holds."""
+    excluded = np.zeros(top + 1, dtype=bool)
+    excluded[[k for k in exclude if k <= top]] = True
     excluded[0] = True
+    return excluded
+
+
+def _tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, shared, cv_error, cv_none) -> Broadband:
+    """The chosen taper applied to ``coeff`` (``frame``: the factor that puts them in the angle
+    frame), with the expected error of the result against the truth."""
+    k1, k2 = taper
+    orders = np.arange(coeff.size)
+    weight = _taper(orders, k1, k2) * ~excluded
+    # expected error of the tapered coefficients against the true ones (order by order, /2 for RMS):
+    # their noise where kept, the signal (power above the noise) where shrunk or left out
+    # signal power = observed minus noise, unbiased order by order (clipping each at 0 would count
+    # every noise excursion as signal); only the sum is kept non-negative
+    signal = np.abs(coeff) ** 2 - noise
+    variance2 = float(np.sum((weight**2 * noise)[free])) / 2.0
+    bias2 = max(float(np.sum(((1.0 - weight) ** 2 * signal)[free])) / 2.0, 0.0)
+    # the noise level is a mean of about n_band exponential powers: relative standard error 1/sqrt(n_band)
+    rel = 2.0 / math.sqrt(max(n_band, 1))
+    interval = (math.sqrt(max(variance2 * (1 - rel), 0.0) + bias2 * max(1 - rel, 0.0)),
+                math.sqrt(variance2 * (1 + rel) + bias2 * (1 + rel)))
+    keep = weight > 0
+    return Broadband(
+        orders=orders[keep].astype(np.int64),
+        coefficients=(coeff * weight * frame)[keep],
+        coefficient_stderr=weight[keep] * np.sqrt(noise[keep] / 2.0),
+        taper=(float(k1), float(k2)),
+        cells=cells,
+        folds=folds,
+        neighbour_noise_correlation=shared,
+        noise_rms=math.sqrt(float(np.sum(noise[free])) / 2.0),
+        cv_error_rms=cv_error,
+        cv_error_rms_none=cv_none,
+        predicted_error_rms=math.sqrt(variance2 + bias2),
+        predicted_error_interval=interval,
+    )
+
+
+def _least_risk(coeff: np.ndarray, noise: np.ndarray, weights, free: np.ndarray, tapers) -> int:
+    """The candidate to use by estimated risk (sum over the free orders of |w c - c_true|^2,
+    unbiased given each coefficient's noise power: w^2 noise + (1 - w)^2 (|c|^2 - noise)), with
+    the one-standard-error rule: the shortest taper within one standard error of the least risk.
+    The risk's randomness is in |c|^2 (exponential: standard deviation = its mean, about |c|^2)."""
+    power = np.abs(coeff[free]) ** 2
+    risks = np.array([float(np.sum(w[free] ** 2 * noise[free] + (1.0 - w[free]) ** 2 * (power - noise[free])))
+                      for w in weights])
+    best = int(np.argmin(risks))
+    shrink = [(1.0 - w[free]) ** 2 for w in weights]
+    se = np.array([math.sqrt(float(np.sum(((b - shrink[best]) * power) ** 2))) for b in shrink])
+    close = np.flatnonzero(risks <= risks[best] + se)
+    return int(min(close, key=lambda c: (tapers[c][1], tapers[c][0])))
+
+
+def _cross_validated_taper(r: np.ndarray, grid: CellGrid, max_order: int, excluded: np.ndarray):
+    """The taper chosen by held-out error over cells: (m, neighbour correlation, candidates,
+    chosen index, its held-out RMS error, that of no broadband order)."""
+    cell_w = grid.weight / grid.weight.sum()
     # are the cells' noises their own? ask the held-out errors of neighbouring cells (every 4th cell fitted)
     tapers = _candidate_tapers(min(max_order, grid.size // 8 - 1))
     probe = _one_standard_error(_cell_errors(r, 4, tapers, excluded), cell_w, tapers)
@@ -177,47 +289,7 @@ def fit_broadband(grid: CellGrid, max_order: int, exclude=()) -> Broadband:
             loo = _loo_errors(r, wider, excluded)
             tapers, errors, best = wider, loo, int(np.argmin(cell_w @ loo))
     mean_error = cell_w @ errors
-    k1, k2 = tapers[best]
-
-    # the full-data coefficients of the residual, weighted by the chosen taper
-    coeff = 2.0 * np.fft.rfft(r) / grid.size
-    orders = np.arange(coeff.size)
-    weight = _taper(orders, k1, k2) * ~excluded
-    noise, n_band = _coefficient_noise(coeff, k2, excluded)
-    # expected error of the tapered coefficients against the true ones (order by order, /2 for RMS):
-    # their noise where kept, the signal (power above the noise) where shrunk or left out
-    # signal power = observed minus noise, unbiased order by order (clipping each at 0 would count
-    # every noise excursion as signal); only the sum is kept non-negative
-    signal = np.abs(coeff) ** 2 - noise
-    free = ~excluded & (orders < grid.size // 2)
-    variance2 = float(np.sum((weight**2 * noise)[free])) / 2.0
-    bias2 = max(float(np.sum(((1.0 - weight) ** 2 * signal)[free])) / 2.0, 0.0)
-    predicted = math.sqrt(variance2 + bias2)
-    # the noise level is a mean of about n_band exponential powers: relative standard error 1/sqrt(n_band)
-    rel = 2.0 / math.sqrt(max(n_band, 1))
-    interval = (math.sqrt(max(variance2 * (1 - rel), 0.0) + bias2 * max(1 - rel, 0.0)),
-                math.sqrt(variance2 * (1 + rel) + bias2 * (1 + rel)))
-    cell_noise2 = grid.size / 4.0 * float(np.mean(noise[free]))
-
-    keep = weight > 0
-    shift = np.exp(-1j * orders * grid.start_rad)  # cell 0 sits at start_rad
-    attenuation = np.sinc(orders / grid.size) if grid.binned else np.ones(orders.size)
-    kept_coeff = (coeff * weight * shift / attenuation)[keep]
-    stderr = weight[keep] * np.sqrt(noise[keep] / 2.0)
-    return Broadband(
-        orders=orders[keep].astype(np.int64),
-        coefficients=kept_coeff,
-        coefficient_stderr=stderr,
-        taper=(float(k1), float(k2)),
-        cells=grid.size,
-        folds=m,
-        neighbour_noise_correlation=shared,
-        cell_noise_rms=math.sqrt(cell_noise2),
-        cv_error_rms=math.sqrt(mean_error[best]),
-        cv_error_rms_none=math.sqrt(mean_error[0]),
-        predicted_error_rms=predicted,
-        predicted_error_interval=interval,
-    )
+    return m, shared, tapers, best, math.sqrt(mean_error[best]), math.sqrt(mean_error[0])
 
 
 def _coefficient_noise(coeff: np.ndarray, k2: float, excluded: np.ndarray) -> tuple[np.ndarray, int]:
@@ -227,29 +299,43 @@ def _coefficient_noise(coeff: np.ndarray, k2: float, excluded: np.ndarray) -> tu
     is sparse). At and below ``k2``, where signal fills the spectrum, the noise cannot be seen:
     it is taken as the level just above the taper (orders k2..2 k2), assuming, as in measured
     maps, that noise does not fall toward low orders (a slow integrator or estimator makes
-    neighbouring points share their noise, which raises it there). Median / ln 2 is the mean of
-    an exponential distribution, the power of complex Gaussian noise.
+    neighbouring points share their noise, which raises it there).
     """
     power = np.abs(coeff) ** 2
+    noise, n_window = _running_noise(power, excluded)
+    if k2 <= 0:
+        return noise, n_window
     top = power.size - 1
     usable = ~excluded
     usable[top] = False
     orders = np.flatnonzero(usable)
-    half = max(24, top // 32)
+    band = orders[(orders > k2) & (orders <= min(2 * k2, top))]
+    if band.size:
+        noise[: int(k2) + 1] = float(np.median(power[band])) / math.log(2.0)
+    return noise, int(band.size)
+
+
+def _running_noise(power: np.ndarray, excluded: np.ndarray) -> tuple[np.ndarray, int]:
+    """Running median of ``power`` over nearby usable orders / ln 2 (the median of an exponential
+    distribution, the power of complex Gaussian noise, is ln 2 times its mean), and the orders
+    one value rests on."""
+    top = power.size - 1
+    usable = ~excluded
+    usable[top] = False
+    orders = np.flatnonzero(usable)
+    half = _window(power.size) // 2
     noise = np.empty(power.size)
     lo = np.searchsorted(orders, np.arange(power.size) - half)
     hi = np.searchsorted(orders, np.arange(power.size) + half + 1)
     values = power[orders]
     for k in range(power.size):
         noise[k] = np.median(values[lo[k] : max(hi[k], lo[k] + 1)]) if orders.size else 0.0
-    noise /= math.log(2.0)
-    if k2 <= 0:
-        return noise, 2 * half
-    band = orders[(orders > k2) & (orders <= min(2 * k2, top))]
-    if band.size:
-        level = float(np.median(power[band])) / math.log(2.0)
-        noise[: int(k2) + 1] = level
-    return noise, int(band.size)
+    return noise / math.log(2.0), 2 * half
+
+
+def _window(size: int) -> int:
+    """Orders one running noise level spans, for a spectrum of ``size`` orders (0..size-1)."""
+    return 2 * max(24, (size - 1) // 32)
 
 
 def _one_standard_error(errors: np.ndarray, cell_w: np.ndarray, tapers) -> int:
@@ -290,13 +376,13 @@ def _taper(orders: np.ndarray, k1: float, k2: float) -> np.ndarray:
     return np.clip((k2 - orders) / (k2 - k1), 0.0, 1.0)
 
 
-def _candidate_tapers(limit: int) -> list[tuple[float, float]]:
+def _candidate_tapers(limit: int, starts: int = TAPER_STARTS, ratios=TAPER_RATIOS) -> list[tuple[float, float]]:
     """(0, 0) (no broadband order) first, then tapers whose zero lies within ``limit``."""
     out: list[tuple[float, float]] = [(0.0, 0.0)]
     if limit < 2:
         return out
-    for k1 in np.unique(np.geomspace(1, limit, TAPER_STARTS).astype(int)):
-        for ratio in TAPER_RATIOS:
+    for k1 in np.unique(np.geomspace(1, limit, starts).astype(int)):
+        for ratio in ratios:
             if k1 * ratio <= limit + 1:
                 out.append((float(k1), float(k1 * ratio)))
     return out

@@ -22,12 +22,12 @@ from ..profiles import Profile, ProfileError, from_document
 from ..waveform import Waveform
 from . import quality
 from .align import align_inputs
-from .broadband import Broadband, cell_grid, fit_broadband
+from .broadband import Broadband, cell_grid, fit_broadband, fit_broadband_directions
 from .document import json_ready
 from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
 from .points import Points, build_points
 from .selection import Selection, candidate_orders, joint_fit, residual, select_orders
-from .spectrum import Sampling, sampling
+from .spectrum import Sampling, harmonic_coefficients, sampling
 from .sweep import MotorConstants
 
 OFFSET_MODES = ("auto", "on", "off")
@@ -154,25 +154,36 @@ def default_max_order(samp: Sampling, slots: int | None, poles: int | None) -> i
 
 
 def broadband_stage(points: Points, samp: Sampling, selection: Selection) -> tuple[Selection, Broadband | None]:
-    """The residual of the selected orders (and friction terms), averaged into uniform angle
-    cells, with its small orders kept where cross-validation says they predict (:mod:`.broadband`).
+    """The residual of the selected orders (and friction terms), with its small orders kept
+    where they are expected to bring the model closer to the truth (:mod:`.broadband`): from
+    each direction's coefficients where both directions resolve the searched orders, else from
+    uniform angle cells by cross-validation.
 
     On non-uniform angles (sweeps) the orders left out leak into the fitted ones, so the selected
     orders are fitted once more with the broadband part taken out of the data, and the broadband
     part again from that fit's residual (backfitting: one round removes nearly all of the leak)."""
-    grid = cell_grid(points.angle_rad, residual(points, selection.fit), points.direction, samp,
-                     selection.searched_order)
-    if grid is None:
+    broadband = _broadband(points, samp, selection)
+    if broadband is None:
         points.notes.append("the angles fill no uniform grid of 64 or more cells: only the orders selected "
                             "by evidence are modelled")
         return selection, None
-    broadband = fit_broadband(grid, selection.searched_order, exclude=selection.orders)
     if samp.uniform_points is not None or not broadband.orders.size:
         return selection, broadband  # on a uniform grid the two parts are orthogonal already
     cleaned = dataclasses.replace(points, effort=points.effort - broadband.evaluate(points.angle_rad))
     selection = dataclasses.replace(selection, fit=joint_fit(cleaned, selection.orders))
-    grid = cell_grid(points.angle_rad, residual(points, selection.fit), points.direction, samp, selection.searched_order)
-    return selection, fit_broadband(grid, selection.searched_order, exclude=selection.orders)
+    return selection, _broadband(points, samp, selection)
+
+
+def _broadband(points: Points, samp: Sampling, selection: Selection) -> Broadband | None:
+    resid = residual(points, selection.fit)
+    top = selection.searched_order
+    directions = [points.direction == d for d in (1, -1)]
+    if all(mask.any() and sampling(points.angle_rad[mask]).resolvable_order >= top for mask in directions):
+        forward, backward = (harmonic_coefficients(points.angle_rad[mask], resid[mask], top) for mask in directions)
+        return fit_broadband_directions(forward, backward, top, exclude=selection.orders)
+    grid = cell_grid(points.angle_rad, resid, points.direction, samp, top)
+    return None if grid is None else fit_broadband(grid, top, exclude=selection.orders)
+
 
 
 def fit_waveforms(waveforms: list[Waveform], **options) -> CoggingModel:

@@ -99,6 +99,10 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
     model_unc = math.sqrt(sum((h.amplitude_stderr**2 + (h.amplitude * h.phase_stderr_rad) ** 2) / 2.0
                               for h in model.harmonics if h.order in selected
                               and np.isfinite(h.amplitude_stderr) and np.isfinite(h.phase_stderr_rad)))
+    if broadband is not None and math.isfinite(broadband.selected_noise_rms):
+        # the selected orders' noise as the two directions' difference measures it: their standard
+        # errors rest on the residual spectrum's floor, which dense small orders raise
+        model_unc = broadband.selected_noise_rms
     if broadband is not None:
         unmodelled_rms = broadband.predicted_error_rms
         lo, hi = broadband.predicted_error_interval

@@ -96,11 +96,13 @@ def harmonic_coefficients(angle_rad: np.ndarray, values: np.ndarray, max_order: 
     if grid is not None and max_order < grid / 2:
         start = float(theta.min())
         index = np.round((theta - start) / (2 * math.pi / grid)).astype(np.int64) % grid
-        cell_mean = np.bincount(index, weights=w * y, minlength=grid) / np.bincount(index, weights=w, minlength=grid)
-        # cell i sits at start + 2*pi*i/grid: rotate each order's phase by k*start
-        k = np.arange(1, max_order + 1)
-        out[1:] = 2.0 * np.fft.rfft(cell_mean)[1 : max_order + 1] / grid * np.exp(-1j * k * start)
-        return out
+        cell_weight = np.bincount(index, weights=w, minlength=grid)
+        if cell_weight.min() > 0:  # a grid with an empty cell is no uniform sampling: project below
+            cell_mean = np.bincount(index, weights=w * y, minlength=grid) / cell_weight
+            # cell i sits at start + 2*pi*i/grid: rotate each order's phase by k*start
+            k = np.arange(1, max_order + 1)
+            out[1:] = 2.0 * np.fft.rfft(cell_mean)[1 : max_order + 1] / grid * np.exp(-1j * k * start)
+            return out
     # Per order, the weighted LS fit of a*cos + b*sin needs Z_k = sum w*y*e^{ik θ} and the
     # normal matrix, which follows from S_2k = sum w*e^{i2k θ}: a11 = (W + Re S)/2,
     # a22 = (W - Re S)/2, a12 = Im S/2. e^{im θ} is built by repeated multiplication, up to
