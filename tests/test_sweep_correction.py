@@ -10,8 +10,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
-from mavcal.analysis.sweep import ACCEL_WINDOWS, MotorConstants, correct_sweep
+from mavcal.analysis.sweep import ACCEL_WINDOWS, MotorConstants, correct_sweep, savgol_second_derivative
 from mavcal.harmonics import fit_harmonics
 from mavcal.waveform import Waveform
 
@@ -88,3 +89,14 @@ def test_window_is_chosen_by_the_forward_backward_difference():
     wave = sweep(0.7, inertia, np.array([5e-3, 1e-3, 1.6e-3]), noise_counts=0.1, lag_rad=math.pi / 2)
     out = correct_sweep(wave, MotorConstants(kt_nm_per_a=KT, inertia_kg_m2=inertia, viscous_nm_s_per_rad=None), 168)
     assert out.accel_window <= 0.354
+
+
+@pytest.mark.parametrize(("points", "size"), [(12, 11), (50, 7), (333, 101), (1000, 31)])
+def test_the_acceleration_filter_is_scipys_savitzky_golay(points, size):
+    """The numpy Savitzky-Golay second derivative matches scipy's, edges included (mode "interp")."""
+    from scipy.signal import savgol_filter
+
+    rng = np.random.default_rng(points)
+    y = np.cumsum(rng.standard_normal(points)) + np.sin(np.arange(points) / 5.0)
+    expected = savgol_filter(y, size, 5, deriv=2, delta=0.01)
+    assert np.allclose(savgol_second_derivative(y, size, 5, 0.01), expected, rtol=0, atol=1e-9 * np.abs(expected).max())

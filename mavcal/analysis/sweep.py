@@ -156,8 +156,6 @@ def acceleration(waveform: Waveform, max_order: int, window: float) -> np.ndarra
     and lags the rotor at cogging frequencies, which leaves a share of the inertial term in the
     effort (on joint24n22p at 0.5 rad/s: 9 % model error from the velocity, 2 % from the angle).
     """
-    from scipy.signal import savgol_filter  # scipy.signal loads scipy.stats: only sweeps pay for it
-
     t = waveform.time_s
     out = np.zeros(len(waveform))
     for seg in _segments(waveform):
@@ -170,8 +168,28 @@ def acceleration(waveform: Waveform, max_order: int, window: float) -> np.ndarra
         period_s = 2 * math.pi / (speed * max(1, max_order))
         size = int(period_s * window / dt) | 1
         size = min(max(size, ACCEL_POLYORDER + 2 | 1), ts.size - (1 - ts.size % 2))
-        out[seg] = savgol_filter(angle, size, ACCEL_POLYORDER, deriv=2, delta=dt)
+        out[seg] = savgol_second_derivative(angle, size, ACCEL_POLYORDER, dt)
     return out
+
+
+def savgol_second_derivative(values: np.ndarray, size: int, polyorder: int, dt: float) -> np.ndarray:
+    """Savitzky-Golay second derivative of evenly spaced ``values`` (spacing ``dt``; per dt^2):
+    the least-squares polynomial of ``polyorder`` over ``size`` (odd) points around each, and,
+    within half a window of either end, the one fitted to the first or last ``size`` points (as
+    scipy's ``savgol_filter(..., deriv=2, mode="interp")``; numpy alone, since importing
+    ``scipy.signal`` costs half a second of every calibration)."""
+    half = size // 2
+    t = np.arange(-half, half + 1, dtype=float)
+    fit = np.linalg.pinv(t[:, None] ** np.arange(polyorder + 1))  # polynomial coefficients from a window
+    out = np.convolve(values, 2.0 * fit[2][::-1], mode="same")
+    powers = np.arange(2, polyorder + 1)
+
+    def curvature(at: np.ndarray) -> np.ndarray:  # rows: the second derivative at ``at`` of a window's polynomial
+        return (powers * (powers - 1) * at[:, None] ** (powers - 2)) @ fit[2:]
+
+    out[:half] = curvature(t[:half]) @ values[:size]
+    out[values.size - half:] = curvature(t[half + 1:]) @ values[values.size - size:]
+    return out / dt**2
 
 
 def corrected_inertia(waveform: Waveform, effort: np.ndarray, effort_per_accel: float,

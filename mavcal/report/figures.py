@@ -163,8 +163,8 @@ def spectrum_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure:
     ax.set_yscale("log")
     if model.slots and model.poles:
         predicted = predicted_orders(model.slots, model.poles, top)
-        for order, why in predicted.items():
-            ax.axvline(order, color=_FORWARD, lw=0.6, ls=":", alpha=0.7)
+        # one collection for the few hundred lines (an artist each took a second to draw)
+        ax.vlines(list(predicted), 0, 1, transform=ax.get_xaxis_transform(), color=_FORWARD, lw=0.6, ls=":", alpha=0.7)
         labelled: list[int] = []  # the strongest predicted orders, spaced so labels do not collide
         for order in sorted(predicted, key=lambda o: -(kept[o].amplitude if o in kept else 0)):
             if len(labelled) < 8 and all(abs(order - o) > 0.05 * top for o in labelled):
