@@ -22,7 +22,8 @@ from ..profiles import Profile, ProfileError, from_document
 from ..waveform import Waveform
 from . import quality
 from .align import align_inputs
-from .broadband import Broadband, cell_grid, fit_broadband, fit_broadband_directions
+from .broadband import Broadband, fit_broadband_directions
+from .broadband_cells import cell_grid, fit_broadband
 from .document import json_ready
 from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
 from .points import Points, build_points
