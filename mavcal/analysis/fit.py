@@ -27,7 +27,7 @@ from .broadband_cells import cell_grid, fit_broadband
 from .document import json_ready
 from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
 from .points import Points, build_points
-from .selection import Selection, candidate_orders, joint_fit, residual, select_orders
+from .selection import Selection, candidate_orders, joint_fit, residual, select_orders, strong_candidates
 from .spectrum import Sampling, harmonic_coefficients, sampling
 from .sweep import MotorConstants
 
@@ -88,13 +88,14 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     if samp.resolvable_order < 1:
         raise InputError(f"{_names(waveforms)}: the angles do not resolve even order 1")
     candidates = candidate_orders(slots, poles, max_order) if physics else {}
-    selection = select_orders(points, samp, max_order, candidates)
+    strong = strong_candidates(slots, poles, candidates) if physics else frozenset()
+    selection = select_orders(points, samp, max_order, candidates, strong=strong)
     offset = direction_offset(points, selection.orders)
     corrected = offset is not None and _correct_offset(offset, offset_correction, waveforms)
     if corrected:
         points = points.shifted(offset.offset_rad)
         samp = sampling(points.angle_rad)
-        selection = select_orders(points, samp, max_order, candidates, start=selection.orders)
+        selection = select_orders(points, samp, max_order, candidates, start=selection.orders, strong=strong)
     selection, broadband = broadband_stage(points, samp, selection)
     fit = selection.fit
     cogging = fit.evaluate(points.angle_rad) + (broadband.evaluate(points.angle_rad) if broadband else 0.0)

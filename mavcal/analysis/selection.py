@@ -14,6 +14,7 @@ resolve are never kept; they are reported with the number of points that would r
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,6 +76,17 @@ def candidate_orders(slots: int, poles: int, max_order: int) -> dict[int, str]:
     return dict(sorted(orders.items()))
 
 
+def strong_candidates(slots: int, poles: int, candidates: dict[int, str]) -> frozenset[int]:
+    """The candidates physics predicts firmly, each tested on its own evidence: multiples of
+    LCM(slots, poles), slot and pole orders up to the LCM, orders 1 and 2, and their eccentricity
+    sidebands. Higher slot and pole multiples that are no LCM multiple (a few hundred up to order
+    512) are a weaker prior: tested as a family, or one fit in four keeps a noise order."""
+    fundamental = math.lcm(slots, poles)
+    base = {k for k in candidates if k % fundamental == 0 or k <= fundamental and (k % slots == 0 or k % poles == 0)}
+    base |= {1, 2}
+    return frozenset(k for k in candidates if k in base or k - 1 in base and k >= 4 or k + 1 in base and k >= 2)
+
+
 def regressors(points: Points, orders) -> dict[str, np.ndarray]:
     """Extra columns of the joint fit when both directions exist: friction = direction times
     a constant plus the same harmonic orders (friction that varies with angle, hysteresis).
@@ -102,25 +114,31 @@ def residual(points: Points, fit: HarmonicFit) -> np.ndarray:
     return points.effort - fit.offset - friction - fit.evaluate(points.angle_rad)
 
 
-def _significant(amplitude: np.ndarray, floor: np.ndarray, tested: dict[int, str]) -> tuple[tuple[int, ...], np.ndarray]:
+def _significant(amplitude: np.ndarray, floor: np.ndarray, tested: dict[int, str],
+                 strong: frozenset[int]) -> tuple[tuple[int, ...], np.ndarray]:
     """Orders (index >= 1) whose amplitude is significant, and the amplitude each needed.
 
-    p-value of amplitude A over a Rayleigh floor s: exp(-A^2 / 2s^2). Predicted orders:
-    p < FALSE_ALARM each. The others: Benjamini-Hochberg at FALSE_ALARM over all of them.
+    p-value of amplitude A over a Rayleigh floor s: exp(-A^2 / 2s^2). The firmly predicted orders
+    (``strong``): p < FALSE_ALARM each. The other predicted orders, and the orders no physics
+    predicts: Benjamini-Hochberg at FALSE_ALARM within each of the two families.
     """
     orders = np.arange(1, amplitude.size)
     with np.errstate(divide="ignore", invalid="ignore"):
         snr = np.where(floor[1:] > 0, amplitude[1:] / floor[1:], np.inf)
     p = np.exp(-0.5 * snr**2)
-    predicted = np.isin(orders, list(tested))
-    others = np.sort(p[~predicted])
-    passing = np.flatnonzero(others <= FALSE_ALARM * np.arange(1, others.size + 1) / max(1, others.size))
-    cutoff = others[passing[-1]] if passing.size else -1.0
-    keep = np.where(predicted, p < FALSE_ALARM, p <= cutoff)
-    # the amplitude one more evidence-only order would need: the next Benjamini-Hochberg rank
-    next_rank = FALSE_ALARM * (passing.size + 1) / max(1, others.size)
+    firm = np.isin(orders, list(strong & set(tested)))
+    predicted = np.isin(orders, list(tested)) & ~firm
+    keep = firm & (p < FALSE_ALARM)
     threshold = np.zeros(amplitude.size)
-    threshold[1:] = floor[1:] * np.where(predicted, rayleigh_threshold(FALSE_ALARM), rayleigh_threshold(min(next_rank, 1.0)))
+    threshold[1:][firm] = floor[1:][firm] * rayleigh_threshold(FALSE_ALARM)
+    for family in (predicted, ~predicted & ~firm):
+        ranked = np.sort(p[family])
+        passing = np.flatnonzero(ranked <= FALSE_ALARM * np.arange(1, ranked.size + 1) / max(1, ranked.size))
+        cutoff = ranked[passing[-1]] if passing.size else -1.0
+        keep[family] = p[family] <= cutoff
+        # the amplitude one more order of the family would need: its next Benjamini-Hochberg rank
+        next_rank = FALSE_ALARM * (passing.size + 1) / max(1, ranked.size)
+        threshold[1:][family] = floor[1:][family] * rayleigh_threshold(min(next_rank, 1.0))
     return tuple(int(k) for k in orders[keep]), threshold
 
 
@@ -139,9 +157,11 @@ def _evaluate(points: Points, kept: tuple[int, ...], searched: int, weights: np.
 
 
 def select_orders(points: Points, sampling: Sampling, max_order: int, candidates: dict[int, str],
-                  start: tuple[int, ...] = ()) -> Selection:
+                  start: tuple[int, ...] = (), strong: frozenset[int] | None = None) -> Selection:
     """Iterate fit -> residual spectrum -> noise floor -> keep significant orders until stable,
-    beginning with the orders ``start`` (e.g. a previous selection on nearly the same data)."""
+    beginning with the orders ``start`` (e.g. a previous selection on nearly the same data).
+    ``strong``: the candidates tested on their own evidence (None: every candidate)."""
+    strong = frozenset(candidates) if strong is None else strong
     searched = min(max_order, sampling.resolvable_order)
     unresolvable = {k: why for k, why in sorted(candidates.items()) if k > sampling.resolvable_order}
     tested = {k: why for k, why in candidates.items() if k <= searched}
@@ -151,7 +171,7 @@ def select_orders(points: Points, sampling: Sampling, max_order: int, candidates
     seen: list[tuple[int, ...]] = [kept]
     for _ in range(_MAX_ROUNDS):
         fit, spectrum, floor, amplitude = _evaluate(points, kept, searched, weights, repeat_floor)
-        significant, _ = _significant(amplitude, floor, tested)
+        significant, _ = _significant(amplitude, floor, tested, strong)
         new = [k for k in significant if k not in kept]
         if not new and set(significant) == set(kept):
             break
@@ -166,7 +186,7 @@ def select_orders(points: Points, sampling: Sampling, max_order: int, candidates
         seen.append(kept)
     if tuple(fit.orders) != kept:  # the loop ended on a changed set: evaluate that one
         fit, spectrum, floor, amplitude = _evaluate(points, kept, searched, weights, repeat_floor)
-    _, threshold = _significant(amplitude, floor, tested)
+    _, threshold = _significant(amplitude, floor, tested, strong)
     evidence = tuple(
         OrderEvidence(k, tested.get(k, EVIDENCE_ONLY), float(amplitude[k]), float(floor[k]), float(threshold[k]), k in kept)
         for k in sorted(set(kept) | {k for k, why in tested.items() if not why.startswith("sideband")})
