@@ -387,3 +387,17 @@ def test_both_directions_measure_the_noise_under_dense_small_orders():
     oracle_error = float(np.sqrt(np.mean((oracle - true) ** 2)))
     assert error < 3.0 * oracle_error
     assert result.model.quality["remaining_ripple_rms_predicted"] == pytest.approx(error, rel=0.35)
+
+
+def test_high_slot_and_pole_multiples_need_family_evidence():
+    """Pure noise around a 9N12P cogging: the few hundred higher slot and pole multiples up to
+    order 511 are tested as a family, so none of them turns up (tested one by one at 1e-3, about
+    one fit in four would keep one), while the firmly predicted orders are still found."""
+    truth = {36: (0.02, 0.3), 72: (0.006, -1.0), 9: (0.002, 0.5)}
+    high = set()
+    for seed in range(12):
+        w = hold_waveform(n=1024, truth=truth, uniform=True, seed=seed, noise=0.002)
+        orders = set(analyze([w], slots=9, poles=12, max_order=511).selection.orders)
+        assert {36, 72, 9} <= orders
+        high |= {k for k in orders if k > 36 and k % 36 and (k % 9 == 0 or k % 12 == 0)}
+    assert not high
