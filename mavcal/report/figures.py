@@ -55,6 +55,15 @@ def _nm_axis(ax, unit: str, kt_nm_per_a: float | None) -> None:
                            ).set_ylabel("torque [mNm] (x Kt)")
 
 
+def _angle_axes(ax, ylabel: str, unit: str, kt_nm_per_a: float | None) -> None:
+    """A full turn in mechanical degrees along x, ``ylabel`` (and mNm beside it), a light grid."""
+    ax.set_xlim(0, 360)
+    ax.set_xlabel("mechanical angle [deg]")
+    ax.set_ylabel(ylabel)
+    _nm_axis(ax, unit, kt_nm_per_a)
+    ax.grid(alpha=0.3)
+
+
 def _legend(ax) -> None:
     """The legend beside the plot, never over the data."""
     ax.legend(fontsize=8, markerscale=3, loc="upper left", bbox_to_anchor=(1.09, 1.0), borderaxespad=0.0)
@@ -126,11 +135,7 @@ def friction_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure | N
         ax.axhline(scalar, color=_MODEL, lw=1, label=f"friction {scalar:.4g} {model.effort_unit}")
         if spread:
             ax.axhspan(scalar - spread, scalar + spread, color=_MODEL, alpha=0.08, label=f"spread +/- {spread:.3g}")
-    ax.set_xlabel("mechanical angle [deg]")
-    ax.set_ylabel(f"friction [{model.effort_unit}]")
-    _nm_axis(ax, model.effort_unit, model.kt_nm_per_a)
-    ax.set_xlim(0, 360)
-    ax.grid(alpha=0.3)
+    _angle_axes(ax, f"friction [{model.effort_unit}]", model.effort_unit, model.kt_nm_per_a)
     _legend(ax)
     ax.set_title("Friction estimate")
     fig.tight_layout()
@@ -203,11 +208,7 @@ def residual_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure | N
     rms = model.quality.get("residual_rms") or diag.residual_rms  # the fit's figure: one number in every section
     ax.axhline(rms, color=_MODEL, lw=0.8, ls="--", label=f"+/- residual RMS of the fit {rms:.4g} {model.effort_unit}")
     ax.axhline(-rms, color=_MODEL, lw=0.8, ls="--")
-    ax.set_xlim(0, 360)
-    ax.set_xlabel("mechanical angle [deg]")
-    ax.set_ylabel(f"data - model [{model.effort_unit}]")
-    _nm_axis(ax, model.effort_unit, model.kt_nm_per_a)
-    ax.grid(alpha=0.3)
+    _angle_axes(ax, f"data - model [{model.effort_unit}]", model.effort_unit, model.kt_nm_per_a)
     _legend(ax)
     ax.set_title("Residual (includes friction that varies with angle)")
     fig.tight_layout()
@@ -270,11 +271,7 @@ def table_error_figure(model: CoggingModel, table) -> Figure | None:
     for sign in (1, -1):
         ax.axhline(sign * b.target, color=_BACKWARD, lw=0.8, ls="--",
                    label="interpolation target" if sign > 0 else None)
-    ax.set_xlim(0, 360)
-    ax.set_xlabel("mechanical angle [deg]")
-    ax.set_ylabel(f"table error [{table.units}]")
-    _nm_axis(ax, table.units, model.kt_nm_per_a)
-    ax.grid(alpha=0.3)
+    _angle_axes(ax, f"table error [{table.units}]", table.units, model.kt_nm_per_a)
     _legend(ax)
     ax.set_title(f"Table error: max {b.total_max:.3g} {table.units} = {100 * b.total_max / b.cogging_rms:.2f} % of the "
                  "cogging RMS")
