@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from mavcal.analysis.sweep import ACCEL_WINDOWS, MotorConstants, correct_sweep, savgol_second_derivative
+from mavcal.analysis.sweep import ACCEL_WINDOWS, MotorConstants, correct_sweep, savgol_derivative
 from mavcal.harmonics import fit_harmonics
 from mavcal.waveform import Waveform
 
@@ -25,10 +25,11 @@ COGGING_PHASE = np.array([0.4, 1.7, -2.2])
 
 
 def sweep(speed_rad_s: float, inertia: float, ripple_rad: np.ndarray, noise_counts: float, seed: int = 0,
-          lag_rad: float = 0.6) -> Waveform:
+          lag_rad: float = 0.6, reaction_a_per_rad: float = 0.0) -> Waveform:
     """One revolution forward and one back at ``speed_rad_s``. The rotor's position ripple at
     each order (``ripple_rad``) lags by ``lag_rad``, a phase that flips with the direction, as
-    behind a controller; the effort is cogging + inertia * true acceleration / KT + friction."""
+    behind a controller; the effort is cogging + inertia * true acceleration / KT + friction,
+    minus ``reaction_a_per_rad`` times each reading's error (a controller reacting at once)."""
     rng = np.random.default_rng(seed)
     parts = []
     for d in (1, -1):
@@ -39,9 +40,10 @@ def sweep(speed_rad_s: float, inertia: float, ripple_rad: np.ndarray, noise_coun
         rate = (ORDERS * speed_rad_s)[:, None]
         accel = -np.sum(ripple_rad[:, None] * rate**2 * np.sin(phase), axis=0)
         cogging = np.sum(COGGING_A[:, None] * np.cos(ORDERS[:, None] * theta + COGGING_PHASE[:, None]), axis=0)
-        effort = cogging + inertia * accel / KT + d * 0.01
         counts = np.floor(theta / (2 * math.pi) * CPR + noise_counts * rng.standard_normal(t.size) + 0.5)
-        parts.append((t + (0 if d > 0 else t[-1] + 1.0), counts * 2 * math.pi / CPR, np.full(t.size, d), effort))
+        reading = counts * 2 * math.pi / CPR
+        effort = cogging + inertia * accel / KT + d * 0.01 - reaction_a_per_rad * (reading - theta)
+        parts.append((t + (0 if d > 0 else t[-1] + 1.0), reading, np.full(t.size, d), effort))
     time, angle, direction, effort = (np.concatenate(c) for c in zip(*parts))
     return Waveform(angle, direction, effort, "A", "sweep", "synthetic", time_s=time)
 
@@ -91,12 +93,27 @@ def test_window_is_chosen_by_the_forward_backward_difference():
     assert out.accel_window <= 0.354
 
 
+@pytest.mark.parametrize("deriv", [0, 2])
 @pytest.mark.parametrize(("points", "size"), [(12, 11), (50, 7), (333, 101), (1000, 31)])
-def test_the_acceleration_filter_is_scipys_savitzky_golay(points, size):
-    """The numpy Savitzky-Golay second derivative matches scipy's, edges included (mode "interp")."""
+def test_the_angle_and_acceleration_filters_are_scipys_savitzky_golay(points, size, deriv):
+    """The numpy Savitzky-Golay value and second derivative match scipy's, edges included (mode "interp")."""
     from scipy.signal import savgol_filter
 
     rng = np.random.default_rng(points)
     y = np.cumsum(rng.standard_normal(points)) + np.sin(np.arange(points) / 5.0)
-    expected = savgol_filter(y, size, 5, deriv=2, delta=0.01)
-    assert np.allclose(savgol_second_derivative(y, size, 5, 0.01), expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+    expected = savgol_filter(y, size, 5, deriv=deriv, delta=0.01)
+    got = savgol_derivative(y, size, 5, deriv, 0.01)
+    assert np.allclose(got, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+
+
+def test_effort_is_placed_at_the_fitted_angle_not_the_noisy_reading():
+    # The controller reacts at once to each reading's noise (as the sim's PLL and velocity
+    # loop do: about 60 A/rad), and the rotor dwells longer where the speed ripple slows it:
+    # the samples a noisy reading puts into an angle bin carry a reaction that follows the
+    # speed ripple in both directions alike. Placed at the raw readings, order 84 comes out
+    # 0.8 % off (joint24n22p: order 264 2.5 % low); at the fitted angle 0.3 %.
+    inertia = 1.5e-5
+    ripple = np.array([3.6e-3, 1e-5, 1e-6])  # 30 % speed ripple at order 84
+    wave = sweep(0.5, inertia, ripple, noise_counts=1.0, seed=5, reaction_a_per_rad=60.0)
+    errors = order_errors(wave, inertia)
+    assert errors[0] < 0.005

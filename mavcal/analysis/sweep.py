@@ -30,9 +30,12 @@ BOXCAR_NOTE_ABOVE = 0.001  # boxcar attenuation of the highest order worth a not
 # one is 4 % low at four times the window and 10 % low at 2.7: at the old fixed window of a
 # quarter period of max_order, gbm2804 unit 1's model was 0.4 rad off in phase at order 252,
 # 3 % model error). The window, in periods of max_order at the sweep speed, is one of these:
-# the one whose corrected forward and backward maps agree best.
+# the one whose corrected forward and backward maps agree best. The part of the inertial term
+# a long window misses in phase is the same in both directions and does not show there, so the
+# longest window still passes max_order within 3 % (one period of max_order: 10 % low at it,
+# which left a 1 % error at 2 x 264 on joint24n22p, an order the motor does not have).
 ACCEL_POLYORDER = 5
-ACCEL_WINDOWS = (0.125, 0.177, 0.25, 0.354, 0.5, 0.707, 1.0)  # steps of sqrt(2)
+ACCEL_WINDOWS = (0.125, 0.177, 0.25, 0.354, 0.5, 0.707)  # steps of sqrt(2)
 DEFAULT_ACCEL_WINDOW = 0.25  # with one direction only (nothing to compare)
 
 
@@ -76,7 +79,8 @@ class SweepPoints:
 
 
 def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int) -> SweepPoints:
-    """Subtract ``J*α`` and ``b*ω`` from a sweep's effort and thin it to angle bins."""
+    """Subtract ``J*α`` and ``b*ω`` from a sweep's effort, place it at the fitted angle
+    (:func:`fitted_motion`) and thin it to angle bins."""
     notes: list[str] = []
     stream = waveform.metadata.get("stream") or {}
     if stream.get("boxcar") and stream.get("cycles_per_sample", 1) > 1 and waveform.velocity_rad_s is not None:
@@ -90,6 +94,9 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int) -> 
     velocity, inertia = _velocity(waveform), motor.inertia_kg_m2
     inertial_rms = float("nan")
     viscous = window = None
+    angle = waveform.angle_rad
+    if waveform.time_s is not None and not (inertia and scale is not None):
+        angle = fitted_motion(waveform, max_order, DEFAULT_ACCEL_WINDOW)[0]  # still off the raw readings' noise
     if velocity is None:
         notes.append(f"{waveform.source}: sweep has no time or velocity: inertial and drag terms not corrected")
     elif scale is None:
@@ -97,7 +104,7 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int) -> 
                      "(no torque constant): inertial and drag terms not corrected")
     else:
         if inertia and waveform.time_s is not None:
-            window, inertial = corrected_inertia(waveform, effort, inertia * scale, max_order)
+            window, angle, inertial = corrected_inertia(waveform, effort, inertia * scale, max_order)
             effort -= inertial
             inertial_rms = float(np.sqrt(np.mean(inertial**2)))
         elif inertia:
@@ -110,7 +117,7 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int) -> 
         else:
             notes.append(f"{waveform.source}: viscous drag unknown (give --profile): it stays in the friction estimate")
     temperature = waveform.temperature_c if waveform.temperature_c is not None else np.full(len(waveform), np.nan)
-    angle, direction, effort, temperature = thin(wrap_angle(waveform.angle_rad), waveform.direction, effort, temperature)
+    angle, direction, effort, temperature = thin(wrap_angle(angle), waveform.direction, effort, temperature)
     return SweepPoints(angle, direction, effort, temperature, notes, inertial_rms, viscous, window)
 
 
@@ -148,16 +155,24 @@ def _velocity(waveform: Waveform) -> np.ndarray | None:
     return velocity
 
 
-def acceleration(waveform: Waveform, max_order: int, window: float) -> np.ndarray:
-    """Acceleration [rad/s^2] per sample: the quintic Savitzky-Golay second derivative of the
-    *measured angle* over ``window`` periods of ``max_order`` at the segment's speed.
+def fitted_motion(waveform: Waveform, max_order: int, window: float) -> tuple[np.ndarray, np.ndarray]:
+    """Angle [rad, unwrapped per segment] and acceleration [rad/s^2] per sample: the value and
+    the second derivative of the quintic Savitzky-Golay polynomial fitted to the *measured
+    angle* over ``window`` periods of ``max_order`` at the segment's speed.
 
     Not the derivative of the recorded velocity: that is the device's estimate (a PLL or filter)
     and lags the rotor at cogging frequencies, which leaves a share of the inertial term in the
     effort (on joint24n22p at 0.5 rad/s: 9 % model error from the velocity, 2 % from the angle).
+
+    The effort is then placed at the fitted angle, not at the raw reading: the controller reacts
+    at once to each reading's noise, and the rotor dwells longer where the cogging slows it, so
+    the samples that land in an angle bin through noise carry a reaction that follows the speed
+    ripple, in both directions alike (joint24n22p: order 264 was 2.5 % low). The fitted angle
+    holds 1/window-length of that noise.
     """
     t = waveform.time_s
-    out = np.zeros(len(waveform))
+    angle_out = np.asarray(waveform.angle_rad, dtype=float).copy()
+    accel_out = np.zeros(len(waveform))
     for seg in _segments(waveform):
         ts = t[seg]
         if ts.size < ACCEL_POLYORDER + 4:
@@ -168,37 +183,40 @@ def acceleration(waveform: Waveform, max_order: int, window: float) -> np.ndarra
         period_s = 2 * math.pi / (speed * max(1, max_order))
         size = int(period_s * window / dt) | 1
         size = min(max(size, ACCEL_POLYORDER + 2 | 1), ts.size - (1 - ts.size % 2))
-        out[seg] = savgol_second_derivative(angle, size, ACCEL_POLYORDER, dt)
-    return out
+        angle_out[seg] = savgol_derivative(angle, size, ACCEL_POLYORDER, 0, dt)
+        accel_out[seg] = savgol_derivative(angle, size, ACCEL_POLYORDER, 2, dt)
+    return angle_out, accel_out
 
 
-def savgol_second_derivative(values: np.ndarray, size: int, polyorder: int, dt: float) -> np.ndarray:
-    """Savitzky-Golay second derivative of evenly spaced ``values`` (spacing ``dt``; per dt^2):
-    the least-squares polynomial of ``polyorder`` over ``size`` (odd) points around each, and,
-    within half a window of either end, the one fitted to the first or last ``size`` points (as
-    scipy's ``savgol_filter(..., deriv=2, mode="interp")``; numpy alone, since importing
-    ``scipy.signal`` costs half a second of every calibration)."""
+def savgol_derivative(values: np.ndarray, size: int, polyorder: int, deriv: int, dt: float) -> np.ndarray:
+    """Savitzky-Golay ``deriv``-th derivative of evenly spaced ``values`` (spacing ``dt``; per
+    dt^deriv): the least-squares polynomial of ``polyorder`` over ``size`` (odd) points around
+    each, and, within half a window of either end, the one fitted to the first or last ``size``
+    points (as scipy's ``savgol_filter(..., deriv=deriv, mode="interp")``; numpy alone, since
+    importing ``scipy.signal`` costs half a second of every calibration)."""
     half = size // 2
     t = np.arange(-half, half + 1, dtype=float)
     fit = np.linalg.pinv(t[:, None] ** np.arange(polyorder + 1))  # polynomial coefficients from a window
-    out = np.convolve(values, 2.0 * fit[2][::-1], mode="same")
-    powers = np.arange(2, polyorder + 1)
+    powers = np.arange(deriv, polyorder + 1)
+    falling = np.array([math.perm(int(n), deriv) for n in powers], dtype=float)  # d^deriv t^n = n!/(n-deriv)! t^(n-deriv)
+    out = np.convolve(values, falling[0] * fit[deriv][::-1], mode="same")
 
-    def curvature(at: np.ndarray) -> np.ndarray:  # rows: the second derivative at ``at`` of a window's polynomial
-        return (powers * (powers - 1) * at[:, None] ** (powers - 2)) @ fit[2:]
+    def at(x: np.ndarray) -> np.ndarray:  # rows: the derivative at ``x`` of a window's polynomial
+        return (falling * x[:, None] ** (powers - deriv)) @ fit[deriv:]
 
-    out[:half] = curvature(t[:half]) @ values[:size]
-    out[values.size - half:] = curvature(t[half + 1:]) @ values[values.size - size:]
-    return out / dt**2
+    out[:half] = at(t[:half]) @ values[:size]
+    out[values.size - half:] = at(t[half + 1:]) @ values[values.size - size:]
+    return out / dt**deriv
 
 
 def corrected_inertia(waveform: Waveform, effort: np.ndarray, effort_per_accel: float,
-                      max_order: int) -> tuple[float, np.ndarray]:
-    """The inertial effort [effort unit] per sample, ``effort_per_accel`` (the inertia in effort
-    per rad/s^2) times the :func:`acceleration` over the window (of ACCEL_WINDOWS) after whose
-    removal the forward and backward maps differ least: the sum over orders 1..2 x ``max_order``
-    of the squared difference of their Fourier coefficients (cell means of each direction, by
-    FFT: the comparison needs no exact amplitudes). Returns (window, inertial effort).
+                      max_order: int) -> tuple[float, np.ndarray, np.ndarray]:
+    """The fitted angle [rad] and the inertial effort [effort unit] per sample:
+    ``effort_per_accel`` (the inertia in effort per rad/s^2) times the acceleration of
+    :func:`fitted_motion` over the window (of ACCEL_WINDOWS) after whose removal the forward
+    and backward maps differ least: the sum over orders 1..2 x ``max_order`` of the squared
+    difference of their Fourier coefficients (cell means of each direction, by FFT: the
+    comparison needs no exact amplitudes). Returns (window, angle, inertial effort).
 
     Both sides of the trade-off show in that difference: the inertial term a long window misses
     has opposite phase in the two directions, and the encoder noise a short one lets in is
@@ -207,18 +225,20 @@ def corrected_inertia(waveform: Waveform, effort: np.ndarray, effort_per_accel: 
     """
     forward, backward = waveform.direction > 0, waveform.direction < 0
     if not forward.any() or not backward.any():
-        return DEFAULT_ACCEL_WINDOW, effort_per_accel * acceleration(waveform, max_order, DEFAULT_ACCEL_WINDOW)
+        angle, accel = fitted_motion(waveform, max_order, DEFAULT_ACCEL_WINDOW)
+        return DEFAULT_ACCEL_WINDOW, angle, effort_per_accel * accel
     orders = 2 * max_order
-    cells = _common_cells(wrap_angle(waveform.angle_rad), (forward, backward), orders)
-    best = (math.inf, DEFAULT_ACCEL_WINDOW, np.zeros(len(effort)))
+    best = (math.inf, DEFAULT_ACCEL_WINDOW, waveform.angle_rad, np.zeros(len(effort)))
     for window in ACCEL_WINDOWS:
-        inertial = effort_per_accel * acceleration(waveform, max_order, window)
+        angle, accel = fitted_motion(waveform, max_order, window)
+        inertial = effort_per_accel * accel
         corrected = effort - inertial
+        cells = _common_cells(wrap_angle(angle), (forward, backward), orders)
         fwd, bwd = (np.fft.rfft(_cell_means(cells, mask, corrected))[1 : orders + 1] for mask in (forward, backward))
         disagreement = float(np.sum(np.abs(fwd - bwd) ** 2))
         if disagreement < best[0]:
-            best = (disagreement, window, inertial)
-    return best[1], best[2]
+            best = (disagreement, window, angle, inertial)
+    return best[1], best[2], best[3]
 
 
 def _common_cells(angle: np.ndarray, masks: tuple[np.ndarray, ...], orders: int) -> tuple[np.ndarray, int]:
