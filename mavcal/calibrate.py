@@ -8,15 +8,18 @@ recordings), ``report.html`` (+ PNGs) and ``summary.json``.
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .analysis.fit import analyze
+from .analysis.speed import speed_orders
 from .analysis.sweep import MotorConstants
 from .collect import HoldSettings, SweepSettings, collect
-from .collect.settings import CALIBRATION_RUNUP_S, calibration_sweep_speed, known_gains, velocity_bandwidth_rad_s
+from .collect.settings import (CALIBRATION_PROBE_SPEED_RATIO, CALIBRATION_RUNUP_S, calibration_sweep_speed,
+                               known_gains, velocity_bandwidth_rad_s)
 from .device import Device
 from .device.base import Gains
 from .errors import InputError
@@ -87,6 +90,7 @@ class CalibrationSummary:
     verify: VerifyResult | None
     wall_s: float
     sweep_speed_rad_s: float | None = None  # the collection's sweep speed (None for holds)
+    probe_speed_rad_s: float | None = None  # its speed probe's (None: none ran)
     trace: dict[str, Any] = field(default_factory=dict)  # serial, UTC time, temperature, version, model sha256
     warnings: list[str] = field(default_factory=list)  # model warnings and profile/device mismatches
     lossy: list[str] = field(default_factory=list)  # vendor maps over the error budget
@@ -104,7 +108,8 @@ class CalibrationSummary:
             "trace": self.trace,
             "files": self.files,
             "device_time": self.device_time,
-            "collect": self.collect | {"sweep_speed_rad_s": self.sweep_speed_rad_s},
+            "collect": self.collect | {"sweep_speed_rad_s": self.sweep_speed_rad_s,
+                                       "probe_speed_rad_s": self.probe_speed_rad_s},
             "model": {"orders": [h.order for h in self.model.harmonics], "effort_unit": self.model.effort_unit,
                       "quality": q, "warnings": self.model.warnings},
             "table": self.table,
@@ -125,11 +130,18 @@ class CalibrationSummary:
 def collect_settings(profile: Profile, settings: CalibrateSettings,
                      gains: Gains | None = None) -> HoldSettings | SweepSettings:
     """The collection ``calibrate`` runs: sweeps at :func:`calibration_sweep_speed` (from the
-    velocity-loop bandwidth and the encoder; the fit corrects the dynamics) unless overridden."""
+    velocity-loop bandwidth and the encoder; the fit corrects the dynamics) unless overridden,
+    then a speed probe at CALIBRATION_PROBE_SPEED_RATIO x that speed when the motor has orders
+    where ripple growing with speed can sit apart from its LCM multiples (:mod:`.analysis.speed`;
+    the verification then runs at the probe's speed: the two revolutions at twice the speed take
+    the time of one at the sweep speed)."""
     overrides = dict(settings.collect_overrides)
     if settings.method == "sweep":
         overrides.setdefault("speed_rad_s", calibration_sweep_speed(profile, gains))
         overrides.setdefault("runup_s", CALIBRATION_RUNUP_S)
+        m = profile.motor
+        if speed_orders(m.slots, m.poles, 2 * math.lcm(m.slots, m.poles)):
+            overrides.setdefault("probe_speed_rad_s", CALIBRATION_PROBE_SPEED_RATIO * overrides["speed_rad_s"])
         return SweepSettings.for_profile(profile, gains=gains, until_converged=settings.until_converged, **overrides)
     return HoldSettings.for_profile(profile, until_converged=settings.until_converged, **overrides)
 
@@ -138,11 +150,16 @@ def describe_collection(profile: Profile, chosen: HoldSettings | SweepSettings, 
     """One line saying what the collection does and why (printed before it starts)."""
     if chosen.name != "sweep":
         return f"collect: holds at {chosen.points} points"
-    return (f"collect: sweep at {chosen.speed_rad_s:g} rad/s (velocity-loop bandwidth "
-            f"{velocity_bandwidth_rad_s(profile, gains):.0f} rad/s, {profile.encoder.cpr}-count encoder), "
-            f"until the estimate's noise is within {100 * chosen.noise_budget:g} % (at most "
-            f"{chosen.revolutions} passes)" if chosen.until_converged else
-            f"collect: sweep at {chosen.speed_rad_s:g} rad/s, {chosen.revolutions} pass(es)")
+    bandwidth = velocity_bandwidth_rad_s(profile, gains)
+    line = (f"collect: sweep at {chosen.speed_rad_s:g} rad/s"
+            + (f" (velocity-loop bandwidth {bandwidth:.0f} rad/s, {profile.encoder.cpr}-count encoder)" if bandwidth
+               else "")
+            + (f", until the estimate's noise is within {100 * chosen.noise_budget:g} % (at most "
+               f"{chosen.revolutions} passes)" if chosen.until_converged else f", {chosen.revolutions} pass(es)"))
+    if chosen.probe_speed_rad_s:
+        line += (f"; then one revolution forward at {chosen.probe_speed_rad_s:g} rad/s (speed probe: tells "
+                 "ripple that grows with speed from cogging)")
+    return line
 
 
 def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: CalibrateSettings,
@@ -207,7 +224,7 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
 
     summary = CalibrationSummary(outdir, files, collected.as_dict(), model, table_info, verified,
                                  time.monotonic() - started, getattr(chosen, "speed_rad_s", None),
-                                 model_trace(model), warnings, lossy)
+                                 getattr(chosen, "probe_speed_rad_s", None), model_trace(model), warnings, lossy)
     atomic_write(outdir / "summary.json", json.dumps(summary.as_dict(), indent=2, default=float) + "\n")
     files["summary"] = "summary.json"
     return summary

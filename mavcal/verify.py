@@ -158,36 +158,43 @@ def verify_table(device: Device, profile: Profile, table: CompensationTable, set
 
 def _usable_reference(reference: Recording | None, info, speed_rad_s: float | None) -> Recording | None:
     """``reference`` if it is a compensation-off sweep of this very device (same serial, no
-    feedforward in any sample) with forward samples, at ``speed_rad_s`` if that is given."""
+    feedforward in any sample) with a forward traverse, at ``speed_rad_s`` if that is given."""
     if reference is None or reference.method != "sweep":
         return None
-    method = reference.metadata["method"]
     if reference.metadata["device"].get("serial_number") != info.serial_number:
         return None
-    if speed_rad_s is not None and not math.isclose(method["speed_rad_s"], speed_rad_s):
+    found = _reference_traverse(reference)
+    if found is None or np.any(reference.sweep_samples(probe=None)["feedforward"] != 0):
         return None
-    samples = reference.sweep_samples()
-    forward = samples[samples["direction"] == 1]
-    if len(forward) == 0 or np.any(samples["feedforward"] != 0):
+    if speed_rad_s is not None and not math.isclose(found[1], speed_rad_s):
         return None
     return reference
+
+
+def _reference_traverse(reference: Recording) -> tuple[np.ndarray, float] | None:
+    """The "off" run a reference offers: its fastest forward revolution (the speed probe's,
+    if it ran one: the shortest "on" run to match), and that traverse's speed [rad/s]."""
+    forward = reference.traverses[reference.traverses["direction"] == 1] if reference.traverses is not None else None
+    if forward is None or forward.empty:
+        return None
+    fastest = forward.sort_values(["speed_rad_s", "pass"], ascending=[False, True]).iloc[0]
+    samples = reference.sweep_samples(probe=None)
+    mine = ((samples["session"] == fastest["session"]) & (samples["pass"] == fastest["pass"])
+            & (samples["direction"] == 1))
+    return samples[mine], float(fastest["speed_rad_s"])
 
 
 def _short(device: Device, profile: Profile, settings: VerifySettings, workdir: Path, progress: Progress,
            runs: dict[str, str], reference: Recording | None) -> tuple[dict[str, Any], float]:
     """One forward revolution on (and off, without a reference) at the reference's speed."""
+    measured = {}
     if reference is not None:
-        speed = float(reference.metadata["method"]["speed_rad_s"])
+        measured["off"], speed = _reference_traverse(reference)
     else:
         speed = settings.sweep_speed_rad_s or calibration_sweep_speed(profile, known_gains(device))
     sweep_settings = SweepSettings.for_profile(profile, speed_rad_s=speed, directions="fwd", revolutions=1,
                                                runup_s=CALIBRATION_RUNUP_S)
     device_time = 0.0
-    measured = {}
-    if reference is not None:
-        samples = reference.sweep_samples()
-        forward = samples[samples["direction"] == 1]
-        measured["off"] = forward[forward["pass"] == forward["pass"].min()]  # one revolution, like "on"
     for state in ("off", "on"):
         if state in measured:
             continue

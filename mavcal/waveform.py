@@ -13,6 +13,9 @@ import numpy as np
 from .angles import AngleFrame
 
 EFFORT_UNITS = ("A", "Nm", "duty")
+# A sweep's traverses at a speed at least this multiple of its slowest are a speed probe (see
+# mavcal.analysis.speed); closer speeds would amplify the probe's noise in the extrapolation.
+MIN_PROBE_SPEED_RATIO = 1.5
 # |effort| beyond this in any effort unit (A, Nm, duty) is no measurement of a small motor: inputs
 # and models holding one are refused, so squares and sums of efforts stay finite.
 MAX_ABS_EFFORT = 1e6
@@ -40,6 +43,9 @@ class Waveform:
     effort_std: np.ndarray | None = None
     n_samples: np.ndarray | None = None
     temperature_c: np.ndarray | None = None
+    # sweeps: the commanded speed [rad/s, > 0] of the traverse each sample belongs to; a sweep
+    # may hold traverses at two speeds (the faster one a speed probe, see analysis.speed)
+    sweep_speed_rad_s: np.ndarray | None = None
     metadata: dict = field(default_factory=dict)  # profile, device info, method... if known
 
     def __post_init__(self):
@@ -59,6 +65,17 @@ class Waveform:
     def directions(self) -> set[int]:
         return set(np.unique(self.direction).tolist())
 
+    def split_speed_probe(self) -> tuple[Waveform, Waveform | None]:
+        """(the samples at the slowest commanded speed, those at the fastest if it is a speed
+        probe, else None). Samples at a third speed between them are in neither."""
+        speed = self.sweep_speed_rad_s
+        if speed is None or len(self) == 0:
+            return self, None
+        slow, fast = float(np.min(speed)), float(np.max(speed))
+        if fast < MIN_PROBE_SPEED_RATIO * slow:
+            return self, None
+        return self.subset(speed == slow), self.subset(speed == fast)
+
     def subset(self, keep: np.ndarray) -> Waveform:
         """The samples where the boolean mask ``keep`` is true (every per-sample array cut alike)."""
         arrays = {name: None if getattr(self, name) is None else np.asarray(getattr(self, name))[keep]
@@ -67,4 +84,4 @@ class Waveform:
 
 
 _PER_SAMPLE = ("angle_rad", "direction", "effort", "time_s", "velocity_rad_s", "effort_std", "n_samples",
-               "temperature_c")
+               "temperature_c", "sweep_speed_rad_s")

@@ -28,7 +28,10 @@ def test_calibrate_removes_at_least_85_percent_of_the_ripple(tmp_path, run_cli, 
     for row in ("device", "collect", "fit", "table", "verify", "device time", "files"):
         assert any(line.startswith(row) for line in result.output.splitlines()), row
     # device time: collect + verify = total, in the summary and printed; the verification reused
-    # the collection as its "off" run and measured only "on", one revolution at the same speed
+    # the collection as its "off" run and measured only "on", one revolution at the same speed:
+    # the speed probe's (one revolution forward at twice the sweep speed) where the motor has
+    # orders to probe (gbm2804: 42 = 6 x 7 pole pairs), else the sweep's (drone1306: 36 and 72 are
+    # LCM multiples)
     device = summary["device_time"]
     assert device["collect_s"] == pytest.approx(summary["collect"]["device_time_s"])
     assert device["verify_s"] == pytest.approx(summary["verify"]["device_time_s"])
@@ -37,8 +40,11 @@ def test_calibrate_removes_at_least_85_percent_of_the_ripple(tmp_path, run_cli, 
     speed = summary["collect"]["sweep_speed_rad_s"]
     assert f"sweep at {speed:g} rad/s" in result.output
     assert summary["verify"]["reference"] == "the calibration's own sweep"
-    assert f"at {speed:g} rad/s" in summary["verify"]["measurement"]
-    assert device["verify_s"] < 0.6 * device["collect_s"]
+    probe = summary["collect"]["probe_speed_rad_s"]
+    assert probe == (2 * speed if profile == "gbm2804" else None)
+    assert ("then one revolution forward at" in result.output) == (probe is not None)
+    assert f"at {probe or speed:g} rad/s" in summary["verify"]["measurement"]
+    assert device["verify_s"] < (0.35 if probe else 0.6) * device["collect_s"]
     verify_doc = json.loads((out / "verify.json").read_text())
     assert set(verify_doc["recordings"]) == {"sweep_on"}
 
@@ -61,8 +67,8 @@ def test_calibrate_needs_a_profile_for_real_devices(run_cli, tmp_path):
 
 
 # --- no footguns, checks, traceability (issue 13) -------------------------------------------
-# A short calibration: one pass of one revolution each way at 2 rad/s, no verify, no report.
-FAST = ["--speed", "2", "--no-until-converged", "--revolutions", "1", "--no-verify", "--no-report"]
+# A short calibration: one pass of one revolution each way at 2 rad/s, no speed probe, no verify, no report.
+FAST = ["--speed", "2", "--no-until-converged", "--revolutions", "1", "--probe-speed", "0", "--no-verify", "--no-report"]
 
 
 def test_calibrate_requires_a_device(run_cli, tmp_path):

@@ -76,8 +76,9 @@ def test_sweep_waveform_is_every_traverse_sample(sweep_path):
     assert wave.kind == "sweep" and wave.velocity_rad_s is not None and wave.time_s is not None
     fwd = wave.velocity_rad_s[wave.direction == 1]
     assert 2.5 > fwd.mean() > 1.5 and wave.velocity_rad_s[wave.direction == -1].mean() < -1.5
-    # every control cycle at 8 kHz over one revolution at 2 rad/s, each way
-    assert abs(len(wave) - 2 * 8000 * 2 * np.pi / 2.0) < 200
+    # every control cycle at 8 kHz over one revolution at 2 rad/s, each way, and the last third of
+    # the 0.3 s run-up at both ends (context for the analysis's filters)
+    assert abs(len(wave) - 2 * 8000 * (2 * np.pi / 2.0 + 2 * 0.3 / 3)) < 200
     covered = np.unique((np.mod(wave.angle_rad, 2 * np.pi) / (2 * np.pi) * 360).astype(int))
     assert len(covered) == 360
 

@@ -29,6 +29,7 @@ from .friction import AngleOffset, FrictionCurve, direction_offset, friction_cur
 from .points import Points, build_points
 from .selection import Selection, candidate_orders, joint_fit, residual, select_orders, strong_candidates
 from .spectrum import Sampling, harmonic_coefficients, sampling
+from .speed import SpeedRipple, speed_orders, speed_ripple
 from .sweep import MotorConstants
 
 OFFSET_MODES = ("auto", "on", "off")
@@ -80,7 +81,8 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     waveforms, alignments = align_inputs(waveforms, align)
     physics = slots is not None
     sweep_order = max_order or (2 * math.lcm(slots, poles) if physics else 256)
-    points = build_points(waveforms, motor, sweep_order)
+    probed = speed_orders(slots, poles, sweep_order) if physics else ()
+    points = build_points(waveforms, motor, sweep_order, probe_order=2 * max(probed) if probed else None)
     points.notes.extend(a.note(points.frame.cpr) for a in alignments if a.corrected)
     samp = sampling(points.angle_rad)
     if max_order is None:
@@ -97,6 +99,12 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
         samp = sampling(points.angle_rad)
         selection = select_orders(points, samp, max_order, candidates, start=selection.orders, strong=strong)
     selection, broadband = broadband_stage(points, samp, selection)
+    ripple = None
+    if points.probe is not None:
+        ripple = speed_ripple(points.angle_rad, points.direction, points.effort, points.probe.angle_rad,
+                              points.probe.direction, points.probe.effort, probed, selection.orders,
+                              *points.probe_speeds_rad_s)
+        selection, broadband = standstill(selection, broadband, ripple)
     fit = selection.fit
     cogging = fit.evaluate(points.angle_rad) + (broadband.evaluate(points.angle_rad) if broadband else 0.0)
     curve = friction_curve(points, points.effort - fit.offset - cogging)
@@ -124,6 +132,8 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     reference = quality.rated_effort(profile, points.effort_unit)
     model.quality = json_ready(quality.figures(points, samp, selection, model, curve, reference, broadband))
     model.quality["max_order"] = max_order
+    if ripple is not None:
+        model.quality["speed_probe"] = json_ready(ripple.as_dict())
     model.warnings = quality.warnings_for(points, samp, selection, model.quality,
                                           profile.motor.magnet_temp_coeff_per_k if profile else None)
     model.provenance = json_ready(_provenance(waveforms, profile, slots, poles, max_order))
@@ -174,6 +184,35 @@ def broadband_stage(points: Points, samp: Sampling, selection: Selection) -> tup
     cleaned = dataclasses.replace(points, effort=points.effort - broadband.evaluate(points.angle_rad))
     selection = dataclasses.replace(selection, fit=joint_fit(cleaned, selection.orders))
     return selection, _broadband(points, samp, selection)
+
+
+def standstill(selection: Selection, broadband: Broadband | None,
+               ripple: SpeedRipple) -> tuple[Selection, Broadband | None]:
+    """The model with the speed probe's correction taken out at each order it applies to
+    (:mod:`.speed`), its standard error added in quadrature; an order neither part holds
+    stays out."""
+    fit = selection.fit
+    coefficients = fit.amplitudes * np.exp(1j * fit.phases_rad)
+    stderr, phase_stderr = fit.amplitude_stderr.copy(), fit.phase_stderr_rad.copy()
+    bb = None if broadband is None else (broadband.coefficients.copy(), broadband.coefficient_stderr.copy())
+    for k, correction, se in zip(ripple.orders, ripple.correction, ripple.correction_stderr):
+        if correction == 0:
+            continue
+        if k in fit.orders:
+            i = int(np.flatnonzero(fit.orders == k)[0])
+            coefficients[i] -= correction
+            stderr[i] = math.hypot(stderr[i], se)
+            phase_stderr[i] = stderr[i] / abs(coefficients[i]) if coefficients[i] else math.inf
+        elif bb is not None and k in broadband.orders:
+            i = int(np.flatnonzero(broadband.orders == k)[0])
+            bb[0][i] -= correction
+            bb[1][i] = math.hypot(bb[1][i], se)
+    fit = dataclasses.replace(fit, amplitudes=np.abs(coefficients), phases_rad=np.angle(coefficients),
+                              amplitude_stderr=stderr, phase_stderr_rad=phase_stderr)
+    selection = dataclasses.replace(selection, fit=fit)
+    if bb is not None:
+        broadband = dataclasses.replace(broadband, coefficients=bb[0], coefficient_stderr=bb[1])
+    return selection, broadband
 
 
 def _broadband(points: Points, samp: Sampling, selection: Selection) -> Broadband | None:

@@ -16,7 +16,7 @@ import numpy as np
 from ..angles import AngleFrame, wrap_angle
 from ..errors import InputError
 from ..waveform import Waveform
-from .sweep import SWEEP_BINS, MotorConstants, correct_sweep, thin
+from .sweep import ACCEL_WINDOWS, SWEEP_BINS, MotorConstants, correct_sweep, thin
 
 MIN_POINTS = 8  # distinct angles below which no harmonic model is attempted
 THIN_POINTS_ABOVE = 4 * SWEEP_BINS  # points per direction beyond which non-sweep inputs are binned too
@@ -35,6 +35,8 @@ class Points:
     hold_sem: np.ndarray  # standard error of each hold's mean effort [effort_unit]; nan if unknown
     notes: list[str] = field(default_factory=list)
     sweep: dict = field(default_factory=dict)  # what the sweep correction removed
+    probe: Points | None = None  # the sweeps' speed probe, corrected alike (see .speed)
+    probe_speeds_rad_s: tuple[float, float] | None = None  # (sweep speed, probe speed)
 
     def __len__(self) -> int:
         return int(self.angle_rad.size)
@@ -82,12 +84,17 @@ class Points:
         ``angle + direction * offset/2`` (corrects a forward/backward angle offset)."""
         copy = Points(**{**self.__dict__})
         copy.angle_rad = wrap_angle(self.angle_rad + self.direction * offset_rad / 2.0)
+        if self.probe is not None:
+            copy.probe = self.probe.shifted(offset_rad)
         return copy
 
 
-def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: int) -> Points:
+def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: int,
+                 probe_order: int | None = None) -> Points:
     """Combine ``waveforms`` into :class:`Points`; raise :class:`InputError` naming the file
-    when inputs cannot be combined or are too few to fit."""
+    when inputs cannot be combined or are too few to fit. A sweep's speed probe goes into
+    ``probe``, its acceleration filter set for orders up to ``probe_order`` (the longest
+    window: one direction has nothing to choose it by); without ``probe_order`` it is left out."""
     if not waveforms:
         raise InputError("no input waveforms")
     units = {w.effort_unit for w in waveforms}
@@ -103,6 +110,8 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
         raise InputError(f"inputs disagree on the encoder resolution ({', '.join(map(str, sorted(cprs)))} cpr)")
     frame = next((w.frame for w in waveforms if w.frame.cpr), waveforms[0].frame)
     parts: list[tuple[np.ndarray, ...]] = []
+    probes: list[tuple[np.ndarray, ...]] = []
+    speeds: set[tuple[float, float]] = set()
     notes: list[str] = []
     sweep: dict = {}
     for w in waveforms:
@@ -113,6 +122,13 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
             raise InputError(f"{w.source}: direction must be +1 or -1 (found {sorted(bad)[0]})")
         nan = np.full(len(w), np.nan)
         if w.kind == "sweep":
+            w, probe = w.split_speed_probe()
+            if probe is not None and probe_order:
+                p = correct_sweep(probe, motor, probe_order, accel_window=max(ACCEL_WINDOWS))
+                probes.append((p.angle_rad, p.direction, p.effort))
+                speeds.add((float(w.sweep_speed_rad_s[0]), float(probe.sweep_speed_rad_s[0])))
+            elif probe is not None:
+                notes.append(f"{w.source}: its speed probe is not used (no slots and poles: no orders to test)")
             s = correct_sweep(w, motor, max_order)
             notes += s.notes
             sweep[w.source] = {"inertial_rms_removed": None if math.isnan(s.inertial_rms) else s.inertial_rms,
@@ -135,6 +151,13 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
         notes += list(w.metadata.get("notes", []))
     angle, direction, effort, temperature, sem = (np.concatenate(column) for column in zip(*parts))
     points = Points(angle, direction.astype(np.int8), effort, units.pop(), frame, temperature, sem, notes, sweep)
+    if len(speeds) > 1:
+        notes.append("the inputs' speed probes ran at different speeds: none is used")
+    elif probes:
+        p_angle, p_direction, p_effort = (np.concatenate(column) for column in zip(*probes))
+        nan = np.full(p_angle.size, np.nan)
+        points.probe = Points(p_angle, p_direction.astype(np.int8), p_effort, points.effort_unit, frame, nan, nan)
+        points.probe_speeds_rad_s = speeds.pop()
     distinct = np.unique(np.round(points.angle_rad, 9)).size
     if distinct < MIN_POINTS:
         names = ", ".join(w.source for w in waveforms)

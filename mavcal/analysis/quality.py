@@ -231,6 +231,14 @@ def describe(model: CoggingModel) -> list[str]:
         e = why.get(h.order, {})
         lines.append(f"  {h.order:>5}  {h.amplitude:>11.4g}  {_g(h.amplitude_stderr):>10}  {h.phase_rad:>9.3f}  "
                      f"{_g(e.get('snr'), 4):>7}  {e.get('why', '')}")
+    probe = q.get("speed_probe")
+    if probe:
+        lines.append(f"speed probe at {_g(probe['probe_speed_rad_s'])} rad/s (sweep {_g(probe['speed_rad_s'])} rad/s), "
+                     "ripple that grows with speed at 6 and 12 x pole pairs:")
+        for o in probe["orders"]:
+            done = (f"{_g(o['removed'])} {u} taken out (standstill value kept)" if o["weight"] > 0 else
+                    "within the noise, left alone")
+            lines.append(f"  order {o['order']}: {_g(o['change'])} {u} change (noise {_g(o['noise_rms'])}): {done}")
     lines.append(f"residual: RMS {_g(q.get('residual_rms'))} {u} ({_pct(q.get('residual_fraction'))} of cogging RMS); "
                  f"noise floor {_g((q.get('noise') or {}).get('harmonic_floor_median'))} {u} per harmonic")
     lines.append(f"predicted after compensation: ripple RMS {_g(q.get('remaining_ripple_rms_predicted'))} {u} "

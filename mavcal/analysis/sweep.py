@@ -78,9 +78,11 @@ class SweepPoints:
     accel_window: float | None  # acceleration filter window [periods of max_order]; None if not corrected
 
 
-def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int) -> SweepPoints:
+def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
+                  accel_window: float | None = None) -> SweepPoints:
     """Subtract ``J*α`` and ``b*ω`` from a sweep's effort, place it at the fitted angle
-    (:func:`fitted_motion`) and thin it to angle bins."""
+    (:func:`fitted_motion`) and thin it to angle bins. ``accel_window`` [periods of
+    ``max_order``]: the acceleration filter's window; None: chosen (:func:`corrected_inertia`)."""
     notes: list[str] = []
     stream = waveform.metadata.get("stream") or {}
     if stream.get("boxcar") and stream.get("cycles_per_sample", 1) > 1 and waveform.velocity_rad_s is not None:
@@ -94,9 +96,9 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int) -> 
     velocity, inertia = _velocity(waveform), motor.inertia_kg_m2
     inertial_rms = float("nan")
     viscous = window = None
-    angle = waveform.angle_rad
+    angle, drop = waveform.angle_rad, np.zeros(len(waveform), dtype=bool)
     if waveform.time_s is not None and not (inertia and scale is not None):
-        angle = fitted_motion(waveform, max_order, DEFAULT_ACCEL_WINDOW)[0]  # still off the raw readings' noise
+        angle, _, drop = fitted_motion(waveform, max_order, accel_window or DEFAULT_ACCEL_WINDOW)  # off the noise
     if velocity is None:
         notes.append(f"{waveform.source}: sweep has no time or velocity: inertial and drag terms not corrected")
     elif scale is None:
@@ -104,7 +106,11 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int) -> 
                      "(no torque constant): inertial and drag terms not corrected")
     else:
         if inertia and waveform.time_s is not None:
-            window, angle, inertial = corrected_inertia(waveform, effort, inertia * scale, max_order)
+            if accel_window is None:
+                window, angle, inertial, drop = corrected_inertia(waveform, effort, inertia * scale, max_order)
+            else:
+                window, (angle, accel, drop) = accel_window, fitted_motion(waveform, max_order, accel_window)
+                inertial = inertia * scale * accel
             effort -= inertial
             inertial_rms = float(np.sqrt(np.mean(inertial**2)))
         elif inertia:
@@ -117,7 +123,9 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int) -> 
         else:
             notes.append(f"{waveform.source}: viscous drag unknown (give --profile): it stays in the friction estimate")
     temperature = waveform.temperature_c if waveform.temperature_c is not None else np.full(len(waveform), np.nan)
-    angle, direction, effort, temperature = thin(wrap_angle(angle), waveform.direction, effort, temperature)
+    keep = ~drop
+    angle, direction, effort, temperature = thin(wrap_angle(angle[keep]), waveform.direction[keep], effort[keep],
+                                                 temperature[keep])
     return SweepPoints(angle, direction, effort, temperature, notes, inertial_rms, viscous, window)
 
 
@@ -155,14 +163,18 @@ def _velocity(waveform: Waveform) -> np.ndarray | None:
     return velocity
 
 
-def fitted_motion(waveform: Waveform, max_order: int, window: float) -> tuple[np.ndarray, np.ndarray]:
+def fitted_motion(waveform: Waveform, max_order: int, window: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Angle [rad, unwrapped per segment] and acceleration [rad/s^2] per sample: the value and
     the second derivative of the quintic Savitzky-Golay polynomial fitted to the *measured
-    angle* over ``window`` periods of ``max_order`` at the segment's speed.
+    angle* over ``window`` periods of ``max_order`` at the segment's speed; and the samples to
+    drop, where that polynomial reaches past a segment's end while the collection recorded
+    context beyond its revolution (mavcal.collect.sweep; older recordings hold none, and keep them).
 
     Not the derivative of the recorded velocity: that is the device's estimate (a PLL or filter)
     and lags the rotor at cogging frequencies, which leaves a share of the inertial term in the
     effort (on joint24n22p at 0.5 rad/s: 9 % model error from the velocity, 2 % from the angle).
+    Near an end the polynomial is extrapolated: its acceleration there was up to 13 times the
+    inertial term's RMS on joint24n22p, one bin whose error spread over every order.
 
     The effort is then placed at the fitted angle, not at the raw reading: the controller reacts
     at once to each reading's noise, and the rotor dwells longer where the cogging slows it, so
@@ -173,19 +185,26 @@ def fitted_motion(waveform: Waveform, max_order: int, window: float) -> tuple[np
     t = waveform.time_s
     angle_out = np.asarray(waveform.angle_rad, dtype=float).copy()
     accel_out = np.zeros(len(waveform))
+    drop = np.zeros(len(waveform), dtype=bool)
     for seg in _segments(waveform):
         ts = t[seg]
         if ts.size < ACCEL_POLYORDER + 4:
             continue
         dt = float(np.median(np.diff(ts)))
         angle = np.unwrap(waveform.angle_rad[seg])
-        speed = max(abs(angle[-1] - angle[0]) / max(ts[-1] - ts[0], 1e-12), 1e-9)
+        span = abs(angle[-1] - angle[0])
+        speed = max(span / max(ts[-1] - ts[0], 1e-12), 1e-9)
         period_s = 2 * math.pi / (speed * max(1, max_order))
         size = int(period_s * window / dt) | 1
         size = min(max(size, ACCEL_POLYORDER + 2 | 1), ts.size - (1 - ts.size % 2))
         angle_out[seg] = savgol_derivative(angle, size, ACCEL_POLYORDER, 0, dt)
         accel_out[seg] = savgol_derivative(angle, size, ACCEL_POLYORDER, 2, dt)
-    return angle_out, accel_out
+        context = int(max(0.0, span - 2 * math.pi) / 2 / (speed * dt))  # samples past each end of the revolution
+        edge = min(size // 2, context, (ts.size - 1) // 2)
+        if edge > 0:
+            drop[seg.start : seg.start + edge] = True
+            drop[seg.stop - edge : seg.stop] = True
+    return angle_out, accel_out, drop
 
 
 def savgol_derivative(values: np.ndarray, size: int, polyorder: int, deriv: int, dt: float) -> np.ndarray:
@@ -210,13 +229,14 @@ def savgol_derivative(values: np.ndarray, size: int, polyorder: int, deriv: int,
 
 
 def corrected_inertia(waveform: Waveform, effort: np.ndarray, effort_per_accel: float,
-                      max_order: int) -> tuple[float, np.ndarray, np.ndarray]:
+                      max_order: int) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """The fitted angle [rad] and the inertial effort [effort unit] per sample:
     ``effort_per_accel`` (the inertia in effort per rad/s^2) times the acceleration of
     :func:`fitted_motion` over the window (of ACCEL_WINDOWS) after whose removal the forward
     and backward maps differ least: the sum over orders 1..2 x ``max_order`` of the squared
     difference of their Fourier coefficients (cell means of each direction, by FFT: the
-    comparison needs no exact amplitudes). Returns (window, angle, inertial effort).
+    comparison needs no exact amplitudes). Returns (window, angle, inertial effort, samples to
+    drop: :func:`fitted_motion`).
 
     Both sides of the trade-off show in that difference: the inertial term a long window misses
     has opposite phase in the two directions, and the encoder noise a short one lets in is
@@ -225,20 +245,21 @@ def corrected_inertia(waveform: Waveform, effort: np.ndarray, effort_per_accel: 
     """
     forward, backward = waveform.direction > 0, waveform.direction < 0
     if not forward.any() or not backward.any():
-        angle, accel = fitted_motion(waveform, max_order, DEFAULT_ACCEL_WINDOW)
-        return DEFAULT_ACCEL_WINDOW, angle, effort_per_accel * accel
+        angle, accel, drop = fitted_motion(waveform, max_order, DEFAULT_ACCEL_WINDOW)
+        return DEFAULT_ACCEL_WINDOW, angle, effort_per_accel * accel, drop
     orders = 2 * max_order
-    best = (math.inf, DEFAULT_ACCEL_WINDOW, waveform.angle_rad, np.zeros(len(effort)))
+    best = (math.inf, DEFAULT_ACCEL_WINDOW, waveform.angle_rad, np.zeros(len(effort)), np.zeros(len(effort), bool))
     for window in ACCEL_WINDOWS:
-        angle, accel = fitted_motion(waveform, max_order, window)
+        angle, accel, drop = fitted_motion(waveform, max_order, window)
         inertial = effort_per_accel * accel
         corrected = effort - inertial
-        cells = _common_cells(wrap_angle(angle), (forward, backward), orders)
-        fwd, bwd = (np.fft.rfft(_cell_means(cells, mask, corrected))[1 : orders + 1] for mask in (forward, backward))
+        masks = (forward & ~drop, backward & ~drop)
+        cells = _common_cells(wrap_angle(angle), masks, orders)
+        fwd, bwd = (np.fft.rfft(_cell_means(cells, mask, corrected))[1 : orders + 1] for mask in masks)
         disagreement = float(np.sum(np.abs(fwd - bwd) ** 2))
         if disagreement < best[0]:
-            best = (disagreement, window, angle, inertial)
-    return best[1], best[2], best[3]
+            best = (disagreement, window, angle, inertial, drop)
+    return best[1:]
 
 
 def _common_cells(angle: np.ndarray, masks: tuple[np.ndarray, ...], orders: int) -> tuple[np.ndarray, int]:

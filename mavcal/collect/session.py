@@ -281,7 +281,7 @@ def _convergence(profile: Profile, settings: Settings, previous: Recording | Non
     tracker = HarmonicConvergence(profile.motor.slots, profile.motor.poles, settings.max_order, settings.tolerance,
                                  settings.noise_budget)
     if previous is not None and len(previous.samples):
-        wave = previous.waveform()
+        wave = previous.waveform(probe=False)
         tracker.add(wave.angle_rad, wave.effort, wave.direction)
     return tracker
 

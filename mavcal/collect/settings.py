@@ -18,6 +18,7 @@ import numpy as np
 from ..device.base import Device, DeviceUnsupported, Gains
 from ..errors import InputError
 from ..profiles import Profile
+from ..waveform import MIN_PROBE_SPEED_RATIO
 
 DIRECTIONS = {"both": (1, -1), "fwd": (1,), "bwd": (-1,)}
 
@@ -55,6 +56,14 @@ NOISE_BUDGET = 0.0075
 # which with the verification keeps a calibration inside 40 s (the correction's error at
 # this speed is the fit's floor on the stiffest profile, joint24n22p: 1.8-1.9 % at 0.25-0.5).
 MIN_CALIBRATION_SPEED_RAD_S = 0.5
+# Speed probe (collect.sweep, analysis.speed): calibrate's runs at this multiple of the sweep
+# speed (none may run below waveform.MIN_PROBE_SPEED_RATIO x: the standstill extrapolation
+# divides the change by the speed difference).
+CALIBRATION_PROBE_SPEED_RATIO = 2.0
+# Share of each sweep run-up, next to the revolution, recorded as measured: the analysis's
+# angle and acceleration filters need samples beyond both ends of the revolution, and drop
+# them (the turnaround transient is in the first two thirds: six time constants of the run-up).
+SWEEP_CONTEXT_SHARE = 1.0 / 3.0
 # Run-up [s] of calibration and verification sweeps: six time constants of the slowest shipped
 # position loop (pos_gain 40/s: 25 ms), so the turnaround transient is below 0.3 % when the
 # measured window starts (the general default, 0.3 s, is generous for unknown tunings).
@@ -208,10 +217,17 @@ class SweepSettings(_Common):
     revolutions: int = 1
     runup_s: float = 0.3
     chunk_s: float = 0.25  # samples are streamed, checked and written this many seconds at a time
+    # then one revolution forward at this speed [rad/s] (the speed probe: collect.sweep); None: none
+    probe_speed_rad_s: float | None = None
 
     def __post_init__(self):
         self._check_common()
         _positive("--speed", self.speed_rad_s)
+        if self.probe_speed_rad_s is not None:
+            _positive("--probe-speed", self.probe_speed_rad_s)
+            if self.probe_speed_rad_s < MIN_PROBE_SPEED_RATIO * self.speed_rad_s:
+                raise InputError(f"--probe-speed: must be at least {MIN_PROBE_SPEED_RATIO:g} x the sweep speed "
+                                 f"({self.speed_rad_s:g} rad/s), got {self.probe_speed_rad_s:g}")
         if self.revolutions < 1:
             raise InputError(f"--revolutions: must be >= 1, got {self.revolutions}")
         _positive("--runup", self.runup_s)

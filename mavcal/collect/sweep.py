@@ -7,6 +7,10 @@ revolution are marked as measured. Averaging forward and backward cancels Coulom
 viscous friction and, to first order, the controller's phase lag; what is left is the
 inertial share (see :func:`mavcal.collect.settings.default_sweep_speed`), which the raw
 angle, velocity and time samples let the analysis correct offline.
+
+With ``probe_speed_rad_s`` the passes are followed by one revolution forward at that speed,
+whatever the convergence said: the speed probe, from which the analysis tells the ripple that
+grows with speed (the driver's dead time, at 6 x pole pairs) from cogging (:mod:`mavcal.analysis.speed`).
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import numpy as np
 from ..progress import Progress
 from .convergence import HarmonicConvergence
 from .recorder import Recorder
-from .settings import SweepSettings
+from .settings import SWEEP_CONTEXT_SHARE, SweepSettings
 
 TWO_PI = 2.0 * math.pi
 
@@ -32,6 +36,8 @@ class Traverse:
     pass_index: int
     direction: int
     start_rad: float  # lower end of the measured revolution, multi-turn, relative to the plan's start
+    speed_rad_s: float  # commanded speed of the setpoint [rad/s, > 0]
+    probe: bool = False  # the speed probe: run even after the passes converged
 
     @property
     def key(self) -> tuple[int, int]:
@@ -40,15 +46,19 @@ class Traverse:
 
 def plan_sweep(settings: SweepSettings) -> list[Traverse]:
     """Every traverse in order. Both directions: up then back over one revolution; one
-    direction: each pass continues onto the next turn instead of travelling back."""
+    direction: each pass continues onto the next turn instead of travelling back. The speed
+    probe, if any, last: forward over the first pass's revolution (pass index = revolutions)."""
     signs = settings.direction_signs
     plan = []
     lower = 0.0 if signs != (-1,) else -TWO_PI
     for p in range(settings.revolutions):
         for d in signs:
-            plan.append(Traverse(p, d, lower))
+            plan.append(Traverse(p, d, lower, settings.speed_rad_s))
         if len(signs) == 1:
             lower += signs[0] * TWO_PI
+    if settings.probe_speed_rad_s:
+        plan.append(Traverse(settings.revolutions, 1, 0.0 if signs != (-1,) else -TWO_PI,
+                             settings.probe_speed_rad_s, probe=True))
     return plan
 
 
@@ -58,25 +68,28 @@ def run_sweep(rec: Recorder, settings: SweepSettings, traverses: Iterable[Traver
     """Run the traverses (``origin_rad`` maps the plan onto the device angle; ``say`` reports
     convergence estimates); returns converged (None without ``until_converged``)."""
     traverses = list(traverses)
-    runup = settings.speed_rad_s * settings.runup_s
     converged: bool | None = False if settings.until_converged else None
     for i, trav in enumerate(traverses):
+        if converged and not trav.probe:
+            continue
+        runup = trav.speed_rad_s * settings.runup_s
         lower = origin_rad + trav.start_rad
         upper = lower + TWO_PI
         start, end = (lower - runup, upper + runup) if trav.direction > 0 else (upper + runup, lower - runup)
         if abs(position_rad - start) > 1e-12:
             rec.move(position_rad, start, settings.move_speed_rad_s, direction=trav.direction,
                      pass_index=trav.pass_index)
-        title = f"sweep {'fwd' if trav.direction > 0 else 'bwd'} pass {trav.pass_index + 1}/{settings.revolutions}"
-        summary = _traverse(rec, settings, trav, start, end, lower, upper, progress, title, convergence)
+        title = ("sweep fwd speed probe" if trav.probe else
+                 f"sweep {'fwd' if trav.direction > 0 else 'bwd'} pass {trav.pass_index + 1}/{settings.revolutions}")
+        summary = _traverse(rec, settings, trav, start, end, lower, upper, progress, title,
+                            None if trav.probe else convergence)
         position_rad = end
         on_traverse(summary)
-        progress.end(f"{summary['n_samples']} samples at {settings.speed_rad_s:g} rad/s, "
+        progress.end(f"{summary['n_samples']} samples at {trav.speed_rad_s:g} rad/s, "
                      f"speed ripple {summary['velocity_std_rad_s']:.3g} rad/s, device time {rec.device_time_s:.1f} s")
         last_of_pass = i + 1 == len(traverses) or traverses[i + 1].pass_index != trav.pass_index
-        if convergence is not None and last_of_pass and convergence.after_pass(trav.pass_index + 1, say):
+        if convergence is not None and not trav.probe and last_of_pass and convergence.after_pass(trav.pass_index + 1, say):
             converged = True
-            break
     return converged
 
 
@@ -85,16 +98,23 @@ def _traverse(rec: Recorder, settings: SweepSettings, trav: Traverse, start: flo
     """Move the setpoint from ``start`` to ``end`` at the sweep speed (on the device's clock
     where it can: :meth:`Device.start_move`) as one stream, checked and recorded in chunks;
     the traverse's summary."""
-    duration = rec.device.start_move(start, end, settings.speed_rad_s)
+    duration = rec.device.start_move(start, end, trav.speed_rad_s)
     chunks = max(1, math.ceil(duration / settings.chunk_s - 1e-9))
     progress.begin(title, chunks)
 
-    def in_revolution(samples: np.ndarray) -> np.ndarray:
-        return (samples["setpoint_rad"] >= lower) & (samples["setpoint_rad"] <= upper)
+    # the revolution and, each side, the last SWEEP_CONTEXT_SHARE of the run-up: context for the
+    # analysis's filters at the ends, which it drops again (analysis.sweep.fitted_motion)
+    margin = trav.speed_rad_s * settings.runup_s * SWEEP_CONTEXT_SHARE
+
+    def in_revolution(samples: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        return (samples["setpoint_rad"] >= lower - margin) & (samples["setpoint_rad"] <= upper + margin)
+
+    def recorded(samples: np.ndarray) -> np.ndarray:
+        return in_revolution(samples, margin)
 
     measured = []
     chunk_samples = rec.stream_chunks(duration, settings.chunk_s, direction=trav.direction, pass_index=trav.pass_index,
-                                      measure=in_revolution)
+                                      measure=recorded)
     for c, samples in enumerate(chunk_samples):
         inside = in_revolution(samples)
         measured.append(samples[inside])
@@ -107,7 +127,7 @@ def _traverse(rec: Recorder, settings: SweepSettings, trav: Traverse, start: flo
         "pass": trav.pass_index,
         "direction": trav.direction,
         "session": rec.session,
-        "speed_rad_s": settings.speed_rad_s,
+        "speed_rad_s": trav.speed_rad_s,
         "n_samples": int(len(window)),
         "velocity_mean_rad_s": float(np.mean(window["velocity_rad_s"])),
         "velocity_std_rad_s": float(np.std(window["velocity_rad_s"])),

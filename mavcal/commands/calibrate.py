@@ -140,6 +140,8 @@ def command(ctx, device_urls, devices_file, jobs, profile, outdir, force, format
 def _print_summary(summary, info) -> None:
     q, c, t = summary.model.quality, summary.collect, summary.table
     speed = f" at {summary.sweep_speed_rad_s:g} rad/s" if summary.sweep_speed_rad_s else ""
+    if summary.probe_speed_rad_s:
+        speed += f" + speed probe at {summary.probe_speed_rad_s:g} rad/s"
     unit = summary.model.effort_unit
     rows = [
         ("device", f"{info.model}, serial {info.serial_number}, {info.cpr} cpr"),

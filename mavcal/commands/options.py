@@ -37,7 +37,7 @@ HOLD_FLAGS = {"points": "--points", "passes": "--passes", "approach_speed": "--a
               "creep_speed": "--creep-speed", "creep": "--creep", "settle_velocity": "--settle-velocity",
               "settle_position": "--settle-position", "dwell": "--dwell", "timeout": "--timeout",
               "average": "--average"}
-SWEEP_FLAGS = {"speed": "--speed", "revolutions": "--revolutions", "runup": "--runup"}
+SWEEP_FLAGS = {"speed": "--speed", "revolutions": "--revolutions", "runup": "--runup", "probe_speed": "--probe-speed"}
 COMMON_FLAGS = {"method": "--method", "directions": "--directions", "until_converged": "--until-converged",
                 "tolerance": "--tolerance", "max_order": "--max-order", "move_speed": "--move-speed",
                 "sample_rate": "--sample-rate", "effort_limit": "--effort-limit",
@@ -47,6 +47,7 @@ _FIELDS = {"points": "points", "passes": "passes", "approach_speed": "approach_s
            "creep_speed": "creep_speed_rad_s", "creep": "creep_s", "settle_velocity": "settle_velocity_rad_s",
            "settle_position": "settle_position_rad", "dwell": "dwell_s", "timeout": "timeout_s",
            "average": "average_s", "speed": "speed_rad_s", "revolutions": "revolutions", "runup": "runup_s",
+           "probe_speed": "probe_speed_rad_s",
            "directions": "directions", "tolerance": "tolerance", "max_order": "max_order",
            "move_speed": "move_speed_rad_s", "sample_rate": "sample_rate_hz"}
 # Bounds on the flags that size a collection (a typo must not start a week-long run).
@@ -75,6 +76,11 @@ def collection_options(method_default: str, converge_default: bool, sweep_speed_
                      help="Sweep: passes of one revolution each way [default: 1; at most 4 with --until-converged]."),
         click.option("--runup", type=POSITIVE, default=None,
                      help="Sweep: time at speed before and after each revolution [s; default: 0.3]."),
+        click.option("--probe-speed", type=click.FloatRange(min=0.0), default=None,
+                     help="Sweep: then one revolution forward at this speed, at least 1.5x --speed, which tells "
+                          "ripple that grows with speed from cogging (the driver's dead time at 6 and 12x the pole "
+                          "pairs) [rad/s; 0: none; default: none for collect, 2x --speed for calibrate when the "
+                          "motor has such orders to test]."),
         click.option("--tolerance", type=POSITIVE, default=None,
                      help="Relative change between passes that counts as converged [fraction; default: 0.02]."),
         click.option("--max-order", type=click.IntRange(1, 3 * MAX_COGGING_FUNDAMENTAL), default=None,
@@ -137,6 +143,8 @@ def collection_overrides(profile: Profile, options: dict[str, Any], given: set[s
     if stray:
         raise InputError(f"{', '.join(stray)}: not an option of --method {method}")
     overrides = {field: options[name] for name, field in _FIELDS.items() if name in given}
+    if overrides.get("probe_speed_rad_s") == 0:
+        overrides["probe_speed_rad_s"] = None  # no speed probe (calibrate's default is one)
     if given & {"effort_limit", "position_error_limit", "temperature_limit"}:  # else the profile's, per unit
         overrides["limits"] = SafetyLimits.for_profile(profile, effort=options["effort_limit"],
                                                        position_error_rad=options["position_error_limit"],

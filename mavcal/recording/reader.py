@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -132,8 +133,9 @@ class Recording:
             total += float(t.max() - t.min())
         return total
 
-    def waveform(self) -> Waveform:
-        """Hold: one entry per good point; sweep: every sample of each finished traverse."""
+    def waveform(self, probe: bool | None = None) -> Waveform:
+        """Hold: one entry per good point; sweep: every sample of each finished traverse, with its
+        traverse's commanded speed (``probe``: as in :meth:`sweep_samples`; None: all of them)."""
         try:
             frame = AngleFrame.from_dict(self.metadata.get("angle_frame") or {})
         except ValueError as exc:
@@ -152,9 +154,10 @@ class Recording:
                 time_s=good["time_s"].to_numpy(float),
                 **common,
             )
-        s = self.sweep_samples()
+        s, speed = self._finished_traverses(probe)
         return Waveform(angle_rad=s["angle_rad"], direction=s["direction"], effort=s["effort"], time_s=s["time_s"],
-                        velocity_rad_s=s["velocity_rad_s"], temperature_c=s["temperature_c"], **common)
+                        velocity_rad_s=s["velocity_rad_s"], temperature_c=s["temperature_c"], sweep_speed_rad_s=speed,
+                        **common)
 
     def forward_backward(self, bins: int | None = None) -> pd.DataFrame:
         """Raw forward/backward pairs, without any model: one row per hold point held good in
@@ -162,7 +165,7 @@ class Recording:
         ``angle_rad`` (measured, mean of the two), ``effort_fwd``, ``effort_bwd``, ``effort_mean``
         (their average: friction cancels) and ``friction`` (half their difference), in the
         recording's effort unit. ``bins`` (sweeps; default: the method's ``max_order`` x 8)."""
-        wave = self.waveform()
+        wave = self.waveform(probe=False)
         if self.method == "hold":
             key = np.round(np.mod(wave.angle_rad, TWO_PI) / TWO_PI * int(self.metadata["method"]["points"]))
             key = np.mod(key, int(self.metadata["method"]["points"])).astype(np.int64)
@@ -181,16 +184,27 @@ class Recording:
         return pd.DataFrame({"angle_rad": angle.to_numpy(), "effort_fwd": fwd, "effort_bwd": bwd,
                              "effort_mean": 0.5 * (fwd + bwd), "friction": 0.5 * (fwd - bwd)})
 
-    def sweep_samples(self) -> np.ndarray:
-        """Constant-speed samples of the sweep traverses that finished (an aborted one is left out)."""
+    def sweep_samples(self, probe: bool | None = False) -> np.ndarray:
+        """Constant-speed samples of the sweep traverses that finished (an aborted one is left out):
+        ``probe`` False, those at the collection's sweep speed; True, those of its speed probe
+        (traverses at another speed); None, both."""
+        return self._finished_traverses(probe)[0]
+
+    def _finished_traverses(self, probe: bool | None) -> tuple[np.ndarray, np.ndarray]:
+        """The samples of :meth:`sweep_samples` and each one's commanded speed [rad/s]."""
         s = self.samples[self.samples["measure"] == 1]
+        speed = np.full(len(s), np.nan)
         if self.traverses is None or self.traverses.empty:
-            return s[:0]
-        done = np.zeros(len(s), bool)
+            return s[:0], speed[:0]
+        main = float(self.metadata["method"]["speed_rad_s"])
         t = self.traverses
-        for session, pass_index, direction in zip(t["session"], t["pass"], t["direction"]):
-            done |= (s["session"] == session) & (s["pass"] == pass_index) & (s["direction"] == direction)
-        return s[done]
+        for session, pass_index, direction, commanded in zip(t["session"], t["pass"], t["direction"], t["speed_rad_s"]):
+            at_main = math.isclose(float(commanded), main, rel_tol=1e-9)
+            if probe is None or probe != at_main:
+                mine = (s["session"] == session) & (s["pass"] == pass_index) & (s["direction"] == direction)
+                speed[mine] = float(commanded)
+        done = np.isfinite(speed)
+        return s[done], speed[done]
 
     def summary(self) -> dict[str, Any]:
         """What ``mavcal inspect`` prints: points, directions, coverage, bad points, times."""
