@@ -25,16 +25,17 @@ COGGING_PHASE = np.array([0.4, 1.7, -2.2])
 
 
 def sweep(speed_rad_s: float, inertia: float, ripple_rad: np.ndarray, noise_counts: float, seed: int = 0,
-          lag_rad: float = 0.6, reaction_a_per_rad: float = 0.0) -> Waveform:
-    """One revolution forward and one back at ``speed_rad_s``. The rotor's position ripple at
-    each order (``ripple_rad``) lags by ``lag_rad``, a phase that flips with the direction, as
-    behind a controller; the effort is cogging + inertia * true acceleration / KT + friction,
-    minus ``reaction_a_per_rad`` times each reading's error (a controller reacting at once)."""
+          lag_rad: float = 0.6, reaction_a_per_rad: float = 0.0, context_rad: float = 0.0) -> Waveform:
+    """One revolution forward and one back at ``speed_rad_s`` (and ``context_rad`` more at each
+    end, as mavcal records). The rotor's position ripple at each order (``ripple_rad``) lags by
+    ``lag_rad``, a phase that flips with the direction, as behind a controller; the effort is
+    cogging + inertia * true acceleration / KT + friction, minus ``reaction_a_per_rad`` times
+    each reading's error (a controller reacting at once)."""
     rng = np.random.default_rng(seed)
     parts = []
     for d in (1, -1):
-        t = np.arange(int(2 * math.pi / speed_rad_s * RATE_HZ)) / RATE_HZ
-        nominal = d * speed_rad_s * t
+        t = np.arange(int((2 * math.pi + 2 * context_rad) / speed_rad_s * RATE_HZ)) / RATE_HZ
+        nominal = d * (speed_rad_s * t - context_rad)
         phase = ORDERS[:, None] * nominal + d * lag_rad
         theta = nominal + np.sum(ripple_rad[:, None] * np.sin(phase), axis=0)
         rate = (ORDERS * speed_rad_s)[:, None]
@@ -117,3 +118,28 @@ def test_effort_is_placed_at_the_fitted_angle_not_the_noisy_reading():
     wave = sweep(0.5, inertia, ripple, noise_counts=1.0, seed=5, reaction_a_per_rad=60.0)
     errors = order_errors(wave, inertia)
     assert errors[0] < 0.005
+
+
+def test_the_filters_ends_fall_on_recorded_context_not_on_the_revolution():
+    # Where the polynomial reaches past a traverse's end its acceleration is an extrapolation
+    # (joint24n22p: up to 13 x the inertial term's RMS in one bin, whose error spread over every
+    # order). mavcal records a little of the run-up beyond the revolution; the fit drops what the
+    # filter cannot see both sides of, and the revolution stays whole.
+    inertia = 1.5e-4
+    ripple = np.array([2e-5, 2e-6, 2e-7])
+    motor = MotorConstants(kt_nm_per_a=KT, inertia_kg_m2=inertia, viscous_nm_s_per_rad=None)
+
+    def worst_bin(wave):
+        out = correct_sweep(wave, motor, 168)
+        truth = np.sum(COGGING_A[:, None] * np.cos(ORDERS[:, None] * out.angle_rad + COGGING_PHASE[:, None]), axis=0)
+        error = out.effort - truth - 0.01 * out.direction
+        return out, float(np.max(np.abs(error))), float(np.std(error))
+
+    bare, bare_max, bare_std = worst_bin(sweep(3.0, inertia, ripple, noise_counts=1.5, seed=3))
+    ctx, ctx_max, ctx_std = worst_bin(sweep(3.0, inertia, ripple, noise_counts=1.5, seed=3, context_rad=0.1))
+    assert bare_max > 12 * bare_std  # the ends of an exact revolution: an extrapolated acceleration (19 x)
+    assert ctx_max < 6 * ctx_std  # 4.5 x; kept, the context's own ends would give 19 x again
+    for d in (1, -1):
+        angle = np.sort(ctx.angle_rad[ctx.direction == d])
+        gaps = np.diff(np.concatenate([angle, [angle[0] + 2 * math.pi]]))
+        assert gaps.max() < 3 * 2 * math.pi / CPR  # every count of the revolution is still there
