@@ -130,7 +130,8 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
         points.notes.append(f"orders above {samp.resolvable_order} cannot be resolved with "
                             f"{samp.n_distinct} distinct angles: searched up to {samp.resolvable_order}")
     reference = quality.rated_effort(profile, points.effort_unit)
-    model.quality = json_ready(quality.figures(points, samp, selection, model, curve, reference, broadband))
+    model.quality = json_ready(quality.figures(points, samp, selection, model, curve, reference, broadband,
+                                               None if ripple is None else ripple.correction_stderr))
     model.quality["max_order"] = max_order
     if ripple is not None:
         model.quality["speed_probe"] = json_ready(ripple.as_dict())

@@ -76,11 +76,13 @@ def noise_estimates(points: Points, sampling: Sampling, selection: Selection, fr
 
 
 def figures(points: Points, sampling: Sampling, selection: Selection, model: CoggingModel,
-            friction: FrictionCurve | None, reference: Reference, broadband: Broadband | None = None) -> dict:
+            friction: FrictionCurve | None, reference: Reference, broadband: Broadband | None = None,
+            speed_stderr: np.ndarray | None = None) -> dict:
     """The quality section of the model file. With a broadband stage the predicted remaining
     ripple is its cross-validated error (held-out error minus held-out noise) combined with the
     selected orders' own uncertainty; without, the structure the residual spectrum shows above
-    its floor plus that uncertainty."""
+    its floor plus that uncertainty. ``speed_stderr``: the standard errors of the speed probe's
+    corrections (:mod:`.speed`), part of that uncertainty."""
     fit = selection.fit
     w = points.weights()
     grid = np.linspace(0.0, 2 * math.pi, max(4096, 16 * (selection.searched_order + 1)), endpoint=False)
@@ -103,6 +105,8 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
         # the selected orders' noise as the two directions' difference measures it: their standard
         # errors rest on the residual spectrum's floor, which dense small orders raise
         model_unc = broadband.selected_noise_rms
+        if speed_stderr is not None:  # (the standard errors above hold it already)
+            model_unc = math.hypot(model_unc, math.sqrt(float(np.sum(np.asarray(speed_stderr) ** 2)) / 2.0))
     if broadband is not None:
         unmodelled_rms = broadband.predicted_error_rms
         lo, hi = broadband.predicted_error_interval
