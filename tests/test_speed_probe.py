@@ -88,6 +88,9 @@ def test_collect_records_the_probe_and_fit_uses_it(run_cli, tmp_path):
     assert set(main["direction"]) == {1, -1} and set(probe["direction"]) == {1}
     assert len(rec.sweep_samples(probe=None)) == len(main) + len(probe)
     assert len(probe) == pytest.approx(len(main) / 4, rel=0.05)  # one revolution at twice the speed
+    shown = run_cli("inspect", path)
+    assert "passes       1 of 1 finished" in shown.output and "fwd          1 traverses" in shown.output
+    assert f"speed probe  one revolution forward at 2 rad/s: {len(probe)} samples" in shown.output
     model_path = tmp_path / "m.json"
     result = run_cli("fit", path, "-o", model_path, "--max-order", "300")
     assert result.exit_code == 0, result.output

@@ -51,6 +51,10 @@ def command(recording: Path, as_json: bool) -> None:
         for name, d in info["directions"].items():
             lines.append(f"  {name:<12} {d['traverses']} traverses, {d['samples']} samples, "
                          f"coverage {100 * d['coverage']:.1f}% of 1-degree bins")
+        probe = info.get("speed_probe")
+        if probe:
+            lines.append(f"  speed probe  one revolution forward at {probe['speed_rad_s']:g} rad/s: "
+                         + (f"{probe['samples']} samples" if probe["finished"] else "not finished"))
     bad = info["bad_points"]
     shown = ", ".join(f"{b['point']} {'fwd' if b['direction'] > 0 else 'bwd'}" for b in bad[:10])
     lines.append(f"  bad points   {len(bad)}" + (f": {shown}" + (" ..." if len(bad) > 10 else "") if bad else ""))

@@ -246,16 +246,23 @@ class Recording:
                                  for p, d, k, a in zip(bad["point"], bad["direction"], bad["pass"], bad["commanded_rad"])]
         else:
             s = self.sweep_samples()
+            speed = float(method["speed_rad_s"])
+            traverses = self.traverses if self.traverses is not None else pd.DataFrame(columns=list(TRAVERSE_FIELDS))
+            at_main = np.isclose(traverses["speed_rad_s"].to_numpy(float), speed)
+            main_traverses = traverses[at_main]
             per_direction = {}
             for d, name in ((1, "fwd"), (-1, "bwd")):
                 mine = s[s["direction"] == d]
                 if name in _directions(method) or len(mine):
                     bins = np.unique((np.mod(mine["angle_rad"], 2 * np.pi) / (2 * np.pi) * 360).astype(int))
-                    n_trav = 0 if self.traverses is None else int((self.traverses["direction"] == d).sum())
+                    n_trav = int((main_traverses["direction"] == d).sum())
                     per_direction[name] = {"traverses": n_trav, "samples": int(len(mine)),
                                            "coverage": round(len(bins) / 360, 6)}
-            out["passes"] = {"planned": int(method["revolutions"]),
-                             "finished": 0 if self.traverses is None else int(self.traverses["pass"].nunique())}
+            out["passes"] = {"planned": int(method["revolutions"]), "finished": int(main_traverses["pass"].nunique())}
+            if method.get("probe_speed_rad_s"):
+                probe = self.sweep_samples(probe=True)
+                out["speed_probe"] = {"speed_rad_s": float(method["probe_speed_rad_s"]),
+                                      "finished": bool((~at_main).any()), "samples": int(len(probe))}
             out["directions"] = per_direction
             out["bad_points"] = []
         if self.damage:
