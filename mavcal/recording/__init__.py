@@ -1,4 +1,4 @@
-"""MCAP recordings of a collection: the incremental writer and the reader.
+"""MCAP recordings of a collection: the incremental writer, the reader and the recording it reads.
 
 A recording keeps every raw sample, every hold summary and every event, so analysis can be
 redone offline. Layout (documented for users in ``docs/recording.md``):
@@ -20,7 +20,8 @@ Log times are device time in ns (plus a per-session offset so they keep increasi
 resume on a device whose clock restarted).
 """
 
-from .reader import Recording, read_recording
+from .reader import read_recording
+from .record import Recording
 from .schema import (
     FORMAT_VERSION,
     HOLD_FIELDS,

@@ -28,7 +28,7 @@ from .schema import (
 )
 
 if TYPE_CHECKING:
-    from .reader import Recording
+    from .record import Recording
 
 
 class RecordingWriter:
