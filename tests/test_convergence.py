@@ -9,6 +9,7 @@ from mavcal.collect import SweepSettings, collect
 from mavcal.collect.convergence import HarmonicConvergence
 from mavcal.collect.settings import NOISE_BUDGET
 from mavcal.device import open_device
+from mavcal.harmonics import predicted_orders
 from mavcal.profiles import load_profile
 
 
@@ -73,3 +74,30 @@ def test_standard_error_counts_the_orders_the_estimate_keeps():
         actual.append(np.sqrt(np.mean((curve - truth(tracker._grid)) ** 2)) / np.sqrt(np.mean(curve**2)))
     assert errors[420] == pytest.approx(errors[252], rel=0.1)
     assert errors[420] < 1.4 * max(actual)
+
+
+def test_content_both_directions_share_is_no_noise():
+    """A broadband motor's small orders (the same in both directions, none of them fitted): the
+    standard error still predicts the estimate's error. Taken from the residual spectrum over
+    all orders, it counted them as noise (cm12n14p: 3.8 % in one pass, which is 0.25 %)."""
+    predicted, actual = [], []
+    predicted_here = predicted_orders(12, 14, 252)
+    small = np.array([k for k in range(1, 253) if k not in predicted_here])  # no order the tracker fits
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        tracker = HarmonicConvergence(12, 14, 252, tolerance=0.02, noise_budget=0.005)
+        phases = rng.uniform(0, 2 * np.pi, small.size)
+        n = 60_000
+        angle = rng.uniform(0, 2 * np.pi, n)
+        cogging = 0.02 * np.cos(84 * angle + 0.3) + 0.008 * np.cos(168 * angle) + 0.004 * np.cos(14 * angle + 2)
+        broadband = np.cos(small[:, None] * angle + phases[:, None]).sum(axis=0) * 0.0015
+        for direction in (1, -1):
+            tracker.add(angle, cogging + broadband + 0.05 * direction + 0.05 * rng.standard_normal(n), direction)
+        tracker.estimate()
+        curve = tracker._last
+        reference = (0.02 * np.cos(84 * tracker._grid + 0.3) + 0.008 * np.cos(168 * tracker._grid)
+                     + 0.004 * np.cos(14 * tracker._grid + 2))
+        actual.append(np.sqrt(np.mean((curve - reference) ** 2)) / np.sqrt(np.mean(curve**2)))
+        predicted.append(tracker.standard_errors[-1])
+    ratio = np.sqrt(np.mean(np.square(predicted)) / np.mean(np.square(actual)))
+    assert 0.7 < ratio < 1.4, (predicted, actual)

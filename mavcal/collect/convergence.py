@@ -8,9 +8,10 @@ both relative to the RMS of the estimate over a revolution:
 * the standard error of the estimate from the noise in this very pass: the fit's residual
   per direction, binned on the uniform angle grid, has Fourier coefficients Z_k; at orders
   the model does not fit they are noise (correlated noise included, as it is at those
-  frequencies), so the median of |Z_k|^2 over them (divided by ln 2: the median of an
-  exponential distribution) is each fitted order's coefficient variance, and the curve's
-  RMS error is ``sqrt(K * var / 2 / directions)`` for the K orders it keeps: the predicted
+  frequencies; with both directions, half their difference, which holds the noise of their mean
+  and none of the cogging the model leaves out), so the median of |Z_k|^2 over those near each
+  fitted order (divided by ln 2: the median of an exponential distribution) is that order's
+  coefficient variance, and the curve's RMS error is ``sqrt(sum var_k / 2)`` over the orders it keeps: the predicted
   orders whose amplitude stands out of that noise at a false-alarm rate of 1e-3 (the others
   are refitted away, as the fit's order selection drops them; counting them, 68 orders up to
   3 x LCM on joint24n22p, made one pass look 2 % noisy where its kept orders are 0.6 %).
@@ -29,6 +30,9 @@ import numpy as np
 from ..harmonics import fit_harmonics, predicted_orders
 
 TWO_PI = 2.0 * math.pi
+# The noise of a sweep's effort rises with order (the controller's reaction to encoder noise is a
+# derivative): each fitted order's noise is taken from the unfitted orders within this many of it.
+NOISE_WINDOW = 24
 FALSE_ALARM = 1e-3  # chance that a predicted order with no signal counts as kept
 _KEEP = math.sqrt(-2.0 * math.log(FALSE_ALARM))  # that Rayleigh quantile, in units of the noise scale
 
@@ -79,15 +83,15 @@ class HarmonicConvergence:
             return None
         angle, value, weight = np.concatenate(angles), np.concatenate(values), np.concatenate(counts)
         fit = fit_harmonics(angle, value, orders, weights=weight)
-        noise = self._coefficient_variance(fit, orders)
+        variance = self._coefficient_variance(fit, orders)
         error = None
-        if noise is not None:
-            variance, directions = noise
-            keep = fit.amplitudes > _KEEP * math.sqrt(variance / directions / 2)
+        if variance is not None:
+            keep = fit.amplitudes > _KEEP * np.sqrt(variance / 2)
             if keep.any() and not keep.all():
+                variance = variance[keep]
                 orders = orders[keep]
                 fit = fit_harmonics(angle, value, orders, weights=weight)
-            error = math.sqrt(orders.size * variance / 2 / directions)
+            error = math.sqrt(float(np.sum(variance)) / 2)
         curve = fit.evaluate(self._grid)
         scale = float(np.sqrt(np.mean(curve**2)))
         self.standard_errors.append(error / scale if error is not None and scale > 0 else None)
@@ -98,31 +102,41 @@ class HarmonicConvergence:
         self.changes.append(change)
         return change
 
-    def _coefficient_variance(self, fit, orders: np.ndarray) -> tuple[float, int] | None:
-        """Each fitted coefficient's noise variance per direction [effort unit^2] (module
-        docstring) and the number of directions it came from; None unless a direction covers
-        half the angle bins."""
+    def _coefficient_variance(self, fit, orders: np.ndarray) -> np.ndarray | None:
+        """Each fitted coefficient's noise variance [effort unit^2] (module docstring), from the
+        unfitted orders within NOISE_WINDOW of it; None unless a direction covers half the
+        angle bins."""
         centres = (np.arange(self.bins) + 0.5) * TWO_PI / self.bins
-        power, directions = [], 0
+        spectra = []
         for sums in self._sums.values():
             full = sums[2] > 0
             if full.sum() < self.bins // 2:
                 continue
-            directions += 1
             mean_effort = np.zeros(self.bins)
             mean_effort[full] = sums[1][full] / sums[2][full]
             residual = np.where(full, mean_effort - mean_effort[full].mean() - fit.offset - fit.evaluate(centres), 0.0)
-            power.append(np.abs(np.fft.rfft(residual) * 2 / self.bins) ** 2)
-        if not directions:
+            spectra.append(np.fft.rfft(residual) * 2 / self.bins)
+        if not spectra:
             return None
-        spectrum = np.mean(power, axis=0)
-        top = min(int(orders.max()), spectrum.size - 1)
+        if len(spectra) == 2:
+            # half the directions' difference: the noise of their mean, without the cogging the
+            # fit leaves out (a broadband motor's small orders, the same in both directions)
+            spectrum = np.abs((spectra[0] - spectra[1]) / 2) ** 2
+        else:
+            spectrum = np.abs(spectra[0]) ** 2
         fitted = np.zeros(spectrum.size, bool)
         fitted[np.clip(np.concatenate([orders - 1, orders, orders + 1]), 0, spectrum.size - 1)] = True
-        unfitted = ~fitted[1 : top + 1]
-        if not unfitted.any():
+        fitted[0] = True
+        unfitted = np.flatnonzero(~fitted)
+        if not unfitted.size:
             return None
-        return float(np.median(spectrum[1 : top + 1][unfitted])) / math.log(2), directions
+        variance = np.empty(orders.size)
+        for i, k in enumerate(orders):
+            near = unfitted[np.abs(unfitted - k) <= NOISE_WINDOW]
+            if near.size < NOISE_WINDOW // 2:  # too few: the nearest ones
+                near = unfitted[np.argsort(np.abs(unfitted - k), kind="stable")[: NOISE_WINDOW]]
+            variance[i] = float(np.median(spectrum[near])) / math.log(2)
+        return variance
 
     def converged(self, change: float | None) -> bool:
         """Good enough: the last estimate's standard error within the noise budget, or its
