@@ -401,3 +401,23 @@ def test_high_slot_and_pole_multiples_need_family_evidence():
         assert {36, 72, 9} <= orders
         high |= {k for k in orders if k > 36 and k % 36 and (k % 9 == 0 or k % 12 == 0)}
     assert not high
+
+
+def test_noise_rising_past_the_band_top_is_no_signal_at_the_top():
+    """A sweep's noise can peak just above the searched band (the velocity loop's resonance:
+    drone1306 unit 7 kept order 510 of 512 on noise, 2.6 % model error). The floor at the top
+    orders must see the orders above them too, not only the quieter ones below."""
+    n, kept_at_top = 4096, 0
+    theta = 2 * np.pi * np.arange(n) / n
+    k = np.arange(1, 600)
+    amp = 1e-4 * (1 + 20 * np.exp(-(((k - 290) / 30.0) ** 2)))  # noise amplitude per order, peaking at 290
+    for seed in range(12):
+        rng = np.random.default_rng(seed)
+        noise = amp * (rng.standard_normal(k.size) + 1j * rng.standard_normal(k.size)) / np.sqrt(2)
+        effort = 0.05 * np.cos(12 * theta + 0.4) + 0.02 * np.cos(24 * theta)
+        effort += np.real(noise[:, None] * np.exp(1j * k[:, None] * theta)).sum(axis=0)
+        wave = Waveform(theta, np.ones(n, np.int8), effort, "A", "map", f"map{seed}")
+        orders = analyze([wave], max_order=256).selection.orders
+        assert {12, 24} <= set(orders)
+        kept_at_top += sum(1 for order in orders if order > 240)
+    assert kept_at_top <= 1  # a one-sided floor there: 38 orders kept in these 12 fits

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..harmonics import HarmonicFit, fit_harmonics, predicted_orders
 from .points import Points
-from .spectrum import Sampling, amplitude_spectrum, noise_floor, rayleigh_threshold
+from .spectrum import Sampling, amplitude_spectrum, floor_half_window, noise_floor, rayleigh_threshold
 
 FALSE_ALARM = 1e-3
 ROUNDING = 1e-12  # of the largest effort: the smallest noise floor taken for real
@@ -143,12 +143,17 @@ def _significant(amplitude: np.ndarray, floor: np.ndarray, tested: dict[int, str
 
 
 def _evaluate(points: Points, kept: tuple[int, ...], searched: int, weights: np.ndarray,
-              repeat_floor: np.ndarray | None):
+              repeat_floor: np.ndarray | None, beyond: int):
     """Fit the ``kept`` orders; return the fit, the residual's amplitude spectrum, the noise
-    floor per order, and the amplitude per order (fitted where kept, residual elsewhere)."""
+    floor per order, and the amplitude per order (fitted where kept, residual elsewhere), all
+    up to ``searched``. The floor's running median also sees the orders up to ``beyond``: at
+    the top of the band a one-sided window takes the lower orders' noise, and a sweep's noise
+    rises with order (drone1306 unit 7: order 510 of 512 kept on noise, 2.6 % model error)."""
     fit = joint_fit(points, kept)
-    spectrum = amplitude_spectrum(points.angle_rad, residual(points, fit), searched, weights)
-    floor = repeat_floor if repeat_floor is not None else noise_floor(spectrum, exclude=set(kept))
+    spectrum = amplitude_spectrum(points.angle_rad, residual(points, fit), max(searched, beyond), weights)
+    floor = repeat_floor if repeat_floor is not None else noise_floor(
+        spectrum, exclude=set(kept), half_window=floor_half_window(searched))[: searched + 1]
+    spectrum = spectrum[: searched + 1]
     # rounding is no signal: a flat map's residual is 1e-17, and would otherwise pass every test
     floor = np.maximum(floor, ROUNDING * float(np.max(np.abs(points.effort))))
     amplitude = spectrum.copy()
@@ -168,9 +173,10 @@ def select_orders(points: Points, sampling: Sampling, max_order: int, candidates
     weights = points.weights()
     repeat_floor = _repeat_floor(points, sampling, searched)
     kept = tuple(k for k in start if k <= searched)
+    beyond = min(searched + floor_half_window(searched), sampling.resolvable_order)
     seen: list[tuple[int, ...]] = [kept]
     for _ in range(_MAX_ROUNDS):
-        fit, spectrum, floor, amplitude = _evaluate(points, kept, searched, weights, repeat_floor)
+        fit, spectrum, floor, amplitude = _evaluate(points, kept, searched, weights, repeat_floor, beyond)
         significant, _ = _significant(amplitude, floor, tested, strong)
         new = [k for k in significant if k not in kept]
         if not new and set(significant) == set(kept):
@@ -185,7 +191,7 @@ def select_orders(points: Points, sampling: Sampling, max_order: int, candidates
             break
         seen.append(kept)
     if tuple(fit.orders) != kept:  # the loop ended on a changed set: evaluate that one
-        fit, spectrum, floor, amplitude = _evaluate(points, kept, searched, weights, repeat_floor)
+        fit, spectrum, floor, amplitude = _evaluate(points, kept, searched, weights, repeat_floor, beyond)
     _, threshold = _significant(amplitude, floor, tested, strong)
     evidence = tuple(
         OrderEvidence(k, tested.get(k, EVIDENCE_ONLY), float(amplitude[k]), float(floor[k]), float(threshold[k]), k in kept)

@@ -172,7 +172,7 @@ def noise_floor(spectrum: np.ndarray, exclude: set[int] | frozenset[int] = froze
     floor = np.zeros_like(spectrum)
     if max_order < 1:
         return floor
-    half = half_window or max(24, max_order // 16)
+    half = half_window or floor_half_window(max_order)
     usable = np.array([k not in exclude for k in range(max_order + 1)])
     usable[0] = False
     if not usable.any():
@@ -185,6 +185,11 @@ def noise_floor(spectrum: np.ndarray, exclude: set[int] | frozenset[int] = froze
             lo, hi = max(0, lo - 1), min(orders.size, hi + 1)
         floor[k] = float(np.median(values[lo:hi])) / _RAYLEIGH_MEDIAN
     return floor
+
+
+def floor_half_window(max_order: int) -> int:
+    """Orders each side of an order whose running median gives its noise floor."""
+    return max(24, max_order // 16)
 
 
 def rayleigh_threshold(false_alarm: float) -> float:
