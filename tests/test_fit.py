@@ -421,3 +421,15 @@ def test_noise_rising_past_the_band_top_is_no_signal_at_the_top():
         assert {12, 24} <= set(orders)
         kept_at_top += sum(1 for order in orders if order > 240)
     assert kept_at_top <= 1  # a one-sided floor there: 38 orders kept in these 12 fits
+
+
+@pytest.mark.parametrize(("points", "warned"), [(256, True), (65536, False)])
+def test_a_large_residual_is_warned_about_when_it_leaves_the_model_uncertain(points, warned):
+    """Per-point noise of 80 % of the cogging RMS: with 256 points the model is uncertain and
+    the warning says why; with 65536 (a sweep's fine bins) it averages out and nothing is said."""
+    rng = np.random.default_rng(4)
+    theta = 2 * np.pi * np.arange(points) / points
+    cogging = 0.05 * np.cos(12 * theta + 0.4) + 0.02 * np.cos(24 * theta)
+    effort = cogging + 0.8 * np.std(cogging) * rng.standard_normal(points)
+    model = analyze([Waveform(theta, np.ones(points, np.int8), effort, "A", "map", "noisy")], max_order=64).model
+    assert any(w.startswith("residual RMS is") for w in model.warnings) == warned

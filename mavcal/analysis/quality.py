@@ -23,7 +23,10 @@ from .points import Points
 from .selection import Selection, residual
 from .spectrum import Sampling, noise_floor
 
-BIG_RESIDUAL = 0.5  # residual RMS / cogging RMS above which the model may not explain the data
+BIG_RESIDUAL = 0.5  # residual RMS / cogging RMS above which the model may not explain the data ...
+# ... said when the model's predicted error is also above this share of the cogging RMS: a sweep's
+# per-sample noise is large in its fine angle bins and averages out over the revolution
+UNCERTAIN_MODEL = 0.05
 STRUCTURE_LEFT = 0.10  # unmodelled RMS / cogging RMS above which orders are missing
 MIN_COVERAGE = 0.95  # fraction of a revolution below which the map is partial
 TEMPERATURE_DRIFT_C = 5.0  # temperature range during a run that changes cogging noticeably
@@ -186,9 +189,10 @@ def warnings_for(points: Points, sampling: Sampling, selection: Selection, quali
     for low, high in sorted(selection.aliases.items()):
         out.append(f"order {low} may be the alias of unresolved order {high}")
     frac = quality.get("residual_fraction")
-    if frac is not None and frac > BIG_RESIDUAL:
-        out.append(f"residual RMS is {100 * frac:.0f}% of the cogging RMS: noisy data or friction that varies")
     cog = quality["cogging_rms"]
+    remaining = quality.get("remaining_ripple_rms_predicted")
+    if frac is not None and frac > BIG_RESIDUAL and (remaining is None or remaining > UNCERTAIN_MODEL * cog):
+        out.append(f"residual RMS is {100 * frac:.0f}% of the cogging RMS: noisy data or friction that varies")
     if cog > 0 and quality["unmodelled_rms"] > STRUCTURE_LEFT * cog:
         out.append(f"structure left in the residual ({100 * quality['unmodelled_rms'] / cog:.0f}% of the cogging RMS): "
                    "orders the model does not include")
