@@ -21,6 +21,9 @@ from ..harmonics import predicted_orders  # noqa: E402
 from ..model import CoggingModel  # noqa: E402
 
 _MAX_SCATTER = 20000  # raw points drawn per figure (evenly thinned beyond that)
+LEGEND_OFFSET = 0.09  # the legend starts this share of the axes width right of them (past the Nm axis)
+LEGEND_CHAR_IN = 0.062  # width of an 8-point legend character [in], about
+
 _FORWARD, _BACKWARD, _MODEL, _AVERAGE = "#1f77b4", "#d62728", "#111111", "#2ca02c"
 
 
@@ -38,6 +41,22 @@ def png(fig) -> bytes:
     fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
     plt.close(fig)
     return buffer.getvalue()
+
+
+def _arrange(fig) -> None:
+    """Fixed margins [inches] that hold the tick labels, the axis labels, the Nm axis and the
+    legend on the right (its width estimated from its longest label) and the titles:
+    matplotlib's tight_layout measures every text first and took a third of the report's time
+    (0.3-0.5 s of a calibration)."""
+    width, height = fig.get_size_inches()
+    labels = [t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
+    legend = 0.55 + LEGEND_CHAR_IN * max(map(len, labels)) if labels else 0.0
+    left = 1.0  # tick labels such as -0.0010 and the axis label
+    # without a legend the Nm axis needs 0.85 in; a legend starts past it, LEGEND_OFFSET of the axes on
+    axes_width = (width - left - legend - 0.1) / (1.0 + LEGEND_OFFSET) if labels else width - left - 0.85
+    rows = len({ax.get_subplotspec().rowspan.start for ax in fig.axes if ax.get_subplotspec() is not None}) or 1
+    fig.subplots_adjust(left=left / width, right=(left + axes_width) / width, bottom=0.6 / height,
+                        top=1 - 0.45 / height, hspace=1.05 * rows / max(height - 1.05, 1.0))
 
 
 def _thin(n: int) -> slice:
@@ -66,7 +85,7 @@ def _angle_axes(ax, ylabel: str, unit: str, kt_nm_per_a: float | None) -> None:
 
 def _legend(ax) -> None:
     """The legend beside the plot, never over the data."""
-    ax.legend(fontsize=8, markerscale=3, loc="upper left", bbox_to_anchor=(1.09, 1.0), borderaxespad=0.0)
+    ax.legend(fontsize=8, markerscale=3, loc="upper left", bbox_to_anchor=(1.0 + LEGEND_OFFSET, 1.0), borderaxespad=0.0)
 
 
 def waveform_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure:
@@ -105,7 +124,7 @@ def waveform_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure:
     axes[0].set_title("Cogging: data and model, one revolution")
     axes[1].set_title(f"Zoom: two periods of order {dominant.order}" if dominant and dominant.order > 2 else "Model")
     _legend(axes[0])
-    fig.tight_layout()
+    _arrange(fig)
     caption = ("Forward and backward holding effort (mean removed, friction included), their direction average "
                "and the harmonic model." if diag is not None else
                "The harmonic model (pass the recordings to `mavcal report` to see the data).")
@@ -138,7 +157,7 @@ def friction_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure | N
     _angle_axes(ax, f"friction [{model.effort_unit}]", model.effort_unit, model.kt_nm_per_a)
     _legend(ax)
     ax.set_title("Friction estimate")
-    fig.tight_layout()
+    _arrange(fig)
     return Figure("friction", "Friction", "Friction is half the difference between forward and backward effort "
                   "(cogging removed); positive opposes motion.", png(fig))
 
@@ -185,7 +204,7 @@ def spectrum_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure:
     _legend(ax)
     ax.set_title("Harmonic spectrum" + (f" (dotted: orders predicted for {model.slots} slots / {model.poles} poles)"
                                         if model.slots and model.poles else " (data-driven selection)"), pad=14)
-    fig.tight_layout()
+    _arrange(fig)
     why = (f" Dotted lines: orders {model.slots} slots / {model.poles} poles predict (multiples of "
            f"LCM({model.slots}, {model.poles}) = {math.lcm(model.slots, model.poles)}, of the slot and pole counts, "
            "and orders 1-2); the strongest are numbered above the plot." if model.slots and model.poles else "")
@@ -211,7 +230,7 @@ def residual_figure(model: CoggingModel, diag: Diagnostics | None) -> Figure | N
     _angle_axes(ax, f"data - model [{model.effort_unit}]", model.effort_unit, model.kt_nm_per_a)
     _legend(ax)
     ax.set_title("Residual (includes friction that varies with angle)")
-    fig.tight_layout()
+    _arrange(fig)
     return Figure("residual", "Residual", "What the model does not explain: noise, friction that varies with "
                   "angle, and any orders left out.", png(fig))
 
@@ -249,7 +268,7 @@ def verify_figure(verify: dict | None, kt_nm_per_a: float | None = None) -> Figu
             ax.set_title("Slow sweep: velocity ripple")
         ax.grid(alpha=0.3)
         _legend(ax)
-    fig.tight_layout()
+    _arrange(fig)
     verdict = "passed" if verify.get("pass") else "failed"
     return Figure("verify", "Before / after compensation",
                   f"Verification on the device {verdict} (required reduction "
@@ -275,6 +294,6 @@ def table_error_figure(model: CoggingModel, table) -> Figure | None:
     _legend(ax)
     ax.set_title(f"Table error: max {b.total_max:.3g} {table.units} = {100 * b.total_max / b.cogging_rms:.2f} % of the "
                  "cogging RMS")
-    fig.tight_layout()
+    _arrange(fig)
     return Figure("table", "Table error", "What the exported table adds minus what the model says, at every angle: "
                   "linear interpolation between entries plus the entry type's rounding.", png(fig))
