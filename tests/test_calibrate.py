@@ -44,6 +44,7 @@ def test_calibrate_removes_at_least_85_percent_of_the_ripple(tmp_path, run_cli, 
     assert probe == (2 * speed if profile == "gbm2804" else None)
     assert ("then one revolution forward at" in result.output) == (probe is not None)
     assert f"at {probe or speed:g} rad/s" in summary["verify"]["measurement"]
+    assert ("<th>Speed probe</th>" in (out / "report.html").read_text()) == (probe is not None)
     assert device["verify_s"] < (0.35 if probe else 0.6) * device["collect_s"]
     verify_doc = json.loads((out / "verify.json").read_text())
     assert set(verify_doc["recordings"]) == {"sweep_on"}

@@ -88,6 +88,13 @@ def _summary_rows(model: CoggingModel, verify: dict | None) -> list[tuple[str, s
                      "varies with angle, orders too weak to keep): noise averages out of a held effort and a table "
                      "cannot remove the rest, so the predicted reduction counts the cogging the model found; the "
                      "measured reduction (Verification) is the figure that confirms it"))
+    probe = q.get("speed_probe")
+    if probe:
+        taken = [f"order {o['order']}: {o['removed']:.3g} {model.effort_unit} taken out" if o["weight"] > 0 else
+                 f"order {o['order']}: within the noise" for o in probe["orders"]]
+        rows.append(("Speed probe", f"{probe['probe_speed_rad_s']:g} rad/s against the sweep's "
+                                    f"{probe['speed_rad_s']:g}: ripple that grows with speed (dead time, 6/12 x pole "
+                                    "pairs), standstill values kept; " + "; ".join(taken)))
     ratio = q.get("torque_ripple_ratio")
     if ratio:
         rows.append(("Torque ripple ratio", f"{100 * ratio['before']:.3g}% before, {100 * ratio['after_predicted']:.3g}% "
