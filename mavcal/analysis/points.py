@@ -128,7 +128,8 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
                 probes.append((p.angle_rad, p.direction, p.effort))
                 speeds.add((float(w.sweep_speed_rad_s[0]), float(probe.sweep_speed_rad_s[0])))
             elif probe is not None:
-                notes.append(f"{w.source}: its speed probe is not used (no slots and poles: no orders to test)")
+                notes.append(f"{w.source}: its speed probe is not used: no order to test for ripple that grows with "
+                             "speed (no slots and poles, or 6 and 12 x the pole pairs are LCM multiples)")
             s = correct_sweep(w, motor, max_order)
             notes += s.notes
             sweep[w.source] = {"inertial_rms_removed": None if math.isnan(s.inertial_rms) else s.inertial_rms,
