@@ -22,7 +22,7 @@ from mavcal.recording import read_recording
 from .test_transport_e2e import ServedSimulator
 
 SEED = 1
-SWEEP = ("--method", "sweep", "--speed", "2")
+SWEEP = ("--method", "sweep", "--speed", "2", "--probe-speed", "4")  # and the speed probe
 HOLD = ("--points", "16", "--approach-speed", "2", "--move-speed", "2")
 # 16 holds a direction resolve orders below 8, and gbm2804's cogging (84, 168, 252) aliases to 4, 8
 # and 12 with opposite signs on the two directions' interleaved grids, which a fit up to order 15
@@ -53,13 +53,13 @@ def test_a_real_time_sweep_loses_nothing_and_matches_lockstep(run_cli, tmp_path,
         finally:
             server.stop()
     (rec, model), (ref, ref_model) = fits["real time"], fits["lockstep"]
-    assert rec.complete and len(rec.traverses) == 2
+    assert rec.complete and sorted(rec.traverses["speed_rad_s"]) == [2.0, 2.0, 4.0]  # the probe came through too
     stream = rec.metadata["stream"]
     assert stream["boxcar"] and stream["loop_rate_hz"] / stream["cycles_per_sample"] <= {
         "--serial": 921600 / 10 / 86, "--can": 1e6 / 1350}[transport[0]]  # what the line carries
-    t = rec.samples["time_s"][rec.samples["measure"].astype(bool)]
-    for d in (1, -1):  # one stream per traverse: no gaps inside the measured revolution
-        td = t[rec.samples["direction"][rec.samples["measure"].astype(bool)] == d]
+    measured = rec.samples[rec.samples["measure"].astype(bool)]
+    for p, d in zip(rec.traverses["pass"], rec.traverses["direction"]):  # one stream per traverse: no gaps inside it
+        td = measured["time_s"][(measured["pass"] == p) & (measured["direction"] == d)]
         assert np.max(np.diff(td)) < 1.5 * np.median(np.diff(td))
     x = np.linspace(0, 2 * np.pi, 4096, endpoint=False)
     a, b = CoggingModel.from_dict(model), CoggingModel.from_dict(ref_model)
