@@ -13,6 +13,21 @@ REPO = Path(__file__).resolve().parent.parent
 FIXTURES = REPO / "fixtures"
 
 
+def pytest_sessionfinish(session, exitstatus):
+    from .db_backends import stop_local_server
+
+    stop_local_server()
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Say it where nobody misses it when the PostgreSQL half of the store tests did not run."""
+    from .db_backends import NO_POSTGRES
+
+    skipped = [r for r in terminalreporter.stats.get("skipped", []) if NO_POSTGRES in str(r.longrepr)]
+    if skipped:
+        terminalreporter.write_line(f"NOT RUN: {len(skipped)} PostgreSQL store tests: {NO_POSTGRES}", red=True, bold=True)
+
+
 @pytest.fixture
 def run_cli():
     """Invoke ``mavcal ARGS...`` in-process; returns click's Result (exit_code, output)."""

@@ -70,10 +70,10 @@ def test_doubling_the_dead_time_doubles_its_component_and_leaves_cogging(doubled
     assert np.all((ratio > 1.6) & (ratio < 2.4)), ratio
     cogging = _components(double, "cogging") / _components(base, "cogging")
     assert np.all(np.abs(cogging - 1) < 0.15), cogging
-    # the law behind it: the fitted effective dead time doubles too
-    t1 = base.document["model"]["params"]["deadtime_effective_s"]
-    t2 = double.document["model"]["params"]["deadtime_effective_s"]
-    assert 1.8 < t2 / t1 < 2.2
+    # the law behind it: the dead time fitted from the 6x residual's slope against the PWM frequency
+    # is the simulated driver's (100 ns, then 200 ns; fitted 98.8 and 198 ns), within 5 %
+    for result, dead_time_s in ((base, 100e-9), (double, 200e-9)):
+        assert result.document["model"]["params"]["deadtime_effective_s"] == pytest.approx(dead_time_s, rel=0.05)
 
 
 def test_the_recommendation_sits_at_or_next_to_the_measured_minimum_and_the_model_fits(doubled):

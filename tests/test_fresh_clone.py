@@ -9,7 +9,7 @@ from .conftest import REPO
 
 
 def test_no_test_reads_beyond_the_checkout():
-    """Real data the tests use lives in fixtures/real/ (with its licence), not in ../shared."""
+    """Real data the tests use lives in fixtures/real/ (with its licence), not beside the checkout."""
     outside = re.compile(r"""(\.\./|parent\.parent\.parent|["']/work/|shared/data)""")
     sources = [p for p in sorted((REPO / "tests").rglob("*.py")) if p.name != Path(__file__).name]
     offenders = [f"{path.name}:{n}" for path in sources
