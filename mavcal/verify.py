@@ -137,7 +137,7 @@ def verify_table(device: Device, profile: Profile, table: CompensationTable, set
             ripple, sweep, device_time = _thorough(device, profile, settings, workdir, progress, runs)
         else:
             ripple, device_time = _short(device, profile, settings, workdir, progress, runs,
-                                         _usable_reference(reference, info, settings.sweep_speed_rad_s))
+                                         _reference_off(reference, info, settings.sweep_speed_rad_s))
             sweep = None
         passed = ripple["reduction_rms_percent"] >= settings.require_reduction_percent
     finally:
@@ -156,40 +156,35 @@ def verify_table(device: Device, profile: Profile, table: CompensationTable, set
     )
 
 
-def _usable_reference(reference: Recording | None, info, speed_rad_s: float | None) -> Recording | None:
-    """``reference`` if it is a compensation-off sweep of this very device (same serial, no
-    feedforward in any sample) with a forward traverse, at ``speed_rad_s`` if that is given."""
-    if reference is None or reference.method != "sweep":
+def _reference_off(reference: Recording | None, info, speed_rad_s: float | None) -> tuple[np.ndarray, float] | None:
+    """The "off" run a compensation-off sweep of this very device (same serial, no feedforward
+    in any sample) offers: its fastest forward revolution (the speed probe's, if it ran one: the
+    shortest "on" run to match) and that traverse's speed [rad/s], at ``speed_rad_s`` if given;
+    None if ``reference`` offers none."""
+    if reference is None or reference.method != "sweep" or reference.traverses is None:
         return None
     if reference.metadata["device"].get("serial_number") != info.serial_number:
         return None
-    found = _reference_traverse(reference)
-    if found is None or np.any(reference.sweep_samples(probe=None)["feedforward"] != 0):
-        return None
-    if speed_rad_s is not None and not math.isclose(found[1], speed_rad_s):
-        return None
-    return reference
-
-
-def _reference_traverse(reference: Recording) -> tuple[np.ndarray, float] | None:
-    """The "off" run a reference offers: its fastest forward revolution (the speed probe's,
-    if it ran one: the shortest "on" run to match), and that traverse's speed [rad/s]."""
-    forward = reference.traverses[reference.traverses["direction"] == 1] if reference.traverses is not None else None
-    if forward is None or forward.empty:
+    forward = reference.traverses[reference.traverses["direction"] == 1]
+    samples = reference.sweep_samples(probe=None)
+    if forward.empty or np.any(samples["feedforward"] != 0):
         return None
     fastest = forward.sort_values(["speed_rad_s", "pass"], ascending=[False, True]).iloc[0]
-    samples = reference.sweep_samples(probe=None)
+    speed = float(fastest["speed_rad_s"])
+    if speed_rad_s is not None and not math.isclose(speed, speed_rad_s):
+        return None
     mine = ((samples["session"] == fastest["session"]) & (samples["pass"] == fastest["pass"])
             & (samples["direction"] == 1))
-    return samples[mine], float(fastest["speed_rad_s"])
+    return samples[mine], speed
 
 
 def _short(device: Device, profile: Profile, settings: VerifySettings, workdir: Path, progress: Progress,
-           runs: dict[str, str], reference: Recording | None) -> tuple[dict[str, Any], float]:
-    """One forward revolution on (and off, without a reference) at the reference's speed."""
+           runs: dict[str, str], reference: tuple[np.ndarray, float] | None) -> tuple[dict[str, Any], float]:
+    """One forward revolution on (and off, without a reference: :func:`_reference_off`) at the
+    reference's speed."""
     measured = {}
     if reference is not None:
-        measured["off"], speed = _reference_traverse(reference)
+        measured["off"], speed = reference
     else:
         speed = settings.sweep_speed_rad_s or calibration_sweep_speed(profile, known_gains(device))
     sweep_settings = SweepSettings.for_profile(profile, speed_rad_s=speed, directions="fwd", revolutions=1,

@@ -106,11 +106,8 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
                      "(no torque constant): inertial and drag terms not corrected")
     else:
         if inertia and waveform.time_s is not None:
-            if accel_window is None:
-                window, angle, inertial, drop = corrected_inertia(waveform, effort, inertia * scale, max_order)
-            else:
-                window, (angle, accel, drop) = accel_window, fitted_motion(waveform, max_order, accel_window)
-                inertial = inertia * scale * accel
+            windows = ACCEL_WINDOWS if accel_window is None else (accel_window,)
+            window, angle, inertial, drop = corrected_inertia(waveform, effort, inertia * scale, max_order, windows)
             effort -= inertial
             inertial_rms = float(np.sqrt(np.mean(inertial**2)))
         elif inertia:
@@ -228,11 +225,11 @@ def savgol_derivative(values: np.ndarray, size: int, polyorder: int, deriv: int,
     return out / dt**deriv
 
 
-def corrected_inertia(waveform: Waveform, effort: np.ndarray, effort_per_accel: float,
-                      max_order: int) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+def corrected_inertia(waveform: Waveform, effort: np.ndarray, effort_per_accel: float, max_order: int,
+                      windows: tuple[float, ...] = ACCEL_WINDOWS) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """The fitted angle [rad] and the inertial effort [effort unit] per sample:
     ``effort_per_accel`` (the inertia in effort per rad/s^2) times the acceleration of
-    :func:`fitted_motion` over the window (of ACCEL_WINDOWS) after whose removal the forward
+    :func:`fitted_motion` over the window (of ``windows``) after whose removal the forward
     and backward maps differ least: the sum over orders 1..2 x ``max_order`` of the squared
     difference of their Fourier coefficients (cell means of each direction, by FFT: the
     comparison needs no exact amplitudes). Returns (window, angle, inertial effort, samples to
@@ -241,15 +238,17 @@ def corrected_inertia(waveform: Waveform, effort: np.ndarray, effort_per_accel: 
     Both sides of the trade-off show in that difference: the inertial term a long window misses
     has opposite phase in the two directions, and the encoder noise a short one lets in is
     independent in them; cogging, drag and dead-time ripple are common to both or constant.
-    With one direction only (nothing to compare) the window is DEFAULT_ACCEL_WINDOW.
+    One window given is taken as it is; with one direction only (nothing to compare) the
+    window is DEFAULT_ACCEL_WINDOW.
     """
     forward, backward = waveform.direction > 0, waveform.direction < 0
-    if not forward.any() or not backward.any():
-        angle, accel, drop = fitted_motion(waveform, max_order, DEFAULT_ACCEL_WINDOW)
-        return DEFAULT_ACCEL_WINDOW, angle, effort_per_accel * accel, drop
+    if len(windows) == 1 or not forward.any() or not backward.any():
+        window = windows[0] if len(windows) == 1 else DEFAULT_ACCEL_WINDOW
+        angle, accel, drop = fitted_motion(waveform, max_order, window)
+        return window, angle, effort_per_accel * accel, drop
     orders = 2 * max_order
     best = (math.inf, DEFAULT_ACCEL_WINDOW, waveform.angle_rad, np.zeros(len(effort)), np.zeros(len(effort), bool))
-    for window in ACCEL_WINDOWS:
+    for window in windows:
         angle, accel, drop = fitted_motion(waveform, max_order, window)
         inertial = effort_per_accel * accel
         corrected = effort - inertial
