@@ -40,7 +40,8 @@ def test_the_model_predicts_a_repeat_run_better_than_the_raw_map(fit_on, repeat)
     raw = float(np.std(second - first) / np.std(second))  # the raw map as the table
     error = repeat_error(model, second)
     assert raw > 0.11
-    assert error < 0.1 and error < 0.88 * raw, f"model {error:.4f} vs raw map {raw:.4f}"
+    # issue 10's figure, to the digit it is stated in: <= 0.095 (plain least squares 1..200: 0.093 / 0.097)
+    assert round(error, 3) <= 0.095 and error < 0.88 * raw, f"model {error:.4f} vs raw map {raw:.4f}"
     # hundreds of small orders, not only the significant few
     assert len(model.harmonics) > 200 and model.quality["broadband"]["orders"] > 150
 

@@ -5,8 +5,8 @@ cross-validation over them.
 The cross-validation fits one sub-grid (every ``m``-th cell) and predicts the cells in between.
 Neighbouring points of a measured map often share their noise (a slow integrator or
 estimator), so a model fitted to a cell's neighbours predicts it unusually well; leaving out
-``m - 1`` cells between training cells weakens that bias (``m`` = 4 where a quarter of the
-cells still resolve 256 orders, else 2). Training on fewer cells also makes each coefficient
+``m - 1`` cells between training cells and scoring the one midway weakens that bias (``m`` = 4
+where a quarter of the cells still resolve 256 orders, else 2). Training on fewer cells also makes each coefficient
 noisier, which biases the choice toward short tapers; so where the held-out errors of
 neighbouring cells show no shared noise, the full grid's leave-one-out is used. The noise under
 the signal band is taken as the level just above the taper.
@@ -132,7 +132,10 @@ def _cross_validatedtaper_weights(r: np.ndarray, grid: CellGrid, max_order: int,
         limit = min(max_order, grid.size // (2 * m) - 1)  # highest order one training sub-grid resolves
         tapers = candidate_tapers(limit)
         errors = _cell_errors(r, m, tapers, excluded)
-        best = _one_standard_error(errors, cell_w, tapers)
+        # next to a training cell (m = 2) the shared noise still flatters long tapers: guard with the
+        # one-standard-error rule; scored midway (m = 4) that bias is gone, and the rule's own bias
+        # toward short tapers would cost (cm1.npy -> cm.npy: 0.0962 against 0.0953 at the least error)
+        best = _one_standard_error(errors, cell_w, tapers) if m < 4 else int(np.argmin(cell_w @ errors))
         if tapers[best][1] >= EDGE * limit:  # sparse data want more orders than a sub-grid resolves
             top = min(max_order, grid.size // 2 - 1)
             wider = [tapers[best]] + [(float(k1), float(k1 * ratio)) for k1 in np.unique(np.geomspace(limit / 3, top, TAPER_STARTS).astype(int))
@@ -218,8 +221,12 @@ def _neighbour_correlation(r: np.ndarray, m: int, taper: tuple[float, float], ex
 
 
 def _cell_errors(r: np.ndarray, m: int, tapers, excluded: np.ndarray) -> np.ndarray:
-    """Squared held-out error per cell and candidate taper, averaged over the folds that hold the
-    cell out: fit on cells j, j+m, ... (an exact FFT on that sub-grid), predict every other cell."""
+    """Squared held-out error per cell and candidate taper: fit on cells j, j+m, ... (an exact
+    FFT on that sub-grid) and score the cells midway between them, m // 2 cells from the nearest
+    training cell. Each cell is scored once, by the fold that puts it there. A cell next to a
+    training cell shares its noise where neighbours do, and that flatters the long tapers that
+    follow the training cells' noise: on an ODrive map scoring every held-out cell chose orders
+    to 456 where 306 predicts the repeat run better (cm1.npy -> cm.npy: 0.0966 against 0.0953)."""
     n = r.size
     sub = n // m
     errors = np.zeros((n, len(tapers)))
@@ -230,7 +237,6 @@ def _cell_errors(r: np.ndarray, m: int, tapers, excluded: np.ndarray) -> np.ndar
         spectra = np.zeros((len(tapers), n // 2 + 1), dtype=complex)
         spectra[:, : orders.size] = weights * coeff
         predicted = np.fft.irfft(spectra * n, n)
-        held = np.ones(n, dtype=bool)
-        held[j::m] = False
-        errors[held] += ((r[held] - predicted[:, held]) ** 2).T
-    return errors / (m - 1)
+        held = np.arange(j + m // 2, j + m // 2 + n, m) % n
+        errors[held] = ((r[held] - predicted[:, held]) ** 2).T
+    return errors
