@@ -8,17 +8,15 @@ recordings), ``report.html`` (+ PNGs) and ``summary.json``.
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .analysis.fit import analyze
-from .analysis.speed import speed_orders
 from .analysis.sweep import MotorConstants
 from .collect import HoldSettings, SweepSettings, collect
-from .collect.settings import (CALIBRATION_PROBE_SPEED_RATIO, CALIBRATION_RUNUP_S, calibration_sweep_speed,
+from .collect.settings import (CALIBRATION_RUNUP_S, calibration_sweep_speed,
                                known_gains, velocity_bandwidth_rad_s)
 from .device import Device
 from .device.base import Gains
@@ -131,18 +129,15 @@ def collect_settings(profile: Profile, settings: CalibrateSettings,
                      gains: Gains | None = None) -> HoldSettings | SweepSettings:
     """The collection ``calibrate`` runs: sweeps at :func:`calibration_sweep_speed` (from the
     velocity-loop bandwidth and the encoder; the fit corrects the dynamics) unless overridden,
-    then a speed probe at CALIBRATION_PROBE_SPEED_RATIO x that speed when the motor has orders
-    where ripple growing with speed can sit apart from its LCM multiples (:mod:`.analysis.speed`;
-    the verification then runs at the probe's speed: the two revolutions at twice the speed take
-    the time of one at the sweep speed)."""
+    then the speed probe :meth:`SweepSettings.for_profile` adds where the motor needs one
+    (:mod:`.analysis.speed`; the verification then runs at the probe's speed: the two
+    revolutions at twice the speed take the time of one at the sweep speed)."""
     overrides = dict(settings.collect_overrides)
     if settings.method == "sweep":
         overrides.setdefault("speed_rad_s", calibration_sweep_speed(profile, gains))
         overrides.setdefault("runup_s", CALIBRATION_RUNUP_S)
-        m = profile.motor
-        if speed_orders(m.slots, m.poles, 2 * math.lcm(m.slots, m.poles)):
-            overrides.setdefault("probe_speed_rad_s", CALIBRATION_PROBE_SPEED_RATIO * overrides["speed_rad_s"])
-        return SweepSettings.for_profile(profile, gains=gains, until_converged=settings.until_converged, **overrides)
+        return SweepSettings.for_profile(profile, gains=gains, until_converged=settings.until_converged,
+                                         speed_probe=True, **overrides)
     return HoldSettings.for_profile(profile, until_converged=settings.until_converged, **overrides)
 
 

@@ -78,9 +78,10 @@ def test_a_probe_is_only_used_where_physics_says_where_to_look():
 
 
 def test_collect_records_the_probe_and_fit_uses_it(run_cli, tmp_path):
+    """By default: joint24n22p's 66 and 132 are no multiples of LCM(24, 22) = 264."""
     path = tmp_path / "r.mcap"
     result = run_cli("collect", "--device", "sim://joint24n22p?seed=3", "-o", path, "--method", "sweep",
-                     "--speed", "1", "--probe-speed", "2", "--max-order", "132")
+                     "--speed", "1", "--max-order", "132")
     assert result.exit_code == 0, result.output
     rec = read_recording(path)
     assert sorted(rec.traverses["speed_rad_s"]) == [1.0, 1.0, 2.0]
@@ -97,6 +98,20 @@ def test_collect_records_the_probe_and_fit_uses_it(run_cli, tmp_path):
     assert "speed probe at 2 rad/s" in result.output
     quality = json.loads(model_path.read_text())["quality"]
     assert [o["order"] for o in quality["speed_probe"]["orders"]] == [66, 132]
+
+
+@pytest.mark.parametrize("device, options", [
+    ("sim://drone1306", ()),  # 6 x and 12 x its 7 pole pairs are multiples of LCM(12, 14) = 84: nothing to test
+    ("sim://joint24n22p", ("--probe-speed", "0")),  # asked for none
+])
+def test_collect_records_no_probe_where_there_is_nothing_to_test_or_none_is_asked(run_cli, tmp_path, device, options):
+    path = tmp_path / "r.mcap"
+    result = run_cli("collect", "--device", device, "-o", path, "--method", "sweep", "--speed", "2",
+                     "--max-order", "84", *options)
+    assert result.exit_code == 0, result.output
+    rec = read_recording(path)
+    assert sorted(rec.traverses["speed_rad_s"]) == [2.0, 2.0]
+    assert len(rec.sweep_samples(probe=True)) == 0
 
 
 def test_a_probe_too_close_to_the_sweep_speed_is_refused(run_cli, tmp_path):

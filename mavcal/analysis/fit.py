@@ -17,6 +17,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import InputError
+from ..harmonics import speed_orders
 from ..model import CoggingModel, ModelHarmonic
 from ..profiles import Profile, ProfileError, from_document
 from ..waveform import Waveform
@@ -29,7 +30,7 @@ from .friction import AngleOffset, FrictionCurve, direction_offset, friction_cur
 from .points import Points, build_points
 from .selection import Selection, candidate_orders, joint_fit, residual, select_orders, strong_candidates
 from .spectrum import Sampling, harmonic_coefficients, sampling
-from .speed import SpeedRipple, speed_orders, speed_ripple
+from .speed import SpeedRipple, speed_ripple
 from .sweep import MotorConstants
 
 OFFSET_MODES = ("auto", "on", "off")

@@ -19,24 +19,13 @@ cogging there is large, and how well its inertial term is corrected changes with
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .broadband import running_noise
 from .spectrum import harmonic_coefficients
-
-ELECTRICAL_MULTIPLES = (6, 12)  # x pole pairs: dead-time and back-EMF ripple of a sine-commutated drive
 SHRINK = 2.0  # the change is kept in proportion max(0, 1 - SHRINK * noise power / its power)
-
-
-def speed_orders(slots: int, poles: int, max_order: int) -> tuple[int, ...]:
-    """Orders where ripple that grows with speed is sought: 6 and 12 x pole pairs up to
-    ``max_order``, without multiples of LCM(slots, poles)."""
-    fundamental = math.lcm(slots, poles)
-    orders = (m * (poles // 2) for m in ELECTRICAL_MULTIPLES)
-    return tuple(k for k in orders if k <= max_order and k % fundamental)
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..device.base import Device, DeviceUnsupported, Gains
 from ..errors import InputError
+from ..harmonics import speed_orders
 from ..profiles import Profile
 from ..waveform import MIN_PROBE_SPEED_RATIO
 
@@ -56,10 +57,10 @@ NOISE_BUDGET = 0.0075
 # which with the verification keeps a calibration inside 40 s (the correction's error at
 # this speed is the fit's floor on the stiffest profile, joint24n22p: 1.8-1.9 % at 0.25-0.5).
 MIN_CALIBRATION_SPEED_RAD_S = 0.5
-# Speed probe (collect.sweep, analysis.speed): calibrate's runs at this multiple of the sweep
-# speed (none may run below waveform.MIN_PROBE_SPEED_RATIO x: the standstill extrapolation
-# divides the change by the speed difference).
-CALIBRATION_PROBE_SPEED_RATIO = 2.0
+# Speed probe (collect.sweep, analysis.speed): collect's and calibrate's run at this multiple of
+# the sweep speed (none may run below waveform.MIN_PROBE_SPEED_RATIO x: the standstill
+# extrapolation divides the change by the speed difference).
+PROBE_SPEED_RATIO = 2.0
 # Share of each sweep run-up, next to the revolution, recorded as measured: the analysis's
 # angle and acceleration filters need samples beyond both ends of the revolution, and drop
 # them (the turnaround transient is in the first two thirds: six time constants of the run-up).
@@ -235,11 +236,19 @@ class SweepSettings(_Common):
 
     @classmethod
     def for_profile(cls, profile: Profile, *, gains: Gains | None = None, until_converged: bool = False,
-                    limits: SafetyLimits | None = None, **overrides: Any) -> SweepSettings:
+                    limits: SafetyLimits | None = None, speed_probe: bool = False,
+                    **overrides: Any) -> SweepSettings:
+        """``speed_probe``: a calibration sweep (collect's, calibrate's), which ends with a speed
+        probe at PROBE_SPEED_RATIO x its speed where the motor has orders that ripple growing with
+        speed can hold apart from its LCM multiples (``probe_speed_rad_s=None`` given: none)."""
         max_order = overrides.pop("max_order", None) or profile.motor.expected_max_order
         values: dict[str, Any] = dict(speed_rad_s=default_sweep_speed(profile, gains),
                                       revolutions=4 if until_converged else 1)
+        probe_given = "probe_speed_rad_s" in overrides
         values.update({k: v for k, v in overrides.items() if v is not None})
+        m = profile.motor
+        if speed_probe and not probe_given and speed_orders(m.slots, m.poles, 2 * m.cogging_fundamental):
+            values["probe_speed_rad_s"] = PROBE_SPEED_RATIO * values["speed_rad_s"]
         return cls(max_order=max_order, until_converged=until_converged,
                    limits=limits or SafetyLimits.for_profile(profile), **values)
 

@@ -88,7 +88,7 @@ def command(ctx: click.Context, device_url: str, profile: str | None, output: Pa
                 if options["method"] == "hold":
                     settings = HoldSettings.for_profile(prof, until_converged=options["until_converged"], **overrides)
                 else:
-                    settings = SweepSettings.for_profile(prof, gains=device.gains(),
+                    settings = SweepSettings.for_profile(prof, gains=device.gains(), speed_probe=True,
                                                          until_converged=options["until_converged"], **overrides)
             summary = collect(device, prof, settings, output, progress=progress,
                               resume=False if resume_path is None else resume_path)

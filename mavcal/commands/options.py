@@ -79,8 +79,7 @@ def collection_options(method_default: str, converge_default: bool, sweep_speed_
         click.option("--probe-speed", type=click.FloatRange(min=0.0), default=None,
                      help="Sweep: then one revolution forward at this speed, at least 1.5x --speed, which tells "
                           "ripple that grows with speed from cogging (the driver's dead time at 6 and 12x the pole "
-                          "pairs) [rad/s; 0: none; default: none for collect, 2x --speed for calibrate when the "
-                          "motor has such orders to test]."),
+                          "pairs) [rad/s; 0: none; default: 2x --speed when the motor has such orders to test]."),
         click.option("--tolerance", type=POSITIVE, default=None,
                      help="Relative change between passes that counts as converged [fraction; default: 0.02]."),
         click.option("--max-order", type=click.IntRange(1, 3 * MAX_COGGING_FUNDAMENTAL), default=None,
@@ -144,7 +143,7 @@ def collection_overrides(profile: Profile, options: dict[str, Any], given: set[s
         raise InputError(f"{', '.join(stray)}: not an option of --method {method}")
     overrides = {field: options[name] for name, field in _FIELDS.items() if name in given}
     if overrides.get("probe_speed_rad_s") == 0:
-        overrides["probe_speed_rad_s"] = None  # no speed probe (calibrate's default is one)
+        overrides["probe_speed_rad_s"] = None  # no speed probe (the default is one where the motor needs it)
     if given & {"effort_limit", "position_error_limit", "temperature_limit"}:  # else the profile's, per unit
         overrides["limits"] = SafetyLimits.for_profile(profile, effort=options["effort_limit"],
                                                        position_error_rad=options["position_error_limit"],
