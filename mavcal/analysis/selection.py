@@ -119,14 +119,22 @@ def _significant(amplitude: np.ndarray, floor: np.ndarray, tested: dict[int, str
     """Orders (index >= 1) whose amplitude is significant, and the amplitude each needed.
 
     p-value of amplitude A over a Rayleigh floor s: exp(-A^2 / 2s^2). The firmly predicted orders
-    (``strong``): p < FALSE_ALARM each. The other predicted orders, and the orders no physics
-    predicts: Benjamini-Hochberg at FALSE_ALARM within each of the two families.
+    (``strong``): p < FALSE_ALARM each. An eccentricity sideband is firm only beside a firm
+    carrier (k - 1 or k + 1) that passes: its amplitude is the carrier's times k times the
+    angle error, below the carrier's up to order 2 / error (about 760 at 0.15 deg), so without a
+    carrier it is noise until proven otherwise (arm5208 unit 0 kept order 503, a sideband of 504
+    that was not kept, on a noise peak: three quarters of its model error). The other predicted
+    orders, and the orders no physics predicts: Benjamini-Hochberg at FALSE_ALARM within each of
+    the two families.
     """
     orders = np.arange(1, amplitude.size)
     with np.errstate(divide="ignore", invalid="ignore"):
         snr = np.where(floor[1:] > 0, amplitude[1:] / floor[1:], np.inf)
     p = np.exp(-0.5 * snr**2)
     firm = np.isin(orders, list(strong & set(tested)))
+    sideband = np.array([tested.get(int(k), "").startswith("sideband") for k in orders], dtype=bool)
+    carriers = set(orders[firm & ~sideband & (p < FALSE_ALARM)].tolist())
+    firm &= ~sideband | np.isin(orders - 1, list(carriers)) | np.isin(orders + 1, list(carriers))
     predicted = np.isin(orders, list(tested)) & ~firm
     keep = firm & (p < FALSE_ALARM)
     threshold = np.zeros(amplitude.size)
