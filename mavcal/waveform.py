@@ -46,6 +46,12 @@ class Waveform:
     # sweeps: the commanded speed [rad/s, > 0] of the traverse each sample belongs to; a sweep
     # may hold traverses at two speeds (the faster one a speed probe, see analysis.speed)
     sweep_speed_rad_s: np.ndarray | None = None
+    # holds: how the effort drifted through each averaging window [effort unit / s, least-squares
+    # slope], the window's mean position error (setpoint - angle) [rad], and the time from the
+    # end of the approach to the window's centre [s] (see analysis.hold)
+    effort_rate_per_s: np.ndarray | None = None
+    position_error_rad: np.ndarray | None = None
+    since_arrival_s: np.ndarray | None = None
     metadata: dict = field(default_factory=dict)  # profile, device info, method... if known
 
     def __post_init__(self):
@@ -84,4 +90,4 @@ class Waveform:
 
 
 _PER_SAMPLE = ("angle_rad", "direction", "effort", "time_s", "velocity_rad_s", "effort_std", "n_samples",
-               "temperature_c", "sweep_speed_rad_s")
+               "temperature_c", "sweep_speed_rad_s", "effort_rate_per_s", "position_error_rad", "since_arrival_s")

@@ -38,3 +38,26 @@ def test_fit_of_default_collect_recovers_the_true_cogging(run_cli, tmp_path, pro
     assert model.directions == "both" and model.friction["separated"]
     assert model.quality["ripple_reduction_predicted_percent"] > 80
     assert {"cogging_rms", "residual_rms", "remaining_ripple_rms_predicted", "torque_ripple_ratio"} <= set(model.quality)
+
+
+def test_holds_are_taken_back_to_the_end_of_their_approach(run_cli, tmp_path):
+    """A hold's rotor sticks in the friction band with a position error that follows the cogging
+    it fought, and the velocity integrator makes the effort drift with it through the averaging
+    window, alike in both directions: joint24n22p's order 264 read 5.5 % high. Taken back to the
+    end of the approach along the drift law of all windows, it reads within 2 %."""
+    recording, model_path = tmp_path / "run.mcap", tmp_path / "model.json"
+    result = run_cli("collect", "--device", "sim://joint24n22p?seed=1", "-o", recording, "--method", "hold",
+                     "--points", "1024", "--quiet")
+    assert result.exit_code == 0, result.output
+    result = run_cli("fit", recording, "-o", model_path)
+    assert result.exit_code == 0, result.output
+    model = CoggingModel.load(model_path)
+    truth = SimDevice(SimMotor(load_profile("joint24n22p"), unit=0, seed=1)).motor.truth
+    theta = np.linspace(0, 2 * math.pi, 1 << 13, endpoint=False)
+    true = np.fft.rfft(truth.cogging_effort_in_encoder_frame(theta))[264]
+    fitted = np.fft.rfft(model.evaluate(theta))[264]
+    assert abs(fitted / true - 1) < 0.02, f"order 264: {fitted / true:.4f} of the truth"
+    (drift,) = model.friction["hold_drift"].values()
+    # the controller's integrator: vel_integrator_gain 20 A/rad x pos_gain 40 1/s = 800 A/(s rad), seen
+    # through the position estimator and the stuck rotor's slips
+    assert drift["applied"] and 300 < drift["gain_per_s_per_rad"] < 1000

@@ -259,6 +259,8 @@ def _friction_section(points: Points, selection: Selection, curve: FrictionCurve
         section["angle_offset"] = offset.as_dict(corrected=corrected)
     if points.sweep:
         section["sweep_correction"] = points.sweep
+    if points.hold:
+        section["hold_drift"] = points.hold
     return section
 
 

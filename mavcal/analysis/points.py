@@ -2,7 +2,7 @@
 
 Several waveforms (a forward file and a backward file, holds and sweeps, repeated passes)
 are combined here after each is brought to the same footing: sweeps corrected for inertia
-and drag (:mod:`.sweep`), angles wrapped to one revolution of the shared encoder frame, and
+and drag (:mod:`.sweep`), holds taken back to the end of their approach (:mod:`.hold`), angles wrapped to one revolution of the shared encoder frame, and
 one effort unit for all.
 """
 
@@ -16,6 +16,7 @@ import numpy as np
 from ..angles import AngleFrame, wrap_angle
 from ..errors import InputError
 from ..waveform import Waveform
+from .hold import at_arrival
 from .sweep import ACCEL_WINDOWS, SWEEP_BINS, MotorConstants, correct_sweep, thin
 
 MIN_POINTS = 8  # distinct angles below which no harmonic model is attempted
@@ -35,6 +36,7 @@ class Points:
     hold_sem: np.ndarray  # standard error of each hold's mean effort [effort_unit]; nan if unknown
     notes: list[str] = field(default_factory=list)
     sweep: dict = field(default_factory=dict)  # what the sweep correction removed
+    hold: dict = field(default_factory=dict)  # the holds' integrator drift taken out, per input
     probe: Points | None = None  # the sweeps' speed probe, corrected alike (see .speed)
     probe_speeds_rad_s: tuple[float, float] | None = None  # (sweep speed, probe speed)
 
@@ -114,6 +116,7 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
     speeds: set[tuple[float, float]] = set()
     notes: list[str] = []
     sweep: dict = {}
+    hold: dict = {}
     for w in waveforms:
         if len(w) == 0:
             raise InputError(f"{w.source}: no data points")
@@ -141,17 +144,23 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
             if w.effort_std is not None and w.n_samples is not None:
                 sem = np.asarray(w.effort_std, float) / np.sqrt(np.maximum(np.asarray(w.n_samples, float), 1.0))
             temperature = nan if w.temperature_c is None else np.asarray(w.temperature_c, float)
+            effort = w.effort
+            if w.effort_rate_per_s is not None and w.position_error_rad is not None and w.since_arrival_s is not None:
+                effort, drift = at_arrival(w.effort, w.effort_rate_per_s, w.position_error_rad, w.direction,
+                                           w.since_arrival_s)
+                if drift is not None:
+                    hold[w.source] = drift.as_dict()
             if max((w.direction == d).sum() for d in (1, -1)) > THIN_POINTS_ABOVE:
                 # millions of points (a torque-sensor log): their means in fine angle bins, as for sweeps
-                angle, direction, effort, temperature = thin(wrap_angle(w.angle_rad), w.direction, w.effort.astype(float),
+                angle, direction, effort, temperature = thin(wrap_angle(w.angle_rad), w.direction, effort.astype(float),
                                                              temperature)
                 notes.append(f"{w.source}: {len(w)} points averaged into {angle.size} angle bins")
                 parts.append((angle, direction.astype(np.int8), effort, temperature, np.full(angle.size, np.nan)))
             else:
-                parts.append((wrap_angle(w.angle_rad), w.direction.astype(np.int8), w.effort, temperature, sem))
+                parts.append((wrap_angle(w.angle_rad), w.direction.astype(np.int8), effort, temperature, sem))
         notes += list(w.metadata.get("notes", []))
     angle, direction, effort, temperature, sem = (np.concatenate(column) for column in zip(*parts))
-    points = Points(angle, direction.astype(np.int8), effort, units.pop(), frame, temperature, sem, notes, sweep)
+    points = Points(angle, direction.astype(np.int8), effort, units.pop(), frame, temperature, sem, notes, sweep, hold)
     if len(speeds) > 1:
         notes.append("the inputs' speed probes ran at different speeds: none is used")
     elif probes:

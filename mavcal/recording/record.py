@@ -105,12 +105,33 @@ class Recording:
                 n_samples=good["n_samples"].to_numpy(np.int64),
                 temperature_c=good["temperature_c"].to_numpy(float),
                 time_s=good["time_s"].to_numpy(float),
+                effort_rate_per_s=self._window_rates(good),
+                position_error_rad=good["position_error_mean_rad"].to_numpy(float),
+                since_arrival_s=(good["settle_s"] + (good["window_end_s"] - good["window_start_s"]) / 2).to_numpy(float),
                 **common,
             )
         s, speed = self._finished_traverses(probe)
         return Waveform(angle_rad=s["angle_rad"], direction=s["direction"], effort=s["effort"], time_s=s["time_s"],
                         velocity_rad_s=s["velocity_rad_s"], temperature_c=s["temperature_c"], sweep_speed_rad_s=speed,
                         **common)
+
+    def _window_rates(self, holds: pd.DataFrame) -> np.ndarray:
+        """Least-squares slope of the effort over each hold's averaging window [effort unit / s]
+        (nan where a window has fewer than 3 samples): the samples measured in its session
+        between its window's first and last time."""
+        rates = np.full(len(holds), np.nan)
+        measured = self.samples[self.samples["measure"] == 1]
+        for session in np.unique(holds["session"]):
+            s = measured[measured["session"] == session]
+            s = s[np.argsort(s["time_s"], kind="stable")]
+            rows = np.flatnonzero(holds["session"].to_numpy() == session)
+            lo = np.searchsorted(s["time_s"], holds["window_start_s"].to_numpy(float)[rows], "left")
+            hi = np.searchsorted(s["time_s"], holds["window_end_s"].to_numpy(float)[rows], "right")
+            for row, a, b in zip(rows, lo, hi):
+                if b - a >= 3:
+                    t = s["time_s"][a:b] - s["time_s"][a:b].mean()
+                    rates[row] = float(np.dot(t, s["effort"][a:b]) / np.dot(t, t)) if np.dot(t, t) > 0 else np.nan
+        return rates
 
     def forward_backward(self, bins: int | None = None) -> pd.DataFrame:
         """Raw forward/backward pairs, without any model: one row per hold point held good in

@@ -1,0 +1,83 @@
+"""Holds: the drift a stuck rotor's velocity integrator adds while the effort is averaged.
+
+A rotor held by static friction does not move, so the position error it stopped with stays,
+and the velocity loop's integrator integrates it (through the position gain): the effort drifts
+at ``gain * position error`` [effort unit / s] until the rotor slips. The error a creeping rotor
+stops with follows the cogging it was fighting (the loop's dynamic compliance), alike in both
+directions, so the drift adds to the cogging where the direction average cannot cancel it:
+on joint24n22p order 264 read 5.5 % high, most of a 2.9 % model error. Without friction there
+is no such drift (the rotor moves and the error closes), and the same order reads true.
+
+Every hold's window gives its drift rate; against the window's position error (and the
+direction, for the friction that relaxes) that is one linear law for the whole recording, known
+far better than any single window's slope. Each hold's effort is then taken back along that
+law to the moment its approach ended, before the drift began. The correction uses the law, not
+the window's own slope, which would triple the noise of each point; and only where the gain
+stands out of its standard error (a device whose integrator is still, or a rotor that does not
+stick, shows none: its holds are left as measured).
+
+Pure functions on arrays; no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+MIN_HOLDS = 16  # fewer windows with a measured drift rate give no law worth applying
+MIN_GAIN_T = 3.0  # the gain must be this many standard errors from zero to be taken out
+
+
+@dataclass(frozen=True)
+class IntegratorDrift:
+    """The drift law fitted to the holds' windows: rate = offset + per_direction * direction +
+    gain * position error. Rates in the effort unit per second."""
+
+    gain_per_s_rad: float  # drift rate per rad of position error [effort unit / (s rad)]
+    gain_stderr: float
+    offset_per_s: float
+    per_direction_per_s: float  # + forward, - backward: friction relaxing in the friction band
+    explained: float  # share of the windows' drift-rate variance the law explains (R^2)
+    holds: int  # windows it rests on
+    correction_rms: float  # RMS of what taking every hold back to its arrival changed [effort unit]
+    applied: bool  # False: the gain did not stand out of its standard error; the holds are as measured
+
+    def as_dict(self) -> dict:
+        return {"gain_per_s_per_rad": self.gain_per_s_rad, "gain_stderr": self.gain_stderr,
+                "offset_per_s": self.offset_per_s, "per_direction_per_s": self.per_direction_per_s,
+                "explained": self.explained, "holds": self.holds, "correction_rms": self.correction_rms,
+                "applied": self.applied, "method": "effort taken back to the end of each hold's approach along the drift rate the "
+                          "windows show against their position error (the velocity integrator of a rotor "
+                          "stuck in the friction band)"}
+
+
+def at_arrival(effort: np.ndarray, rate_per_s: np.ndarray, position_error_rad: np.ndarray, direction: np.ndarray,
+               since_arrival_s: np.ndarray) -> tuple[np.ndarray, IntegratorDrift | None]:
+    """Each hold's mean ``effort`` taken back to the end of its approach (``since_arrival_s``
+    before the window's centre) along the drift law fitted to every window's ``rate_per_s``
+    against its ``position_error_rad`` and ``direction``; with the law. Unchanged when the law's
+    gain is within MIN_GAIN_T standard errors of zero, and (with None) when fewer than MIN_HOLDS
+    windows have every value finite."""
+    effort = np.asarray(effort, dtype=float)
+    columns = np.column_stack([np.ones(effort.size), np.asarray(direction, float), np.asarray(position_error_rad, float)])
+    rate = np.asarray(rate_per_s, dtype=float)
+    since = np.asarray(since_arrival_s, dtype=float)
+    usable = np.isfinite(rate) & np.isfinite(columns).all(axis=1) & np.isfinite(since)
+    if usable.sum() < MIN_HOLDS or np.ptp(columns[usable, 2]) == 0:
+        return effort, None
+    x, y = columns[usable], rate[usable]
+    coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+    residual = y - x @ coef
+    dof = max(int(usable.sum()) - 3, 1)
+    covariance = np.linalg.pinv(x.T @ x) * float(residual @ residual) / dof
+    variance = float(np.var(y))
+    stderr = math.sqrt(max(float(covariance[2, 2]), 0.0))
+    applied = abs(float(coef[2])) >= MIN_GAIN_T * stderr
+    change = np.where(usable & applied, (columns @ coef) * since, 0.0)
+    drift = IntegratorDrift(
+        gain_per_s_rad=float(coef[2]), gain_stderr=stderr, offset_per_s=float(coef[0]),
+        per_direction_per_s=float(coef[1]), explained=1.0 - float(np.var(residual)) / variance if variance > 0 else 0.0,
+        holds=int(usable.sum()), correction_rms=float(np.sqrt(np.mean(change**2))), applied=applied)
+    return effort - change, drift

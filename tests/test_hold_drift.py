@@ -1,0 +1,42 @@
+"""The holds' integrator drift (mavcal.analysis.hold): one law from every window, each hold's
+effort taken back to the end of its approach, and nothing changed where no drift shows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mavcal.analysis.hold import at_arrival
+
+
+def _windows(gain: float, n: int = 2000, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    direction = np.repeat([1, -1], n // 2)
+    error = rng.normal(0.0, 1e-3, n)  # position error [rad]
+    since = rng.choice([0.025, 0.04], n)  # arrival -> window centre [s]
+    true = rng.normal(0.0, 0.05, n)  # the effort at arrival [A]
+    rate = 0.2 * direction + gain * error  # [A/s]: friction relaxing, and the integrator
+    measured_rate = rate + rng.normal(0.0, 0.4, n)  # one window's slope is noisy
+    return true + rate * since, measured_rate, error, direction, since, true
+
+
+def test_the_drift_law_takes_each_hold_back_to_its_arrival():
+    effort, rate, error, direction, since, true = _windows(gain=600.0)
+    corrected, drift = at_arrival(effort, rate, error, direction, since)
+    assert drift.applied and drift.gain_per_s_rad == pytest.approx(600.0, abs=4 * drift.gain_stderr)
+    assert drift.per_direction_per_s == pytest.approx(0.2, abs=0.03)
+    # the law, not each window's noisy slope: the error left is the law's, far below the drift's
+    assert np.std(corrected - true) < 0.1 * np.std(effort - true)
+
+
+def test_no_drift_leaves_the_holds_as_measured():
+    effort, rate, error, direction, since, _ = _windows(gain=0.0)
+    rate = rate - 0.2 * direction  # no friction relaxing either
+    corrected, drift = at_arrival(effort, rate, error, direction, since)
+    assert not drift.applied and np.array_equal(corrected, effort)
+
+
+def test_too_few_windows_give_no_law():
+    effort, rate, error, direction, since, _ = _windows(gain=600.0, n=10)
+    corrected, drift = at_arrival(effort, rate, error, direction, since)
+    assert drift is None and np.array_equal(corrected, effort)
