@@ -47,8 +47,9 @@ class Waveform:
     # may hold traverses at two speeds (the faster one a speed probe, see analysis.speed)
     sweep_speed_rad_s: np.ndarray | None = None
     # holds: how the effort drifted through each averaging window [effort unit / s, least-squares
-    # slope], the window's mean position error (setpoint - angle) [rad], and the time from the
-    # end of the approach to the window's centre [s] (see analysis.hold)
+    # slope], the mean position error (setpoint - angle) [rad] from the end of the approach to the
+    # window's end, and the time from the end of the approach to the window's centre [s] (see
+    # analysis.hold)
     effort_rate_per_s: np.ndarray | None = None
     position_error_rad: np.ndarray | None = None
     since_arrival_s: np.ndarray | None = None

@@ -8,9 +8,11 @@ directions, so the drift adds to the cogging where the direction average cannot 
 on joint24n22p order 264 read 5.5 % high, most of a 2.9 % model error. Without friction there
 is no such drift (the rotor moves and the error closes), and the same order reads true.
 
-Every hold's window gives its drift rate; against the window's position error (and the
-direction, for the friction that relaxes) that is one linear law for the whole recording, known
-far better than any single window's slope. Each hold's effort is then taken back along that
+Every hold's window gives its drift rate; against the position error since the approach ended
+(and the direction, for the friction that relaxes) that is one linear law for the whole
+recording, known far better than any single window's slope. The error over that whole stretch,
+not the window's alone, is what the integrator integrated, and it carries less of the
+encoder's noise (gbm2804 unit 1: 1.12 % model error with the window's error, 0.79 % with it). Each hold's effort is then taken back along that
 law to the moment its approach ended, before the drift began. The correction uses the law, not
 the window's own slope, which would triple the noise of each point; and only where the gain
 stands out of its standard error (a device whose integrator is still, or a rotor that does not

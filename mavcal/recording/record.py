@@ -97,6 +97,7 @@ class Recording:
                       metadata=self.metadata)
         if self.method == "hold":
             good = self.holds[self.holds["ok"]] if self.holds is not None else pd.DataFrame(columns=list(HOLD_FIELDS))
+            rate, error = self._hold_drift(good)
             return Waveform(
                 angle_rad=good["angle_rad"].to_numpy(float),
                 direction=good["direction"].to_numpy(np.int8),
@@ -105,8 +106,8 @@ class Recording:
                 n_samples=good["n_samples"].to_numpy(np.int64),
                 temperature_c=good["temperature_c"].to_numpy(float),
                 time_s=good["time_s"].to_numpy(float),
-                effort_rate_per_s=self._window_rates(good),
-                position_error_rad=good["position_error_mean_rad"].to_numpy(float),
+                effort_rate_per_s=rate,
+                position_error_rad=error,
                 since_arrival_s=(good["settle_s"] + (good["window_end_s"] - good["window_start_s"]) / 2).to_numpy(float),
                 **common,
             )
@@ -115,23 +116,27 @@ class Recording:
                         velocity_rad_s=s["velocity_rad_s"], temperature_c=s["temperature_c"], sweep_speed_rad_s=speed,
                         **common)
 
-    def _window_rates(self, holds: pd.DataFrame) -> np.ndarray:
-        """Least-squares slope of the effort over each hold's averaging window [effort unit / s]
-        (nan where a window has fewer than 3 samples): the samples measured in its session
-        between its window's first and last time."""
-        rates = np.full(len(holds), np.nan)
-        measured = self.samples[self.samples["measure"] == 1]
+    def _hold_drift(self, holds: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+        """For each hold: the least-squares slope of the effort over its averaging window [effort
+        unit / s] and the mean position error (setpoint - angle) [rad] from the end of its approach
+        to the window's end, the stretch its rotor sat still and the integrator integrated it;
+        nan where a window has fewer than 3 samples (:mod:`mavcal.analysis.hold`)."""
+        rates, errors = np.full(len(holds), np.nan), np.full(len(holds), np.nan)
         for session in np.unique(holds["session"]):
-            s = measured[measured["session"] == session]
+            s = self.samples[self.samples["session"] == session]
             s = s[np.argsort(s["time_s"], kind="stable")]
+            error = s["setpoint_rad"] - s["angle_rad"]
             rows = np.flatnonzero(holds["session"].to_numpy() == session)
-            lo = np.searchsorted(s["time_s"], holds["window_start_s"].to_numpy(float)[rows], "left")
+            start = holds["window_start_s"].to_numpy(float)[rows]
+            arrival = np.searchsorted(s["time_s"], start - holds["settle_s"].to_numpy(float)[rows], "left")
+            lo = np.searchsorted(s["time_s"], start, "left")
             hi = np.searchsorted(s["time_s"], holds["window_end_s"].to_numpy(float)[rows], "right")
-            for row, a, b in zip(rows, lo, hi):
-                if b - a >= 3:
-                    t = s["time_s"][a:b] - s["time_s"][a:b].mean()
-                    rates[row] = float(np.dot(t, s["effort"][a:b]) / np.dot(t, t)) if np.dot(t, t) > 0 else np.nan
-        return rates
+            for row, a, b, c in zip(rows, arrival, lo, hi):
+                t = s["time_s"][b:c] - s["time_s"][b:c].mean()
+                if c - b >= 3 and np.dot(t, t) > 0:
+                    rates[row] = float(np.dot(t, s["effort"][b:c]) / np.dot(t, t))
+                    errors[row] = float(np.mean(error[a:c]))
+        return rates, errors
 
     def forward_backward(self, bins: int | None = None) -> pd.DataFrame:
         """Raw forward/backward pairs, without any model: one row per hold point held good in
