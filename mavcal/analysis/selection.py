@@ -123,9 +123,9 @@ def _significant(amplitude: np.ndarray, floor: np.ndarray, tested: dict[int, str
     carrier (k - 1 or k + 1) that passes: its amplitude is the carrier's times k times the
     angle error, below the carrier's up to order 2 / error (about 760 at 0.15 deg), so without a
     carrier it is noise until proven otherwise (arm5208 unit 0 kept order 503, a sideband of 504
-    that was not kept, on a noise peak: three quarters of its model error). The other predicted
-    orders, and the orders no physics predicts: Benjamini-Hochberg at FALSE_ALARM within each of
-    the two families.
+    that was not kept, on a noise peak: three quarters of its model error), and is tested with
+    the orders no physics predicts. The other predicted orders, and the orders no physics
+    predicts: Benjamini-Hochberg at FALSE_ALARM within each of the two families.
     """
     orders = np.arange(1, amplitude.size)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -134,8 +134,9 @@ def _significant(amplitude: np.ndarray, floor: np.ndarray, tested: dict[int, str
     firm = np.isin(orders, list(strong & set(tested)))
     sideband = np.array([tested.get(int(k), "").startswith("sideband") for k in orders], dtype=bool)
     carriers = set(orders[firm & ~sideband & (p < FALSE_ALARM)].tolist())
-    firm &= ~sideband | np.isin(orders - 1, list(carriers)) | np.isin(orders + 1, list(carriers))
-    predicted = np.isin(orders, list(tested)) & ~firm
+    orphan = firm & sideband & ~np.isin(orders - 1, list(carriers)) & ~np.isin(orders + 1, list(carriers))
+    firm &= ~orphan
+    predicted = np.isin(orders, list(tested)) & ~firm & ~orphan
     keep = firm & (p < FALSE_ALARM)
     threshold = np.zeros(amplitude.size)
     threshold[1:][firm] = floor[1:][firm] * rayleigh_threshold(FALSE_ALARM)
