@@ -437,13 +437,14 @@ def test_a_large_residual_is_warned_about_when_it_leaves_the_model_uncertain(poi
 
 @pytest.mark.parametrize("carrier", [0.0, 0.004])
 def test_an_eccentricity_sideband_needs_its_carrier(carrier):
-    """Order 503 (sideband of 504 = 6 x LCM(12, 14)) at about 4.6 times its noise floor: enough
-    for a firm prediction tested alone (p < 1e-3), not for the family test. An encoder
-    eccentricity makes it from 504's cogging, so beside a strong 504 it is kept, and alone it is
-    noise (a sweep of arm5208 unit 0 kept such an order: three quarters of its model error)."""
+    """Order 503 (sideband of 504 = 6 x LCM(12, 14)) at 4.2 times its noise floor: enough for a
+    firm prediction tested alone (p < 1e-3), not for the family test of sidebands without a
+    carrier. An encoder eccentricity makes it from 504's cogging, so beside a strong 504 it is
+    kept, and alone it is noise (a sweep of arm5208 unit 0 kept such an order at 4.1 floors:
+    three quarters of its model error)."""
     n, noise = 2048, 0.0005
     truth = dict(TRUTH)
-    truth[503] = (4.3 * noise * math.sqrt(2 / (2 * n)), 1.0)  # 4.3 x the Rayleigh scale of its noise
+    truth[503] = (3.9 * noise * math.sqrt(2 / (2 * n)), 1.0)  # 3.9 x the Rayleigh scale of its noise
     if carrier:
         truth[504] = (carrier, 0.3)
     result = analyze([hold_waveform(n=n, noise=noise, uniform=True, truth=truth, seed=0)], slots=12, poles=14,

@@ -123,9 +123,11 @@ def _significant(amplitude: np.ndarray, floor: np.ndarray, tested: dict[int, str
     carrier (k - 1 or k + 1) that passes: its amplitude is the carrier's times k times the
     angle error, below the carrier's up to order 2 / error (about 760 at 0.15 deg), so without a
     carrier it is noise until proven otherwise (arm5208 unit 0 kept order 503, a sideband of 504
-    that was not kept, on a noise peak: three quarters of its model error), and is tested with
-    the orders no physics predicts. The other predicted orders, and the orders no physics
-    predicts: Benjamini-Hochberg at FALSE_ALARM within each of the two families.
+    that was not kept, on a noise peak: three quarters of its model error). The other predicted
+    orders, such sidebands, and the orders no physics predicts: Benjamini-Hochberg at
+    FALSE_ALARM within each of the three families (joined to another family they would change
+    its test: the other predicted orders lost cm12n14p's order 300, the unpredicted ones gained
+    arm5208's order 115, a noise order).
     """
     orders = np.arange(1, amplitude.size)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -140,7 +142,7 @@ def _significant(amplitude: np.ndarray, floor: np.ndarray, tested: dict[int, str
     keep = firm & (p < FALSE_ALARM)
     threshold = np.zeros(amplitude.size)
     threshold[1:][firm] = floor[1:][firm] * rayleigh_threshold(FALSE_ALARM)
-    for family in (predicted, ~predicted & ~firm):
+    for family in (predicted, orphan, ~predicted & ~firm & ~orphan):
         ranked = np.sort(p[family])
         passing = np.flatnonzero(ranked <= FALSE_ALARM * np.arange(1, ranked.size + 1) / max(1, ranked.size))
         cutoff = ranked[passing[-1]] if passing.size else -1.0
