@@ -2,8 +2,8 @@
 
 Several waveforms (a forward file and a backward file, holds and sweeps, repeated passes)
 are combined here after each is brought to the same footing: sweeps corrected for inertia
-and drag (:mod:`.sweep`), holds taken back to the end of their approach (:mod:`.hold`), angles wrapped to one revolution of the shared encoder frame, and
-one effort unit for all.
+and drag (:mod:`.sweep`), holds taken back to the end of their approach (:mod:`.hold`),
+angles wrapped to one revolution of the shared encoder frame, and one effort unit for all.
 """
 
 from __future__ import annotations
