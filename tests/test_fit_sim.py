@@ -51,6 +51,7 @@ def test_holds_are_taken_back_to_the_end_of_their_approach(run_cli, tmp_path):
     assert result.exit_code == 0, result.output
     result = run_cli("fit", recording, "-o", model_path)
     assert result.exit_code == 0, result.output
+    assert "hold drift: " in result.output and "each hold taken back to the end of its approach" in result.output
     model = CoggingModel.load(model_path)
     truth = SimDevice(SimMotor(load_profile("joint24n22p"), unit=0, seed=1)).motor.truth
     theta = np.linspace(0, 2 * math.pi, 1 << 13, endpoint=False)

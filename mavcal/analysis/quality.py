@@ -232,6 +232,7 @@ def describe(model: CoggingModel) -> list[str]:
                          f"+/- {_g(offset.get('stderr_rad'))} ({state})")
     else:
         lines.append(f"friction: not separated ({f.get('note', 'one direction only')})")
+    lines += [f"hold drift: {line}" for line in hold_drift_lines(f, u)]
     lines.append(f"harmonics kept ({len(model.harmonics)}), searched up to order {q.get('searched_order')}:")
     lines.append(f"  {'order':>5}  {'amplitude':>11}  {'+/- stderr':>10}  {'phase rad':>9}  {'SNR':>7}  why")
     why = {o["order"]: o for o in q.get("orders", [])}
@@ -255,6 +256,17 @@ def describe(model: CoggingModel) -> list[str]:
     if ratio:
         lines.append(f"torque ripple ratio (p2p / {ratio['reference']}): {_pct(ratio['before'])} before, "
                      f"{_pct(ratio['after_predicted'])} predicted after")
+    return lines
+
+
+def hold_drift_lines(friction: dict, unit: str) -> list[str]:
+    """What the holds' integrator drift law (:mod:`.hold`) found and did, one line per input."""
+    lines = []
+    for d in (friction.get("hold_drift") or {}).values():
+        law = (f"{_g(d['gain_per_s_per_rad'])} +/- {_g(d['gain_stderr'], 2)} {unit}/s per rad of position error "
+               f"({d['holds']} holds)")
+        lines.append(f"{law}: each hold taken back to the end of its approach (RMS change {_g(d['correction_rms'])} "
+                     f"{unit})" if d["applied"] else f"{law}: does not stand out of its error, holds as measured")
     return lines
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ..analysis.diagnostics import diagnose
 from ..analysis.fit import FitResult
+from ..analysis.quality import hold_drift_lines
 from ..analysis.sweep import MotorConstants
 from ..errors import InputError
 from ..export.trace import describe, model_trace
@@ -88,6 +89,7 @@ def _summary_rows(model: CoggingModel, verify: dict | None) -> list[tuple[str, s
                      "varies with angle, orders too weak to keep): noise averages out of a held effort and a table "
                      "cannot remove the rest, so the predicted reduction counts the cogging the model found; the "
                      "measured reduction (Verification) is the figure that confirms it"))
+    rows += [("Hold drift", line) for line in hold_drift_lines(f, model.effort_unit)]
     probe = q.get("speed_probe")
     if probe:
         taken = [f"order {o['order']}: {o['removed']:.3g} {model.effort_unit} taken out" if o["weight"] > 0 else
