@@ -50,9 +50,10 @@ class IntegratorDrift:
         return {"gain_per_s_per_rad": self.gain_per_s_rad, "gain_stderr": self.gain_stderr,
                 "offset_per_s": self.offset_per_s, "per_direction_per_s": self.per_direction_per_s,
                 "explained": self.explained, "holds": self.holds, "correction_rms": self.correction_rms,
-                "applied": self.applied, "method": "effort taken back to the end of each hold's approach along the drift rate the "
-                          "windows show against their position error (the velocity integrator of a rotor "
-                          "stuck in the friction band)"}
+                "applied": self.applied,
+                "method": "effort taken back to the end of each hold's approach along the drift rate the windows "
+                          "show against their position error (the velocity integrator of a rotor stuck in the "
+                          "friction band)"}
 
 
 def at_arrival(effort: np.ndarray, rate_per_s: np.ndarray, position_error_rad: np.ndarray, direction: np.ndarray,
