@@ -12,11 +12,12 @@ Every hold's window gives its drift rate; against the position error since the a
 (and the direction, for the friction that relaxes) that is one linear law for the whole
 recording, known far better than any single window's slope. The error over that whole stretch,
 not the window's alone, is what the integrator integrated, and it carries less of the
-encoder's noise (gbm2804 unit 1: 1.12 % model error with the window's error, 0.79 % with it). Each hold's effort is then taken back along that
-law to the moment its approach ended, before the drift began. The correction uses the law, not
-the window's own slope, which would triple the noise of each point; and only where the gain
-stands out of its standard error (a device whose integrator is still, or a rotor that does not
-stick, shows none: its holds are left as measured).
+encoder's noise (gbm2804 unit 1: 1.12 % model error with the window's error, 0.79 % with it).
+Each hold's effort is then taken back along that law to the moment its approach ended, before
+the drift began. The correction uses the law, not the window's own slope, which would triple
+the noise of each point; and only where the gain stands out of its standard error (a device
+whose integrator is still, or a rotor that does not stick, shows none: its holds are left as
+measured).
 
 Pure functions on arrays; no I/O.
 """
@@ -64,7 +65,8 @@ def at_arrival(effort: np.ndarray, rate_per_s: np.ndarray, position_error_rad: n
     gain is within MIN_GAIN_T standard errors of zero, and (with None) when fewer than MIN_HOLDS
     windows have every value finite."""
     effort = np.asarray(effort, dtype=float)
-    columns = np.column_stack([np.ones(effort.size), np.asarray(direction, float), np.asarray(position_error_rad, float)])
+    columns = np.column_stack([np.ones(effort.size), np.asarray(direction, float),
+                               np.asarray(position_error_rad, float)])
     rate = np.asarray(rate_per_s, dtype=float)
     since = np.asarray(since_arrival_s, dtype=float)
     usable = np.isfinite(rate) & np.isfinite(columns).all(axis=1) & np.isfinite(since)

@@ -108,7 +108,8 @@ class Recording:
                 time_s=good["time_s"].to_numpy(float),
                 effort_rate_per_s=rate,
                 position_error_rad=error,
-                since_arrival_s=(good["settle_s"] + (good["window_end_s"] - good["window_start_s"]) / 2).to_numpy(float),
+                since_arrival_s=(good["settle_s"] + (good["window_end_s"] - good["window_start_s"]) / 2)
+                .to_numpy(float),
                 **common,
             )
         s, speed = self._finished_traverses(probe)
