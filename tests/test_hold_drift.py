@@ -25,8 +25,14 @@ def test_the_drift_law_takes_each_hold_back_to_its_arrival():
     corrected, drift = at_arrival(effort, rate, error, direction, since)
     assert drift.applied and drift.gain_per_s_rad == pytest.approx(600.0, abs=4 * drift.gain_stderr)
     assert drift.per_direction_per_s == pytest.approx(0.2, abs=0.03)
-    # the law, not each window's noisy slope: the error left is the law's, far below the drift's
-    assert np.std(corrected - true) < 0.1 * np.std(effort - true)
+    # the law, not each window's noisy slope: what varies from hold to hold is taken out, down to the
+    # law's own error, far below the drift's ...
+    for d in (1, -1):
+        side = direction == d
+        left, drifted = (corrected - true)[side], (effort - true)[side]
+        assert np.std(left) < 0.1 * np.std(drifted)
+        # ... and each direction's mean (friction, offset) stays as measured
+        assert corrected[side].mean() == pytest.approx(effort[side].mean(), abs=1e-12)
 
 
 def test_no_drift_leaves_the_holds_as_measured():

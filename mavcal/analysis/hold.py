@@ -14,7 +14,8 @@ recording, known far better than any single window's slope. The error over that 
 not the window's alone, is what the integrator integrated, and it carries less of the
 encoder's noise (gbm2804 unit 1: 1.12 % model error with the window's error, 0.79 % with it).
 Each hold's effort is then taken back along that law to the moment its approach ended, before
-the drift began. The correction uses the law, not the window's own slope, which would triple
+the drift began, less each direction's mean change: the friction and the offset stay as
+measured (they would otherwise depend on how long each hold took to settle). The correction uses the law, not the window's own slope, which would triple
 the noise of each point; and only where the gain stands out of its standard error (a device
 whose integrator is still, or a rotor that does not stick, shows none: its holds are left as
 measured).
@@ -81,6 +82,13 @@ def at_arrival(effort: np.ndarray, rate_per_s: np.ndarray, position_error_rad: n
     stderr = math.sqrt(max(float(covariance[2, 2]), 0.0))
     applied = abs(float(coef[2])) >= MIN_GAIN_T * stderr
     change = np.where(usable & applied, (columns @ coef) * since, 0.0)
+    # only what varies with angle: each direction's mean stays as measured, so the friction and the
+    # offset do not depend on how long the holds took to settle (real-time and lock-stepped runs of
+    # one motor settle differently)
+    for d in np.unique(columns[:, 1]):
+        side = (columns[:, 1] == d) & usable & applied
+        if side.any():
+            change[side] -= change[side].mean()
     drift = IntegratorDrift(
         gain_per_s_rad=float(coef[2]), gain_stderr=stderr, offset_per_s=float(coef[0]),
         per_direction_per_s=float(coef[1]), explained=1.0 - float(np.var(residual)) / variance if variance > 0 else 0.0,
