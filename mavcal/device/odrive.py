@@ -241,11 +241,20 @@ class ODriveCanDevice(Device):
                 raise DeviceTimeout(f"{self.description}: the axis did not enter closed-loop control")
 
     def disarm(self) -> None:
-        """Request IDLE; with the link gone, stop feeding the watchdog instead (never raises)."""
+        """Request IDLE and wait for a heartbeat that reports it (a request on the bus is not yet
+        a de-energized axis); with the link gone or no such heartbeat within the timeout, stop
+        feeding the watchdog instead, which disarms an axis that runs one. Never raises."""
         if self._bus is None:
             return
         try:
             self._send(Cmd.SET_AXIS_STATE, int(cs.AxisState.IDLE))
+            deadline = time.monotonic() + self.timeout_s
+            while True:
+                self._query(Cmd.HEARTBEAT, timeout_s=max(deadline - time.monotonic(), 0.0))
+                if self._latest[Cmd.HEARTBEAT][1] == cs.AxisState.IDLE:
+                    return
+                if time.monotonic() > deadline:
+                    raise DeviceTimeout(f"{self.description}: the axis did not report IDLE")
         except DeviceError:
             self._stop.set()
 
