@@ -92,6 +92,9 @@ def test_collect_records_the_probe_and_fit_uses_it(run_cli, tmp_path):
     shown = run_cli("inspect", path)
     assert "passes       1 of 1 finished" in shown.output and "fwd          1 traverses" in shown.output
     assert f"speed probe  one revolution forward at 2 rad/s: {len(probe)} samples" in shown.output
+    # the count the progress line gave (the revolution), beside the run-up context the fit's filters use
+    in_revolution = int(rec.traverses["n_samples"][rec.traverses["speed_rad_s"] == 2.0].sum())
+    assert f"({in_revolution} in the revolution, the rest run-up context)" in shown.output
     model_path = tmp_path / "m.json"
     result = run_cli("fit", path, "-o", model_path, "--max-order", "300")
     assert result.exit_code == 0, result.output

@@ -6,9 +6,9 @@ The cross-validation fits one sub-grid (every ``m``-th cell) and predicts the ce
 Neighbouring points of a measured map often share their noise (a slow integrator or
 estimator), so a model fitted to a cell's neighbours predicts it unusually well; leaving out
 ``m - 1`` cells between training cells and scoring the one midway weakens that bias (``m`` = 4
-where a quarter of the cells still resolve 256 orders, else 2). Training on fewer cells also makes each coefficient
-noisier, which biases the choice toward short tapers; so where the held-out errors of
-neighbouring cells show no shared noise, the full grid's leave-one-out is used. The noise under
+where a quarter of the cells still resolve 256 orders, else 2). Training on fewer cells also
+makes each coefficient noisier, which biases the choice toward short tapers; so where the
+held-out errors of neighbouring cells show no shared noise, the full grid's leave-one-out is used. The noise under
 the signal band is taken as the level just above the taper.
 
 Pure functions on arrays; no I/O.

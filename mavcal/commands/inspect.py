@@ -49,12 +49,12 @@ def command(recording: Path, as_json: bool) -> None:
         p = info["passes"]
         lines.append(f"  passes       {p['finished']} of {p['planned']} finished")
         for name, d in info["directions"].items():
-            lines.append(f"  {name:<12} {d['traverses']} traverses, {d['samples']} samples, "
+            lines.append(f"  {name:<12} {d['traverses']} traverses, {d['samples']} samples{_context(d)}, "
                          f"coverage {100 * d['coverage']:.1f}% of 1-degree bins")
         probe = info.get("speed_probe")
         if probe:
             lines.append(f"  speed probe  one revolution forward at {probe['speed_rad_s']:g} rad/s: "
-                         + (f"{probe['samples']} samples" if probe["finished"] else "not finished"))
+                         + (f"{probe['samples']} samples{_context(probe)}" if probe["finished"] else "not finished"))
     bad = info["bad_points"]
     shown = ", ".join(f"{b['point']} {'fwd' if b['direction'] > 0 else 'bwd'}" for b in bad[:10])
     lines.append(f"  bad points   {len(bad)}" + (f": {shown}" + (" ..." if len(bad) > 10 else "") if bad else ""))
@@ -65,3 +65,12 @@ def command(recording: Path, as_json: bool) -> None:
     ev = info["events"]
     lines.append(f"  events       {ev['info']} info, {ev['warning']} warnings, {ev['error'] + ev['fatal']} errors")
     click.echo("\n".join(lines))
+
+
+def _context(counts: dict) -> str:
+    """How many of a sweep's measured samples lie in the revolutions themselves (the progress line's
+    count); the rest are the run-up context recorded beside them for the fit's filters."""
+    inside = counts.get("revolution_samples")
+    if inside is None or inside == counts["samples"]:
+        return ""
+    return f" ({inside} in the revolution{'s' if counts.get('traverses', 1) > 1 else ''}, the rest run-up context)"

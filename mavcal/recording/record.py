@@ -236,13 +236,16 @@ class Recording:
                 if name in _directions(method) or len(mine):
                     bins = np.unique((np.mod(mine["angle_rad"], 2 * np.pi) / (2 * np.pi) * 360).astype(int))
                     n_trav = int((main_traverses["direction"] == d).sum())
+                    in_revolution = int(main_traverses["n_samples"][main_traverses["direction"] == d].sum())
                     per_direction[name] = {"traverses": n_trav, "samples": int(len(mine)),
+                                           "revolution_samples": in_revolution,
                                            "coverage": round(len(bins) / 360, 6)}
             out["passes"] = {"planned": int(method["revolutions"]), "finished": int(main_traverses["pass"].nunique())}
             if method.get("probe_speed_rad_s"):
                 probe = self.sweep_samples(probe=True)
                 out["speed_probe"] = {"speed_rad_s": float(method["probe_speed_rad_s"]),
-                                      "finished": bool((~at_main).any()), "samples": int(len(probe))}
+                                      "finished": bool((~at_main).any()), "samples": int(len(probe)),
+                                      "revolution_samples": int(traverses["n_samples"][~at_main].sum())}
             out["directions"] = per_direction
             out["bad_points"] = []
         if self.damage:
