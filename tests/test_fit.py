@@ -451,3 +451,52 @@ def test_an_eccentricity_sideband_needs_its_carrier(carrier):
                      max_order=512)
     assert (503 in result.selection.orders) == bool(carrier)
     assert (504 in result.selection.orders) == bool(carrier)
+
+
+def test_content_at_the_predicted_orders_is_counted_in_the_predicted_error():
+    """Small content at the 71 orders physics predicts (multiples of 14 up to 1000), each below
+    its noise, among 930 empty orders: summed with the empty ones, the content left out can read
+    as nothing (the sum's noise is larger than it, and it is kept non-negative), and the model
+    would call itself perfect. Estimated family by family, over 40 seeds the predicted error of
+    the broadband part is never below half of its actual error."""
+    from mavcal.analysis.broadband import fit_broadband_directions
+
+    top = 1000
+    predicted = tuple(range(14, top + 1, 14))
+    k = np.array(predicted)
+
+    def ratio(seed: int, prior) -> float:
+        rng = np.random.default_rng(seed)
+        truth = np.zeros(top + 1, complex)
+        truth[k] = 3e-4 * k**-0.3 * np.exp(1j * rng.uniform(-math.pi, math.pi, k.size))
+        fw, bw = (truth + 1e-4 * (rng.standard_normal(top + 1) + 1j * rng.standard_normal(top + 1)) for _ in range(2))
+        fw[0] = bw[0] = 0.0
+        bb = fit_broadband_directions(fw, bw, top, predicted=prior)
+        model = np.zeros(top + 1, complex)
+        model[bb.orders] = bb.coefficients
+        return bb.predicted_error_rms / math.sqrt(np.sum(np.abs(model - truth)[1:] ** 2) / 2.0)
+
+    assert min(ratio(seed, predicted) for seed in range(40)) > 0.5
+    assert min(ratio(seed, ()) for seed in range(40)) < 0.1  # as one sum it reads nothing on some seeds
+
+
+def test_the_noise_a_sum_needs_is_the_mean_power_with_the_lines_left_out():
+    """Noise whose level changes from order to order (every third order 3x the power, as a
+    sweep's can be): the running median under-reads the mean power that a sum of noise powers
+    needs, the running mean reads it; one order of real content 1000x the noise does not
+    raise it."""
+    from mavcal.analysis.broadband import running_noise
+
+    rng = np.random.default_rng(2)
+    orders = np.arange(2001)
+    level = np.where(orders % 3 == 0, 3.0, 1.0)
+    power = level * rng.exponential(1.0, orders.size)
+    power[1000] = 1000.0
+    excluded = np.zeros(orders.size, dtype=bool)
+    excluded[0] = True
+    mean, _ = running_noise(power, excluded, mean=True)
+    median, _ = running_noise(power, excluded)
+    band = slice(100, 1900)
+    assert np.mean(mean[band]) == pytest.approx(np.mean(level), rel=0.05)
+    assert np.mean(median[band]) < 0.9 * np.mean(level)
+    assert mean[1000] < 1.5 * np.mean(level)  # with it the window's mean would be 8 higher

@@ -122,3 +122,25 @@ def test_a_probe_too_close_to_the_sweep_speed_is_refused(run_cli, tmp_path):
                      "--speed", "1", "--probe-speed", "1.2")
     assert result.exit_code == 2 and "--probe-speed: must be at least 1.5 x" in result.output
     assert not (tmp_path / "r.mcap").exists()
+
+
+@pytest.mark.parametrize("growth_a", [0.002, 0.004])
+def test_the_correction_says_its_own_error_where_the_probe_shows_a_change_near_the_noise(growth_a):
+    """A change a few times its noise is only partly removed (the shrinkage); what stays is error
+    the model must own up to. Over many synthetic pairs of sweeps (200 seeds, each a revolution
+    at 0.5 and one at 1 rad/s with a ripple at order 66 growing in proportion to speed) the
+    stated error of the correction matches its RMS error against the true ripple within 35 %;
+    its noise alone (the weight times the noise) reads it 2-4 x low."""
+    from mavcal.analysis.speed import speed_ripple
+
+    n = 4096
+    theta = np.arange(n) * 2 * math.pi / n
+    truth = growth_a * 0.5 * np.exp(1j * 1.1)  # the ripple at the sweep speed, what the correction should remove
+    errors, stated = [], []
+    for seed in range(200):
+        rng = np.random.default_rng(seed)
+        main, probe = (growth_a * v * np.cos(66 * theta + 1.1) + 0.05 * rng.standard_normal(n) for v in (0.5, 1.0))
+        ripple = speed_ripple(theta, np.ones(n), main, theta, np.ones(n), probe, (66,), (), 0.5, 1.0)
+        errors.append(abs(ripple.correction[0] - truth) ** 2)
+        stated.append(ripple.correction_stderr[0] ** 2)
+    assert math.sqrt(np.mean(stated)) == pytest.approx(math.sqrt(np.mean(errors)), rel=0.35)

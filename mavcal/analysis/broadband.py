@@ -32,6 +32,7 @@ TAPER_RATIOS = (1.5, 2.0, 3.0)  # k2 / k1 of the candidate tapers
 TAPER_STARTS = 32  # candidate k1 values, geometric from 1 to the fold's limit
 FINE_TAPER_RATIOS = (1.1, 1.5, 2.0, 3.0)  # the same where the noise spectrum is measured (risk estimate)
 FINE_TAPER_STARTS = 96
+LINE = 20.0  # a power above this many times its neighbours' median is content, not noise
 
 
 @dataclass(frozen=True)
@@ -86,19 +87,21 @@ class Broadband:
         }
 
 
-def fit_broadband_directions(forward: np.ndarray, backward: np.ndarray, max_order: int, exclude=()) -> Broadband:
+def fit_broadband_directions(forward: np.ndarray, backward: np.ndarray, max_order: int, exclude=(),
+                             predicted=()) -> Broadband:
     """The broadband part from the residual's coefficients in each direction (complex, index =
     order, 0..max_order, as :func:`.spectrum.harmonic_coefficients` gives them): the model takes
     their mean, and half their difference, which holds none of the direction-independent
     cogging, measures the mean's noise order by order. The taper is the one of least expected
     error against the truth (an unbiased risk estimate with the one-standard-error rule):
     cross-validation over cells is biased where neighbouring cells share noise, as a sweep's do,
-    and cells alias the noise above their count into the band, which rises with order in a sweep."""
+    and cells alias the noise above their count into the band, which rises with order in a sweep.
+    ``predicted``: orders physics predicts (the content left out is estimated family by family)."""
     coeff = (forward + backward) / 2.0
     excluded = excluded_orders(coeff.size - 1, exclude)
     orders = np.arange(coeff.size)
     free = ~excluded
-    measured, n_band = running_noise(np.abs((forward - backward) / 2.0) ** 2, excluded)
+    measured, n_band = running_noise(np.abs((forward - backward) / 2.0) ** 2, excluded, mean=True)
     # noise common to both directions (drift, direction-independent dynamics) is missing from
     # their difference, but shows in the top half of the searched band, where signal is sparse:
     # no order's noise is taken as lower than that level
@@ -111,7 +114,7 @@ def fit_broadband_directions(forward: np.ndarray, backward: np.ndarray, max_orde
     # the predicted error counts what both directions share as error: it is not noise of the mean
     # but content the truth may not have (the floor only keeps the choice from fitting it)
     result = tapered(coeff, np.ones(coeff.size), measured, n_band, tapers[best], excluded, free, 0, 0, math.nan,
-                      math.nan, math.nan)
+                      math.nan, math.nan, predicted)
     held = excluded.copy()
     held[0] = False
     return dataclasses.replace(result, selected_noise_rms=math.sqrt(float(np.sum(measured[held])) / 2.0))
@@ -125,9 +128,15 @@ def excluded_orders(top: int, exclude) -> np.ndarray:
     return excluded
 
 
-def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, shared, cv_error, cv_none) -> Broadband:
+def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, shared, cv_error, cv_none,
+            predicted=()) -> Broadband:
     """The chosen taper applied to ``coeff`` (``frame``: the factor that puts them in the angle
-    frame), with the expected error of the result against the truth."""
+    frame), with the expected error of the result against the truth.
+
+    The signal the taper shrinks or leaves out is estimated in two families, each sum kept
+    non-negative on its own: the orders physics predicts (``predicted``), where a motor's small
+    content sits, and all others. Summed as one, the noise of a thousand empty orders hides the
+    content of a few dozen predicted ones (joint24n22p holds: 0.1 % of their 0.6 % error seen)."""
     k1, k2 = taper
     orders = np.arange(coeff.size)
     weight = taper_weights(orders, k1, k2) * ~excluded
@@ -135,9 +144,11 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
     # their noise where kept, the signal (power above the noise) where shrunk or left out
     # signal power = observed minus noise, unbiased order by order (clipping each at 0 would count
     # every noise excursion as signal); only the sum is kept non-negative
-    signal = np.abs(coeff) ** 2 - noise
+    signal = (1.0 - weight) ** 2 * (np.abs(coeff) ** 2 - noise)
     variance2 = float(np.sum((weight**2 * noise)[free])) / 2.0
-    bias2 = max(float(np.sum(((1.0 - weight) ** 2 * signal)[free])) / 2.0, 0.0)
+    prior = np.zeros(coeff.size, dtype=bool)
+    prior[[k for k in predicted if k < coeff.size]] = True
+    bias2 = sum(max(float(np.sum(signal[free & family])) / 2.0, 0.0) for family in (prior, ~prior))
     # the noise level is a mean of about n_band exponential powers: relative standard error 1/sqrt(n_band)
     rel = 2.0 / math.sqrt(max(n_band, 1))
     interval = (math.sqrt(max(variance2 * (1 - rel), 0.0) + bias2 * max(1 - rel, 0.0)),
@@ -174,10 +185,13 @@ def _least_risk(coeff: np.ndarray, noise: np.ndarray, weights, free: np.ndarray,
     return int(min(close, key=lambda c: (tapers[c][1], tapers[c][0])))
 
 
-def running_noise(power: np.ndarray, excluded: np.ndarray) -> tuple[np.ndarray, int]:
+def running_noise(power: np.ndarray, excluded: np.ndarray, mean: bool = False) -> tuple[np.ndarray, int]:
     """Running median of ``power`` over nearby usable orders / ln 2 (the median of an exponential
     distribution, the power of complex Gaussian noise, is ln 2 times its mean), and the orders
-    one value rests on."""
+    one value rests on. ``mean``: the running mean of the powers below LINE x that median
+    instead, what a sum of noise powers needs: where the noise level varies from order to order
+    the median under-reads the mean (arm5208 sweeps: by 27 % in the top half of the band), and
+    the cut keeps out the lines of real content (an exponential passes it once in 10^6)."""
     top = power.size - 1
     usable = ~excluded
     usable[top] = False
@@ -188,8 +202,10 @@ def running_noise(power: np.ndarray, excluded: np.ndarray) -> tuple[np.ndarray, 
     hi = np.searchsorted(orders, np.arange(power.size) + half + 1)
     values = power[orders]
     for k in range(power.size):
-        noise[k] = np.median(values[lo[k] : max(hi[k], lo[k] + 1)]) if orders.size else 0.0
-    return noise / math.log(2.0), 2 * half
+        window = values[lo[k] : max(hi[k], lo[k] + 1)] if orders.size else np.zeros(1)
+        median = np.median(window)
+        noise[k] = np.mean(window[window <= LINE * median]) if mean and median > 0 else median / math.log(2.0)
+    return noise, 2 * half
 
 
 def _window(size: int) -> int:

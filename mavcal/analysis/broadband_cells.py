@@ -96,10 +96,11 @@ def _grid(index: np.ndarray, values: np.ndarray, direction: np.ndarray, size: in
     return CellGrid(mean, weight, start, binned)
 
 
-def fit_broadband(grid: CellGrid, max_order: int, exclude=()) -> Broadband:
+def fit_broadband(grid: CellGrid, max_order: int, exclude=(), predicted=()) -> Broadband:
     """Choose and fit the broadband part of the model from the residual ``grid`` (the data
     minus the selected orders, offset and friction terms) by cross-validation over its cells.
-    ``exclude``: orders the model already holds (they get no broadband weight)."""
+    ``exclude``: orders the model already holds (they get no broadband weight); ``predicted``: the
+    orders physics predicts (:func:`.broadband.tapered`)."""
     r = grid.mean - np.average(grid.mean, weights=grid.weight)
     excluded = excluded_orders(grid.size // 2, exclude)
     coeff = 2.0 * np.fft.rfft(r) / grid.size
@@ -109,7 +110,8 @@ def fit_broadband(grid: CellGrid, max_order: int, exclude=()) -> Broadband:
     # coefficients in the angle frame: cell 0 sits at start_rad, and a cell's width attenuates order k
     frame = np.exp(-1j * orders * grid.start_rad) / (np.sinc(orders / grid.size) if grid.binned else 1.0)
     free = ~excluded & (orders < grid.size // 2) & (orders <= max_order)
-    return tapered(coeff, frame, noise, n_band, tapers[best], excluded, free, grid.size, m, shared, cv_error, cv_none)
+    return tapered(coeff, frame, noise, n_band, tapers[best], excluded, free, grid.size, m, shared, cv_error, cv_none,
+                   predicted)
 
 
 def _cross_validatedtaper_weights(r: np.ndarray, grid: CellGrid, max_order: int, excluded: np.ndarray):

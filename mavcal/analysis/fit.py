@@ -99,7 +99,7 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
         points = points.shifted(offset.offset_rad)
         samp = sampling(points.angle_rad)
         selection = select_orders(points, samp, max_order, candidates, start=selection.orders, strong=strong)
-    selection, broadband = broadband_stage(points, samp, selection)
+    selection, broadband = broadband_stage(points, samp, selection, tuple(candidates))
     ripple = None
     if points.probe is not None:
         ripple = speed_ripple(points.angle_rad, points.direction, points.effort, points.probe.angle_rad,
@@ -167,16 +167,17 @@ def default_max_order(samp: Sampling, slots: int | None, poles: int | None) -> i
     return max(2 * fundamental, min(samp.resolvable_order, max(4 * fundamental, MIN_PHYSICS_ORDER)))
 
 
-def broadband_stage(points: Points, samp: Sampling, selection: Selection) -> tuple[Selection, Broadband | None]:
+def broadband_stage(points: Points, samp: Sampling, selection: Selection,
+                    predicted: tuple[int, ...] = ()) -> tuple[Selection, Broadband | None]:
     """The residual of the selected orders (and friction terms), with its small orders kept
     where they are expected to bring the model closer to the truth (:mod:`.broadband`): from
     each direction's coefficients where both directions resolve the searched orders, else from
-    uniform angle cells by cross-validation.
+    uniform angle cells by cross-validation. ``predicted``: the orders physics predicts.
 
     On non-uniform angles (sweeps) the orders left out leak into the fitted ones, so the selected
     orders are fitted once more with the broadband part taken out of the data, and the broadband
     part again from that fit's residual (backfitting: one round removes nearly all of the leak)."""
-    broadband = _broadband(points, samp, selection)
+    broadband = _broadband(points, samp, selection, predicted)
     if broadband is None:
         points.notes.append("the angles fill no uniform grid of 64 or more cells: only the orders selected "
                             "by evidence are modelled")
@@ -185,7 +186,7 @@ def broadband_stage(points: Points, samp: Sampling, selection: Selection) -> tup
         return selection, broadband  # on a uniform grid the two parts are orthogonal already
     cleaned = dataclasses.replace(points, effort=points.effort - broadband.evaluate(points.angle_rad))
     selection = dataclasses.replace(selection, fit=joint_fit(cleaned, selection.orders))
-    return selection, _broadband(points, samp, selection)
+    return selection, _broadband(points, samp, selection, predicted)
 
 
 def standstill(selection: Selection, broadband: Broadband | None,
@@ -217,15 +218,15 @@ def standstill(selection: Selection, broadband: Broadband | None,
     return selection, broadband
 
 
-def _broadband(points: Points, samp: Sampling, selection: Selection) -> Broadband | None:
+def _broadband(points: Points, samp: Sampling, selection: Selection, predicted: tuple[int, ...]) -> Broadband | None:
     resid = residual(points, selection.fit)
     top = selection.searched_order
     directions = [points.direction == d for d in (1, -1)]
     if all(mask.any() and sampling(points.angle_rad[mask]).resolvable_order >= top for mask in directions):
         forward, backward = (harmonic_coefficients(points.angle_rad[mask], resid[mask], top) for mask in directions)
-        return fit_broadband_directions(forward, backward, top, exclude=selection.orders)
+        return fit_broadband_directions(forward, backward, top, exclude=selection.orders, predicted=predicted)
     grid = cell_grid(points.angle_rad, resid, points.direction, samp, top)
-    return None if grid is None else fit_broadband(grid, top, exclude=selection.orders)
+    return None if grid is None else fit_broadband(grid, top, exclude=selection.orders, predicted=predicted)
 
 
 

@@ -48,7 +48,11 @@ class SpeedRipple:
 
     @property
     def correction_stderr(self) -> np.ndarray:
-        return self.weight * self.noise_rms * self.factor
+        """Expected error of each correction [effort unit]: its noise where kept, and the ripple
+        that shrinking leaves (the change's power above its noise, times (1 - weight)^2)."""
+        noise = self.noise_rms**2
+        left = (1.0 - self.weight) ** 2 * np.maximum(np.abs(self.change) ** 2 - noise, 0.0)
+        return np.sqrt(self.weight**2 * noise + left) * self.factor
 
     def as_dict(self) -> dict:
         return {
