@@ -136,14 +136,15 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
     The signal the taper shrinks or leaves out is estimated in two families, each sum kept
     non-negative on its own: the orders physics predicts (``predicted``), where a motor's small
     content sits, and all others. Summed as one, the noise of a thousand empty orders hides the
-    content of a few dozen predicted ones (joint24n22p holds: 0.1 % of their 0.6 % error seen)."""
+    content of a few dozen predicted ones (a joint24n22p hold: 0.57 % of the cogging RMS outside the
+    selected orders, none of it predicted)."""
     k1, k2 = taper
     orders = np.arange(coeff.size)
     weight = taper_weights(orders, k1, k2) * ~excluded
     # expected error of the tapered coefficients against the true ones (order by order, /2 for RMS):
     # their noise where kept, the signal (power above the noise) where shrunk or left out
     # signal power = observed minus noise, unbiased order by order (clipping each at 0 would count
-    # every noise excursion as signal); only the sum is kept non-negative
+    # every noise excursion as signal); only each family's sum is kept non-negative
     signal = (1.0 - weight) ** 2 * (np.abs(coeff) ** 2 - noise)
     variance2 = float(np.sum((weight**2 * noise)[free])) / 2.0
     prior = np.zeros(coeff.size, dtype=bool)
