@@ -46,3 +46,12 @@ def test_too_few_windows_give_no_law():
     effort, rate, error, direction, since, _ = _windows(gain=600.0, n=10)
     corrected, drift = at_arrival(effort, rate, error, direction, since)
     assert drift is None and np.array_equal(corrected, effort)
+
+
+def test_a_law_against_the_integrator_is_not_the_stuck_rotors_drift():
+    """The integrator raises the effort toward the position error: a clearly negative gain is a
+    rotor that moves and closes its error (no friction to stick in), not drift; left as measured."""
+    effort, rate, error, direction, since, _ = _windows(gain=-600.0)
+    corrected, drift = at_arrival(effort, rate, error, direction, since)
+    assert drift.gain_per_s_rad < -3 * drift.gain_stderr
+    assert not drift.applied and np.array_equal(corrected, effort)

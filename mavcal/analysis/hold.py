@@ -16,9 +16,12 @@ encoder's noise (gbm2804 unit 1: 1.12 % model error with the window's error, 0.7
 Each hold's effort is then taken back along that law to the moment its approach ended, before
 the drift began, less each direction's mean change: the friction and the offset stay as
 measured (they would otherwise depend on how long each hold took to settle). The correction uses the law, not the window's own slope, which would triple
-the noise of each point; and only where the gain stands out of its standard error (a device
-whose integrator is still, or a rotor that does not stick, shows none: its holds are left as
-measured).
+the noise of each point; and only where the gain stands out of its standard error on the
+integrator's side: an error ahead of the rotor raises the effort toward it, so the gain is
+positive. A device whose integrator is still shows none, and a rotor that does not stick can
+show a negative one (the loop closing its error as the rotor moves: gbm2804 without friction,
+-18 +- 1.5, which taken out raised the model error from 0.20 to 0.31 %); their holds are left as
+measured.
 
 Pure functions on arrays; no I/O.
 """
@@ -31,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 MIN_HOLDS = 16  # fewer windows with a measured drift rate give no law worth applying
-MIN_GAIN_T = 3.0  # the gain must be this many standard errors from zero to be taken out
+MIN_GAIN_T = 3.0  # the gain must be this many standard errors above zero to be taken out
 
 
 @dataclass(frozen=True)
@@ -46,7 +49,7 @@ class IntegratorDrift:
     explained: float  # share of the windows' drift-rate variance the law explains (R^2)
     holds: int  # windows it rests on
     correction_rms: float  # RMS of what taking every hold back to its arrival changed [effort unit]
-    applied: bool  # False: the gain did not stand out of its standard error; the holds are as measured
+    applied: bool  # False: the gain did not stand above its standard error; the holds are as measured
 
     def as_dict(self) -> dict:
         return {"gain_per_s_per_rad": self.gain_per_s_rad, "gain_stderr": self.gain_stderr,
@@ -63,8 +66,8 @@ def at_arrival(effort: np.ndarray, rate_per_s: np.ndarray, position_error_rad: n
     """Each hold's mean ``effort`` taken back to the end of its approach (``since_arrival_s``
     before the window's centre) along the drift law fitted to every window's ``rate_per_s``
     against its ``position_error_rad`` and ``direction``; with the law. Unchanged when the law's
-    gain is within MIN_GAIN_T standard errors of zero, and (with None) when fewer than MIN_HOLDS
-    windows have every value finite."""
+    gain is less than MIN_GAIN_T standard errors above zero, and (with None) when fewer than
+    MIN_HOLDS windows have every value finite."""
     effort = np.asarray(effort, dtype=float)
     columns = np.column_stack([np.ones(effort.size), np.asarray(direction, float),
                                np.asarray(position_error_rad, float)])
@@ -80,7 +83,7 @@ def at_arrival(effort: np.ndarray, rate_per_s: np.ndarray, position_error_rad: n
     covariance = np.linalg.pinv(x.T @ x) * float(residual @ residual) / dof
     variance = float(np.var(y))
     stderr = math.sqrt(max(float(covariance[2, 2]), 0.0))
-    applied = abs(float(coef[2])) >= MIN_GAIN_T * stderr
+    applied = float(coef[2]) >= MIN_GAIN_T * stderr
     change = np.where(usable & applied, (columns @ coef) * since, 0.0)
     # only what varies with angle: each direction's mean stays as measured, so the friction and the
     # offset do not depend on how long the holds took to settle (real-time and lock-stepped runs of
