@@ -454,21 +454,22 @@ def test_an_eccentricity_sideband_needs_its_carrier(carrier):
 
 
 def test_content_at_the_predicted_orders_is_counted_in_the_predicted_error():
-    """Small content at the 71 orders physics predicts (multiples of 14 up to 1000), each below
-    its noise, among 930 empty orders: summed with the empty ones, the content left out can read
-    as nothing (the sum's noise is larger than it, and it is kept non-negative), and the model
-    would call itself perfect. Estimated family by family, over 40 seeds the predicted error of
-    the broadband part is never below half of its actual error."""
+    """Small content at the 35 orders physics predicts in the lower half of a 1000-order band
+    (multiples of 14 up to 500; the top half is where signal is sparse), each below its noise,
+    among 965 empty orders: summed with the empty ones, the content left out can read as nothing
+    (the sum's noise is larger than it, and it is kept non-negative), and the model would call
+    itself perfect. Estimated family by family, over 40 seeds the predicted error of the
+    broadband part is never below half of its actual error."""
     from mavcal.analysis.broadband import fit_broadband_directions
 
     top = 1000
     predicted = tuple(range(14, top + 1, 14))
-    k = np.array(predicted)
+    k = np.array([order for order in predicted if order <= top // 2])
 
     def ratio(seed: int, prior) -> float:
         rng = np.random.default_rng(seed)
         truth = np.zeros(top + 1, complex)
-        truth[k] = 3e-4 * k**-0.3 * np.exp(1j * rng.uniform(-math.pi, math.pi, k.size))
+        truth[k] = 5e-4 * k**-0.3 * np.exp(1j * rng.uniform(-math.pi, math.pi, k.size))
         fw, bw = (truth + 1e-4 * (rng.standard_normal(top + 1) + 1j * rng.standard_normal(top + 1)) for _ in range(2))
         fw[0] = bw[0] = 0.0
         bb = fit_broadband_directions(fw, bw, top, predicted=prior)
@@ -500,3 +501,36 @@ def test_the_noise_a_sum_needs_is_the_mean_power_with_the_lines_left_out():
     assert np.mean(mean[band]) == pytest.approx(np.mean(level), rel=0.05)
     assert np.mean(median[band]) < 0.9 * np.mean(level)
     assert mean[1000] < 1.5 * np.mean(level)  # with it the window's mean would be 8 higher
+
+
+def test_what_both_directions_share_in_the_top_half_is_not_counted_as_left_out_content():
+    """A sweep's two directions can share noise where signal is sparse (the top half of the band:
+    deterministic dynamics at one speed), which their difference cannot see. Counted as content
+    the model left out, it made the prediction 4-6x the error here (joint24n22p sweeps: 2-4x).
+    Taken as noise there, the median over 20 seeds is within 35 % of the actual error, and no
+    seed reads more than 2.5x."""
+    from mavcal.analysis.broadband import fit_broadband_directions
+
+    top = 1000
+    orders = np.arange(top + 1)
+
+    def ratio(seed: int) -> float:
+        rng = np.random.default_rng(seed)
+
+        def complex_noise(scale):
+            return scale * (rng.standard_normal(top + 1) + 1j * rng.standard_normal(top + 1)) / math.sqrt(2)
+
+        truth = np.zeros(top + 1, complex)
+        truth[1:200] = 4e-4 * orders[1:200] ** -0.5 * np.exp(1j * rng.uniform(-math.pi, math.pi, 199))
+        level = 1e-4 * (1 + orders / 250.0)  # noise rising with order, as a sweep's does
+        shared = complex_noise(0.5) * level * (orders > 500)
+        fw, bw = (truth + complex_noise(1.0) * level + shared for _ in range(2))
+        fw[0] = bw[0] = 0.0
+        bb = fit_broadband_directions(fw, bw, top)
+        model = np.zeros(top + 1, complex)
+        model[bb.orders] = bb.coefficients
+        return bb.predicted_error_rms / math.sqrt(np.sum(np.abs(model - truth)[1:] ** 2) / 2.0)
+
+    ratios = [ratio(seed) for seed in range(20)]
+    assert np.median(ratios) == pytest.approx(1.0, abs=0.35)
+    assert max(ratios) < 2.5

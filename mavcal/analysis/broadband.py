@@ -111,10 +111,18 @@ def fit_broadband_directions(forward: np.ndarray, backward: np.ndarray, max_orde
     # the risk estimate has no training-size bias and little variance: it can choose among finer tapers
     tapers = candidate_tapers(max_order, FINE_TAPER_STARTS, FINE_TAPER_RATIOS)
     best = _least_risk(coeff, noise, [taper_weights(orders, k1, k2) * ~excluded for k1, k2 in tapers], free, tapers)
-    # the predicted error counts what both directions share as error: it is not noise of the mean
-    # but content the truth may not have (the floor only keeps the choice from fitting it)
+    # for the predicted error, on the same premise: in the top half the mean's power is its noise, so
+    # the difference's noise is scaled up (or down) to it there and no signal is counted there. What
+    # both directions share in a sweep's top half (joint24n22p: their errors correlate by +0.055 over
+    # orders 528-1056) otherwise read as left-out content the truth lacks, 2-4x the true error
+    signal_to = math.inf
+    if top.sum() >= 16:
+        difference = float(np.sum(np.abs((forward - backward)[top] / 2.0) ** 2))
+        ratio = float(np.sum(np.abs(coeff[top]) ** 2)) / difference if difference > 0 else 1.0
+        measured = np.where(orders > max_order / 2, measured * ratio, measured)
+        signal_to = max_order / 2
     result = tapered(coeff, np.ones(coeff.size), measured, n_band, tapers[best], excluded, free, 0, 0, math.nan,
-                      math.nan, math.nan, predicted)
+                      math.nan, math.nan, predicted, signal_to)
     held = excluded.copy()
     held[0] = False
     return dataclasses.replace(result, selected_noise_rms=math.sqrt(float(np.sum(measured[held])) / 2.0))
@@ -129,7 +137,7 @@ def excluded_orders(top: int, exclude) -> np.ndarray:
 
 
 def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, shared, cv_error, cv_none,
-            predicted=()) -> Broadband:
+            predicted=(), signal_to: float = math.inf) -> Broadband:
     """The chosen taper applied to ``coeff`` (``frame``: the factor that puts them in the angle
     frame), with the expected error of the result against the truth.
 
@@ -137,7 +145,8 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
     non-negative on its own: the orders physics predicts (``predicted``), where a motor's small
     content sits, and all others. Summed as one, the noise of a thousand empty orders hides the
     content of a few dozen predicted ones (a joint24n22p hold: 0.57 % of the cogging RMS outside the
-    selected orders, none of it predicted)."""
+    selected orders, none of it predicted). Above ``signal_to`` no signal is counted (where the
+    data say signal is sparse)."""
     k1, k2 = taper
     orders = np.arange(coeff.size)
     weight = taper_weights(orders, k1, k2) * ~excluded
@@ -145,7 +154,7 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
     # their noise where kept, the signal (power above the noise) where shrunk or left out
     # signal power = observed minus noise, unbiased order by order (clipping each at 0 would count
     # every noise excursion as signal); only each family's sum is kept non-negative
-    signal = (1.0 - weight) ** 2 * (np.abs(coeff) ** 2 - noise)
+    signal = np.where(orders <= signal_to, (1.0 - weight) ** 2 * (np.abs(coeff) ** 2 - noise), 0.0)
     variance2 = float(np.sum((weight**2 * noise)[free])) / 2.0
     prior = np.zeros(coeff.size, dtype=bool)
     prior[[k for k in predicted if k < coeff.size]] = True
