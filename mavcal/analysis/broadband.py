@@ -13,7 +13,8 @@ their mean, order by order, even under dense signal. The taper is then the one o
 estimated error against the truth (Stein's unbiased risk estimate: w^2 noise + (1 - w)^2
 (|c|^2 - noise) summed over orders), with the one-standard-error rule, and that same sum is the
 predicted error. Noise both directions share is not in their difference; no order's noise is
-taken lower than the level in the top half of the searched band, where signal is sparse.
+taken lower than the level in the top half of the searched band, where signal is sparse, and for
+the predicted error the mean's power there is its noise (no signal is counted there).
 With one direction only, :mod:`.broadband_cells` chooses the taper by cross-validation.
 
 Pure functions on arrays; no I/O.
