@@ -534,3 +534,38 @@ def test_what_both_directions_share_in_the_top_half_is_not_counted_as_left_out_c
     ratios = [ratio(seed) for seed in range(20)]
     assert np.median(ratios) == pytest.approx(1.0, abs=0.35)
     assert max(ratios) < 2.5
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_holds_with_one_bad_point_keep_the_small_orders_their_grid_resolves(seed):
+    """Holds at 1024 angles per direction of a motor with small orders up to 300, one hold marked
+    bad: each direction resolves a few orders less than the two together (500 of 502), and the
+    cells that averaged both fell to 512 (a bin count of 2047 // 2), which resolve only to 255:
+    2.5x least squares on the true orders. Each direction's own coefficients keep the model
+    within 1.2x of it."""
+    rng = np.random.default_rng(4)
+    dense = {**TRUTH, **{k: (float(0.002 * (k / 30.0) ** -1.0 * rng.rayleigh(1.0)), float(rng.uniform(-3, 3)))
+                         for k in range(2, 301) if k not in TRUTH}}
+    n = 1024
+    noise = np.random.default_rng(seed)
+    angle, direction, effort = [], [], []
+    for d in (1, -1):
+        a = (np.arange(n) + 0.5) * 2 * math.pi / n + noise.normal(0, 0.01 * 2 * math.pi / n, n)
+        angle.append(a)
+        direction.append(np.full(n, d, dtype=np.int8))
+        effort.append(cogging(a, dense) + d * 0.004 + noise.normal(0, 0.002, n))
+    keep = np.arange(2 * n) != 300  # one hold marked bad
+    angle, direction, effort = (np.concatenate(x)[keep] for x in (angle, direction, effort))
+    w = Waveform(angle, direction, effort, "A", "hold", "one bad hold")
+    model = analyze([w], slots=12, poles=14).model
+    assert model.quality["broadband"]["cells"] == 0  # each direction's coefficients
+    theta = np.linspace(0, 2 * math.pi, 8192, endpoint=False)
+    true = cogging(theta, dense)
+    orders = sorted(dense)
+    columns = [np.ones_like(angle), direction.astype(float)]
+    for k in orders:
+        columns += [np.cos(k * angle), np.sin(k * angle)]
+    coef, *_ = np.linalg.lstsq(np.stack(columns, 1), effort, rcond=None)
+    oracle = sum(coef[2 + 2 * i] * np.cos(k * theta) + coef[3 + 2 * i] * np.sin(k * theta) for i, k in enumerate(orders))
+    error = np.sqrt(np.mean((model.evaluate(theta) - true) ** 2))
+    assert error < 1.2 * np.sqrt(np.mean((oracle - true) ** 2))

@@ -36,6 +36,7 @@ from .sweep import MotorConstants
 OFFSET_MODES = ("auto", "on", "off")
 MAX_DATA_DRIVEN_ORDER = 2048  # highest order searched by default without slots and poles
 MIN_PHYSICS_ORDER = 512  # with slots and poles: default search cap when 4 x LCM is lower
+RESOLVED_SHARE = 63 / 64  # of the searched band each direction must resolve for the broadband stage by directions
 
 
 @dataclass
@@ -222,9 +223,15 @@ def _broadband(points: Points, samp: Sampling, selection: Selection, predicted: 
     resid = residual(points, selection.fit)
     top = selection.searched_order
     directions = [points.direction == d for d in (1, -1)]
-    if all(mask.any() and sampling(points.angle_rad[mask]).resolvable_order >= top for mask in directions):
-        forward, backward = (harmonic_coefficients(points.angle_rad[mask], resid[mask], top) for mask in directions)
-        return fit_broadband_directions(forward, backward, top, exclude=selection.orders, predicted=predicted)
+    # each direction on its own where each resolves all but the band's last few orders (holds on one
+    # grid per direction resolve a little less than the two together: cm12n14p 494 of 496, where
+    # cells of both would stop at 255 and the model read 1.4-1.6x the oracle); further below the band
+    # top (jittered angles), the cells' exact FFT leaks less
+    each = min((sampling(points.angle_rad[mask]).resolvable_order if mask.any() else 0) for mask in directions)
+    if each >= RESOLVED_SHARE * top:
+        each = min(each, top)
+        forward, backward = (harmonic_coefficients(points.angle_rad[mask], resid[mask], each) for mask in directions)
+        return fit_broadband_directions(forward, backward, each, exclude=selection.orders, predicted=predicted)
     grid = cell_grid(points.angle_rad, resid, points.direction, samp, top)
     return None if grid is None else fit_broadband(grid, top, exclude=selection.orders, predicted=predicted)
 
