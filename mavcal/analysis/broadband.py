@@ -102,7 +102,8 @@ def fit_broadband_directions(forward: np.ndarray, backward: np.ndarray, max_orde
     excluded = excluded_orders(coeff.size - 1, exclude)
     orders = np.arange(coeff.size)
     free = ~excluded
-    measured, n_band = running_noise(np.abs((forward - backward) / 2.0) ** 2, excluded, mean=True)
+    difference_power = np.abs((forward - backward) / 2.0) ** 2
+    measured, n_band = running_noise(difference_power, excluded, mean=True)
     # noise common to both directions (drift, direction-independent dynamics) is missing from
     # their difference, but shows in the top half of the searched band, where signal is sparse:
     # no order's noise is taken as lower than that level
@@ -118,7 +119,7 @@ def fit_broadband_directions(forward: np.ndarray, backward: np.ndarray, max_orde
     # orders 528-1056) otherwise read as left-out content the truth lacks, 2-4x the true error
     signal_to = math.inf
     if top.sum() >= 16:
-        difference = float(np.sum(np.abs((forward - backward)[top] / 2.0) ** 2))
+        difference = float(np.sum(difference_power[top]))
         ratio = float(np.sum(np.abs(coeff[top]) ** 2)) / difference if difference > 0 else 1.0
         measured = np.where(orders > max_order / 2, measured * ratio, measured)
         signal_to = max_order / 2

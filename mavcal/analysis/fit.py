@@ -172,8 +172,9 @@ def broadband_stage(points: Points, samp: Sampling, selection: Selection,
                     predicted: tuple[int, ...] = ()) -> tuple[Selection, Broadband | None]:
     """The residual of the selected orders (and friction terms), with its small orders kept
     where they are expected to bring the model closer to the truth (:mod:`.broadband`): from
-    each direction's coefficients where both directions resolve the searched orders, else from
-    uniform angle cells by cross-validation. ``predicted``: the orders physics predicts.
+    each direction's coefficients where each direction resolves RESOLVED_SHARE of the searched
+    orders (up to what both resolve), else from uniform angle cells by cross-validation.
+    ``predicted``: the orders physics predicts.
 
     On non-uniform angles (sweeps) the orders left out leak into the fitted ones, so the selected
     orders are fitted once more with the broadband part taken out of the data, and the broadband
