@@ -50,9 +50,14 @@ def template_text(name: str, known: dict[tuple[str, str], Any], origin: str) -> 
             elif (section, key) in SAFE_DEFAULTS:
                 lines.append(f"{key} = {_toml_value(SAFE_DEFAULTS[(section, key)])}  # {tag}{f.metadata['doc']}; "
                              "a conservative default: check")
-            else:
-                example = _toml_value(examples[section][key]) if key in examples.get(section, {}) else "..."
-                lines.append(f"# {key} = {example}  # {tag}{f.metadata['doc']} (e.g. {EXAMPLE_PROFILE}'s)")
+            elif key in examples.get(section, {}):
+                lines.append(f"# {key} = {_toml_value(examples[section][key])}  # {tag}{f.metadata['doc']} "
+                             f"(e.g. {EXAMPLE_PROFILE}'s)")
+            else:  # what the example leaves at its default
+                default = f.default if not required and f.default is not None else None
+                value = "..." if default is None else _toml_value(
+                    f"{default!r} {f.metadata['unit']}" if "unit" in f.metadata else default)
+                lines.append(f"# {key} = {value}  # {tag}{f.metadata['doc']} (the default)")
         lines.append("")
     return "\n".join(lines)
 

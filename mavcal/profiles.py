@@ -57,6 +57,11 @@ class Motor:
                                    doc="torque constant; optional: Nm tables and reports, sweep inertia correction")
     inertia_kg_m2: float | None = _q("inertia", "kg m^2", 0.0, exclusive=True, default=None,
                                      doc="rotor + load inertia; optional: sweep speed and inertia correction")
+    kt_tolerance: float = _q("kt_tolerance", "fraction", 0.0, default=0.05,
+                             doc="unit-to-unit spread of a unit's torque constant about kt (1 sigma); the sweep's "
+                                 "inertial correction is uncertain by it (the simulator draws its units with it)")
+    inertia_tolerance: float = _q("inertia_tolerance", "fraction", 0.0, default=0.0,
+                                  doc="uncertainty of inertia (1 sigma); state it when a load's inertia is estimated")
     phase_resistance_ohm: float | None = _q("phase_resistance", "ohm", 0.0, exclusive=True, default=None,
                                             doc="phase resistance; optional: duty-unit devices")
     phase_inductance_h: float | None = _q("phase_inductance", "H", 0.0, exclusive=True, default=None,
@@ -179,7 +184,7 @@ class Spread:
     cogging_amplitude_fraction: float = _q("cogging_amplitude", "fraction", 0.0, default=0.1)
     cogging_phase_rad: float = _q("cogging_phase", "rad", 0.0, default=0.1)
     friction_fraction: float = _q("friction", "fraction", 0.0, default=0.15)
-    kt_fraction: float = _q("kt", "fraction", 0.0, default=0.03)
+    kt_fraction: float | None = _q("kt", "fraction", 0.0, default=None)  # None: the motor's kt_tolerance
     eccentricity_fraction: float = _q("eccentricity", "fraction", 0.0, default=0.3)
 
 

@@ -206,5 +206,9 @@ def test_profiles_init_fills_in_what_the_device_reports(tmp_path, run_cli):
 
 def test_a_profile_in_the_flat_layout_of_earlier_recordings_still_loads():
     """Recordings made before the [sim] section carry the flat layout; they load as the same motor."""
-    old = load_profile(REPO / "fixtures" / "profiles" / "gbm2804-flat-layout.toml")
-    assert old.to_document() == load_profile("gbm2804").to_document()
+    old = load_profile(REPO / "fixtures" / "profiles" / "gbm2804-flat-layout.toml").to_document()
+    new = load_profile("gbm2804").to_document()
+    # they stated the Kt spread for the simulator only; the motor's kt_tolerance now states it for both
+    assert old["sim"]["spread"].pop("kt") == new["motor"].pop("kt_tolerance") == "0.03 fraction"
+    assert old["motor"].pop("kt_tolerance") == "0.05 fraction"  # the default: the fit's, not the simulator's
+    assert old == new
