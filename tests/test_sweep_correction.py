@@ -143,3 +143,40 @@ def test_the_filters_ends_fall_on_recorded_context_not_on_the_revolution():
         angle = np.sort(ctx.angle_rad[ctx.direction == d])
         gaps = np.diff(np.concatenate([angle, [angle[0] + 2 * math.pi]]))
         assert gaps.max() < 3 * 2 * math.pi / CPR  # every count of the revolution is still there
+
+
+def _gbm_like(kt_nm_per_a: float, inertia: float, kt_tolerance: float):
+    import dataclasses
+
+    from mavcal.profiles import load_profile
+
+    profile = load_profile("gbm2804")
+    motor = dataclasses.replace(profile.motor, kt_nm_per_a=kt_nm_per_a, inertia_kg_m2=inertia,
+                                viscous_nm_s_per_rad=None, kt_tolerance=kt_tolerance)
+    return dataclasses.replace(profile, motor=motor)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_predicted_error_holds_a_torque_constant_off_by_its_tolerance(seed):
+    """The inertial effort removed from a sweep is J * acceleration / Kt, with the profile's Kt;
+    a unit's own Kt is off by up to its tolerance, and that error is the same at every point, so
+    the predicted remaining ripple must hold it (gbm2804 sweeps: it was most of their error)."""
+    from mavcal.analysis.fit import analyze
+
+    inertia, tolerance = 6e-6, 0.05
+    wave = sweep(0.7, inertia, np.array([5e-3, 1e-3, 1.6e-3]), noise_counts=0.1, seed=seed)
+    theta = np.linspace(0, 2 * math.pi, 4096, endpoint=False)
+    true = np.sum(COGGING_A[:, None] * np.cos(ORDERS[:, None] * theta + COGGING_PHASE[:, None]), axis=0)
+
+    def fitted(kt: float, kt_tolerance: float) -> tuple[float, float, float]:
+        model = analyze([wave], profile=_gbm_like(kt, inertia, kt_tolerance)).model
+        cogging = model.evaluate(theta)
+        error = float(np.sqrt(np.mean((cogging - cogging.mean() - true) ** 2)))
+        return error, model.quality["remaining_ripple_rms_predicted"], model.quality["sweep_constants_uncertainty_rms"]
+
+    exact, _, none = fitted(KT, 0.0)
+    assert none == 0.0
+    off, predicted, constants = fitted(KT * (1 + tolerance), tolerance)  # the unit's Kt a tolerance below the profile's
+    assert off > 5 * exact  # the constant's error dominates
+    assert 0.65 < constants / off < 1.35
+    assert 0.65 < predicted / off < 1.35

@@ -133,7 +133,8 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
                             f"{samp.n_distinct} distinct angles: searched up to {samp.resolvable_order}")
     reference = quality.rated_effort(profile, points.effort_unit)
     model.quality = json_ready(quality.figures(points, samp, selection, model, curve, reference, broadband,
-                                               None if ripple is None else ripple.correction_stderr))
+                                               None if ripple is None else ripple.correction_stderr,
+                                               constants_uncertainty(points, selection.orders)))
     model.quality["max_order"] = max_order
     if ripple is not None:
         model.quality["speed_probe"] = json_ready(ripple.as_dict())
@@ -189,6 +190,21 @@ def broadband_stage(points: Points, samp: Sampling, selection: Selection,
     cleaned = dataclasses.replace(points, effort=points.effort - broadband.evaluate(points.angle_rad))
     selection = dataclasses.replace(selection, fit=joint_fit(cleaned, selection.orders))
     return selection, _broadband(points, samp, selection, predicted)
+
+
+def constants_uncertainty(points: Points, orders) -> float:
+    """RMS [effort unit] of the error the sweep correction's constants may leave in the selected
+    ``orders``: the inertial and drag effort removed, times the constants' 1-sigma relative
+    uncertainty, fitted as the model is. One constant's error is shared by every point, so it
+    does not average out; and the direction average keeps the inertial term's part in phase
+    with the cogging. gbm2804 sweeps: that term is 6-9 % of the cogging at order 84, and a unit
+    whose Kt is 5 % off the profile's reads that order 0.34 % low."""
+    stderr = points.correction_stderr
+    if stderr is None or not np.any(stderr) or not len(orders):
+        return 0.0
+    sides = [points.direction == d for d in (1, -1) if (points.direction == d).any()]
+    mean = sum(harmonic_coefficients(points.angle_rad[s], stderr[s], int(max(orders))) for s in sides) / len(sides)
+    return math.sqrt(float(np.sum(np.abs(mean[np.asarray(orders, dtype=np.int64)]) ** 2)) / 2.0)
 
 
 def standstill(selection: Selection, broadband: Broadband | None,

@@ -39,6 +39,9 @@ class Points:
     hold: dict = field(default_factory=dict)  # the holds' integrator drift taken out, per input
     probe: Points | None = None  # the sweeps' speed probe, corrected alike (see .speed)
     probe_speeds_rad_s: tuple[float, float] | None = None  # (sweep speed, probe speed)
+    # [effort_unit] per point: how far the sweep correction's constants (Kt, inertia) may be off, one
+    # error shared by every point (:class:`.sweep.SweepPoints`); 0 for holds; None: not known
+    correction_stderr: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.angle_rad.size)
@@ -138,7 +141,8 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
             sweep[w.source] = {"inertial_rms_removed": None if math.isnan(s.inertial_rms) else s.inertial_rms,
                                "viscous_per_rad_s": s.viscous_per_rad_s, "points_after_thinning": int(s.angle_rad.size),
                                "acceleration_window_periods": s.accel_window}
-            parts.append((s.angle_rad, s.direction, s.effort, s.temperature_c, np.full(s.angle_rad.size, np.nan)))
+            parts.append((s.angle_rad, s.direction, s.effort, s.temperature_c, np.full(s.angle_rad.size, np.nan),
+                          s.correction_stderr))
         else:
             sem = nan
             if w.effort_std is not None and w.n_samples is not None:
@@ -155,12 +159,15 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
                 angle, direction, effort, temperature = thin(wrap_angle(w.angle_rad), w.direction, effort.astype(float),
                                                              temperature)
                 notes.append(f"{w.source}: {len(w)} points averaged into {angle.size} angle bins")
-                parts.append((angle, direction.astype(np.int8), effort, temperature, np.full(angle.size, np.nan)))
+                parts.append((angle, direction.astype(np.int8), effort, temperature, np.full(angle.size, np.nan),
+                              np.zeros(angle.size)))
             else:
-                parts.append((wrap_angle(w.angle_rad), w.direction.astype(np.int8), effort, temperature, sem))
+                parts.append((wrap_angle(w.angle_rad), w.direction.astype(np.int8), effort, temperature, sem,
+                              np.zeros(len(w))))
         notes += list(w.metadata.get("notes", []))
-    angle, direction, effort, temperature, sem = (np.concatenate(column) for column in zip(*parts))
-    points = Points(angle, direction.astype(np.int8), effort, units.pop(), frame, temperature, sem, notes, sweep, hold)
+    angle, direction, effort, temperature, sem, stderr = (np.concatenate(column) for column in zip(*parts))
+    points = Points(angle, direction.astype(np.int8), effort, units.pop(), frame, temperature, sem, notes, sweep, hold,
+                    correction_stderr=stderr)
     if len(speeds) > 1:
         notes.append("the inputs' speed probes ran at different speeds: none is used")
     elif probes:

@@ -46,14 +46,24 @@ class MotorConstants:
     kt_nm_per_a: float | None = None
     inertia_kg_m2: float | None = None
     viscous_nm_s_per_rad: float | None = None
+    kt_tolerance: float = 0.0  # 1-sigma relative uncertainty of the unit's torque constant
+    inertia_tolerance: float = 0.0  # and of the inertia
 
     @classmethod
     def from_profile(cls, profile: Profile | None) -> MotorConstants:
-        """The profile's torque constant, inertia and viscous drag (nothing known without one)."""
+        """The profile's torque constant, inertia and viscous drag, with their tolerances
+        (nothing known without one)."""
         if profile is None:
             return cls()
         m = profile.motor
-        return cls(m.kt_nm_per_a, m.inertia_kg_m2, m.viscous_nm_s_per_rad)
+        return cls(m.kt_nm_per_a, m.inertia_kg_m2, m.viscous_nm_s_per_rad, m.kt_tolerance, m.inertia_tolerance)
+
+    def correction_tolerance(self, effort_unit: str) -> float:
+        """1-sigma relative uncertainty of the inertial and drag effort removed from a sweep in
+        ``effort_unit``: both are torques divided by the torque constant (for current), and the
+        inertial one is the inertia times the measured acceleration."""
+        kt = self.kt_tolerance if effort_unit == "A" else 0.0
+        return math.hypot(kt, self.inertia_tolerance)
 
     def effort_per_nm(self, effort_unit: str) -> float | None:
         """Effort [effort_unit] that makes one Nm, or None if the unit cannot be converted."""
@@ -73,6 +83,8 @@ class SweepPoints:
     effort: np.ndarray
     temperature_c: np.ndarray
     notes: list[str]
+    correction_stderr: np.ndarray  # [effort unit] per point: the removed inertial and drag effort times the
+    # constants' relative uncertainty (one error for all points: fully correlated)
     inertial_rms: float  # RMS of the inertial effort removed [effort unit]; nan if not corrected
     viscous_per_rad_s: float | None  # drag coefficient removed [effort unit per rad/s]
     accel_window: float | None  # acceleration filter window [periods of max_order]; None if not corrected
@@ -92,6 +104,7 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
             notes.append(f"{waveform.source}: samples are means of {stream['cycles_per_sample']} control cycles; at "
                          f"the sweep speed that attenuates order {max_order} by {100 * loss:.2g} % at most (not corrected)")
     effort = waveform.effort.astype(float).copy()
+    removed = np.zeros(effort.size)
     scale = motor.effort_per_nm(waveform.effort_unit)
     velocity, inertia = _velocity(waveform), motor.inertia_kg_m2
     inertial_rms = float("nan")
@@ -108,7 +121,7 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
         if inertia and waveform.time_s is not None:
             windows = ACCEL_WINDOWS if accel_window is None else (accel_window,)
             window, angle, inertial, drop = corrected_inertia(waveform, effort, inertia * scale, max_order, windows)
-            effort -= inertial
+            removed += inertial
             inertial_rms = float(np.sqrt(np.mean(inertial**2)))
         elif inertia:
             notes.append(f"{waveform.source}: sweep has no time: inertial term not corrected")
@@ -116,14 +129,15 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
             notes.append(f"{waveform.source}: rotor inertia unknown (give --profile): inertial term not corrected")
         if motor.viscous_nm_s_per_rad is not None:
             viscous = motor.viscous_nm_s_per_rad * scale
-            effort -= viscous * velocity
+            removed += viscous * velocity
         else:
             notes.append(f"{waveform.source}: viscous drag unknown (give --profile): it stays in the friction estimate")
     temperature = waveform.temperature_c if waveform.temperature_c is not None else np.full(len(waveform), np.nan)
     keep = ~drop
-    angle, direction, effort, temperature = thin(wrap_angle(angle[keep]), waveform.direction[keep], effort[keep],
-                                                 temperature[keep])
-    return SweepPoints(angle, direction, effort, temperature, notes, inertial_rms, viscous, window)
+    stderr = removed * motor.correction_tolerance(waveform.effort_unit)
+    angle, direction, effort, temperature, stderr = thin(wrap_angle(angle[keep]), waveform.direction[keep],
+                                                         (effort - removed)[keep], temperature[keep], stderr[keep])
+    return SweepPoints(angle, direction, effort, temperature, notes, stderr, inertial_rms, viscous, window)
 
 
 def boxcar_gain(order: float | np.ndarray, speed_rad_s: float, cycles: int, loop_rate_hz: float) -> np.ndarray:
@@ -282,26 +296,30 @@ def _cell_means(cells: tuple[np.ndarray, int], mask: np.ndarray, values: np.ndar
     return np.where(count > 0, total / np.maximum(count, 1), values[mask].mean())
 
 
-def thin(angle, direction, effort, temperature):
-    """Average each direction of many points into ``SWEEP_BINS`` angle bins (empty bins dropped)."""
-    out = ([], [], [], [])
+def thin(angle, direction, *values):
+    """Average each direction of many points into ``SWEEP_BINS`` angle bins (empty bins dropped):
+    (angle, direction, *values), each of ``values`` a per-point array (one with a nan anywhere
+    gives nan bins)."""
+    out: tuple[list, ...] = tuple([] for _ in range(2 + len(values)))
     for d in (1, -1):
         mask = direction == d
         if not mask.any():
             continue
-        a, e, tc = angle[mask], effort[mask], temperature[mask]
+        a, columns = angle[mask], [v[mask] for v in values]
         if a.size <= _THIN_ABOVE:
-            parts = (a, np.full(a.size, d), e, tc)
+            parts = (a, np.full(a.size, d), *columns)
         else:
             index = np.minimum((a / (2 * math.pi) * SWEEP_BINS).astype(np.int64), SWEEP_BINS - 1)
             count = np.bincount(index, minlength=SWEEP_BINS)
             full = count > 0
-            mean = [np.bincount(index, weights=v, minlength=SWEEP_BINS)[full] / count[full] for v in (a, e)]
-            if np.isnan(tc).any():
-                t_mean = np.full(mean[0].size, np.nan)
-            else:
-                t_mean = np.bincount(index, weights=tc, minlength=SWEEP_BINS)[full] / count[full]
-            parts = (mean[0], np.full(mean[0].size, d), mean[1], t_mean)
+
+            def mean(v: np.ndarray) -> np.ndarray:
+                if np.isnan(v).any():
+                    return np.full(int(full.sum()), np.nan)
+                return np.bincount(index, weights=v, minlength=SWEEP_BINS)[full] / count[full]
+
+            binned = mean(a)
+            parts = (binned, np.full(binned.size, d), *(mean(v) for v in columns))
         for store, part in zip(out, parts):
             store.append(part)
     return tuple(np.concatenate(store) for store in out)
