@@ -55,3 +55,34 @@ def test_a_law_against_the_integrator_is_not_the_stuck_rotors_drift():
     corrected, drift = at_arrival(effort, rate, error, direction, since)
     assert drift.gain_per_s_rad < -3 * drift.gain_stderr
     assert not drift.applied and np.array_equal(corrected, effort)
+
+
+def _stuck_holds(gain: float, law_columns: bool = True):
+    """Holds on a 1024-point grid each way of cogging at order 84 (0.05 A): each rotor stuck
+    with a position error that follows the cogging it fought (alike both ways) and noise, the
+    effort drifting at ``gain`` x that error for 30-60 ms before its window."""
+    from mavcal.waveform import Waveform
+
+    rng = np.random.default_rng(5)
+    grid = np.arange(1024) * 2 * np.pi / 1024
+    angle, direction = np.tile(grid, 2), np.repeat([1, -1], grid.size)
+    cogging = 0.05 * np.cos(84 * angle + 0.3)
+    error = 2e-5 * np.cos(84 * angle + 0.3) + rng.normal(0.0, 2e-5, angle.size)  # [rad]
+    since = rng.uniform(0.03, 0.06, angle.size)
+    effort = cogging + 0.01 * direction + gain * error * since + rng.normal(0.0, 2e-4, angle.size)
+    rate = gain * error + rng.normal(0.0, 0.01, angle.size)
+    columns = dict(effort_rate_per_s=rate, position_error_rad=error, since_arrival_s=since) if law_columns else {}
+    return Waveform(angle, direction, effort, "A", "hold", "synthetic", **columns), gain * 2e-5 * since.mean()
+
+
+def test_the_prediction_carries_half_the_drift_laws_effect_on_the_selected_orders():
+    """What the law takes out of the strongest orders rests on its form, which one run cannot
+    check: half of it is the uncertainty the predicted remaining ripple carries."""
+    from mavcal.analysis.fit import analyze
+
+    wave, law_at_84 = _stuck_holds(gain=600.0)  # the law's change at order 84: amplitude [A]
+    quality = analyze([wave], slots=12, poles=14).model.quality
+    assert quality["correction_uncertainty_rms"] == pytest.approx(0.5 * law_at_84 / np.sqrt(2), rel=0.1)
+    assert quality["remaining_ripple_rms_predicted"] >= quality["correction_uncertainty_rms"]
+    without, _ = _stuck_holds(gain=600.0, law_columns=False)  # no drift measured: no law, nothing to carry
+    assert analyze([without], slots=12, poles=14).model.quality["correction_uncertainty_rms"] == 0.0

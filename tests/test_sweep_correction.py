@@ -172,7 +172,7 @@ def test_the_predicted_error_holds_a_torque_constant_off_by_its_tolerance(seed):
         model = analyze([wave], profile=_gbm_like(kt, inertia, kt_tolerance)).model
         cogging = model.evaluate(theta)
         error = float(np.sqrt(np.mean((cogging - cogging.mean() - true) ** 2)))
-        return error, model.quality["remaining_ripple_rms_predicted"], model.quality["sweep_constants_uncertainty_rms"]
+        return error, model.quality["remaining_ripple_rms_predicted"], model.quality["correction_uncertainty_rms"]
 
     exact, _, none = fitted(KT, 0.0)
     assert none == 0.0

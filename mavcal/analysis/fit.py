@@ -134,7 +134,7 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     reference = quality.rated_effort(profile, points.effort_unit)
     model.quality = json_ready(quality.figures(points, samp, selection, model, curve, reference, broadband,
                                                None if ripple is None else ripple.correction_stderr,
-                                               constants_uncertainty(points, selection.orders)))
+                                               correction_uncertainty(points, selection.orders)))
     model.quality["max_order"] = max_order
     if ripple is not None:
         model.quality["speed_probe"] = json_ready(ripple.as_dict())
@@ -192,13 +192,14 @@ def broadband_stage(points: Points, samp: Sampling, selection: Selection,
     return selection, _broadband(points, samp, selection, predicted)
 
 
-def constants_uncertainty(points: Points, orders) -> float:
-    """RMS [effort unit] of the error the sweep correction's constants may leave in the selected
-    ``orders``: the inertial and drag effort removed, times the constants' 1-sigma relative
-    uncertainty, fitted as the model is. One constant's error is shared by every point, so it
-    does not average out; and the direction average keeps the inertial term's part in phase
-    with the cogging. gbm2804 sweeps: that term is 6-9 % of the cogging at order 84, and a unit
-    whose Kt is 5 % off the profile's reads that order 0.34 % low."""
+def correction_uncertainty(points: Points, orders) -> float:
+    """RMS [effort unit] of the error the corrections made to the points may leave in the
+    selected ``orders``: ``points.correction_stderr`` (a sweep's inertial and drag effort times
+    its constants' 1-sigma tolerances; a hold's drift-law change times the law's uncertainty)
+    in the direction average at those orders. One such error is shared by every point, so it
+    does not average out, and the direction average keeps what is common to both directions.
+    gbm2804 sweeps: the inertial term is 6-10 % of the cogging at order 84, and a unit whose Kt
+    is 5 % off the profile's reads that order 0.34 % low."""
     stderr = points.correction_stderr
     if stderr is None or not np.any(stderr) or not len(orders):
         return 0.0

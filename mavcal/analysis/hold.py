@@ -35,6 +35,13 @@ import numpy as np
 
 MIN_HOLDS = 16  # fewer windows with a measured drift rate give no law worth applying
 MIN_GAIN_T = 3.0  # the gain must be this many standard errors above zero to be taken out
+# What is known of the law's effect on the strongest orders, 1 sigma, as a fraction of it. The law
+# is linear in the stuck rotor's position error, and what the integrator did since the approach
+# ended is not measured: on the simulator's gbm2804 holds the law moved orders 84 and 168 away from
+# the truth by about its own effect there (0.25 -> 0.75 % at order 84 on unit 1), on joint24n22p's
+# it moved order 264 toward it and left a third to a half (0.77 -> 0.40 % on unit 2). Half its
+# effect is the uncertainty the prediction carries for it (:func:`.fit.correction_uncertainty`).
+LAW_UNCERTAINTY = 0.5
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ import numpy as np
 from ..angles import AngleFrame, wrap_angle
 from ..errors import InputError
 from ..waveform import Waveform
-from .hold import at_arrival
+from .hold import LAW_UNCERTAINTY, at_arrival
 from .sweep import ACCEL_WINDOWS, SWEEP_BINS, MotorConstants, correct_sweep, thin
 
 MIN_POINTS = 8  # distinct angles below which no harmonic model is attempted
@@ -39,8 +39,9 @@ class Points:
     hold: dict = field(default_factory=dict)  # the holds' integrator drift taken out, per input
     probe: Points | None = None  # the sweeps' speed probe, corrected alike (see .speed)
     probe_speeds_rad_s: tuple[float, float] | None = None  # (sweep speed, probe speed)
-    # [effort_unit] per point: how far the sweep correction's constants (Kt, inertia) may be off, one
-    # error shared by every point (:class:`.sweep.SweepPoints`); 0 for holds; None: not known
+    # [effort_unit] per point: how far a correction may be off, one error shared by every point: a
+    # sweep's by its constants' tolerances (:class:`.sweep.SweepPoints`), a hold's drift law by
+    # :data:`.hold.LAW_UNCERTAINTY`; 0 where nothing was corrected; None: not known
     correction_stderr: np.ndarray | None = None
 
     def __len__(self) -> int:
@@ -148,22 +149,22 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
             if w.effort_std is not None and w.n_samples is not None:
                 sem = np.asarray(w.effort_std, float) / np.sqrt(np.maximum(np.asarray(w.n_samples, float), 1.0))
             temperature = nan if w.temperature_c is None else np.asarray(w.temperature_c, float)
-            effort = w.effort
+            effort, stderr = w.effort, np.zeros(len(w))
             if w.effort_rate_per_s is not None and w.position_error_rad is not None and w.since_arrival_s is not None:
                 effort, drift = at_arrival(w.effort, w.effort_rate_per_s, w.position_error_rad, w.direction,
                                            w.since_arrival_s)
                 if drift is not None:
                     hold[w.source] = drift.as_dict()
+                    stderr = LAW_UNCERTAINTY * (w.effort - effort)
             if max((w.direction == d).sum() for d in (1, -1)) > THIN_POINTS_ABOVE:
                 # millions of points (a torque-sensor log): their means in fine angle bins, as for sweeps
-                angle, direction, effort, temperature = thin(wrap_angle(w.angle_rad), w.direction, effort.astype(float),
-                                                             temperature)
+                angle, direction, effort, temperature, stderr = thin(wrap_angle(w.angle_rad), w.direction,
+                                                                     effort.astype(float), temperature, stderr)
                 notes.append(f"{w.source}: {len(w)} points averaged into {angle.size} angle bins")
                 parts.append((angle, direction.astype(np.int8), effort, temperature, np.full(angle.size, np.nan),
-                              np.zeros(angle.size)))
+                              stderr))
             else:
-                parts.append((wrap_angle(w.angle_rad), w.direction.astype(np.int8), effort, temperature, sem,
-                              np.zeros(len(w))))
+                parts.append((wrap_angle(w.angle_rad), w.direction.astype(np.int8), effort, temperature, sem, stderr))
         notes += list(w.metadata.get("notes", []))
     angle, direction, effort, temperature, sem, stderr = (np.concatenate(column) for column in zip(*parts))
     points = Points(angle, direction.astype(np.int8), effort, units.pop(), frame, temperature, sem, notes, sweep, hold,

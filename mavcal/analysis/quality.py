@@ -80,13 +80,13 @@ def noise_estimates(points: Points, sampling: Sampling, selection: Selection, fr
 
 def figures(points: Points, sampling: Sampling, selection: Selection, model: CoggingModel,
             friction: FrictionCurve | None, reference: Reference, broadband: Broadband | None = None,
-            speed_stderr: np.ndarray | None = None, constants_rms: float = 0.0) -> dict:
+            speed_stderr: np.ndarray | None = None, correction_rms: float = 0.0) -> dict:
     """The quality section of the model file. With a broadband stage the predicted remaining
     ripple is its cross-validated error (held-out error minus held-out noise) combined with the
     selected orders' own uncertainty; without, the structure the residual spectrum shows above
     its floor plus that uncertainty. ``speed_stderr``: the standard errors of the speed probe's
-    corrections (:mod:`.speed`), part of that uncertainty; ``constants_rms``: the error the sweep
-    correction's constants may leave in the selected orders (:func:`.fit.constants_uncertainty`)."""
+    corrections (:mod:`.speed`), part of that uncertainty; ``correction_rms``: the error the
+    corrections made to the points may leave in the selected orders (:func:`.fit.correction_uncertainty`)."""
     fit = selection.fit
     w = points.weights()
     grid = np.linspace(0.0, 2 * math.pi, max(4096, 16 * (selection.searched_order + 1)), endpoint=False)
@@ -111,7 +111,7 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
         model_unc = broadband.selected_noise_rms
         if speed_stderr is not None:  # (the standard errors above hold it already)
             model_unc = math.hypot(model_unc, math.sqrt(float(np.sum(np.asarray(speed_stderr) ** 2)) / 2.0))
-    model_unc = math.hypot(model_unc, constants_rms)
+    model_unc = math.hypot(model_unc, correction_rms)
     if broadband is not None:
         unmodelled_rms = broadband.predicted_error_rms
         lo, hi = broadband.predicted_error_interval
@@ -145,7 +145,7 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
         "noise": noise_estimates(points, sampling, selection, friction),
         "unmodelled_rms": unmodelled_rms,
         "model_uncertainty_rms": model_unc,
-        "sweep_constants_uncertainty_rms": constants_rms,
+        "correction_uncertainty_rms": correction_rms,
         "remaining_ripple_rms_predicted": remaining,
         "remaining_ripple_p2p_predicted": remaining * sine_p2p,
         "remaining_ripple_rms_interval": interval,
