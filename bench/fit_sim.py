@@ -88,6 +88,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--profiles", default=",".join(PROFILES))
     ap.add_argument("--units", type=int, default=3)
+    ap.add_argument("--first-unit", type=int, default=0, help="units FIRST .. FIRST+UNITS-1 (held-out units)")
     ap.add_argument("--methods", default="sweep,hold")
     ap.add_argument("--cache", type=Path, default=Path("/tmp/mavcal-fit-sim"))
     ap.add_argument("--baseline-json", type=Path)
@@ -99,7 +100,7 @@ def main() -> int:
     rows, results = [], {}
     for profile in args.profiles.split(","):
         for method in args.methods.split(","):
-            for unit in range(args.units):
+            for unit in range(args.first_unit, args.first_unit + args.units):
                 rec = collect(profile, unit, method, args.cache)
                 model, wall = fit(rec, args.cache / f"{profile}-u{unit}-{method}.json")
                 true = truth_effort(profile, unit, theta)
