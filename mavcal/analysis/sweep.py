@@ -103,8 +103,8 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
         if loss > BOXCAR_NOTE_ABOVE:
             notes.append(f"{waveform.source}: samples are means of {stream['cycles_per_sample']} control cycles; at "
                          f"the sweep speed that attenuates order {max_order} by {100 * loss:.2g} % at most (not corrected)")
-    effort = waveform.effort.astype(float).copy()
-    removed = np.zeros(effort.size)
+    effort = waveform.effort.astype(float)
+    removed = np.zeros(effort.size)  # the inertial and drag effort taken out
     scale = motor.effort_per_nm(waveform.effort_unit)
     velocity, inertia = _velocity(waveform), motor.inertia_kg_m2
     inertial_rms = float("nan")
