@@ -39,8 +39,9 @@ MIN_GAIN_T = 3.0  # the gain must be this many standard errors above zero to be 
 # is linear in the stuck rotor's position error, and what the integrator did since the approach
 # ended is not measured: on the simulator's gbm2804 holds the law moved orders 84 and 168 away from
 # the truth by about its own effect there (0.25 -> 0.75 % at order 84 on unit 1), on joint24n22p's
-# it moved order 264 toward it and left a third to a half (0.77 -> 0.40 % on unit 2). Half its
-# effect is the uncertainty the prediction carries for it (:func:`.fit.correction_uncertainty`).
+# it moved order 264 toward it and left half to three quarters (0.77 -> 0.40 % on unit 2, 0.67 ->
+# 0.51 % on unit 0). Half its effect is the uncertainty the prediction carries for it
+# (:func:`.fit.correction_uncertainty`).
 LAW_UNCERTAINTY = 0.5
 
 
