@@ -108,7 +108,8 @@ def fit_broadband_directions(forward: np.ndarray, backward: np.ndarray, max_orde
     # their difference, but shows in the top half of the searched band, where signal is sparse:
     # no order's noise is taken as lower than that level
     top = free & (orders > max_order / 2)
-    floor = float(np.median(np.abs(coeff[top]) ** 2)) / math.log(2.0) if top.sum() >= 16 else 0.0
+    top_power = np.abs(coeff[top]) ** 2
+    floor = float(np.median(top_power)) / math.log(2.0) if top.sum() >= 16 else 0.0
     noise = np.maximum(measured, floor)
     # the risk estimate has no training-size bias and little variance: it can choose among finer tapers
     tapers = candidate_tapers(max_order, FINE_TAPER_STARTS, FINE_TAPER_RATIOS)
@@ -120,7 +121,7 @@ def fit_broadband_directions(forward: np.ndarray, backward: np.ndarray, max_orde
     signal_to = math.inf
     if top.sum() >= 16:
         difference = float(np.sum(difference_power[top]))
-        ratio = float(np.sum(np.abs(coeff[top]) ** 2)) / difference if difference > 0 else 1.0
+        ratio = float(np.sum(top_power)) / difference if difference > 0 else 1.0
         measured = np.where(orders > max_order / 2, measured * ratio, measured)
         signal_to = max_order / 2
     result = tapered(coeff, np.ones(coeff.size), measured, n_band, tapers[best], excluded, free, 0, 0, math.nan,

@@ -311,15 +311,17 @@ def thin(angle, direction, *values):
         else:
             index = np.minimum((a / (2 * math.pi) * SWEEP_BINS).astype(np.int64), SWEEP_BINS - 1)
             count = np.bincount(index, minlength=SWEEP_BINS)
-            full = count > 0
-
-            def mean(v: np.ndarray) -> np.ndarray:
-                if np.isnan(v).any():
-                    return np.full(int(full.sum()), np.nan)
-                return np.bincount(index, weights=v, minlength=SWEEP_BINS)[full] / count[full]
-
-            binned = mean(a)
-            parts = (binned, np.full(binned.size, d), *(mean(v) for v in columns))
+            binned = _bin_means(index, count, a)
+            parts = (binned, np.full(binned.size, d), *(_bin_means(index, count, v) for v in columns))
         for store, part in zip(out, parts):
             store.append(part)
     return tuple(np.concatenate(store) for store in out)
+
+
+def _bin_means(index: np.ndarray, count: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Mean of ``values`` in each non-empty bin of ``index`` (``count`` per bin; all nan if any
+    value is)."""
+    full = count > 0
+    if np.isnan(values).any():
+        return np.full(int(full.sum()), np.nan)
+    return np.bincount(index, weights=values, minlength=SWEEP_BINS)[full] / count[full]
