@@ -169,7 +169,7 @@ def repeat_table(baseline: str | None) -> list[str]:
     maps = {s: np.load(odrive / f"{s}.npy") for s in ("cm", "cm1", "cm0_raw_v2", "cm2_raw")}
     head = ["fit on -> predict", "points", "mavcal: repeat error", "raw map", "LS 1..200", "LS 1..200 shrunk",
             *(["previous mavcal"] if baseline else []), "best smooth weights in hindsight", "mavcal / raw map",
-            "orders kept", "predicted remaining", "repeat shows", "predicted / shown", "fit s"]
+            "orders kept", "predicted remaining (95 %)", "repeat shows", "predicted / shown", "shown inside", "fit s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     pairs = [(a, b, every) for a, b in (("cm", "cm1"), ("cm1", "cm"), ("cm0_raw_v2", "cm2_raw"), ("cm2_raw", "cm0_raw_v2"))
              for every in (1, 8)]
@@ -201,7 +201,7 @@ def repeat_table(baseline: str | None) -> list[str]:
         lines.append("| " + " | ".join([
             name, str(len(w)), f"**{ours:.3f}**", f"{raw:.3f}", f"{plain:.3f}", f"{shrunk:.3f}", *old, floor,
             f"{ours / raw:.2f}", str(len(model.harmonics)), f"{predicted:.3f} ({lo:.3f}-{hi:.3f})", f"{shown:.3f}",
-            f"{predicted / shown:.2f}", f"{seconds:.2f}"]) + " |")
+            f"{predicted / shown:.2f}", "yes" if lo <= shown <= hi else "no", f"{seconds:.2f}"]) + " |")
     return lines
 
 

@@ -109,23 +109,33 @@ def main() -> int:
                 q = model.quality
                 predicted = q.get("remaining_ripple_rms_predicted")
                 predicted = None if predicted is None else predicted / rms
+                interval = q.get("remaining_ripple_rms_interval")
+                interval = None if interval is None else [x / rms for x in interval]
                 key = f"{profile}/{method}/u{unit}"
                 oracle = oracle_error(profile, unit, rec, theta, true) if load_profile(profile).require_sim().broadband.share > 0 else None
-                results[key] = {"error": error, "predicted": predicted, "orders": len(model.harmonics), "fit_s": wall,
-                                "oracle": oracle}
+                results[key] = {"error": error, "predicted": predicted, "interval": interval,
+                                "orders": len(model.harmonics), "fit_s": wall, "oracle": oracle}
                 base = baseline.get(key, {}).get("error")
-                rows.append((profile, method, unit, len(model.harmonics), error, base, predicted, wall, oracle))
+                rows.append((profile, method, unit, len(model.harmonics), error, base, predicted, interval, wall, oracle))
     print("| profile | method | unit | orders | model error vs truth | baseline error | new / baseline | "
-          "predicted error | predicted / measured | oracle (true orders) | model / oracle | fit wall s |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for profile, method, unit, n, error, base, predicted, wall, oracle in rows:
+          "predicted error | predicted / measured | 95 % interval | truth inside | oracle (true orders) | "
+          "model / oracle | fit wall s |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|:---:|---:|---:|---:|")
+    for profile, method, unit, n, error, base, predicted, interval, wall, oracle in rows:
         ratio = f"{error / base:.2f}" if base else ""
         pm = f"{predicted / error:.2f}" if predicted is not None and error > 0 else ""
+        span = "" if interval is None else f"{100 * interval[0]:.2f}-{100 * interval[1]:.2f} %"
+        inside = "" if interval is None else ("yes" if interval[0] <= error <= interval[1] else "no")
         print(f"| {profile} | {method} | {unit} | {n} | {100 * error:.2f} % | "
               f"{'' if base is None else f'{100 * base:.2f} %'} | {ratio} | "
-              f"{'' if predicted is None else f'{100 * predicted:.2f} %'} | {pm} | "
+              f"{'' if predicted is None else f'{100 * predicted:.2f} %'} | {pm} | {span} | {inside} | "
               f"{'' if oracle is None else f'{100 * oracle:.2f} %'} | {'' if oracle is None else f'{error / oracle:.2f}'} | "
               f"{wall:.2f} |")
+    within = [0.65 <= predicted / error <= 1.35 for *_, error, _, predicted, _, _, _ in rows
+              if predicted is not None and error > 0]
+    covered = [interval[0] <= error <= interval[1] for *_, error, _, _, interval, _, _ in rows if interval is not None]
+    print(f"\npredicted within +-35 % of the true error: {sum(within)} of {len(within)}; "
+          f"true error inside the 95 % interval: {sum(covered)} of {len(covered)}")
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     return 0

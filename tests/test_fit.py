@@ -481,6 +481,86 @@ def test_content_at_the_predicted_orders_is_counted_in_the_predicted_error():
     assert min(ratio(seed, ()) for seed in range(40)) < 0.1  # as one sum it reads nothing on some seeds
 
 
+def test_content_left_out_under_noise_rising_with_order_is_estimated_octave_by_octave():
+    """Content at orders 8-127, each 2-4x its noise, in a 1000-order band whose noise rises as
+    order squared (a sweep's: the acceleration it is corrected by grows so): the floor from the
+    top half keeps every order out. Summed over the band at once, the top orders' noise swamps
+    the content left out (on 3 of these 40 seeds it read as none, on 4 more it was over 35 %
+    low); octave by octave, each counted by its own evidence, the predicted error is within
+    35 % of the actual one on at least 38 of 40 seeds and never under 0.65 of it."""
+    from mavcal.analysis.broadband import fit_broadband_directions
+
+    top = 1000
+    k = np.arange(top + 1)
+    sigma = 2e-5 * (1 + (k / 150.0) ** 2)
+
+    def ratio(seed: int) -> float:
+        rng = np.random.default_rng(seed)
+        truth = np.zeros(top + 1, complex)
+        low = (k >= 8) & (k < 128)
+        truth[low] = 1e-4 * np.exp(1j * rng.uniform(-math.pi, math.pi, low.sum()))
+        fw, bw = (truth + sigma * (rng.standard_normal(top + 1) + 1j * rng.standard_normal(top + 1)) for _ in range(2))
+        fw[0] = bw[0] = 0.0
+        bb = fit_broadband_directions(fw, bw, top)
+        model = np.zeros(top + 1, complex)
+        model[bb.orders] = bb.coefficients
+        return bb.predicted_error_rms / math.sqrt(np.sum(np.abs(model - truth)[1:] ** 2) / 2.0)
+
+    ratios = np.array([ratio(seed) for seed in range(40)])
+    assert np.sum(np.abs(ratios - 1) <= 0.35) >= 38
+    assert ratios.min() > 0.65
+
+
+@pytest.mark.parametrize("noise_rise, amplitude", [
+    (150.0, 1e-3),  # noise rising as order squared: every order left out, the content well above its noise
+    (300.0, 1e-3),  # a taper keeps the lowest orders
+    (math.inf, 3e-4),  # flat noise: a taper keeps about 140 orders
+])
+def test_the_interval_of_the_predicted_error_holds_the_actual_error(noise_rise, amplitude):
+    """Content at orders 8-127 (amplitude / sqrt(order)) under noise of both directions, 40 seeds:
+    the 95 % interval of the broadband part's predicted error holds its actual error on at least
+    34 of them, and is no wider than needed (median upper / lower under 1.6). An interval from the
+    noise level's uncertainty alone held it on 19-23 of 40 in the first two cases, one that took a
+    content estimate's spread as its noise's alone on 23 in the first."""
+    from mavcal.analysis.broadband import fit_broadband_directions
+
+    top = 1000
+    k = np.arange(top + 1)
+    sigma = 2e-5 * (1 + (k / noise_rise) ** 2)
+    held, widths = 0, []
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        truth = np.zeros(top + 1, complex)
+        low = (k >= 8) & (k < 128)
+        truth[low] = amplitude * k[low] ** -0.5 * np.exp(1j * rng.uniform(-math.pi, math.pi, low.sum()))
+        fw, bw = (truth + sigma * (rng.standard_normal(top + 1) + 1j * rng.standard_normal(top + 1)) for _ in range(2))
+        fw[0] = bw[0] = 0.0
+        bb = fit_broadband_directions(fw, bw, top)
+        model = np.zeros(top + 1, complex)
+        model[bb.orders] = bb.coefficients
+        actual = math.sqrt(np.sum(np.abs(model - truth)[1:] ** 2) / 2.0)
+        low_end, high_end = bb.predicted_error_interval
+        held += low_end <= actual <= high_end
+        widths.append(high_end / low_end)
+    assert held >= 34
+    assert np.median(widths) < 1.6
+
+
+def test_the_interval_of_an_error_is_its_chi_square_quantiles():
+    """One shared factor (a constant off by its tolerance): chi-square of 1 degree of freedom,
+    95 % quantiles 0.00098 and 5.024; 100 independent complex orders: 200 degrees of freedom,
+    162.73 and 241.06 (tables); a mix has the mean of its parts."""
+    from mavcal.analysis.interval import ErrorPart, rms_interval
+
+    low, high = rms_interval([ErrorPart.shared(2.0)])
+    assert low == pytest.approx(0.0, abs=0.07) and high == pytest.approx(2.0 * math.sqrt(5.024), rel=0.01)
+    low, high = rms_interval([ErrorPart.orders(np.full(100, 0.01))])
+    assert (low, high) == pytest.approx((math.sqrt(162.73 / 200), math.sqrt(241.06 / 200)), rel=0.005)
+    parts = [ErrorPart.orders(np.full(100, 0.01)), ErrorPart.shared(0.5)]
+    low, high = rms_interval(parts)
+    assert low < math.sqrt(1.25) < high and high / low > 1.0 / 0.902 * 1.098
+
+
 def test_the_noise_a_sum_needs_is_the_mean_power_with_the_lines_left_out():
     """Noise whose level changes from order to order (every third order 3x the power, as a
     sweep's can be): the running median under-reads the mean power that a sum of noise powers

@@ -168,15 +168,20 @@ def test_the_predicted_error_holds_a_torque_constant_off_by_its_tolerance(seed):
     theta = np.linspace(0, 2 * math.pi, 4096, endpoint=False)
     true = np.sum(COGGING_A[:, None] * np.cos(ORDERS[:, None] * theta + COGGING_PHASE[:, None]), axis=0)
 
-    def fitted(kt: float, kt_tolerance: float) -> tuple[float, float, float]:
+    def fitted(kt: float, kt_tolerance: float) -> tuple[float, float, float, list[float]]:
         model = analyze([wave], profile=_gbm_like(kt, inertia, kt_tolerance)).model
         cogging = model.evaluate(theta)
         error = float(np.sqrt(np.mean((cogging - cogging.mean() - true) ** 2)))
-        return error, model.quality["remaining_ripple_rms_predicted"], model.quality["correction_uncertainty_rms"]
+        q = model.quality
+        return error, q["remaining_ripple_rms_predicted"], q["correction_uncertainty_rms"], q["remaining_ripple_rms_interval"]
 
-    exact, _, none = fitted(KT, 0.0)
+    exact, _, none, _ = fitted(KT, 0.0)
     assert none == 0.0
-    off, predicted, constants = fitted(KT * (1 + tolerance), tolerance)  # the unit's Kt a tolerance below the profile's
+    off, predicted, constants, (low, high) = fitted(KT * (1 + tolerance), tolerance)  # the unit's Kt a tolerance below the profile's
     assert off > 5 * exact  # the constant's error dominates
     assert 0.65 < constants / off < 1.35
     assert 0.65 < predicted / off < 1.35
+    # one unknown factor sets it: the interval runs from near 0 (the unit's Kt may be the profile's)
+    # to 2.2x (a chi-square of one degree of freedom), not the few % its many orders' noise would give
+    assert low < 0.1 * predicted and high > 1.8 * predicted
+    assert low <= off <= high

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .interval import ErrorPart, rms_interval
 
 TAPER_RATIOS = (1.5, 2.0, 3.0)  # k2 / k1 of the candidate tapers
 TAPER_STARTS = 32  # candidate k1 values, geometric from 1 to the fold's limit
@@ -52,7 +53,8 @@ class Broadband:
     cv_error_rms: float  # held-out RMS error of the chosen taper (trained on 1/m of the cells; nan: no CV)
     cv_error_rms_none: float  # the same without any broadband order
     predicted_error_rms: float  # expected RMS of (this stage's part of the model - truth), full data
-    predicted_error_interval: tuple[float, float]  # about 95 %, from the uncertainty of the noise level
+    predicted_error_interval: tuple[float, float]  # about 95 % (:mod:`.interval`)
+    error_parts: tuple[ErrorPart, ...] = ()  # the parts of predicted_error_rms^2: kept orders' noise, content left out
     selected_noise_rms: float = math.nan  # RMS noise of the selected orders, measured with the broadband's (nan: not measured)
 
     def evaluate(self, angle_rad: np.ndarray) -> np.ndarray:
@@ -144,28 +146,33 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
     """The chosen taper applied to ``coeff`` (``frame``: the factor that puts them in the angle
     frame), with the expected error of the result against the truth.
 
-    The signal the taper shrinks or leaves out is estimated in two families, each sum kept
-    non-negative on its own: the orders physics predicts (``predicted``), where a motor's small
-    content sits, and all others. Summed as one, the noise of a thousand empty orders hides the
-    content of a few dozen predicted ones (a joint24n22p hold: 0.57 % of the cogging RMS outside the
-    selected orders, none of it predicted). Above ``signal_to`` no signal is counted (where the
-    data say signal is sparse)."""
+    The signal the taper shrinks or leaves out is estimated in two families: the orders physics
+    predicts (``predicted``), where a motor's small content sits, and all others. Summed as one,
+    the noise of a thousand empty orders hides the content of a few dozen predicted ones (a
+    joint24n22p hold: 0.57 % of the cogging RMS outside the selected orders, none of it predicted).
+    Within a family each octave of orders counts by its own evidence (:func:`left_out_power`).
+    Above ``signal_to`` no signal is counted (where the data say signal is sparse)."""
     k1, k2 = taper
     orders = np.arange(coeff.size)
     weight = taper_weights(orders, k1, k2) * ~excluded
     # expected error of the tapered coefficients against the true ones (order by order, /2 for RMS):
     # their noise where kept, the signal (power above the noise) where shrunk or left out
     # signal power = observed minus noise, unbiased order by order (clipping each at 0 would count
-    # every noise excursion as signal); only each family's sum is kept non-negative
-    signal = np.where(orders <= signal_to, (1.0 - weight) ** 2 * (np.abs(coeff) ** 2 - noise), 0.0)
-    variance2 = float(np.sum((weight**2 * noise)[free])) / 2.0
+    # every noise excursion as signal); only sums over many orders are judged
+    counted = orders <= signal_to
+    signal = np.where(counted, (1.0 - weight) ** 2 * (np.abs(coeff) ** 2 - noise), 0.0)
+    # each order's signal estimate's standard deviation: |c|^2 of a coefficient c = t + n (n complex
+    # Gaussian of power N) varies by N^2 + 2 |t|^2 N; N alone were the order noise only
+    null = np.where(counted, (1.0 - weight) ** 2 * noise, 0.0)
+    spread = np.where(counted, (1.0 - weight) ** 2 * np.sqrt(noise**2 + 2.0 * np.maximum(np.abs(coeff) ** 2 - noise, 0.0) * noise), 0.0)
     prior = np.zeros(coeff.size, dtype=bool)
     prior[[k for k in predicted if k < coeff.size]] = True
-    bias2 = sum(max(float(np.sum(signal[free & family])) / 2.0, 0.0) for family in (prior, ~prior))
-    # the noise level is a mean of about n_band exponential powers: relative standard error 1/sqrt(n_band)
-    rel = 2.0 / math.sqrt(max(n_band, 1))
-    interval = (math.sqrt(max(variance2 * (1 - rel), 0.0) + bias2 * max(1 - rel, 0.0)),
-                math.sqrt(variance2 * (1 + rel) + bias2 * (1 + rel)))
+    left_out = [left_out_power(signal, null, spread, free & family) for family in (prior, ~prior)]
+    # the kept orders' noise; its level is a mean of about n_band exponential powers (relative
+    # standard error 1/sqrt(n_band)), shared by all of them
+    kept = ErrorPart.orders((weight**2 * noise)[free] / 2.0)
+    kept = ErrorPart(kept.mean_square, kept.variance + kept.mean_square**2 / max(n_band, 1))
+    parts = (kept, *left_out)
     keep = weight > 0
     return Broadband(
         orders=orders[keep].astype(np.int64),
@@ -178,9 +185,36 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
         noise_rms=math.sqrt(float(np.sum(noise[free])) / 2.0),
         cv_error_rms=cv_error,
         cv_error_rms_none=cv_none,
-        predicted_error_rms=math.sqrt(variance2 + bias2),
-        predicted_error_interval=interval,
+        predicted_error_rms=math.sqrt(sum(part.mean_square for part in parts)),
+        predicted_error_interval=rms_interval(parts),
+        error_parts=parts,
     )
+
+
+def left_out_power(signal: np.ndarray, null: np.ndarray, spread: np.ndarray, mask: np.ndarray) -> ErrorPart:
+    """Mean square [effort unit^2] of the content a model leaves out at the ``mask`` orders,
+    and its uncertainty: ``signal`` (each order's observed power less its noise, 2x the mean
+    square) summed octave by octave (orders 2^j .. 2^(j+1) - 1), each octave's sum s weighted
+    by its evidence, w = s^2 / (s^2 + sd0^2), where sd0 is the sum's standard deviation were the
+    octave noise only (``null``: each order's); a negative sum counts 0.
+
+    One sum over a family's thousand orders is unbiased but as noisy as the content it seeks: on
+    joint24n22p sweeps (units 0, 1, 2, 9) the content below order 528 outside the selected and
+    predicted orders, 0.33-0.55 % of the cogging RMS, read as -0.8 to +0.9 %, most of the spread
+    from the top octaves, where a sweep's noise is highest. An octave whose sum stands clear of
+    its noise counts in full, one within it counts little. The variance is what that leaves
+    uncertain, w sd^2 per octave, sd the sum's standard deviation with its content (``spread``):
+    an octave counted in full is uncertain by its sd, one counted as empty not at all."""
+    orders = np.arange(signal.size)
+    total = variance = 0.0
+    for low in 2 ** np.arange(int(math.log2(max(signal.size - 1, 1))) + 1):
+        octave = mask & (orders >= low) & (orders < 2 * low)
+        s = float(np.sum(signal[octave])) / 2.0
+        if s > 0:
+            weight = s**2 / (s**2 + float(np.sum(null[octave] ** 2)) / 4.0)
+            total += weight * s
+            variance += weight * float(np.sum(spread[octave] ** 2)) / 4.0
+    return ErrorPart(total, variance)
 
 
 def _least_risk(coeff: np.ndarray, noise: np.ndarray, weights, free: np.ndarray, tapers) -> int:

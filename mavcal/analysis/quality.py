@@ -19,6 +19,7 @@ from ..model import CoggingModel
 from ..profiles import Profile
 from .broadband import Broadband
 from .friction import FrictionCurve
+from .interval import ErrorPart, rms_interval
 from .points import Points
 from .selection import Selection, residual
 from .spectrum import Sampling, noise_floor
@@ -57,6 +58,20 @@ def rated_effort(profile: Profile | None, effort_unit: str) -> Reference:
 def _rms(x: np.ndarray, w: np.ndarray | None = None) -> float:
     w = np.ones_like(x) if w is None else w
     return float(np.sqrt(np.sum(w * x**2) / np.sum(w)))
+
+
+def _order_mean_squares(model: CoggingModel, orders: set[int]) -> list[float]:
+    """Each of ``orders``' expected squared error / 2 [effort unit^2], from its standard errors."""
+    return [(h.amplitude_stderr**2 + (h.amplitude * h.phase_stderr_rad) ** 2) / 2.0 for h in model.harmonics
+            if h.order in orders and np.isfinite(h.amplitude_stderr) and np.isfinite(h.phase_stderr_rad)]
+
+
+def _selected_part(model: CoggingModel, orders: set[int], rms: float) -> ErrorPart:
+    """The selected orders' error, ``rms`` in all, as independent orders shared out as their
+    standard errors are (what the directions' difference measured can differ from them in level)."""
+    part = ErrorPart.orders(_order_mean_squares(model, orders))
+    scale = rms**2 / part.mean_square if part.mean_square > 0 else 0.0
+    return ErrorPart(rms**2, part.variance * scale**2)
 
 
 def noise_estimates(points: Points, sampling: Sampling, selection: Selection, friction: FrictionCurve | None) -> dict:
@@ -102,20 +117,18 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
     excess = float(np.sum(selection.residual_spectrum[free] ** 2 - 2.0 * selection.floor[free] ** 2) / 2.0) if free.size else 0.0
     unmodelled_rms = math.sqrt(max(0.0, excess))
     selected = {int(k) for k in selection.orders}
-    model_unc = math.sqrt(sum((h.amplitude_stderr**2 + (h.amplitude * h.phase_stderr_rad) ** 2) / 2.0
-                              for h in model.harmonics if h.order in selected
-                              and np.isfinite(h.amplitude_stderr) and np.isfinite(h.phase_stderr_rad)))
+    model_unc = math.sqrt(sum(_order_mean_squares(model, selected)))
     if broadband is not None and math.isfinite(broadband.selected_noise_rms):
         # the selected orders' noise as the two directions' difference measures it: their standard
         # errors rest on the residual spectrum's floor, which dense small orders raise
         model_unc = broadband.selected_noise_rms
         if speed_stderr is not None:  # (the standard errors above hold it already)
             model_unc = math.hypot(model_unc, math.sqrt(float(np.sum(np.asarray(speed_stderr) ** 2)) / 2.0))
+    selected_part = _selected_part(model, selected, model_unc)
     model_unc = math.hypot(model_unc, correction_rms)
     if broadband is not None:
         unmodelled_rms = broadband.predicted_error_rms
-        lo, hi = broadband.predicted_error_interval
-        interval = [math.hypot(lo, model_unc), math.hypot(hi, model_unc)]
+        interval = list(rms_interval([*broadband.error_parts, selected_part, ErrorPart.shared(correction_rms)]))
         method = ("cross-validated: held-out error of the broadband stage minus the held-out noise, combined with "
                   "the selected orders' standard errors")
     else:
