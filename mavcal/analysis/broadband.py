@@ -54,7 +54,7 @@ class Broadband:
     cv_error_rms_none: float  # the same without any broadband order
     predicted_error_rms: float  # expected RMS of (this stage's part of the model - truth), full data
     predicted_error_interval: tuple[float, float]  # about 95 % (:mod:`.interval`)
-    error_parts: tuple[ErrorPart, ...] = ()  # the parts of predicted_error_rms^2: kept orders' noise, content left out
+    error_parts: tuple[ErrorPart, ...] = ()  # of predicted_error_rms^2: kept orders' noise, content left out
     selected_noise_rms: float = math.nan  # RMS noise of the selected orders, measured with the broadband's (nan: not measured)
 
     def evaluate(self, angle_rad: np.ndarray) -> np.ndarray:
@@ -164,7 +164,8 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
     # each order's signal estimate's standard deviation: |c|^2 of a coefficient c = t + n (n complex
     # Gaussian of power N) varies by N^2 + 2 |t|^2 N; N alone were the order noise only
     null = np.where(counted, (1.0 - weight) ** 2 * noise, 0.0)
-    spread = np.where(counted, (1.0 - weight) ** 2 * np.sqrt(noise**2 + 2.0 * np.maximum(np.abs(coeff) ** 2 - noise, 0.0) * noise), 0.0)
+    content = np.maximum(np.abs(coeff) ** 2 - noise, 0.0)
+    spread = np.where(counted, (1.0 - weight) ** 2 * np.sqrt(noise**2 + 2.0 * content * noise), 0.0)
     prior = np.zeros(coeff.size, dtype=bool)
     prior[[k for k in predicted if k < coeff.size]] = True
     left_out = [left_out_power(signal, null, spread, free & family) for family in (prior, ~prior)]

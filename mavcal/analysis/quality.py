@@ -66,10 +66,11 @@ def _order_mean_squares(model: CoggingModel, orders: set[int]) -> list[float]:
             if h.order in orders and np.isfinite(h.amplitude_stderr) and np.isfinite(h.phase_stderr_rad)]
 
 
-def _selected_part(model: CoggingModel, orders: set[int], rms: float) -> ErrorPart:
+def _selected_part(per_order: list[float], rms: float) -> ErrorPart:
     """The selected orders' error, ``rms`` in all, as independent orders shared out as their
-    standard errors are (what the directions' difference measured can differ from them in level)."""
-    part = ErrorPart.orders(_order_mean_squares(model, orders))
+    standard errors' ``per_order`` mean squares are (the noise the directions' difference
+    measured can differ from those in level)."""
+    part = ErrorPart.orders(per_order)
     scale = rms**2 / part.mean_square if part.mean_square > 0 else 0.0
     return ErrorPart(rms**2, part.variance * scale**2)
 
@@ -117,18 +118,20 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
     excess = float(np.sum(selection.residual_spectrum[free] ** 2 - 2.0 * selection.floor[free] ** 2) / 2.0) if free.size else 0.0
     unmodelled_rms = math.sqrt(max(0.0, excess))
     selected = {int(k) for k in selection.orders}
-    model_unc = math.sqrt(sum(_order_mean_squares(model, selected)))
+    per_order = _order_mean_squares(model, selected)
+    model_unc = math.sqrt(sum(per_order))
     if broadband is not None and math.isfinite(broadband.selected_noise_rms):
         # the selected orders' noise as the two directions' difference measures it: their standard
         # errors rest on the residual spectrum's floor, which dense small orders raise
         model_unc = broadband.selected_noise_rms
         if speed_stderr is not None:  # (the standard errors above hold it already)
             model_unc = math.hypot(model_unc, math.sqrt(float(np.sum(np.asarray(speed_stderr) ** 2)) / 2.0))
-    selected_part = _selected_part(model, selected, model_unc)
+    selected_part = _selected_part(per_order, model_unc)
     model_unc = math.hypot(model_unc, correction_rms)
     if broadband is not None:
         unmodelled_rms = broadband.predicted_error_rms
-        interval = list(rms_interval([*broadband.error_parts, selected_part, ErrorPart.shared(correction_rms)]))
+        parts = [*broadband.error_parts, selected_part, ErrorPart.shared(correction_rms)]
+        interval = list(rms_interval(parts))
         method = ("cross-validated: held-out error of the broadband stage minus the held-out noise, combined with "
                   "the selected orders' standard errors")
     else:
