@@ -242,6 +242,9 @@ def test_fit_is_deterministic_and_the_model_round_trips(tmp_path, run_cli):
     assert doc["provenance"]["inputs"][0]["sha256"] == hashlib.sha256(csv.read_bytes()).hexdigest()
     assert "timestamp" not in json.dumps(doc)
     assert "cogging: RMS" in result.output and "friction:" in result.output and "predicted after" in result.output
+    low, high = doc["quality"]["remaining_ripple_rms_interval"]
+    line = next(line for line in result.output.splitlines() if line.startswith("predicted after"))
+    assert f"95 % interval {low:.3g}-{high:.3g} A" in line
 
 
 def test_cli_json_output_and_profile(tmp_path, run_cli):

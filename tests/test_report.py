@@ -74,6 +74,8 @@ def test_html_report_embeds_every_figure_and_writes_the_pngs(run_cli, tmp_path, 
     text = out.read_text()
     for figure in ("Cogging RMS", "Friction", "Residual RMS", "Predicted ripple after compensation", "Verification"):
         assert figure in text
+    low, high = json.loads(model_path.read_text())["quality"]["remaining_ripple_rms_interval"]
+    assert f"95 % interval {low:.4g} A to {high:.4g} A" in text
     assert "1x LCM(12,14)" in text  # the harmonic table says why each order is there
 
 

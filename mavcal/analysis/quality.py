@@ -269,8 +269,10 @@ def describe(model: CoggingModel) -> list[str]:
             lines.append(f"  order {o['order']}: {_g(o['change'])} {u} change (noise {_g(o['noise_rms'])}): {done}")
     lines.append(f"residual: RMS {_g(q.get('residual_rms'))} {u} ({_pct(q.get('residual_fraction'))} of cogging RMS); "
                  f"noise floor {_g((q.get('noise') or {}).get('harmonic_floor_median'))} {u} per harmonic")
+    interval = q.get("remaining_ripple_rms_interval")
+    within = f", 95 % interval {_g(interval[0])}-{_g(interval[1])} {u}" if interval else ""
     lines.append(f"predicted after compensation: ripple RMS {_g(q.get('remaining_ripple_rms_predicted'))} {u} "
-                 f"({_g(q.get('ripple_reduction_predicted_percent'), 3)}% reduction)")
+                 f"({_g(q.get('ripple_reduction_predicted_percent'), 3)}% reduction{within})")
     ratio = q.get("torque_ripple_ratio")
     if ratio:
         lines.append(f"torque ripple ratio (p2p / {ratio['reference']}): {_pct(ratio['before'])} before, "

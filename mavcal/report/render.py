@@ -81,7 +81,9 @@ def _summary_rows(model: CoggingModel, verify: dict | None) -> list[tuple[str, s
         ("Residual RMS", num(q.get("residual_rms")) + (f" ({100 * q['residual_fraction']:.1f}% of cogging RMS)"
                                                         if q.get("residual_fraction") is not None else "")),
         ("Predicted ripple after compensation", num(q.get("remaining_ripple_rms_predicted")) + " RMS"
-         + (f" ({q['ripple_reduction_predicted_percent']:.1f}% reduction)" if q.get("ripple_reduction_predicted_percent") is not None else "")),
+         + (f" ({q['ripple_reduction_predicted_percent']:.1f}% reduction)" if q.get("ripple_reduction_predicted_percent") is not None else "")
+         + (f"; 95 % interval {num(q['remaining_ripple_rms_interval'][0])} to {num(q['remaining_ripple_rms_interval'][1])}"
+            if q.get("remaining_ripple_rms_interval") else "")),
     ]
     if (q.get("residual_fraction") or 0) > 0.1 and q.get("ripple_reduction_predicted_percent") is not None:
         rows.append(("Residual vs predicted reduction",
