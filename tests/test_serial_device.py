@@ -130,6 +130,29 @@ def test_heartbeats_keep_an_idle_host_armed():
         assert fw.motor.armed and fw.watchdog_trips == 0
 
 
+def test_a_disarm_lost_on_the_line_stops_the_heartbeats_and_the_watchdog_disarms_the_motor():
+    """DISARM never reaches the device (its replies time out): the host stops feeding the
+    watchdog, so the device disarms itself one watchdog period later. No heartbeat follows the
+    failed DISARM (a negative, so a window: 0.5 s, ten heartbeat periods; a busy machine can only
+    hide a failure here, never invent one)."""
+    transport = MangledPty()
+    clock = ManualClock()
+    fw = firmware(watchdog_s=0.2, clock=clock)
+    handle = fw.handle
+    fw.handle = lambda message: [] if getattr(message, "command", None) is Command.DISARM else handle(message)
+    with serve(fw, transport, "pty"), open_device(f"serial://{transport.path}?{FAST}") as device:
+        device.set_mode(ControlMode.POSITION)
+        device.arm()
+        assert wait_for(lambda: any(isinstance(m, Heartbeat) for m in transport.requests), 30.0)
+        device.disarm()  # times out: never raises for a dead link
+        assert fw.motor.armed
+        heard = sum(isinstance(m, Heartbeat) for m in transport.requests)
+        assert not wait_for(lambda: sum(isinstance(m, Heartbeat) for m in transport.requests) > heard, 0.5)
+        clock.advance(0.21)
+        assert wait_for(lambda: not fw.motor.armed, 30.0)
+        assert fw.faults & Fault.WATCHDOG
+
+
 def test_garbage_and_frames_split_across_writes_are_survived():
     def mangle(message, frame):
         if isinstance(message, Sample) and message.seq % 3:

@@ -12,9 +12,10 @@ from __future__ import annotations
 import abc
 import enum
 import math
+import threading
 import zlib
 from dataclasses import dataclass, field
-from typing import ClassVar, Iterator
+from typing import Callable, ClassVar, Iterator
 
 import numpy as np
 
@@ -240,6 +241,35 @@ class Device(abc.ABC):
             self.disarm()
         finally:
             self.close()
+
+    _keepalive: tuple[threading.Event, threading.Thread] | None = None
+
+    def _start_keepalive(self, period_s: float, beat: Callable[[], None]) -> None:
+        """Feed the device's watchdog: call ``beat`` every ``period_s`` from a daemon thread until
+        :meth:`_stop_keepalive`, or until it raises DeviceError (the next request sees the broken
+        link). Stopping it is how a host that cannot deliver DISARM still gets the motor disarmed:
+        the device does it itself within its watchdog period."""
+        self._stop_keepalive()
+        stop = threading.Event()
+
+        def feed() -> None:
+            while not stop.wait(period_s):
+                try:
+                    beat()
+                except DeviceError:
+                    return
+
+        thread = threading.Thread(target=feed, name=f"watchdog feeder {self.description}", daemon=True)
+        self._keepalive = (stop, thread)
+        thread.start()
+
+    def _stop_keepalive(self) -> None:
+        keepalive, self._keepalive = self._keepalive, None
+        if keepalive is not None:
+            stop, thread = keepalive
+            stop.set()
+            if thread is not threading.current_thread():
+                thread.join(timeout=2.0)
 
     @abc.abstractmethod
     def open(self) -> None: ...

@@ -76,8 +76,6 @@ class ODriveCanDevice(Device):
         self.description = description or f"odrive-can node {node}"
         self._bus: can.BusABC | None = None
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._feeder: threading.Thread | None = None
         self._mode = ControlMode.IDLE
         self._gains: Gains | None = None
         self._latest: dict[Cmd, tuple] = {}
@@ -118,15 +116,11 @@ class ODriveCanDevice(Device):
         except BaseException:
             self.close()
             raise
-        self._stop.clear()
-        self._feeder = threading.Thread(target=self._feed, name=f"odrive feeder {self.description}", daemon=True)
-        self._feeder.start()
+        # keep the axis watchdog fed while the host is alive: ask for a heartbeat every 100 ms
+        self._start_keepalive(0.1, lambda: self._send(Cmd.HEARTBEAT, remote=True))
 
     def close(self) -> None:
-        self._stop.set()
-        if self._feeder is not None:
-            self._feeder.join(timeout=2.0)
-            self._feeder = None
+        self._stop_keepalive()
         if self._bus is not None:
             bus, self._bus = self._bus, None
             try:
@@ -150,14 +144,6 @@ class ODriveCanDevice(Device):
         protocol, hw_major, hw_minor, hw_variant, major, minor, revision, unreleased = self._latest[Cmd.GET_VERSION]
         self.firmware_version = (f"{major}.{minor}.{revision}{'-dev' if unreleased else ''} "
                                  f"(hardware {hw_major}.{hw_minor}-{hw_variant}, CAN protocol {protocol})")
-
-    def _feed(self) -> None:
-        """Keep the axis watchdog fed while the host is alive: ask for a heartbeat every 100 ms."""
-        while not self._stop.wait(0.1):
-            try:
-                self._send(Cmd.HEARTBEAT, remote=True)
-            except DeviceError:
-                return
 
     def _live(self) -> can.BusABC:
         if self._bus is None:
@@ -256,7 +242,7 @@ class ODriveCanDevice(Device):
                 if time.monotonic() > deadline:
                     raise DeviceTimeout(f"{self.description}: the axis did not report IDLE")
         except DeviceError:
-            self._stop.set()
+            self._stop_keepalive()
 
     def set_mode(self, mode: ControlMode) -> None:
         self._mode = mode

@@ -13,6 +13,7 @@ v1 device the host steps moves itself and samples are every k-th cycle.
 from __future__ import annotations
 
 import abc
+import itertools
 import threading
 import time
 from collections import Counter
@@ -43,7 +44,6 @@ from .base import (
     ControlMode,
     Device,
     DeviceDisconnected,
-    DeviceError,
     DeviceFault,
     DeviceInfo,
     DeviceProtocolError,
@@ -82,8 +82,6 @@ class ProtocolDevice(TableTransfer, StreamTransfer, Device):
         self._max_table_size = 0
         self.protocol_version = 0  # negotiated in HELLO
         self._send_lock = threading.Lock()
-        self._heartbeat_stop = threading.Event()
-        self._heartbeat: threading.Thread | None = None
 
     @abc.abstractmethod
     def _connect(self) -> Link:
@@ -99,33 +97,15 @@ class ProtocolDevice(TableTransfer, StreamTransfer, Device):
         except BaseException:
             self.close()
             raise
-        self._heartbeat_stop.clear()
-        self._heartbeat = threading.Thread(target=self._feed_watchdog, name=f"heartbeat {self.description}", daemon=True)
-        self._heartbeat.start()
+        counter = itertools.count(1)  # the heartbeat's 8-bit counter
+        self._start_keepalive(min(0.1, self._watchdog_s / 4), lambda: self._send(Heartbeat(next(counter) & 0xFF)))
 
     def close(self) -> None:
-        self._stop_heartbeat()
+        self._stop_keepalive()
         if self._link is not None:
             link, self._link = self._link, None
             link.close()
             self._closed_noise = link.noise()
-
-    def _stop_heartbeat(self) -> None:
-        self._heartbeat_stop.set()
-        if self._heartbeat is not None and self._heartbeat is not threading.current_thread():
-            self._heartbeat.join(timeout=2.0)
-        self._heartbeat = None
-
-    def _feed_watchdog(self) -> None:
-        """Send a heartbeat several times per watchdog period until told to stop."""
-        period = min(0.1, self._watchdog_s / 4)
-        counter = 0
-        while not self._heartbeat_stop.wait(period):
-            counter = (counter + 1) & 0xFF
-            try:
-                self._send(Heartbeat(counter))
-            except DeviceError:
-                return  # the main thread sees the broken link on its next request
 
     def _handshake(self) -> None:
         """HELLO with the newest revision; the device answers the revision it will speak (at
@@ -251,7 +231,7 @@ class ProtocolDevice(TableTransfer, StreamTransfer, Device):
         except DeviceReset:
             pass  # a restarted device is disarmed
         except (DeviceTimeout, DeviceDisconnected, DeviceProtocolError):
-            self._stop_heartbeat()
+            self._stop_keepalive()
 
     def set_mode(self, mode: ControlMode) -> None:
         self._request(Command.SET_MODE, mode=int(_MODE_CODES[mode]))
