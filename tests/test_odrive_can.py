@@ -118,6 +118,27 @@ def test_the_axis_watchdog_trips_when_the_host_goes_silent_and_is_cleared(odrive
         assert fw.motor.armed
 
 
+def test_a_disarm_the_axis_never_gets_leaves_the_motor_to_its_watchdog(odrive):
+    """The IDLE request is lost on the bus, so the axis never reports IDLE: disarm gives up
+    without raising and stops feeding the axis watchdog, which then disarms the motor (with
+    the feeder still running it would stay armed)."""
+    url, fw, _ = odrive
+    handle = fw.handle
+
+    def lossy(frame):
+        idle = frame.arbitration_id == 3 << 5 | 0x07 and bytes(frame.data[:4]) == struct.pack("<I", 1)
+        return [] if idle else handle(frame)
+
+    fw.handle = lossy
+    with open_device(url + "&timeout=0.1") as device:
+        device.set_mode(ControlMode.POSITION)
+        device.arm()
+        assert fw.motor.armed
+        device.disarm()
+        assert wait_for(lambda: not fw.motor.armed, 30.0)  # the 0.3 s watchdog, however busy the machine
+        assert fw.axis_error
+
+
 def test_no_axis_on_the_bus_times_out():
     with pytest.raises(DeviceTimeout, match="HEARTBEAT"):
         open_device("odrive-can://nobody-here?interface=virtual&timeout=0.05").open()
