@@ -52,10 +52,18 @@ class Broadband:
     noise_rms: float  # RMS of the noise in the orders this stage may weight (what keeping them all would cost)
     cv_error_rms: float  # held-out RMS error of the chosen taper (trained on 1/m of the cells; nan: no CV)
     cv_error_rms_none: float  # the same without any broadband order
-    predicted_error_rms: float  # expected RMS of (this stage's part of the model - truth), full data
-    predicted_error_interval: tuple[float, float]  # about 95 % (:mod:`.interval`)
-    error_parts: tuple[ErrorPart, ...] = ()  # of predicted_error_rms^2: kept orders' noise, content left out
+    error_parts: tuple[ErrorPart, ...]  # of predicted_error_rms^2: kept orders' noise, content left out
     selected_noise_rms: float = math.nan  # RMS noise of the selected orders, measured with the broadband's (nan: not measured)
+
+    @property
+    def predicted_error_rms(self) -> float:
+        """Expected RMS of (this stage's part of the model - truth), full data [effort unit]."""
+        return math.sqrt(sum(part.mean_square for part in self.error_parts))
+
+    @property
+    def predicted_error_interval(self) -> tuple[float, float]:
+        """About 95 % interval of the RMS error one fit realizes (:mod:`.interval`)."""
+        return rms_interval(self.error_parts)
 
     def evaluate(self, angle_rad: np.ndarray) -> np.ndarray:
         """The broadband part of the model at ``angle_rad`` [effort unit]."""
@@ -173,7 +181,6 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
     # standard error 1/sqrt(n_band)), shared by all of them
     kept = ErrorPart.orders((weight**2 * noise)[free] / 2.0)
     kept = ErrorPart(kept.mean_square, kept.variance + kept.mean_square**2 / max(n_band, 1))
-    parts = (kept, *left_out)
     keep = weight > 0
     return Broadband(
         orders=orders[keep].astype(np.int64),
@@ -186,9 +193,7 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
         noise_rms=math.sqrt(float(np.sum(noise[free])) / 2.0),
         cv_error_rms=cv_error,
         cv_error_rms_none=cv_none,
-        predicted_error_rms=math.sqrt(sum(part.mean_square for part in parts)),
-        predicted_error_interval=rms_interval(parts),
-        error_parts=parts,
+        error_parts=(kept, *left_out),
     )
 
 
