@@ -37,12 +37,17 @@ def predicted_orders(slots: int, poles: int, max_order: int) -> dict[int, str]:
 ELECTRICAL_MULTIPLES = (6, 12)  # x pole pairs: dead-time and back-EMF ripple of a sine-commutated drive
 
 
+def electrical_orders(poles: int) -> tuple[int, ...]:
+    """The mechanical orders of ELECTRICAL_MULTIPLES of the electrical angle: the drive's ripple
+    (dead time, :mod:`mavcal.analysis.speed`; torque per amp, :mod:`mavcal.analysis.sidebands`)."""
+    return tuple(m * (poles // 2) for m in ELECTRICAL_MULTIPLES)
+
+
 def speed_orders(slots: int, poles: int, max_order: int) -> tuple[int, ...]:
     """Orders where ripple that grows with speed is sought (:mod:`mavcal.analysis.speed`): 6 and
     12 x pole pairs up to ``max_order``, without multiples of LCM(slots, poles)."""
     fundamental = math.lcm(slots, poles)
-    orders = (m * (poles // 2) for m in ELECTRICAL_MULTIPLES)
-    return tuple(k for k in orders if k <= max_order and k % fundamental)
+    return tuple(k for k in electrical_orders(poles) if k <= max_order and k % fundamental)
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .interval import ErrorPart, rms_interval
+from .spectrum import series
 
 TAPER_RATIOS = (1.5, 2.0, 3.0)  # k2 / k1 of the candidate tapers
 TAPER_STARTS = 32  # candidate k1 values, geometric from 1 to the fold's limit
@@ -67,11 +68,7 @@ class Broadband:
 
     def evaluate(self, angle_rad: np.ndarray) -> np.ndarray:
         """The broadband part of the model at ``angle_rad`` [effort unit]."""
-        theta = np.asarray(angle_rad, dtype=float)
-        out = np.zeros(theta.shape)
-        for k, c in zip(self.orders, self.coefficients):
-            out += np.real(c * np.exp(1j * k * theta))
-        return out
+        return series(self.orders, self.coefficients, angle_rad)
 
     def as_dict(self) -> dict:
         lo, hi = self.predicted_error_interval

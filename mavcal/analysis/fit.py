@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import InputError
-from ..harmonics import speed_orders
+from ..harmonics import electrical_orders, speed_orders
 from ..model import CoggingModel, ModelHarmonic
 from ..profiles import Profile, ProfileError, from_document
 from ..waveform import Waveform
@@ -29,6 +29,7 @@ from .document import json_ready
 from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
 from .points import Points, build_points
 from .selection import Selection, candidate_orders, joint_fit, residual, select_orders, strong_candidates
+from .sidebands import Sidebands, fit_sidebands
 from .spectrum import Sampling, harmonic_coefficients, sampling
 from .speed import SpeedRipple, speed_ripple
 from .sweep import MotorConstants
@@ -100,7 +101,10 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
         points = points.shifted(offset.offset_rad)
         samp = sampling(points.angle_rad)
         selection = select_orders(points, samp, max_order, candidates, start=selection.orders, strong=strong)
-    selection, broadband = broadband_stage(points, samp, selection, tuple(candidates))
+    sidebands = sideband_stage(points, selection, electrical_orders(poles), probed) if physics else None
+    fitted = points if sidebands is None else dataclasses.replace(
+        points, effort=points.effort - sidebands.evaluate(points.angle_rad))
+    selection, broadband = broadband_stage(fitted, samp, selection, tuple(candidates))
     ripple = None
     if points.probe is not None:
         ripple = speed_ripple(points.angle_rad, points.direction, points.effort, points.probe.angle_rad,
@@ -108,17 +112,11 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
                               *points.probe_speeds_rad_s)
         selection, broadband = standstill(selection, broadband, ripple)
     fit = selection.fit
-    cogging = fit.evaluate(points.angle_rad) + (broadband.evaluate(points.angle_rad) if broadband else 0.0)
+    cogging = fit.evaluate(points.angle_rad) + sum(
+        (part.evaluate(points.angle_rad) for part in (broadband, sidebands) if part is not None), np.zeros(len(points)))
     curve = friction_curve(points, points.effort - fit.offset - cogging)
-    harmonics = [ModelHarmonic(int(k), float(a), float(p), float(se), float(pse)) for k, a, p, se, pse in
-                 zip(fit.orders, fit.amplitudes, fit.phases_rad, fit.amplitude_stderr, fit.phase_stderr_rad)]
-    if broadband is not None:
-        harmonics += [ModelHarmonic(int(k), float(abs(c)), float(np.angle(c)), float(se),
-                                    float(se / abs(c)) if abs(c) > 0 else float("nan"))
-                      for k, c, se in zip(broadband.orders, broadband.coefficients, broadband.coefficient_stderr)]
-        harmonics.sort(key=lambda h: h.order)
     model = CoggingModel(
-        harmonics=harmonics,
+        harmonics=model_harmonics(fit, *(part for part in (broadband, sidebands) if part is not None)),
         effort_unit=points.effort_unit,
         frame=points.frame,
         slots=slots,
@@ -134,8 +132,10 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     reference = quality.rated_effort(profile, points.effort_unit)
     model.quality = json_ready(quality.figures(points, samp, selection, model, curve, reference, broadband,
                                                None if ripple is None else ripple.correction_stderr,
-                                               correction_uncertainty(points, selection.orders)))
+                                               correction_uncertainty(points, selection.orders), sidebands))
     model.quality["max_order"] = max_order
+    if sidebands is not None:
+        model.quality["kt_ripple"] = json_ready(sidebands.as_dict())
     if ripple is not None:
         model.quality["speed_probe"] = json_ready(ripple.as_dict())
     model.warnings = quality.warnings_for(points, samp, selection, model.quality,
@@ -190,6 +190,37 @@ def broadband_stage(points: Points, samp: Sampling, selection: Selection,
     cleaned = dataclasses.replace(points, effort=points.effort - broadband.evaluate(points.angle_rad))
     selection = dataclasses.replace(selection, fit=joint_fit(cleaned, selection.orders))
     return selection, _broadband(points, samp, selection, predicted)
+
+
+def sideband_stage(points: Points, selection: Selection, shifts: tuple[int, ...], probed) -> Sidebands:
+    """The torque-per-amp ripple's sidebands of the selected orders (:mod:`.sidebands`), fitted to
+    the direction average of their residual at the orders selection left out (not at the orders
+    the speed probe tests), against the residual spectrum's floor: for one ratio, the other small
+    orders a dense map holds there are noise too."""
+    fit = selection.fit
+    mean = harmonic_coefficients(points.angle_rad, residual(points, fit), selection.searched_order, points.weights())
+    carriers = {int(k): complex(a * np.exp(1j * p)) for k, a, p in zip(fit.orders, fit.amplitudes, fit.phases_rad)}
+    return fit_sidebands(mean, selection.floor, carriers, shifts, exclude={*fit.orders, *probed})
+
+
+def model_harmonics(fit, *parts) -> list[ModelHarmonic]:
+    """The model's harmonics: the selected orders', and those of each further part (broadband,
+    sidebands: ``orders``, complex ``coefficients``, ``coefficient_stderr``) summed order by
+    order, their standard errors in quadrature."""
+    harmonics = [ModelHarmonic(int(k), float(a), float(p), float(se), float(pse)) for k, a, p, se, pse in
+                 zip(fit.orders, fit.amplitudes, fit.phases_rad, fit.amplitude_stderr, fit.phase_stderr_rad)]
+    added: dict[int, tuple[complex, float]] = {}
+    for part in parts:
+        for k, c, se in zip(part.orders, part.coefficients, part.coefficient_stderr):
+            if c == 0:
+                continue
+            total, variance = added.get(int(k), (0j, 0.0))
+            added[int(k)] = (total + c, variance + float(se) ** 2)
+    for k, (c, variance) in added.items():
+        se = math.sqrt(variance)
+        harmonics.append(ModelHarmonic(k, float(abs(c)), float(np.angle(c)), se,
+                                       se / abs(c) if abs(c) > 0 else float("nan")))
+    return sorted(harmonics, key=lambda h: h.order)
 
 
 def correction_uncertainty(points: Points, orders) -> float:

@@ -22,6 +22,7 @@ from .friction import FrictionCurve
 from .interval import ErrorPart, rms_interval
 from .points import Points
 from .selection import Selection, residual
+from .sidebands import Sidebands
 from .spectrum import Sampling, noise_floor
 
 BIG_RESIDUAL = 0.5  # residual RMS / cogging RMS above which the model may not explain the data ...
@@ -96,13 +97,15 @@ def noise_estimates(points: Points, sampling: Sampling, selection: Selection, fr
 
 def figures(points: Points, sampling: Sampling, selection: Selection, model: CoggingModel,
             friction: FrictionCurve | None, reference: Reference, broadband: Broadband | None = None,
-            speed_stderr: np.ndarray | None = None, correction_rms: float = 0.0) -> dict:
+            speed_stderr: np.ndarray | None = None, correction_rms: float = 0.0,
+            sidebands: Sidebands | None = None) -> dict:
     """The quality section of the model file. With a broadband stage the predicted remaining
     ripple is its cross-validated error (held-out error minus held-out noise) combined with the
     selected orders' own uncertainty; without, the structure the residual spectrum shows above
     its floor plus that uncertainty. ``speed_stderr``: the standard errors of the speed probe's
     corrections (:mod:`.speed`), part of that uncertainty; ``correction_rms``: the error the
-    corrections made to the points may leave in the selected orders (:func:`.fit.correction_uncertainty`)."""
+    corrections made to the points may leave in the selected orders (:func:`.fit.correction_uncertainty`);
+    ``sidebands``: the torque-per-amp ripple's sidebands (:mod:`.sidebands`), whose error is part of it too."""
     fit = selection.fit
     w = points.weights()
     grid = np.linspace(0.0, 2 * math.pi, max(4096, 16 * (selection.searched_order + 1)), endpoint=False)
@@ -110,8 +113,9 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
     cogging_rms = model.rms()
     cogging_p2p = float(cogging.max() - cogging.min()) if model.harmonics else 0.0
     resid = residual(points, fit)
-    if broadband is not None:
-        resid = resid - broadband.evaluate(points.angle_rad)
+    for part in (broadband, sidebands):
+        if part is not None:
+            resid = resid - part.evaluate(points.angle_rad)
     residual_rms = _rms(resid, w)
     free = np.array([k for k in range(1, selection.searched_order + 1) if k not in selection.orders], dtype=int)
     # E[A^2] = 2 s^2 for a no-signal order; what is above that is structure the selection leaves out
@@ -127,10 +131,11 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
         if speed_stderr is not None:  # (the standard errors above hold it already)
             model_unc = math.hypot(model_unc, math.sqrt(float(np.sum(np.asarray(speed_stderr) ** 2)) / 2.0))
     selected_part = _selected_part(per_order, model_unc)
-    model_unc = math.hypot(model_unc, correction_rms)
+    sideband_part = sidebands.error_part if sidebands is not None else ErrorPart(0.0, 0.0)
+    model_unc = math.sqrt(model_unc**2 + correction_rms**2 + sideband_part.mean_square)
     if broadband is not None:
         unmodelled_rms = broadband.predicted_error_rms
-        parts = [*broadband.error_parts, selected_part, ErrorPart.shared(correction_rms)]
+        parts = [*broadband.error_parts, selected_part, ErrorPart.shared(correction_rms), sideband_part]
         interval = list(rms_interval(parts))
         method = ("cross-validated: held-out error of the broadband stage minus the held-out noise, combined with "
                   "the selected orders' standard errors")
@@ -273,6 +278,10 @@ def describe(model: CoggingModel) -> list[str]:
     within = f", 95 % interval {_g(interval[0])}-{_g(interval[1])} {u}" if interval else ""
     lines.append(f"predicted after compensation: ripple RMS {_g(q.get('remaining_ripple_rms_predicted'))} {u} "
                  f"({_g(q.get('ripple_reduction_predicted_percent'), 3)}% reduction{within})")
+    for shift in (q.get("kt_ripple") or {}).get("shifts", []):
+        if shift["weight"] > 0:
+            lines.append(f"torque per amp ripples {_pct(shift['kt_ripple_fraction'])} +/- {_pct(shift['kt_ripple_stderr'])} "
+                         f"at order {shift['order_shift']}: its sidebands of the cogging modelled")
     ratio = q.get("torque_ripple_ratio")
     if ratio:
         lines.append(f"torque ripple ratio (p2p / {ratio['reference']}): {_pct(ratio['before'])} before, "

@@ -71,6 +71,16 @@ def _uniform_grid_size(theta: np.ndarray) -> int | None:
     return n if np.all(np.abs(offset - np.round(offset)) < _GRID_TOLERANCE) else None
 
 
+def series(orders, coefficients, angle_rad: np.ndarray) -> np.ndarray:
+    """``sum_k Re(c_k exp(i k angle))`` at ``angle_rad``: the waveform of complex coefficients
+    ``coefficients`` at ``orders`` (:func:`harmonic_coefficients`' convention) [their unit]."""
+    theta = np.asarray(angle_rad, dtype=float)
+    out = np.zeros(theta.shape)
+    for k, c in zip(orders, coefficients):
+        out += np.real(c * np.exp(1j * k * theta))
+    return out
+
+
 def harmonic_coefficients(angle_rad: np.ndarray, values: np.ndarray, max_order: int,
                           weights: np.ndarray | None = None) -> np.ndarray:
     """Complex coefficients ``c_k`` of orders 0..max_order [unit of ``values``] with

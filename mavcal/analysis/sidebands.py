@@ -1,0 +1,153 @@
+"""The cogging current's sidebands from the drive's torque-per-amp ripple.
+
+A sine-commutated drive's torque per amp ripples with the electrical angle (back-EMF harmonics,
+current-sensing gain and offset errors): ``Kt (1 + r cos(m p angle + phi))`` at m = 6 and 12
+times the pole pairs p. The current that holds the cogging torque ``tau(angle)`` is
+``tau / Kt(angle)``, the cogging current times ``1 - r cos(...)`` to first order: every cogging
+order k carries sidebands at ``k + m p`` and ``|k - m p|``, and their ratio to order k is one
+complex number per multiple m, the same for every k.
+
+Selection tests each sideband on its own evidence, and most sit near the noise (joint24n22p
+sweeps: order 330 = 264 + 66 is 0.2-0.3 % of the cogging RMS and was kept in one unit of six).
+One ratio per multiple, fitted by weighted least squares to the residual at every sideband order
+selection left out, pools that evidence. A ratio is kept where its two parts stand out of their
+noise at selection's false-alarm rate, then in proportion to its evidence (positive-part
+shrinkage, as the speed probe's corrections are), so a drive without such ripple adds nothing.
+The noise is the residual spectrum's floor, which on a dense map also holds the many small
+orders: for one ratio they are noise too. Orders the speed probe tests (``m p`` itself, the
+dead-time ripple's) are not sidebands.
+
+Pure functions on arrays; no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .interval import ErrorPart
+from .selection import FALSE_ALARM
+from .spectrum import series
+from .speed import SHRINK
+
+KEEP_CHI2 = -2.0 * math.log(FALSE_ALARM)  # chi-square of 2 that noise alone exceeds with probability FALSE_ALARM
+
+
+@dataclass(frozen=True)
+class Sidebands:
+    """The sideband content the torque-per-amp ripple puts on the selected orders. Efforts are
+    in the data's effort unit; complex values are ``amplitude * exp(i phase)`` of
+    ``amplitude cos(order angle + phase)``."""
+
+    shifts: tuple[int, ...]  # m x pole pairs, one per ripple multiple
+    ratio: np.ndarray  # complex per shift, as kept: upper sideband / carrier (-r/2 exp(i phi))
+    ratio_noise_rms: np.ndarray  # RMS of the noise in each fitted ratio (complex amplitude)
+    weight: np.ndarray  # shrinkage of each ratio, 0..1
+    orders: np.ndarray  # int, the sideband orders modelled
+    coefficients: np.ndarray  # complex, at ``orders``
+    coefficient_stderr: np.ndarray  # of each coefficient's amplitude [effort unit]
+    error_part: ErrorPart  # of the model's mean-square error: the ratios' noise and what shrinking leaves
+
+    @property
+    def kt_ripple_fraction(self) -> np.ndarray:
+        """r per shift: the torque-per-amp ripple's amplitude as a fraction of Kt (as kept)."""
+        return 2.0 * np.abs(self.ratio)
+
+    def evaluate(self, angle_rad: np.ndarray) -> np.ndarray:
+        """The sideband content at ``angle_rad`` [effort unit]."""
+        return series(self.orders, self.coefficients, angle_rad)
+
+    def as_dict(self) -> dict:
+        return {
+            "shifts": [
+                {"order_shift": int(s), "kt_ripple_fraction": float(2 * abs(r)),
+                 "kt_ripple_stderr": float(2 * n), "phase_rad": float(np.angle(-r)) if r else 0.0,
+                 "weight": float(w)}
+                for s, r, n, w in zip(self.shifts, self.ratio, self.ratio_noise_rms, self.weight)
+            ],
+            "orders": int(np.count_nonzero(self.coefficients)),
+            "rms": float(np.sqrt(np.sum(np.abs(self.coefficients) ** 2) / 2.0)),
+            "predicted_error_rms": float(np.sqrt(self.error_part.mean_square)),
+        }
+
+
+def sideband_design(carriers: dict[int, complex], shifts: tuple[int, ...], top: int,
+                    exclude) -> tuple[np.ndarray, np.ndarray]:
+    """The sideband orders of ``carriers`` (order -> complex coefficient) at each of ``shifts``,
+    up to ``top`` and outside ``exclude``, and the design mapping the real and imaginary parts
+    of each shift's ratio to their coefficients: (orders, complex array [orders, 2 x shifts]).
+
+    With ratio q at shift s, carrier c at order k gives ``q c`` at k + s, ``conj(q) c`` at
+    k - s (k > s) and ``q conj(c)`` at s - k (k < s): the terms of ``Re(c e^{ik angle})``
+    times ``2 Re(q e^{is angle})``."""
+    excluded = set(int(k) for k in exclude)
+    columns: dict[int, np.ndarray] = {}
+    for i, s in enumerate(shifts):
+        for k, c in carriers.items():
+            lower = (k - s, c, -1j * c) if k > s else (s - k, np.conj(c), 1j * np.conj(c))
+            for j, real_part, imag_part in ((k + s, c, 1j * c), lower):
+                if 1 <= j <= top and j != s and j not in excluded:
+                    row = columns.setdefault(j, np.zeros(2 * len(shifts), dtype=complex))
+                    row[2 * i] += real_part
+                    row[2 * i + 1] += imag_part
+    orders = np.array(sorted(columns), dtype=np.int64)
+    design = np.array([columns[j] for j in orders]).reshape(len(orders), 2 * len(shifts))
+    return orders, design
+
+
+def fit_sidebands(residual: np.ndarray, floor: np.ndarray, carriers: dict[int, complex],
+                  shifts: tuple[int, ...], exclude) -> Sidebands:
+    """Fit one ratio per shift to ``residual`` (complex coefficients by order, index 0 unused:
+    the data minus the selected orders) at the carriers' sideband orders outside ``exclude``,
+    each weighted by its noise: ``floor`` (Rayleigh scale per order, the noise of each part)."""
+    top = residual.size - 1
+    orders, design = sideband_design(carriers, shifts, top, exclude)
+    n = 2 * len(shifts)
+    empty = Sidebands(tuple(shifts), np.zeros(len(shifts), complex), np.zeros(len(shifts)), np.zeros(len(shifts)),
+                      np.zeros(0, np.int64), np.zeros(0, complex), np.zeros(0), ErrorPart(0.0, 0.0))
+    if orders.size < len(shifts) or not np.all(floor[orders] > 0):
+        return empty
+    scale = 1.0 / floor[orders]
+    a = np.concatenate([design.real, design.imag]) * np.concatenate([scale, scale])[:, None]
+    y = np.concatenate([residual[orders].real, residual[orders].imag]) * np.concatenate([scale, scale])
+    normal = a.T @ a
+    if np.linalg.matrix_rank(normal) < n:
+        return empty
+    cov = np.linalg.inv(normal)
+    beta = cov @ (a.T @ y)
+    weight, chi2 = np.zeros(len(shifts)), np.zeros(len(shifts))
+    for i in range(len(shifts)):
+        b, v = beta[2 * i : 2 * i + 2], cov[2 * i : 2 * i + 2, 2 * i : 2 * i + 2]
+        chi2[i] = float(b @ np.linalg.solve(v, b))
+        # kept where it stands out of the noise at FALSE_ALARM (as an order is), then in proportion
+        # max(0, 1 - SHRINK * noise power / its power); noise power / power = 2 / chi2
+        if chi2[i] > KEEP_CHI2:
+            weight[i] = max(0.0, 1.0 - SHRINK * 2.0 / chi2[i])
+    kept = np.repeat(weight, 2) * beta
+    coefficients = design @ kept
+    parts = np.concatenate([design.real, design.imag])
+    var = np.einsum("ij,jk,ik->i", parts, cov, parts)
+    power = var[: orders.size] + var[orders.size :]  # E|noise|^2 per order of the unshrunk fit
+    # A kept ratio's error, in its noise's units: the noise, and the shrinking's bias (1 - w)^2 of
+    # the power above the noise (Stein's unbiased risk estimate for two parts, 2 + (1 - w)^2 (chi2
+    # - 2), over 2). A ratio left out adds nothing here: its content stays in the residual, where
+    # the broadband stage keeps or counts it as before.
+    risk = np.where(weight > 0, 1.0 + (1.0 - weight) ** 2 * np.maximum(chi2 - 2.0, 0.0) / 2.0, 0.0)
+    per_shift = _per_shift_mean_squares(parts, cov, orders.size, len(shifts)) * risk
+    ratio = kept[0::2] + 1j * kept[1::2]
+    noise = np.sqrt(np.array([cov[2 * i, 2 * i] + cov[2 * i + 1, 2 * i + 1] for i in range(len(shifts))]))
+    # each shift's error is set by its two ratio parts: its square is about a chi-square of 2
+    return Sidebands(tuple(int(s) for s in shifts), ratio, noise, weight, orders, coefficients,
+                     np.sqrt(power / 2.0), ErrorPart(float(per_shift.sum()), float(np.sum(per_shift**2))))
+
+
+def _per_shift_mean_squares(parts: np.ndarray, cov: np.ndarray, n_orders: int, n_shifts: int) -> np.ndarray:
+    """The mean square [effort unit^2] each shift's two ratio parts' noise puts on the orders."""
+    out = np.zeros(n_shifts)
+    for i in range(n_shifts):
+        block = slice(2 * i, 2 * i + 2)
+        var = np.einsum("ij,jk,ik->i", parts[:, block], cov[block, block], parts[:, block])
+        out[i] = float(np.sum(var[:n_orders] + var[n_orders:]) / 2.0)
+    return out

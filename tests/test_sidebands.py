@@ -1,0 +1,138 @@
+"""The torque-per-amp ripple's sidebands of the cogging current (mavcal.analysis.sidebands):
+the design's algebra, that one ratio per ripple multiple is found where it is and left out
+where it is not, that its stated error is the error it makes, and the fit that uses it."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from mavcal.analysis.sidebands import fit_sidebands, sideband_design
+
+N = 4096  # points of the synthetic maps
+THETA = np.arange(N) * 2 * math.pi / N
+# a 24N22P motor: LCM 264, 11 pole pairs
+CARRIERS = {264: 0.8 * np.exp(0.4j), 528: 0.25 * np.exp(-1.1j), 24: 0.12 * np.exp(2.0j), 22: 0.1 * np.exp(-0.3j)}
+SHIFTS = (66, 132)  # 6 and 12 x 11 pole pairs
+TOP = 800
+
+
+def _waveform(coefficients: dict[int, complex]) -> np.ndarray:
+    return sum(np.real(c * np.exp(1j * k * THETA)) for k, c in coefficients.items())
+
+
+def _coefficients(values: np.ndarray, top: int) -> np.ndarray:
+    return (2.0 * np.fft.rfft(values) / values.size)[: top + 1]
+
+
+def _rippled(r6: float, phi6: float, r12: float, phi12: float) -> np.ndarray:
+    """The current that holds the carriers' torque when Kt ripples by r6, r12 at 6 and 12 x pole pairs."""
+    kt = 1.0 + r6 * np.cos(66 * THETA + phi6) + r12 * np.cos(132 * THETA + phi12)
+    return _waveform(CARRIERS) / kt
+
+
+def test_design_maps_a_ratio_to_every_sideband_both_sides_of_low_carriers():
+    """q at shift s turns carrier c at k into q c at k + s, conj(q) c at k - s and q conj(c) at s - k:
+    the spectrum of the carrier waveform times 2 Re(q e^{is angle}), order by order."""
+    q = (0.013 - 0.007j, -0.004 + 0.002j)
+    modulated = _waveform(CARRIERS) * (2 * np.real(q[0] * np.exp(1j * 66 * THETA)) + 2 * np.real(q[1] * np.exp(1j * 132 * THETA)))
+    orders, design = sideband_design(CARRIERS, SHIFTS, TOP, exclude=set(CARRIERS))
+    predicted = design @ np.array([q[0].real, q[0].imag, q[1].real, q[1].imag])
+    actual = _coefficients(modulated, TOP)
+    # 66 - 24 and 66 - 22 are low-side (k < s); 264 - 132 = 132 is the shift itself, not a sideband
+    assert {198, 330, 396, 462, 594, 660, 42, 44, 90, 88, 108, 110, 156, 154} <= set(orders.tolist())
+    assert not {66, 132} & set(orders.tolist()) and not set(CARRIERS) & set(orders.tolist())
+    np.testing.assert_allclose(predicted, actual[orders], atol=1e-12)
+    others = np.setdiff1d(np.arange(1, TOP + 1), np.r_[orders, list(CARRIERS), 66, 132])
+    assert np.max(np.abs(actual[others])) < 1e-12  # the design names every order the product reaches
+
+
+def _trials(r6: float, r12: float, count: int = 40, seed: int = 3):
+    """``count`` noisy residuals of a drive whose torque per amp ripples by r6 and r12 (random
+    phases), each fitted: (fit, truth coefficients) per trial."""
+    rng = np.random.default_rng(seed)
+    sigma = 0.002  # Rayleigh scale of the coefficients' noise
+    floor = np.full(TOP + 1, sigma)
+    for _ in range(count):
+        phi6, phi12 = rng.uniform(-math.pi, math.pi, 2)
+        truth = _coefficients(_rippled(r6, phi6, r12, phi12), TOP)
+        residual = truth + sigma * (rng.standard_normal(TOP + 1) + 1j * rng.standard_normal(TOP + 1))
+        residual[list(CARRIERS)] = 0.0  # what the selected orders leave: their carriers fitted
+        yield fit_sidebands(residual, floor, {k: truth[k] for k in CARRIERS}, SHIFTS, exclude=set(CARRIERS)), truth
+
+
+def test_ripple_below_every_sidebands_threshold_is_found_jointly():
+    """At 3 % ripple the largest sidebands are 6 sigma, most far less: one ratio per multiple is
+    found within its stated noise, the sidebands' error falls to a tenth of what leaving them
+    out costs, and it is what the error part states."""
+    found, left_out, made, stated = [], [], [], []
+    for s, truth in _trials(0.03, 0.03):
+        assert np.all(s.weight > 0.7)
+        found += list(np.abs(s.kt_ripple_fraction - 0.03) < 3 * 2 * s.ratio_noise_rms)
+        left_out.append(np.sum(np.abs(truth[s.orders]) ** 2) / 2)
+        made.append(np.sum(np.abs(truth[s.orders] - s.coefficients) ** 2) / 2)
+        stated.append(s.error_part.mean_square)
+    assert np.mean(found) >= 0.95
+    assert np.mean(made) < 0.1 * np.mean(left_out)
+    assert 0.7 < np.mean(made) / np.mean(stated) < 1.4
+
+
+def test_weak_ripple_costs_no_more_than_leaving_it_out():
+    """At 1 % (2 sigma at the largest sideband) a ratio is kept only where its evidence passes;
+    on average the sidebands' error is then below what leaving them out costs."""
+    left_out, made = [], []
+    for s, truth in _trials(0.01, 0.005):
+        left_out.append(np.sum(np.abs(truth[s.orders]) ** 2) / 2)
+        made.append(np.sum(np.abs(truth[s.orders] - s.coefficients) ** 2) / 2)
+    assert np.mean(made) < 0.9 * np.mean(left_out)
+
+
+def test_no_ripple_is_mostly_left_alone_and_its_error_stated():
+    """Without torque ripple a ratio is kept about as often as noise alone passes selection's
+    false-alarm rate (1e-3), and its error part is then 0: nothing is added."""
+    rng = np.random.default_rng(11)
+    sigma = 0.004
+    floor = np.full(TOP + 1, sigma)
+    truth = _coefficients(_waveform(CARRIERS), TOP)
+    kept = 0
+    for _ in range(400):
+        residual = sigma * (rng.standard_normal(TOP + 1) + 1j * rng.standard_normal(TOP + 1))
+        residual[0] = 0.0
+        residual[list(CARRIERS)] = 0.0
+        s = fit_sidebands(residual, floor, {k: truth[k] for k in CARRIERS}, SHIFTS, exclude=set(CARRIERS))
+        if np.any(s.weight > 0):
+            kept += 1
+        else:
+            assert not np.any(s.coefficients) and s.error_part.mean_square == 0
+    assert kept <= 3  # 400 x 2 ratios x 1e-3 = 0.8
+
+
+def test_fit_models_the_sidebands_of_a_rippled_map_and_reports_the_ripple(run_cli, tmp_path):
+    """Through ``mavcal fit``: 24N22P maps whose drive's torque per amp ripples 2.5 % at 6 x
+    electrical, noisy enough that the main order's sidebands are 3-4 sigma (selection keeps one
+    now and then) and the rest less. The fit says so within its error, and its model is far
+    closer to the truth at the sidebands than their own size."""
+    from mavcal.model import CoggingModel
+
+    truth = _rippled(0.025, 0.7, 0.0, 0.0)
+    bare = _coefficients(_waveform(CARRIERS), TOP)
+    content = _coefficients(truth, TOP) - bare
+    sidebands = np.flatnonzero(np.abs(content) > 1e-6)
+    sidebands = sidebands[~np.isin(sidebands, list(CARRIERS))]
+    left = []
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        np.save(tmp_path / "map.npy", truth + 0.08 * rng.standard_normal(N))
+        result = run_cli("fit", tmp_path / "map.npy", "--cpr", N, "--slots", 24, "--poles", 22, "-o", tmp_path / "m.json")
+        assert result.exit_code == 0, result.output
+        six = json.loads((tmp_path / "m.json").read_text())["quality"]["kt_ripple"]["shifts"][0]
+        assert six["order_shift"] == 66 and six["weight"] > 0.5
+        assert abs(six["kt_ripple_fraction"] - 0.025) < 3 * six["kt_ripple_stderr"]
+        assert "torque per amp ripples" in result.output and "at order 66" in result.output
+        fitted = CoggingModel.load(tmp_path / "m.json").evaluate(THETA)
+        error = _coefficients(fitted - fitted.mean(), TOP) - _coefficients(truth - truth.mean(), TOP)
+        left.append(np.sum(np.abs(error[sidebands]) ** 2) / np.sum(np.abs(content[sidebands]) ** 2))
+    assert np.mean(left) < 0.35
