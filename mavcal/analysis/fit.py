@@ -212,8 +212,6 @@ def model_harmonics(fit, *parts) -> list[ModelHarmonic]:
     added: dict[int, tuple[complex, float]] = {}
     for part in parts:
         for k, c, se in zip(part.orders, part.coefficients, part.coefficient_stderr):
-            if c == 0:
-                continue
             total, variance = added.get(int(k), (0j, 0.0))
             added[int(k)] = (total + c, variance + float(se) ** 2)
     for k, (c, variance) in added.items():

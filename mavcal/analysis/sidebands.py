@@ -45,7 +45,7 @@ class Sidebands:
     ratio: np.ndarray  # complex per shift, as kept: upper sideband / carrier (-r/2 exp(i phi))
     ratio_noise_rms: np.ndarray  # RMS of the noise in each fitted ratio (complex amplitude)
     weight: np.ndarray  # shrinkage of each ratio, 0..1
-    orders: np.ndarray  # int, the sideband orders modelled
+    orders: np.ndarray  # int, the sideband orders modelled (those of the ratios kept)
     coefficients: np.ndarray  # complex, at ``orders``
     coefficient_stderr: np.ndarray  # of each coefficient's amplitude [effort unit]
     error_part: ErrorPart  # of the model's mean-square error: the ratios' noise and what shrinking leaves
@@ -67,7 +67,7 @@ class Sidebands:
                  "weight": float(w)}
                 for s, r, n, w in zip(self.shifts, self.ratio, self.ratio_noise_rms, self.weight)
             ],
-            "orders": int(np.count_nonzero(self.coefficients)),
+            "orders": int(self.orders.size),
             "rms": float(np.sqrt(np.sum(np.abs(self.coefficients) ** 2) / 2.0)),
             "predicted_error_rms": float(np.sqrt(self.error_part.mean_square)),
         }
@@ -138,9 +138,10 @@ def fit_sidebands(residual: np.ndarray, floor: np.ndarray, carriers: dict[int, c
     per_shift = _per_shift_mean_squares(parts, cov, orders.size, len(shifts)) * risk
     ratio = kept[0::2] + 1j * kept[1::2]
     noise = np.sqrt(np.array([cov[2 * i, 2 * i] + cov[2 * i + 1, 2 * i + 1] for i in range(len(shifts))]))
+    modelled = coefficients != 0  # the orders of the ratios kept
     # each shift's error is set by its two ratio parts: its square is about a chi-square of 2
-    return Sidebands(tuple(int(s) for s in shifts), ratio, noise, weight, orders, coefficients,
-                     np.sqrt(power / 2.0), ErrorPart(float(per_shift.sum()), float(np.sum(per_shift**2))))
+    return Sidebands(tuple(int(s) for s in shifts), ratio, noise, weight, orders[modelled], coefficients[modelled],
+                     np.sqrt(power[modelled] / 2.0), ErrorPart(float(per_shift.sum()), float(np.sum(per_shift**2))))
 
 
 def _per_shift_mean_squares(parts: np.ndarray, cov: np.ndarray, n_orders: int, n_shifts: int) -> np.ndarray:
