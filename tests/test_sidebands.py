@@ -136,3 +136,7 @@ def test_fit_models_the_sidebands_of_a_rippled_map_and_reports_the_ripple(run_cl
         error = _coefficients(fitted - fitted.mean(), TOP) - _coefficients(truth - truth.mean(), TOP)
         left.append(np.sum(np.abs(error[sidebands]) ** 2) / np.sum(np.abs(content[sidebands]) ** 2))
     assert np.mean(left) < 0.35
+    report = run_cli("report", tmp_path / "m.json", "-o", tmp_path / "report.md")
+    assert report.exit_code == 0, report.output
+    row = next(line for line in (tmp_path / "report.md").read_text().splitlines() if "Drive torque-per-amp ripple" in line)
+    assert f"{100 * six['kt_ripple_fraction']:.2g}% " in row and "at order 66" in row
