@@ -128,14 +128,19 @@ def fit_sidebands(residual: np.ndarray, floor: np.ndarray, carriers: dict[int, c
     kept = np.repeat(weight, 2) * beta
     coefficients = design @ kept
     parts = np.concatenate([design.real, design.imag])
-    var = np.einsum("ij,jk,ik->i", parts, cov, parts)
-    power = var[: orders.size] + var[orders.size :]  # E|noise|^2 per order of the unshrunk fit
-    # A kept ratio's error, in its noise's units: the noise, and the shrinking's bias (1 - w)^2 of
-    # the power above the noise (Stein's unbiased risk estimate for two parts, 2 + (1 - w)^2 (chi2
-    # - 2), over 2). A ratio left out adds nothing here: its content stays in the residual, where
-    # the broadband stage keeps or counts it as before.
-    risk = np.where(weight > 0, 1.0 + (1.0 - weight) ** 2 * np.maximum(chi2 - 2.0, 0.0) / 2.0, 0.0)
-    per_shift = _per_shift_mean_squares(parts, cov, orders.size, len(shifts)) * risk
+    # each kept ratio's noise on every order (E|noise|^2, the unshrunk fit's), and its error in the
+    # noise's units: the noise and the shrinking's bias (1 - w)^2 of the power above the noise
+    # (Stein's unbiased risk estimate for two parts, 2 + (1 - w)^2 (chi2 - 2), over 2). A ratio
+    # left out adds nothing here: its content stays in the residual, where the broadband stage
+    # keeps or counts it as before.
+    power = np.zeros(orders.size)
+    per_shift = np.zeros(len(shifts))  # of the model's mean-square error
+    for i in np.flatnonzero(weight > 0):
+        block = slice(2 * i, 2 * i + 2)
+        var = np.einsum("ij,jk,ik->i", parts[:, block], cov[block, block], parts[:, block])
+        var = var[: orders.size] + var[orders.size :]
+        power += var
+        per_shift[i] = float(var.sum()) / 2.0 * (1.0 + (1.0 - weight[i]) ** 2 * max(chi2[i] - 2.0, 0.0) / 2.0)
     ratio = kept[0::2] + 1j * kept[1::2]
     noise = np.sqrt(np.array([cov[2 * i, 2 * i] + cov[2 * i + 1, 2 * i + 1] for i in range(len(shifts))]))
     modelled = coefficients != 0  # the orders of the ratios kept
@@ -143,12 +148,3 @@ def fit_sidebands(residual: np.ndarray, floor: np.ndarray, carriers: dict[int, c
     return Sidebands(tuple(int(s) for s in shifts), ratio, noise, weight, orders[modelled], coefficients[modelled],
                      np.sqrt(power[modelled] / 2.0), ErrorPart(float(per_shift.sum()), float(np.sum(per_shift**2))))
 
-
-def _per_shift_mean_squares(parts: np.ndarray, cov: np.ndarray, n_orders: int, n_shifts: int) -> np.ndarray:
-    """The mean square [effort unit^2] each shift's two ratio parts' noise puts on the orders."""
-    out = np.zeros(n_shifts)
-    for i in range(n_shifts):
-        block = slice(2 * i, 2 * i + 2)
-        var = np.einsum("ij,jk,ik->i", parts[:, block], cov[block, block], parts[:, block])
-        out[i] = float(np.sum(var[:n_orders] + var[n_orders:]) / 2.0)
-    return out
