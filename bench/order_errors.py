@@ -61,8 +61,8 @@ def main() -> int:
     args.cache.mkdir(parents=True, exist_ok=True)
     theta = np.linspace(0, 2 * math.pi, GRID, endpoint=False)
     prof = load_profile(args.profile)
-    print(f"| unit | Kt: unit / profile | model error | predicted | largest order errors (truth / model amplitude) "
-          f"| with the unit's Kt | its largest order errors |")
+    print("| unit | Kt: unit / profile | model error | predicted | largest order errors (truth / model amplitude) "
+          "| with the unit's Kt | its largest order errors |")
     print("|---:|---:|---:|---:|---|---:|---|")
     for unit in (int(u) for u in args.units.split(",")):
         rec = collect(args.profile, unit, args.method, args.cache)
