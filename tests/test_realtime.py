@@ -52,7 +52,7 @@ def test_a_real_time_sweep_loses_nothing_and_matches_lockstep(run_cli, tmp_path,
             fits[pacing] = _collect_and_fit(run_cli, server.url, tmp_path / pacing, SWEEP)
         finally:
             server.stop()
-    (rec, model), (ref, ref_model) = fits["real time"], fits["lockstep"]
+    (rec, model), (_, ref_model) = fits["real time"], fits["lockstep"]
     assert rec.complete and sorted(rec.traverses["speed_rad_s"]) == [2.0, 2.0, 4.0]  # the probe came through too
     stream = rec.metadata["stream"]
     assert stream["boxcar"] and stream["loop_rate_hz"] / stream["cycles_per_sample"] <= {
