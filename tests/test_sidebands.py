@@ -138,4 +138,4 @@ def test_fit_models_the_sidebands_of_a_rippled_map_and_reports_the_ripple(run_cl
     report = run_cli("report", tmp_path / "m.json", "-o", tmp_path / "report.md")
     assert report.exit_code == 0, report.output
     row = next(line for line in (tmp_path / "report.md").read_text().splitlines() if "Drive torque-per-amp ripple" in line)
-    assert f"{100 * six['kt_ripple_fraction']:.2g}% " in row and "at order 66" in row
+    assert f"{100 * six['kt_ripple_fraction']:.3g}% +/- {100 * six['kt_ripple_stderr']:.3g}%" in row and "at order 66" in row

@@ -23,7 +23,7 @@ from .interval import ErrorPart, rms_interval
 from .points import Points
 from .selection import Selection, residual
 from .sidebands import Sidebands
-from .spectrum import Sampling, noise_floor
+from .spectrum import Sampling, amplitude_spectrum, noise_floor
 
 BIG_RESIDUAL = 0.5  # residual RMS / cogging RMS above which the model may not explain the data ...
 # ... said when the model's predicted error is also above this share of the cogging RMS: a sweep's
@@ -76,6 +76,14 @@ def _selected_part(per_order: list[float], rms: float) -> ErrorPart:
     return ErrorPart(rms**2, part.variance * scale**2)
 
 
+def _structure_left(spectrum: np.ndarray, selection: Selection) -> float:
+    """RMS [effort unit] of a residual amplitude ``spectrum``'s power above the floor at the orders
+    selection left out (E[A^2] = 2 s^2 for a no-signal order): the structure the model leaves out."""
+    free = np.array([k for k in range(1, selection.searched_order + 1) if k not in selection.orders], dtype=int)
+    excess = float(np.sum(spectrum[free] ** 2 - 2.0 * selection.floor[free] ** 2) / 2.0) if free.size else 0.0
+    return math.sqrt(max(0.0, excess))
+
+
 def noise_estimates(points: Points, sampling: Sampling, selection: Selection, friction: FrictionCurve | None) -> dict:
     """Per-point noise sigma [effort unit] from each source the data offer."""
     w = points.weights()
@@ -117,10 +125,6 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
         if part is not None:
             resid = resid - part.evaluate(points.angle_rad)
     residual_rms = _rms(resid, w)
-    free = np.array([k for k in range(1, selection.searched_order + 1) if k not in selection.orders], dtype=int)
-    # E[A^2] = 2 s^2 for a no-signal order; what is above that is structure the selection leaves out
-    excess = float(np.sum(selection.residual_spectrum[free] ** 2 - 2.0 * selection.floor[free] ** 2) / 2.0) if free.size else 0.0
-    unmodelled_rms = math.sqrt(max(0.0, excess))
     selected = {int(k) for k in selection.orders}
     per_order = _order_mean_squares(model, selected)
     model_unc = math.sqrt(sum(per_order))
@@ -140,6 +144,11 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
         method = ("cross-validated: held-out error of the broadband stage minus the held-out noise, combined with "
                   "the selected orders' standard errors")
     else:
+        # with sidebands modelled, the spectrum of the residual they leave (not counted twice)
+        modelled = sidebands is not None and sidebands.orders.size > 0
+        spectrum = amplitude_spectrum(points.angle_rad, resid, selection.searched_order, w) if modelled \
+            else selection.residual_spectrum
+        unmodelled_rms = _structure_left(spectrum, selection)
         interval = None
         method = "structure the residual spectrum shows above its noise floor, combined with the model's standard errors"
     remaining = math.hypot(unmodelled_rms, model_unc)
@@ -278,15 +287,19 @@ def describe(model: CoggingModel) -> list[str]:
     within = f", 95 % interval {_g(interval[0])}-{_g(interval[1])} {u}" if interval else ""
     lines.append(f"predicted after compensation: ripple RMS {_g(q.get('remaining_ripple_rms_predicted'))} {u} "
                  f"({_g(q.get('ripple_reduction_predicted_percent'), 3)}% reduction{within})")
-    for shift in (q.get("kt_ripple") or {}).get("shifts", []):
-        if shift["weight"] > 0:
-            lines.append(f"torque per amp ripples {_pct(shift['kt_ripple_fraction'])} +/- {_pct(shift['kt_ripple_stderr'])} "
-                         f"at order {shift['order_shift']}: its sidebands of the cogging modelled")
+    lines += kt_ripple_lines(q)
     ratio = q.get("torque_ripple_ratio")
     if ratio:
         lines.append(f"torque ripple ratio (p2p / {ratio['reference']}): {_pct(ratio['before'])} before, "
                      f"{_pct(ratio['after_predicted'])} predicted after")
     return lines
+
+
+def kt_ripple_lines(quality: dict) -> list[str]:
+    """The drive's torque-per-amp ripple the fit kept (:mod:`.sidebands`), one line per multiple."""
+    return [f"torque per amp ripples {_pct(s['kt_ripple_fraction'])} +/- {_pct(s['kt_ripple_stderr'])} at order "
+            f"{s['order_shift']}: its sidebands of the cogging modelled"
+            for s in (quality.get("kt_ripple") or {}).get("shifts", []) if s["weight"] > 0]
 
 
 def hold_drift_lines(friction: dict, unit: str) -> list[str]:
