@@ -24,7 +24,8 @@ from mavcal.profiles import load_profile, shipped_profiles
 from mavcal.progress import Progress
 from mavcal.sim import SimMotor, draw_unit
 from mavcal.protocol.messages import ErrorCode
-from mavcal.sim.server import SimFirmware, SimServer, _Refused
+from mavcal.sim.server import SimFirmware, _Refused
+from mavcal.sim.transport import SimServer
 from mavcal.sim.server_can import CanTransport
 from mavcal.sim.server_odrive import ODriveSimFirmware, RawCanTransport
 from mavcal.sim.server_serial import PtyTransport

@@ -23,7 +23,7 @@ from mavcal.profiles import load_profile
 from mavcal.protocol import odrive_can as cs
 from mavcal.protocol.odrive_can import Cmd
 from mavcal.sim import SimMotor
-from mavcal.sim.server import SimServer
+from mavcal.sim.transport import SimServer
 from mavcal.sim.server_can import SlcanPty
 from mavcal.sim.server_odrive import ODriveSimFirmware, RawCanTransport
 

@@ -22,7 +22,8 @@ from mavcal.protocol.can_codec import encode_device as can_encode_device
 from mavcal.protocol.framing import FrameReader, encode_frame
 from mavcal.protocol.serial_codec import DecodeError, decode_host, encode_device
 from mavcal.sim import SimMotor
-from mavcal.sim.server import FirmwareTransport, Malformed, SimFirmware, SimServer
+from mavcal.sim.server import SimFirmware
+from mavcal.sim.transport import FirmwareTransport, Malformed, SimServer
 
 
 def firmware(profile="gbm2804", unit=0, seed=3, **kwargs) -> SimFirmware:

@@ -13,12 +13,11 @@ the host session, runs the watchdog, streams samples, and paces simulated time:
   leaves at the baud rate or CAN bitrate through a bounded TX queue, and samples that do
   not fit are dropped, as on hardware.
 
-:func:`serve` runs a firmware over any :class:`FirmwareTransport` (serial, CAN) until stopped.
+:func:`.transport.serve` runs it over any :class:`~.transport.FirmwareTransport` (serial, CAN) until stopped.
 """
 
 from __future__ import annotations
 
-import abc
 import threading
 import time
 import zlib
@@ -51,37 +50,13 @@ from ..protocol.messages import (
 from . import kernel as k
 from .motor import SimMotor, samples_from_rows
 from .pacing import Pacer
+from .transport import Malformed
 
 _KERNEL_MODES = {Mode.IDLE: k.MODE_IDLE, Mode.POSITION: k.MODE_POSITION, Mode.VELOCITY: k.MODE_VELOCITY,
                  Mode.EFFORT: k.MODE_EFFORT}
 LOCKSTEP_CHUNK_SAMPLES = 64  # samples simulated and sent per step while streaming in lockstep
 MAX_TABLE_SIZE = 16384
 MAX_READ_COUNT = 64  # values per TABLE_READ (a serial payload's limit; CAN asks for at most 32)
-
-
-@dataclass
-class Malformed:
-    """A host frame that arrived intact but does not parse: answered with BAD_REQUEST."""
-
-    tag: int
-    command: int
-    reason: str
-
-
-class FirmwareTransport(abc.ABC):
-    """The device end of a link: decoded host messages in, device messages out."""
-
-    @abc.abstractmethod
-    def receive(self, timeout_s: float) -> HostMessage | Malformed | None: ...
-
-    @abc.abstractmethod
-    def send(self, messages: list[DeviceMessage]) -> None: ...
-
-    def pump(self) -> None:
-        """Put on the line what its rate lets go by now (transports with a :class:`LineModel`)."""
-
-    def close(self) -> None:
-        pass
 
 
 @dataclass
@@ -353,55 +328,3 @@ class _Refused(Exception):
     def __init__(self, code: ErrorCode, text: str, detail: int = 0):
         super().__init__(text)
         self.code, self.text, self.detail = code, text, detail
-
-
-def serve(firmware, transport: FirmwareTransport, stop: threading.Event) -> None:
-    """Run ``firmware`` (``handle``/``poll``/``idle_timeout_s``) over ``transport`` until ``stop``."""
-    transport.send(firmware.startup())
-    while not stop.is_set():
-        message = transport.receive(firmware.idle_timeout_s())
-        out = firmware.handle(message) if message is not None else []
-        out += firmware.poll()
-        if out:
-            transport.send(out)
-        transport.pump()
-
-
-class SimServer:
-    """A firmware served over a transport, on this thread (:meth:`serve_forever`) or a daemon
-    thread (:meth:`start`). Leaving it (or :meth:`stop`) closes the transport and disarms."""
-
-    def __init__(self, firmware, transport: FirmwareTransport, url: str):
-        self.firmware = firmware
-        self.transport = transport
-        self.url = url  # what a host passes to open_device
-        self.error: BaseException | None = None  # what ended a background server early
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-
-    def serve_forever(self) -> None:
-        serve(self.firmware, self.transport, self._stop)
-
-    def _run(self) -> None:
-        try:
-            self.serve_forever()
-        except BaseException as exc:  # surfaced to the owner through .error
-            self.error = exc
-
-    def start(self) -> SimServer:
-        self._thread = threading.Thread(target=self._run, name=f"mavcal sim server {self.url}", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-        self.firmware.motor.disarm()
-        self.transport.close()
-
-    def __enter__(self) -> SimServer:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.stop()

@@ -21,7 +21,7 @@ import can
 from ..protocol.can_codec import CanCodec, DeviceAssembler, encode_device, frame_bits
 from ..protocol.messages import DeviceMessage, HostMessage, Sample
 from .pacing import LineModel
-from .server import FirmwareTransport, Malformed
+from .transport import FirmwareTransport, Malformed
 
 WRITE_STALL_S = 1.0
 TX_QUEUE_S = 0.1  # the modelled CAN TX queue holds this much bus time

@@ -19,7 +19,7 @@ from ..protocol.odrive_can import TURN_RAD, Cmd
 from . import kernel as k
 from .motor import SimMotor
 from .pacing import Pacer
-from .server import FirmwareTransport
+from .transport import FirmwareTransport
 
 HEARTBEAT_S = 0.1
 ENCODER_S = 0.01

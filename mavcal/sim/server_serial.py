@@ -19,7 +19,7 @@ from ..protocol.messages import DeviceMessage, HostMessage
 from ..protocol.serial_codec import DecodeError, decode_host, encode_device
 from ..protocol.messages import Sample
 from .pacing import LineModel
-from .server import FirmwareTransport, Malformed
+from .transport import FirmwareTransport, Malformed
 
 WRITE_STALL_S = 1.0  # a host that reads nothing for this long is gone: drop what we had to send
 TX_QUEUE_S = 0.1  # the modelled UART TX queue holds this much line time

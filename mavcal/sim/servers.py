@@ -1,7 +1,7 @@
 """Build a simulator server for a transport: what ``mavcal sim serve`` and tests start.
 
 :func:`open_server` draws the motor, wraps it in the firmware for the chosen protocol and
-opens the transport; the returned :class:`~mavcal.sim.server.SimServer` knows the URL a host
+opens the transport; the returned :class:`~mavcal.sim.transport.SimServer` knows the URL a host
 opens (``serial:///dev/pts/N``, ``serial://socket://127.0.0.1:P``, ``can://slcan//dev/pts/N?...``).
 """
 
@@ -10,10 +10,11 @@ from __future__ import annotations
 from ..errors import InputError
 from ..profiles import load_profile
 from ..protocol.messages import PROTOCOL_VERSION
+from .motor import SimMotor
+from .server import SimFirmware
+from .transport import SimServer
 
 DEFAULT_BAUD = 921600
-from .motor import SimMotor
-from .server import SimFirmware, SimServer
 
 
 def open_server(profile: str = "gbm2804", unit: int = 0, seed: int = 0, *, serial: bool = False,
