@@ -16,10 +16,9 @@ from typing import Any
 from .analysis.fit import analyze
 from .analysis.sweep import MotorConstants
 from .collect import HoldSettings, SweepSettings, collect
-from .collect.settings import (CALIBRATION_RUNUP_S, calibration_sweep_speed,
-                               known_gains, velocity_bandwidth_rad_s)
+from .collect.settings import CALIBRATION_RUNUP_S, calibration_sweep_speed, known_gains, velocity_bandwidth_rad_s
 from .device import Device
-from .device.base import Gains
+from .device.values import Gains
 from .errors import InputError
 from .export import VENDOR_FORMATS, vendor_map_error, write_table
 from .export.trace import model_trace

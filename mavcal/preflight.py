@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .device.base import CompensationTable, DeviceInfo
+from .device.values import CompensationTable, DeviceInfo
 from .errors import InputError
 from .profiles import Profile
 from .table.lookup import LookupTable

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 
-from .device.base import DeviceInfo
+from .device.values import DeviceInfo
 from .errors import InputError
 from .profiles import Profile
 

@@ -16,7 +16,7 @@ import mavcal.commands.collect as collect_command
 from mavcal.cli import cli
 from mavcal.collect import HoldSettings, SweepSettings, collect
 from mavcal.device import open_device
-from mavcal.device.base import CompensationTable
+from mavcal.device.values import CompensationTable
 from mavcal.profiles import load_profile, shipped_profiles
 from mavcal.progress import LineProgress, make_progress
 from mavcal.recording import read_recording

@@ -12,7 +12,7 @@ import pytest
 
 from mavcal.analysis.sweep import boxcar_gain
 from mavcal.device import ControlMode, open_device
-from mavcal.device.base import ramp_duration_s
+from mavcal.device.values import ramp_duration_s
 from mavcal.protocol.messages import Command, ErrorCode, ErrorReply, Reply, Request, Sample, StreamEnd, StreamStatus
 from mavcal.sim import SimMotor
 from mavcal.sim.pacing import LineModel

@@ -10,8 +10,8 @@ from mcap.writer import Writer
 
 from mavcal.collect import HoldSettings, SweepSettings, collect
 from mavcal.device import DeviceURL, open_device
-from mavcal.device.base import SAMPLE_DTYPE
 from mavcal.device.sim import SimDevice
+from mavcal.device.values import SAMPLE_DTYPE
 from mavcal.errors import InputError
 from mavcal.profiles import from_document, load_profile
 from mavcal.recording import read_recording

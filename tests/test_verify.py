@@ -9,8 +9,8 @@ import pytest
 
 from mavcal.angles import AngleFrame
 from mavcal.device import CompensationTable, open_device, register_backend
-from mavcal.device.base import Capability, DeviceInfo
 from mavcal.device.sim import SimDevice
+from mavcal.device.values import Capability, DeviceInfo
 from mavcal.export import write_table
 from mavcal.model import CoggingModel, ModelHarmonic
 from mavcal.profiles import load_profile

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mavcal.device.base import SAMPLE_DTYPE
+from mavcal.device.values import SAMPLE_DTYPE
 from mavcal.verify_metrics import sweep_ripple
 
 

@@ -20,7 +20,8 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from ..device.base import SAMPLE_DTYPE, DeviceFault
+from ..device.errors import DeviceFault
+from ..device.values import SAMPLE_DTYPE
 from ..progress import Progress
 from .convergence import HarmonicConvergence
 from .recorder import Recorder

@@ -13,7 +13,8 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from ..device.base import Device, DeviceFault
+from ..device.base import Device
+from ..device.errors import DeviceFault
 from ..motion import move_to
 from ..recording import RecordingWriter, as_records
 from .safety import SafetyMonitor

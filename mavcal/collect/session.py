@@ -20,7 +20,8 @@ from typing import Any
 
 from .. import __version__
 from ..angles import AngleFrame
-from ..device.base import Capability, ControlMode, Device, DeviceInfo
+from ..device.base import Device
+from ..device.values import Capability, ControlMode, DeviceInfo
 from ..errors import InputError, MavcalError, Terminated
 from ..fileio import check_replaceable
 from ..profiles import Profile

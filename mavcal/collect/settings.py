@@ -15,7 +15,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..device.base import Device, DeviceUnsupported, Gains
+from ..device.base import Device
+from ..device.errors import DeviceUnsupported
+from ..device.values import Gains
 from ..errors import InputError
 from ..harmonics import speed_orders
 from ..profiles import Profile

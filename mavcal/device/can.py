@@ -31,7 +31,7 @@ from ..protocol.can_codec import (
     frame_bits,
 )
 from ..protocol.messages import DeviceMessage, HostMessage
-from .base import DeviceDisconnected
+from .errors import DeviceDisconnected
 from .link import Link
 from .protocol_device import ProtocolDevice
 from .registry import DeviceURL

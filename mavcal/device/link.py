@@ -6,7 +6,7 @@ from __future__ import annotations
 import abc
 
 from ..protocol.messages import DeviceMessage, HostMessage
-from .base import DeviceDisconnected, DeviceProtocolError
+from .errors import DeviceDisconnected, DeviceProtocolError
 
 
 class DeviceReset(DeviceDisconnected):

@@ -32,23 +32,11 @@ import numpy as np
 from ..errors import InputError
 from ..protocol import odrive_can as cs
 from ..protocol.odrive_can import TURN_RAD, Cmd
-from .base import (
-    SAMPLE_DTYPE,
-    Capability,
-    CompensationTable,
-    ControlMode,
-    Device,
-    DeviceDisconnected,
-    DeviceError,
-    DeviceFault,
-    DeviceInfo,
-    DeviceTimeout,
-    DeviceUnsupported,
-    Fault,
-    Gains,
-)
+from .base import Device
 from .can import bus_kwargs, open_bus
+from .errors import DeviceDisconnected, DeviceError, DeviceFault, DeviceTimeout, DeviceUnsupported
 from .registry import DeviceURL
+from .values import SAMPLE_DTYPE, Capability, CompensationTable, ControlMode, DeviceInfo, Fault, Gains
 
 OWN_PARAMS = {"node", "cpr", "kt", "current_limit", "timeout", "firmware"}
 MAX_POLL_HZ = 1000.0  # each poll is two RTR round trips

@@ -39,24 +39,12 @@ from ..protocol.messages import (
     Sample,
     StreamEnd,
 )
-from .base import (
-    SAMPLE_DTYPE,
-    ControlMode,
-    Device,
-    DeviceDisconnected,
-    DeviceFault,
-    DeviceInfo,
-    DeviceProtocolError,
-    DeviceTimeout,
-    DeviceUnsupported,
-    DriverParameter,
-    Fault,
-    Gains,
-    ramp_duration_s,
-)
+from .base import Device
+from .errors import DeviceDisconnected, DeviceFault, DeviceProtocolError, DeviceTimeout, DeviceUnsupported
 from .link import DeviceReset, Link, TableCrcError
 from .protocol_stream import StreamTransfer
 from .protocol_table import TableTransfer
+from .values import SAMPLE_DTYPE, ControlMode, DeviceInfo, DriverParameter, Fault, Gains, ramp_duration_s
 
 _MODE_CODES = {
     ControlMode.IDLE: Mode.IDLE,

@@ -11,16 +11,8 @@ from typing import Iterator
 import numpy as np
 
 from ..protocol.messages import Boot, Command, ErrorReply, Request, Sample, StreamEnd, StreamStatus
-from .base import (
-    SAMPLE_DTYPE,
-    Decimation,
-    DeviceError,
-    DeviceFault,
-    DeviceProtocolError,
-    DeviceTimeout,
-    Fault,
-    cycles_for_rate,
-)
+from .errors import DeviceError, DeviceFault, DeviceProtocolError, DeviceTimeout
+from .values import SAMPLE_DTYPE, Decimation, Fault, cycles_for_rate
 
 # The host fills at most this share of the link's sample capacity (heartbeats and replies share it).
 LINK_HEADROOM = 0.95

@@ -11,8 +11,9 @@ import numpy as np
 
 from ..errors import InputError
 from ..protocol.messages import UNIT_CODES, Command
-from .base import Capability, CompensationTable, DeviceProtocolError, DeviceUnsupported
+from .errors import DeviceProtocolError, DeviceUnsupported
 from .link import TableCrcError
+from .values import Capability, CompensationTable
 
 
 class TableTransfer:

@@ -21,7 +21,7 @@ from ..errors import InputError
 from ..protocol.framing import FrameReader, encode_frame
 from ..protocol.messages import DeviceMessage, HostMessage
 from ..protocol.serial_codec import SAMPLE_LINE_BYTES, DecodeError, decode_device, encode_host
-from .base import DeviceDisconnected
+from .errors import DeviceDisconnected
 from .link import Link
 from .protocol_device import ProtocolDevice
 from .registry import DeviceURL

@@ -19,14 +19,14 @@ from ..profiles import load_profile
 from ..sim import SimMotor
 from ..sim import kernel as k
 from ..sim.motor import samples_from_rows
-from .base import (
+from .base import Device
+from .errors import DeviceDisconnected, DeviceFault
+from .registry import DeviceURL
+from .values import (
     Capability,
     CompensationTable,
     ControlMode,
     Decimation,
-    Device,
-    DeviceDisconnected,
-    DeviceFault,
     DeviceInfo,
     DriverParameter,
     Fault,
@@ -34,7 +34,6 @@ from .base import (
     cycles_for_rate,
     ramp_duration_s,
 )
-from .registry import DeviceURL
 
 _MODES = {
     ControlMode.IDLE: k.MODE_IDLE,

@@ -17,7 +17,7 @@ from importlib import resources
 import cantools
 import numpy as np
 
-from ..device.base import SAMPLE_DTYPE
+from ..device.values import SAMPLE_DTYPE
 from .messages import (
     INFO_TEXT_FIELDS,
     Boot,

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..device.base import SAMPLE_DTYPE, Capability, DriverParameter
+from ..device.values import SAMPLE_DTYPE, Capability, DriverParameter
 
 PROTOCOL_VERSION = 2  # the newest revision mavcal speaks; HELLO negotiates down to what the device speaks
 MIN_PROTOCOL_VERSION = 1

@@ -18,7 +18,7 @@ import enum
 import math
 import struct
 
-from ..device.base import Fault
+from ..device.values import Fault
 
 TURN_RAD = 2.0 * math.pi
 NODE_MAX = 0x3F

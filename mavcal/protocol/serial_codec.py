@@ -11,7 +11,7 @@ import struct
 
 import numpy as np
 
-from ..device.base import SAMPLE_DTYPE
+from ..device.values import SAMPLE_DTYPE
 from .messages import (
     INFO_TEXT_FIELDS,
     WIRE_SAMPLE_DTYPE,

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ..device.base import SAMPLE_DTYPE
+from ..device.values import SAMPLE_DTYPE
 
 FORMAT_VERSION = 2  # 2: sample blocks are binary columns (1: JSON column arrays, still read)
 TWO_PI = 2.0 * math.pi

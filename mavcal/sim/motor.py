@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ..device.base import SAMPLE_DTYPE
+from ..device.values import SAMPLE_DTYPE
 from ..profiles import Profile
 from . import kernel as k
 from .unit import UnitTruth, draw_unit

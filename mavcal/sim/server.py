@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import __version__
-from ..device.base import Fault
+from ..device.values import Fault
 from ..protocol.messages import (
     CAPABILITY_BITS,
     MIN_PROTOCOL_VERSION,

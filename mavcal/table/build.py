@@ -10,7 +10,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .. import __version__
-from ..device.base import CompensationTable
+from ..device.values import CompensationTable
 from ..errors import InputError
 from ..model import CoggingModel
 from .lookup import (

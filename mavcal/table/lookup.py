@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..angles import AngleFrame
-from ..device.base import CompensationTable
+from ..device.values import CompensationTable
 from ..errors import InputError
 from ..fileio import check_document, read_json
 
