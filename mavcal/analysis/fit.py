@@ -101,7 +101,7 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
         points = points.shifted(offset.offset_rad)
         samp = sampling(points.angle_rad)
         selection = select_orders(points, samp, max_order, candidates, start=selection.orders, strong=strong)
-    sidebands = sideband_stage(points, selection, electrical_orders(poles), probed) if physics else None
+    sidebands = sideband_stage(selection, electrical_orders(poles), probed) if physics else None
     fitted = points if sidebands is None else dataclasses.replace(
         points, effort=points.effort - sidebands.evaluate(points.angle_rad))
     selection, broadband = broadband_stage(fitted, samp, selection, tuple(candidates))
@@ -192,15 +192,15 @@ def broadband_stage(points: Points, samp: Sampling, selection: Selection,
     return selection, _broadband(points, samp, selection, predicted)
 
 
-def sideband_stage(points: Points, selection: Selection, shifts: tuple[int, ...], probed) -> Sidebands:
+def sideband_stage(selection: Selection, shifts: tuple[int, ...], probed) -> Sidebands:
     """The torque-per-amp ripple's sidebands of the selected orders (:mod:`.sidebands`), fitted to
-    the direction average of their residual at the orders selection left out (not at the orders
-    the speed probe tests), against the residual spectrum's floor: for one ratio, the other small
-    orders a dense map holds there are noise too."""
+    the direction average of their residual (selection's own coefficients of it) at the orders
+    selection left out (not at the orders the speed probe tests), against the residual spectrum's
+    floor: for one ratio, the other small orders a dense map holds there are noise too."""
     fit = selection.fit
-    mean = harmonic_coefficients(points.angle_rad, residual(points, fit), selection.searched_order, points.weights())
     carriers = {int(k): complex(a * np.exp(1j * p)) for k, a, p in zip(fit.orders, fit.amplitudes, fit.phases_rad)}
-    return fit_sidebands(mean, selection.floor, carriers, shifts, exclude={*fit.orders, *probed})
+    return fit_sidebands(selection.residual_coefficients, selection.floor, carriers, shifts,
+                         exclude={*fit.orders, *probed})
 
 
 def model_harmonics(fit, *parts) -> list[ModelHarmonic]:

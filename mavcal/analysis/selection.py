@@ -21,7 +21,14 @@ import numpy as np
 
 from ..harmonics import HarmonicFit, fit_harmonics, predicted_orders
 from .points import Points
-from .spectrum import Sampling, amplitude_spectrum, floor_half_window, noise_floor, rayleigh_threshold
+from .spectrum import (
+    Sampling,
+    amplitude_spectrum,
+    floor_half_window,
+    harmonic_coefficients,
+    noise_floor,
+    rayleigh_threshold,
+)
 
 FALSE_ALARM = 1e-3
 ROUNDING = 1e-12  # of the largest effort: the smallest noise floor taken for real
@@ -56,12 +63,17 @@ class Selection:
     orders: tuple[int, ...]  # kept, ascending
     evidence: tuple[OrderEvidence, ...]  # every kept order, and every predicted one tested (sidebands only if kept)
     fit: HarmonicFit  # the joint fit with the kept orders
-    residual_spectrum: np.ndarray  # index = order, 0..searched_order
+    residual_coefficients: np.ndarray  # complex, index = order, 0..searched_order: of the data minus ``fit``
     floor: np.ndarray  # Rayleigh scale per order
     searched_order: int  # highest order tested
     unresolvable: dict[int, str]  # predicted orders the sampling cannot resolve -> why predicted
     aliases: dict[int, int]  # kept evidence-only order -> predicted unresolvable order it may alias
     noise_source: str  # "repeat points" or "residual spectrum"
+
+    @property
+    def residual_spectrum(self) -> np.ndarray:
+        """The residual's amplitude per order, 0..searched_order."""
+        return np.abs(self.residual_coefficients)
 
 
 def candidate_orders(slots: int, poles: int, max_order: int) -> dict[int, str]:
@@ -155,21 +167,21 @@ def _significant(amplitude: np.ndarray, floor: np.ndarray, tested: dict[int, str
 
 def _evaluate(points: Points, kept: tuple[int, ...], searched: int, weights: np.ndarray,
               repeat_floor: np.ndarray | None, beyond: int):
-    """Fit the ``kept`` orders; return the fit, the residual's amplitude spectrum, the noise
+    """Fit the ``kept`` orders; return the fit, the residual's complex coefficients, the noise
     floor per order, and the amplitude per order (fitted where kept, residual elsewhere), all
     up to ``searched``. The floor's running median also sees the orders up to ``beyond``: at
     the top of the band a one-sided window takes the lower orders' noise, and a sweep's noise
     rises with order (drone1306 unit 7: order 510 of 512 kept on noise, 2.6 % model error)."""
     fit = joint_fit(points, kept)
-    spectrum = amplitude_spectrum(points.angle_rad, residual(points, fit), max(searched, beyond), weights)
+    coefficients = harmonic_coefficients(points.angle_rad, residual(points, fit), max(searched, beyond), weights)
     floor = repeat_floor if repeat_floor is not None else noise_floor(
-        spectrum, exclude=set(kept), half_window=floor_half_window(searched))[: searched + 1]
-    spectrum = spectrum[: searched + 1]
+        np.abs(coefficients), exclude=set(kept), half_window=floor_half_window(searched))[: searched + 1]
+    coefficients = coefficients[: searched + 1]
     # rounding is no signal: a flat map's residual is 1e-17, and would otherwise pass every test
     floor = np.maximum(floor, ROUNDING * float(np.max(np.abs(points.effort))))
-    amplitude = spectrum.copy()
+    amplitude = np.abs(coefficients)
     amplitude[list(fit.orders)] = fit.amplitudes
-    return fit, spectrum, floor, amplitude
+    return fit, coefficients, floor, amplitude
 
 
 def select_orders(points: Points, sampling: Sampling, max_order: int, candidates: dict[int, str],
@@ -187,7 +199,7 @@ def select_orders(points: Points, sampling: Sampling, max_order: int, candidates
     beyond = min(searched + floor_half_window(searched), sampling.resolvable_order)
     seen: list[tuple[int, ...]] = [kept]
     for _ in range(_MAX_ROUNDS):
-        fit, spectrum, floor, amplitude = _evaluate(points, kept, searched, weights, repeat_floor, beyond)
+        fit, coefficients, floor, amplitude = _evaluate(points, kept, searched, weights, repeat_floor, beyond)
         significant, _ = _significant(amplitude, floor, tested, strong)
         new = [k for k in significant if k not in kept]
         if not new and set(significant) == set(kept):
@@ -202,7 +214,7 @@ def select_orders(points: Points, sampling: Sampling, max_order: int, candidates
             break
         seen.append(kept)
     if tuple(fit.orders) != kept:  # the loop ended on a changed set: evaluate that one
-        fit, spectrum, floor, amplitude = _evaluate(points, kept, searched, weights, repeat_floor, beyond)
+        fit, coefficients, floor, amplitude = _evaluate(points, kept, searched, weights, repeat_floor, beyond)
     _, threshold = _significant(amplitude, floor, tested, strong)
     evidence = tuple(
         OrderEvidence(k, tested.get(k, EVIDENCE_ONLY), float(amplitude[k]), float(floor[k]), float(threshold[k]), k in kept)
@@ -218,7 +230,7 @@ def select_orders(points: Points, sampling: Sampling, max_order: int, candidates
                 aliases[k] = high
                 break
     source = "repeat points" if repeat_floor is not None else "residual spectrum"
-    return Selection(tuple(kept), evidence, fit, spectrum, floor, searched, unresolvable, aliases, source)
+    return Selection(tuple(kept), evidence, fit, coefficients, floor, searched, unresolvable, aliases, source)
 
 
 def _repeat_floor(points: Points, sampling: Sampling, searched: int) -> np.ndarray | None:
