@@ -10,6 +10,8 @@ each fit it prints the RMS of (model - truth) / RMS(truth) [%] and the model's o
 of that error (``remaining_ripple_rms_predicted``) beside it, with their ratio. For broadband
 profiles an oracle column fits the same data with least squares on exactly the true orders.
 ``--baseline-json`` puts the figures of an earlier run (another version) beside these.
+For holds whose drift law was applied it also prints the share of the law's effect the model
+error implies (:data:`mavcal.analysis.hold.LAW_UNCERTAINTY` is the share the prediction assumes).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mavcal.analysis.hold import LAW_UNCERTAINTY
 from mavcal.device.sim import SimDevice
 from mavcal.model import CoggingModel
 from mavcal.profiles import load_profile
@@ -97,7 +100,7 @@ def main() -> int:
     args.cache.mkdir(parents=True, exist_ok=True)
     baseline = json.loads(args.baseline_json.read_text()) if args.baseline_json else {}
     theta = np.linspace(0, 2 * math.pi, 1 << 15, endpoint=False)
-    rows, results = [], {}
+    rows, results, law_shares = [], {}, {}
     for profile in args.profiles.split(","):
         for method in args.methods.split(","):
             for unit in range(args.first_unit, args.first_unit + args.units):
@@ -115,27 +118,48 @@ def main() -> int:
                 oracle = oracle_error(profile, unit, rec, theta, true) if load_profile(profile).require_sim().broadband.share > 0 else None
                 results[key] = {"error": error, "predicted": predicted, "interval": interval,
                                 "orders": len(model.harmonics), "fit_s": wall, "oracle": oracle}
+                law = q.get("correction_uncertainty_rms") or 0.0
+                if method == "hold" and law > 0 and predicted is not None:
+                    # the prediction's mean square holds (LAW_UNCERTAINTY x the law's effect)^2: what
+                    # the measured error leaves beside the rest, as a share of that effect
+                    effect, rest = law / LAW_UNCERTAINTY / rms, predicted**2 - (law / rms) ** 2
+                    share2 = (error**2 - rest) / effect**2
+                    law_shares.setdefault(profile, []).append((unit, math.copysign(math.sqrt(abs(share2)), share2)))
                 base = baseline.get(key, {}).get("error")
-                rows.append((profile, method, unit, len(model.harmonics), error, base, predicted, interval, wall, oracle))
+                base_predicted = baseline.get(key, {}).get("predicted")
+                rows.append((profile, method, unit, len(model.harmonics), error, base, predicted, interval, wall, oracle,
+                             base_predicted))
     print("| profile | method | unit | orders | model error vs truth | baseline error | new / baseline | "
-          "predicted error | predicted / measured | 95 % interval | truth inside | oracle (true orders) | "
-          "model / oracle | fit wall s |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|:---:|---:|---:|---:|")
-    for profile, method, unit, n, error, base, predicted, interval, wall, oracle in rows:
+          "predicted error | predicted / measured | baseline predicted / measured | 95 % interval | truth inside | "
+          "oracle (true orders) | model / oracle | fit wall s |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|---:|---:|---:|")
+    for profile, method, unit, n, error, base, predicted, interval, wall, oracle, base_predicted in rows:
         ratio = f"{error / base:.2f}" if base else ""
         pm = f"{predicted / error:.2f}" if predicted is not None and error > 0 else ""
+        base_pm = f"{base_predicted / base:.2f}" if base_predicted is not None and base else ""
         span = "" if interval is None else f"{100 * interval[0]:.2f}-{100 * interval[1]:.2f} %"
         inside = "" if interval is None else ("yes" if interval[0] <= error <= interval[1] else "no")
         print(f"| {profile} | {method} | {unit} | {n} | {100 * error:.2f} % | "
               f"{'' if base is None else f'{100 * base:.2f} %'} | {ratio} | "
-              f"{'' if predicted is None else f'{100 * predicted:.2f} %'} | {pm} | {span} | {inside} | "
+              f"{'' if predicted is None else f'{100 * predicted:.2f} %'} | {pm} | {base_pm} | {span} | {inside} | "
               f"{'' if oracle is None else f'{100 * oracle:.2f} %'} | {'' if oracle is None else f'{error / oracle:.2f}'} | "
               f"{wall:.2f} |")
-    within = [0.65 <= predicted / error <= 1.35 for *_, error, _, predicted, _, _, _ in rows
+    within = [0.65 <= predicted / error <= 1.35 for *_, error, _, predicted, _, _, _, _ in rows
               if predicted is not None and error > 0]
-    covered = [interval[0] <= error <= interval[1] for *_, error, _, _, interval, _, _ in rows if interval is not None]
+    covered = [interval[0] <= error <= interval[1] for *_, error, _, _, interval, _, _, _ in rows if interval is not None]
     print(f"\npredicted within +-35 % of the true error: {sum(within)} of {len(within)}; "
           f"true error inside the 95 % interval: {sum(covered)} of {len(covered)}")
+    base_within = [0.65 <= bp / b <= 1.35 for *_, b, _, _, _, _, bp in rows if bp is not None and b]
+    if base_within:
+        print(f"baseline: predicted within +-35 % of its true error: {sum(base_within)} of {len(base_within)}")
+    if law_shares:
+        print(f"\nHolds with the drift law applied: the share of its effect the model error implies, "
+              f"sqrt((error^2 - predicted without it^2) / effect^2) (negative: the error is below the rest; "
+              f"the prediction assumes {LAW_UNCERTAINTY:.2f})\n")
+        print("| profile | units | implied share, unit by unit |")
+        print("|---|---:|---|")
+        for profile, shares in law_shares.items():
+            print(f"| {profile} | {len(shares)} | {', '.join(f'u{u} {s:.2f}' for u, s in shares)} |")
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     return 0

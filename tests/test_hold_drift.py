@@ -75,14 +75,15 @@ def _stuck_holds(gain: float, law_columns: bool = True):
     return Waveform(angle, direction, effort, "A", "hold", "synthetic", **columns), gain * 2e-5 * since.mean()
 
 
-def test_the_prediction_carries_half_the_drift_laws_effect_on_the_selected_orders():
+def test_the_prediction_carries_a_share_of_the_drift_laws_effect_on_the_selected_orders():
     """What the law takes out of the strongest orders rests on its form, which one run cannot
-    check: half of it is the uncertainty the predicted remaining ripple carries."""
+    check: LAW_UNCERTAINTY of it is the uncertainty the predicted remaining ripple carries."""
     from mavcal.analysis.fit import analyze
+    from mavcal.analysis.hold import LAW_UNCERTAINTY
 
     wave, law_at_84 = _stuck_holds(gain=600.0)  # the law's change at order 84: amplitude [A]
     quality = analyze([wave], slots=12, poles=14).model.quality
-    assert quality["correction_uncertainty_rms"] == pytest.approx(0.5 * law_at_84 / np.sqrt(2), rel=0.1)
+    assert quality["correction_uncertainty_rms"] == pytest.approx(LAW_UNCERTAINTY * law_at_84 / np.sqrt(2), rel=0.1)
     assert quality["remaining_ripple_rms_predicted"] >= quality["correction_uncertainty_rms"]
     without, _ = _stuck_holds(gain=600.0, law_columns=False)  # no drift measured: no law, nothing to carry
     assert analyze([without], slots=12, poles=14).model.quality["correction_uncertainty_rms"] == 0.0

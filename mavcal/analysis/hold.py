@@ -35,14 +35,16 @@ import numpy as np
 
 MIN_HOLDS = 16  # fewer windows with a measured drift rate give no law worth applying
 MIN_GAIN_T = 3.0  # the gain must be this many standard errors above zero to be taken out
-# What is known of the law's effect on the strongest orders, 1 sigma, as a fraction of it. The law
+# What is known of the law's effect on the selected orders, 1 sigma, as a fraction of it. The law
 # is linear in the stuck rotor's position error, and what the integrator did since the approach
-# ended is not measured: on the simulator's gbm2804 holds the law moved orders 84 and 168 away from
-# the truth by about its own effect there (0.25 -> 0.75 % at order 84 on unit 1), on joint24n22p's
-# it moved order 264 toward it and left half to three quarters (0.77 -> 0.40 % on unit 2, 0.67 ->
-# 0.51 % on unit 0). Half its effect is the uncertainty the prediction carries for it
-# (:func:`.fit.correction_uncertainty`).
-LAW_UNCERTAINTY = 0.5
+# ended is not measured, so one run cannot check it. On the simulator the error it leaves differs
+# by motor: the share of its effect that the measured model error implies (sqrt((measured^2 -
+# predicted without it^2) / effect^2)) is 0.45-0.72 on gbm2804's holds and at most 0.40 on
+# joint24n22p's, several of whose errors are below the rest of the prediction (units 0-11). A
+# third is the value whose worst predicted / measured ratio over units 0-5 of both is least
+# (gbm2804 unit 1 0.67x, joint24n22p unit 0 1.51x); half, the earlier guess, read joint24n22p's
+# holds 1.3-1.9x high once the sideband stage had lowered their error (:func:`.fit.correction_uncertainty`).
+LAW_UNCERTAINTY = 1.0 / 3.0
 
 
 @dataclass(frozen=True)
