@@ -484,6 +484,47 @@ def test_content_at_the_predicted_orders_is_counted_in_the_predicted_error():
     assert min(ratio(seed, ()) for seed in range(40)) < 0.1  # as one sum it reads nothing on some seeds
 
 
+def test_orders_physics_does_not_predict_need_more_evidence_to_count_as_content_left_out():
+    """Noise alone in both directions (1000 orders, 40 seeds): an octave's sum reads about one
+    spread above zero one time in six, and at the evidence a predicted order needs part of that
+    counts as content the model left out (median 0.135 of the noise RMS here). Orders nobody
+    predicts need twice the evidence: the median falls to 0.094; declared predicted, the same
+    noise still counts as before."""
+    from mavcal.analysis.broadband import fit_broadband_directions
+
+    top = 1000
+    sigma = 1e-4
+    noise_rms = math.sqrt(top // 2 * sigma**2 / 2.0)  # of the directions' mean, the orders content may count at
+
+    def counted(seed: int, predicted) -> float:
+        rng = np.random.default_rng(seed)
+        fw, bw = (sigma * (rng.standard_normal(top + 1) + 1j * rng.standard_normal(top + 1)) for _ in range(2))
+        fw[0] = bw[0] = 0.0
+        bb = fit_broadband_directions(fw, bw, top, predicted=predicted)
+        return math.sqrt(sum(part.mean_square for part in bb.error_parts[1:])) / noise_rms
+
+    unpredicted = np.median([counted(seed, ()) for seed in range(40)])
+    predicted = np.median([counted(seed, tuple(range(1, top + 1))) for seed in range(40)])
+    assert unpredicted < 0.11
+    assert predicted > 1.25 * unpredicted
+
+
+def test_an_octave_half_counted_is_uncertain_by_its_content_or_none():
+    """An octave whose sum stands at its bar counts half its content; the variance it leaves is at
+    least w (1 - w) s^2, the spread of a content that is there or not."""
+    from mavcal.analysis.broadband import left_out_power
+
+    orders = 200  # within one octave, 256-455
+    null = np.zeros(512)
+    null[256:256 + orders] = 1.0  # each order's noise-only power
+    sd0 = math.sqrt(orders) / 2.0  # the octave sum's standard deviation were it noise only
+    signal = np.where(null > 0, 2.0 * 2.0 * sd0 / orders, 0.0)  # the octave's sum: s = 2 sd0
+    part = left_out_power(signal, null, null.copy(), null > 0, bar=2.0)
+    s = 2.0 * sd0
+    assert part.mean_square == pytest.approx(0.5 * s)
+    assert part.variance >= 0.25 * s**2
+
+
 def test_content_left_out_under_noise_rising_with_order_is_estimated_octave_by_octave():
     """Content at orders 8-127, each 2-4x its noise, in a 1000-order band whose noise rises as
     order squared (a sweep's: the acceleration it is corrected by grows so): the floor from the

@@ -36,6 +36,12 @@ TAPER_STARTS = 32  # candidate k1 values, geometric from 1 to the fold's limit
 FINE_TAPER_RATIOS = (1.1, 1.5, 2.0, 3.0)  # the same where the noise spectrum is measured (risk estimate)
 FINE_TAPER_STARTS = 96
 LINE = 20.0  # a power above this many times its neighbours' median is content, not noise
+# Evidence an octave of orders physics does not predict needs before its content counts: half of it
+# counts at this many times the sum's noise-only spread (predicted orders: at once). An octave of
+# noise alone reads one spread above zero one time in six, and a sweep's top octaves hold the most
+# noise: on joint24n22p's unit 0 sweep 0.68 % of the cogging RMS counted as content left out where
+# the truth leaves 0.09 %, most of it from orders 256-511, whose noise read about one spread high.
+UNPREDICTED_BAR = 2.0
 
 
 @dataclass(frozen=True)
@@ -155,7 +161,8 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
     predicts (``predicted``), where a motor's small content sits, and all others. Summed as one,
     the noise of a thousand empty orders hides the content of a few dozen predicted ones (a
     joint24n22p hold: 0.57 % of the cogging RMS outside the selected orders, none of it predicted).
-    Within a family each octave of orders counts by its own evidence (:func:`left_out_power`).
+    Within a family each octave of orders counts by its own evidence (:func:`left_out_power`),
+    the orders physics does not predict at a higher bar (UNPREDICTED_BAR).
     Above ``signal_to`` no signal is counted (where the data say signal is sparse)."""
     k1, k2 = taper
     orders = np.arange(coeff.size)
@@ -173,7 +180,8 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
     spread = np.where(counted, (1.0 - weight) ** 2 * np.sqrt(noise**2 + 2.0 * content * noise), 0.0)
     prior = np.zeros(coeff.size, dtype=bool)
     prior[[k for k in predicted if k < coeff.size]] = True
-    left_out = [left_out_power(signal, null, spread, free & family) for family in (prior, ~prior)]
+    left_out = [left_out_power(signal, null, spread, free & prior),
+                left_out_power(signal, null, spread, free & ~prior, bar=UNPREDICTED_BAR)]
     # the kept orders' noise; its level is a mean of about n_band exponential powers (relative
     # standard error 1/sqrt(n_band)), shared by all of them
     kept = ErrorPart.orders((weight**2 * noise)[free] / 2.0)
@@ -194,29 +202,32 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
     )
 
 
-def left_out_power(signal: np.ndarray, null: np.ndarray, spread: np.ndarray, mask: np.ndarray) -> ErrorPart:
+def left_out_power(signal: np.ndarray, null: np.ndarray, spread: np.ndarray, mask: np.ndarray,
+                   bar: float = 1.0) -> ErrorPart:
     """Mean square [effort unit^2] of the content a model leaves out at the ``mask`` orders,
     and its uncertainty: ``signal`` (each order's observed power less its noise, 2x the mean
     square) summed octave by octave (orders 2^j .. 2^(j+1) - 1), each octave's sum s weighted
-    by its evidence, w = s^2 / (s^2 + sd0^2), where sd0 is the sum's standard deviation were the
-    octave noise only (``null``: each order's); a negative sum counts 0.
+    by its evidence, w = s^2 / (s^2 + (bar sd0)^2), where sd0 is the sum's standard deviation were
+    the octave noise only (``null``: each order's); a negative sum counts 0.
 
     One sum over a family's thousand orders is unbiased but as noisy as the content it seeks: on
     joint24n22p sweeps (units 0, 1, 2, 9) the content below order 528 outside the selected and
     predicted orders, 0.33-0.55 % of the cogging RMS, read as -0.8 to +0.9 %, most of the spread
     from the top octaves, where a sweep's noise is highest. An octave whose sum stands clear of
     its noise counts in full, one within it counts little. The variance is what that leaves
-    uncertain, w sd^2 per octave, sd the sum's standard deviation with its content (``spread``):
-    an octave counted in full is uncertain by its sd, one counted as empty not at all."""
+    uncertain: w sd^2 per octave, sd the sum's standard deviation with its content (``spread``),
+    and w (1 - w) s^2, for the octave holds its content or none (a two-point mix, most uncertain
+    where w is a half): an octave counted in full is uncertain by its sd, one counted as empty not
+    at all."""
     orders = np.arange(signal.size)
     total = variance = 0.0
     for low in 2 ** np.arange(int(math.log2(max(signal.size - 1, 1))) + 1):
         octave = mask & (orders >= low) & (orders < 2 * low)
         s = float(np.sum(signal[octave])) / 2.0
         if s > 0:
-            weight = s**2 / (s**2 + float(np.sum(null[octave] ** 2)) / 4.0)
+            weight = s**2 / (s**2 + bar**2 * float(np.sum(null[octave] ** 2)) / 4.0)
             total += weight * s
-            variance += weight * float(np.sum(spread[octave] ** 2)) / 4.0
+            variance += weight * float(np.sum(spread[octave] ** 2)) / 4.0 + weight * (1.0 - weight) * s**2
     return ErrorPart(total, variance)
 
 
