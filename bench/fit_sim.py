@@ -23,6 +23,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -38,6 +39,22 @@ COLLECT = {  # what calibrate and collect do by default
     "hold": ["--method", "hold"],
 }
 SEED = 1
+
+
+class Row(NamedTuple):
+    """One fit's figures: errors as fractions of the truth's RMS; ``base*`` from --baseline-json."""
+
+    profile: str
+    method: str
+    unit: int
+    orders: int
+    error: float
+    base: float | None
+    predicted: float | None
+    interval: list[float] | None
+    wall: float
+    oracle: float | None
+    base_predicted: float | None
 
 
 def truth_effort(profile: str, unit: int, theta: np.ndarray) -> np.ndarray:
@@ -127,8 +144,8 @@ def main() -> int:
                     law_shares.setdefault(profile, []).append((unit, math.copysign(math.sqrt(abs(share2)), share2)))
                 base = baseline.get(key, {}).get("error")
                 base_predicted = baseline.get(key, {}).get("predicted")
-                rows.append((profile, method, unit, len(model.harmonics), error, base, predicted, interval, wall, oracle,
-                             base_predicted))
+                rows.append(Row(profile, method, unit, len(model.harmonics), error, base, predicted, interval, wall, oracle,
+                                base_predicted))
     print("| profile | method | unit | orders | model error vs truth | baseline error | new / baseline | "
           "predicted error | predicted / measured | baseline predicted / measured | 95 % interval | truth inside | "
           "oracle (true orders) | model / oracle | fit wall s |")
@@ -144,12 +161,11 @@ def main() -> int:
               f"{'' if predicted is None else f'{100 * predicted:.2f} %'} | {pm} | {base_pm} | {span} | {inside} | "
               f"{'' if oracle is None else f'{100 * oracle:.2f} %'} | {'' if oracle is None else f'{error / oracle:.2f}'} | "
               f"{wall:.2f} |")
-    within = [0.65 <= predicted / error <= 1.35 for *_, error, _, predicted, _, _, _, _ in rows
-              if predicted is not None and error > 0]
-    covered = [interval[0] <= error <= interval[1] for *_, error, _, _, interval, _, _, _ in rows if interval is not None]
+    within = [0.65 <= r.predicted / r.error <= 1.35 for r in rows if r.predicted is not None and r.error > 0]
+    covered = [r.interval[0] <= r.error <= r.interval[1] for r in rows if r.interval is not None]
     print(f"\npredicted within +-35 % of the true error: {sum(within)} of {len(within)}; "
           f"true error inside the 95 % interval: {sum(covered)} of {len(covered)}")
-    base_within = [0.65 <= bp / b <= 1.35 for *_, b, _, _, _, _, bp in rows if bp is not None and b]
+    base_within = [0.65 <= r.base_predicted / r.base <= 1.35 for r in rows if r.base_predicted is not None and r.base]
     if base_within:
         print(f"baseline: predicted within +-35 % of its true error: {sum(base_within)} of {len(base_within)}")
     if law_shares:
