@@ -163,7 +163,8 @@ def hindsight_error(train: np.ndarray, repeat: np.ndarray, half: int = 32) -> fl
 
 
 def repeat_table(baseline: str | None) -> list[str]:
-    """Fit one map (or every 8th point of it), predict the repeat: cm/cm1 (a repeat pair), and
+    """Fit one map (or every 8th or 16th point of it: 512 or 256 points, the latter too few to
+    resolve 2 x LCM), predict the repeat: cm/cm1 (a repeat pair), and
     cm0_raw_v2/cm2_raw (two later, noisier maps of the same motor: a harder pair)."""
     odrive = REAL / "siteks-odrive"
     maps = {s: np.load(odrive / f"{s}.npy") for s in ("cm", "cm1", "cm0_raw_v2", "cm2_raw")}
@@ -172,7 +173,7 @@ def repeat_table(baseline: str | None) -> list[str]:
             "orders kept", "predicted remaining (95 %)", "repeat shows", "predicted / shown", "shown inside", "fit s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     pairs = [(a, b, every) for a, b in (("cm", "cm1"), ("cm1", "cm"), ("cm0_raw_v2", "cm2_raw"), ("cm2_raw", "cm0_raw_v2"))
-             for every in (1, 8)]
+             for every in (1, 8, 16)]
     for src, dst, every in sorted(pairs, key=lambda p: (p[0].startswith("cm0") or p[0].startswith("cm2"), p[2])):
         train_full, repeat = maps[src], maps[dst]
         n = repeat.size

@@ -74,6 +74,21 @@ def test_sparse_map_still_predicts_the_repeat():
     assert repeat_error(model, np.load(ODRIVE / "cm1.npy")) < 0.11
 
 
+@pytest.mark.parametrize("offset", [0, 8])
+def test_a_map_too_sparse_to_show_its_noise_is_no_worse_than_the_raw_map(offset):
+    """Every 16th point (256): the content fills every order the grid resolves, so a taper chosen
+    by leave-one-out kept none of it (repeat error 0.177 and 0.181 against the raw map's 0.126 and
+    0.122); judged by its error predicting a repeat at the same angles it keeps them."""
+    first, second = np.load(ODRIVE / "cm.npy"), np.load(ODRIVE / "cm1.npy")
+    sparse = _map("cm.npy")
+    sparse = dataclasses.replace(sparse, angle_rad=sparse.angle_rad[offset::16],
+                                 direction=sparse.direction[offset::16], effort=sparse.effort[offset::16])
+    model = analyze([sparse], slots=12, poles=14).model
+    theta = np.arange(second.size) * 2 * math.pi / second.size
+    raw = np.interp(theta, theta[offset::16], first[offset::16], period=2 * math.pi)
+    assert repeat_error(model, second) <= float(np.std(second - raw) / np.std(second))
+
+
 def test_runs_from_different_sessions_are_aligned_before_they_are_combined():
     """cm1 re-indexed after a 'reboot': 0.3 revolution plus 5 counts. The fit finds the shift,
     aligns the run, says so, and the combined model is as good as with the true frame."""

@@ -54,7 +54,7 @@ class Broadband:
     coefficient_stderr: np.ndarray  # standard error of each coefficient's amplitude, after weighting
     taper: tuple[float, float]  # (k1, k2): weight 1 up to order k1, 0 from k2; (0, 0): none kept
     cells: int  # uniform angle cells the residual was averaged into (0: each direction's coefficients)
-    folds: int  # m: training sub-grid is every m-th cell; 1: leave-one-out; 0: least estimated risk
+    folds: int  # m: training sub-grid is every m-th cell; 1: the full grid (error at a repeat); 0: least estimated risk
     neighbour_noise_correlation: float  # of held-out errors of neighbouring cells (nan: not measured)
     noise_rms: float  # RMS of the noise in the orders this stage may weight (what keeping them all would cost)
     cv_error_rms: float  # held-out RMS error of the chosen taper (trained on 1/m of the cells; nan: no CV)
@@ -97,7 +97,8 @@ class Broadband:
             "method": ("taper over all orders chosen by least estimated error, the noise measured by the "
                        "difference of the two directions" if self.folds == 0 else
                        "taper over all orders chosen by cross-validation over angle cells (fit every m-th "
-                       "cell, predict the cells between; m = 1: leave-one-out)"),
+                       "cell, predict the cells between; m = 1: the full grid, scored by its error predicting a "
+                       "repeat at the same angles)"),
         }
 
 

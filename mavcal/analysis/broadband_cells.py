@@ -8,8 +8,10 @@ estimator), so a model fitted to a cell's neighbours predicts it unusually well;
 ``m - 1`` cells between training cells and scoring the one midway weakens that bias (``m`` = 4
 where a quarter of the cells still resolve 256 orders, else 2). Training on fewer cells also
 makes each coefficient noisier, which biases the choice toward short tapers; so where the
-held-out errors of neighbouring cells show no shared noise, the full grid's leave-one-out is used. The noise under
-the signal band is taken as the level just above the taper.
+held-out errors of neighbouring cells show no shared noise, the full grid is used, scored by its error
+predicting a repeat at the same angles. The noise under the signal band is taken as the level
+just above the taper; with each cell's noise its own, as the chosen smoother's residual level
+where that is lower (content raises both).
 
 Pure functions on arrays; no I/O.
 """
@@ -106,6 +108,12 @@ def fit_broadband(grid: CellGrid, max_order: int, exclude=(), predicted=()) -> B
     coeff = 2.0 * np.fft.rfft(r) / grid.size
     m, shared, tapers, best, cv_error, cv_none = _cross_validatedtaper_weights(r, grid, max_order, excluded)
     noise, n_band = _coefficient_noise(coeff, tapers[best][1], excluded)
+    if m == 1:
+        # each cell's noise its own: the chosen smoother's residual bounds it too, and content
+        # raises both bounds, so the lower one is the nearer
+        white, dof = _residual_noise(r, tapers[best], excluded)
+        if white[0] < np.median(noise[: int(tapers[best][1]) + 1]):
+            noise, n_band = white, dof
     orders = np.arange(coeff.size)
     # coefficients in the angle frame: cell 0 sits at start_rad, and a cell's width attenuates order k
     frame = np.exp(-1j * orders * grid.start_rad) / (np.sinc(orders / grid.size) if grid.binned else 1.0)
@@ -123,10 +131,10 @@ def _cross_validatedtaper_weights(r: np.ndarray, grid: CellGrid, max_order: int,
     probe = _one_standard_error(_cell_errors(r, 4, tapers, excluded), cell_w, tapers)
     shared = _neighbour_correlation(r, 4, tapers[probe], excluded)
     if shared < SHARED_NOISE:
-        # independent noise: the full grid's leave-one-out error is unbiased and sees every order
+        # independent noise: the full grid's error predicting a repeat at the same angles sees every order
         m = 1
         tapers = candidate_tapers(min(max_order, grid.size // 2 - 1))
-        errors = _loo_errors(r, tapers, excluded)
+        errors = _held_out_errors(r, tapers, excluded, repeat=True)
         best = _one_standard_error(errors, cell_w, tapers)
     else:
         # shared noise: fit every m-th cell, predict the ones between
@@ -138,11 +146,14 @@ def _cross_validatedtaper_weights(r: np.ndarray, grid: CellGrid, max_order: int,
         # one-standard-error rule; scored midway (m = 4) that bias is gone, and the rule's own bias
         # toward short tapers would cost (cm1.npy -> cm.npy: 0.0962 against 0.0953 at the least error)
         best = _one_standard_error(errors, cell_w, tapers) if m < 4 else int(np.argmin(cell_w @ errors))
-        if tapers[best][1] >= EDGE * limit:  # sparse data want more orders than a sub-grid resolves
+        # sparse data want more orders than a sub-grid resolves: leave-one-out judges the longer
+        # tapers; its bias against them offsets what the shared noise flatters (the repeat's error
+        # would flatter twice: every 8th point of cm1.npy -> cm.npy, 0.1129 against 0.1072)
+        if tapers[best][1] >= EDGE * limit:
             top = min(max_order, grid.size // 2 - 1)
             wider = [tapers[best]] + [(float(k1), float(k1 * ratio)) for k1 in np.unique(np.geomspace(limit / 3, top, TAPER_STARTS).astype(int))
                                       for ratio in TAPER_RATIOS if limit < k1 * ratio <= top + 1]
-            loo = _loo_errors(r, wider, excluded)
+            loo = _held_out_errors(r, wider, excluded)
             tapers, errors, best = wider, loo, int(np.argmin(cell_w @ loo))
     mean_error = cell_w @ errors
     return m, shared, tapers, best, math.sqrt(mean_error[best]), math.sqrt(mean_error[0])
@@ -171,6 +182,22 @@ def _coefficient_noise(coeff: np.ndarray, k2: float, excluded: np.ndarray) -> tu
     return noise, int(band.size)
 
 
+def _residual_noise(r: np.ndarray, taper: tuple[float, float], excluded: np.ndarray) -> tuple[np.ndarray, int]:
+    """Noise power of each coefficient where each cell's noise is its own: white, at the level
+    the chosen smoother's residual leaves (sum of squares / its degrees of freedom, n - 2 tr H +
+    tr H^2), and the orders that level rests on (half those degrees: an order is a cos and a sin)."""
+    n = r.size
+    coeff = np.fft.rfft(r)
+    orders = np.arange(coeff.size)
+    w = taper_weights(orders, *taper) * ~excluded
+    diagonal = np.maximum(w, excluded.astype(float))
+    pair = np.where((orders == 0) | ((n % 2 == 0) & (orders == n // 2)), 1.0, 2.0)
+    dof = float(np.sum(pair * (1.0 - diagonal) ** 2))
+    residual = np.fft.irfft(coeff * (1.0 - diagonal), n)
+    sigma2 = float(np.sum(residual**2)) / max(dof, 1.0)
+    return np.full(coeff.size, 4.0 * sigma2 / n), max(1, int(round(dof / 2.0)))
+
+
 def _one_standard_error(errors: np.ndarray, cell_w: np.ndarray, tapers) -> int:
     """The candidate to use: the shortest taper (smallest k2; no broadband order at all is the
     shortest) whose held-out error is within one standard error of the best one's (the usual
@@ -185,10 +212,17 @@ def _one_standard_error(errors: np.ndarray, cell_w: np.ndarray, tapers) -> int:
     return int(min(close, key=lambda c: (tapers[c][1], tapers[c][0])))
 
 
-def _loo_errors(r: np.ndarray, tapers, excluded: np.ndarray) -> np.ndarray:
-    """Squared leave-one-out error per cell and candidate taper on the full grid: exact for this
-    linear, circulant smoother (held-out residual = residual / (1 - h0), h0 its diagonal), and
-    unbiased where each cell's noise is its own; flattering where neighbours share noise."""
+def _held_out_errors(r: np.ndarray, tapers, excluded: np.ndarray, repeat: bool = False) -> np.ndarray:
+    """Squared held-out error per cell and candidate taper on the full grid, for this linear,
+    circulant smoother (its diagonal h0 = the fitted orders' share of the cells): leave-one-out,
+    residual / (1 - h0), exact; or, with ``repeat``, the error predicting a repeat measurement at
+    the same angles, residual^2 (1 + h0) / (1 - h0) (Akaike's final prediction error: Mallows' Cp
+    with the noise read off the residual). Both are unbiased where each cell's noise is its own,
+    flattering where neighbours share it. They differ where a taper holds most of what the grid
+    resolves: leave-one-out then asks a near-interpolation to predict a point it never saw, which
+    no table has to do. A 256-point map whose content fills every order it resolves (every 16th
+    point of ``cm.npy``): leave-one-out kept no broadband order, repeat error 0.177, the raw map
+    0.126; the repeat's error chooses orders to 126, 0.122."""
     n = r.size
     coeff = np.fft.rfft(r)
     orders = np.arange(coeff.size)
@@ -199,7 +233,8 @@ def _loo_errors(r: np.ndarray, tapers, excluded: np.ndarray) -> np.ndarray:
         smooth = np.fft.irfft(coeff * w, n)
         diagonal = np.maximum(w, fitted)
         h0 = (diagonal[0] + 2.0 * diagonal[1 : (n + 1) // 2].sum() + (diagonal[n // 2] if n % 2 == 0 else 0.0)) / n
-        errors[:, c] = ((r - smooth) / (1.0 - h0)) ** 2 if h0 < 1 else np.inf
+        inflation = (1.0 + h0) / (1.0 - h0) if repeat else 1.0 / (1.0 - h0) ** 2
+        errors[:, c] = (r - smooth) ** 2 * inflation if h0 < 1 else np.inf
     return errors
 
 
