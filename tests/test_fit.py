@@ -58,7 +58,7 @@ def relative_error(model, truth=TRUTH):
 
 
 def test_physics_selection_recovers_the_orders_amplitudes_and_friction():
-    result = analyze([hold_waveform()], slots=12, poles=14)
+    result = analyze([hold_waveform(n=1024)], slots=12, poles=14)  # collect's default grid for LCM 84
     model = result.model
     assert sorted(result.selection.orders) == sorted(TRUTH)
     # white noise and no small orders: cross-validation adds (almost) nothing beyond the selection
@@ -99,6 +99,17 @@ def test_noise_floor_matches_the_noise_put_in():
     sigma = model.quality["noise"]["per_point_sigma"]["residual_spectrum"]
     assert sigma == pytest.approx(noise, rel=0.15)
     assert model.quality["residual_rms"] == pytest.approx(noise, rel=0.15)
+
+
+def test_a_jittered_hold_grid_too_coarse_for_3x_lcm_is_warned_about():
+    """512 jittered holds resolve orders to about 210: 3 x LCM (252) is out of reach, and a motor
+    can hold several % of its cogging there, which the model and its prediction then leave out."""
+    model = fit_waveforms([hold_waveform()], slots=12, poles=14)
+    assert model.quality["resolvable_order"] < 252 and 252 in model.quality["unresolvable_orders"]
+    message = next(w for w in model.warnings if "cannot be resolved" in w)
+    assert "order 252 (3x LCM(12,14))" in message and "leaves them out" in message
+    # collect's default grid for this motor resolves it
+    assert not any("cannot be resolved" in w for w in fit_waveforms([hold_waveform(n=1024)], slots=12, poles=14).warnings)
 
 
 def test_order_the_sampling_cannot_resolve_is_never_kept_and_warned_with_points_needed():
@@ -250,7 +261,7 @@ def test_fit_is_deterministic_and_the_model_round_trips(tmp_path, run_cli):
 def test_cli_json_output_and_profile(tmp_path, run_cli):
     result = run_cli("fit", FIXTURES / "csv" / "hold_both.csv", "--profile", "gbm2804", "--json", "-o", tmp_path / "m.json")
     assert result.exit_code == 0, result.output
-    doc = json.loads(result.output)
+    doc = json.loads(result.stdout)  # warnings go to stderr
     assert doc["motor"] == {"slots": 12, "poles": 14, "kt_nm_per_a": 0.095}
     assert doc["quality"]["torque_ripple_ratio"]["reference"] == "profile current limit"
 

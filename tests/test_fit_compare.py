@@ -68,7 +68,7 @@ def test_cli_compare_two_inputs_and_models(run_cli, tmp_path):
     assert run_cli("fit", csv, "--slots", "12", "--poles", "14", "-o", model, "-q").exit_code == 0
     result = run_cli("fit", model, csv, "--slots", "12", "--poles", "14", "--compare", "--json")
     assert result.exit_code == 0
-    assert json.loads(result.output)["relative_rms_difference_after_shift"] == pytest.approx(0, abs=1e-9)
+    assert json.loads(result.stdout)["relative_rms_difference_after_shift"] == pytest.approx(0, abs=1e-9)
 
 
 def test_cli_compare_needs_two_inputs(run_cli):

@@ -162,11 +162,13 @@ def _correct_offset(offset: AngleOffset, mode: str, waveforms: list[Waveform]) -
 def default_max_order(samp: Sampling, slots: int | None, poles: int | None) -> int:
     """The highest order searched when none is given: what the sampling resolves, capped
     (at 4 x LCM(slots, poles) or 512, whichever is higher, with physics; at 2048 without);
-    with physics never below 2 x LCM, so that a sampling too coarse for it is warned about."""
+    with physics never below 3 x LCM, the order collect's default grid is sized for, so that a
+    sampling too coarse for it is warned about (a 512-point hold of gbm2804 resolves orders to
+    229, and its 3 x LCM, 252, holds 4.8 % of the cogging RMS: 6.7 % left in the model)."""
     if slots is None:
         return min(MAX_DATA_DRIVEN_ORDER, samp.resolvable_order)
     fundamental = math.lcm(slots, poles)
-    return max(2 * fundamental, min(samp.resolvable_order, max(4 * fundamental, MIN_PHYSICS_ORDER)))
+    return max(3 * fundamental, min(samp.resolvable_order, max(4 * fundamental, MIN_PHYSICS_ORDER)))
 
 
 def broadband_stage(points: Points, samp: Sampling, selection: Selection,

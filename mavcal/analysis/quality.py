@@ -218,7 +218,8 @@ def warnings_for(points: Points, sampling: Sampling, selection: Selection, quali
         key = next((k for k, why in primary.items() if "LCM" in why), next(iter(primary)))
         out.append(f"predicted orders {listed} (and their sidebands) cannot be resolved with "
                    f"{_points_phrase(sampling)}: resolving order {key} ({primary[key]}) needs more than "
-                   f"{2 * key} uniform points per revolution (collect --points {_power_of_two(4 * key)} recommended)")
+                   f"{2 * key} uniform points per revolution (collect --points {_power_of_two(4 * key)} recommended); "
+                   "the predicted remaining ripple leaves them out")
     for low, high in sorted(selection.aliases.items()):
         out.append(f"order {low} may be the alias of unresolved order {high}")
     frac = quality.get("residual_fraction")

@@ -31,7 +31,7 @@ from .options import json_option, profile_option, quiet_option
               "[default: the profile's; without either, orders are chosen from the data alone].")
 @click.option("--poles", type=click.IntRange(min=2), help="Magnet poles (with --slots) [default: the profile's].")
 @click.option("--max-order", type=click.IntRange(min=1), help="Highest harmonic order to consider [default: what "
-              "the sampling resolves, >= 2x LCM(slots, poles)].")
+              "the sampling resolves, >= 3x LCM(slots, poles)].")
 @click.option("--angle-unit", type=click.Choice(ANGLE_UNITS), help="Unit of a CSV column named 'angle' [default: rad].")
 @click.option("--cpr", type=click.IntRange(min=2), help="Encoder counts per revolution (angle_counts columns, .npy "
               "maps) [default: none].")
