@@ -45,6 +45,29 @@ def run(*args):
 
 
 # --- accuracy ----------------------------------------------------------------------------
+def _pair_error(path, truth) -> float:
+    """RMS of the forward/backward average's error against the true cogging, over the truth's RMS."""
+    pairs = read_recording(path).forward_backward()
+    true = truth.cogging_effort_in_encoder_frame(pairs["angle_rad"].to_numpy())
+    error = pairs["effort_mean"] - pairs["effort_mean"].mean() - (true - true.mean())
+    return float(np.std(error) / np.std(true))
+
+
+def test_interleaved_passes_hold_as_well_as_one_pass(tmp_path):
+    """Each point of an interleaved pass ends its approach as on a one-pass grid (the extra grid
+    step crept too): ramped over two steps the rotor still moved faster than the creep when it
+    arrived, and the holds read 2.7 % off the true cogging against 1.7 % in one pass."""
+    profile = load_profile("gbm2804")
+    errors = {}
+    for passes in (1, 2):
+        with open_device("sim://gbm2804?seed=1") as device:
+            path = tmp_path / f"p{passes}.mcap"
+            summary = collect(device, profile, HoldSettings.for_profile(profile, passes=passes), path)
+            errors[passes] = _pair_error(path, device.motor.truth)
+        assert summary.complete and summary.bad_points == []
+    assert errors[2] < 1.2 * errors[1], errors
+
+
 def test_hold_average_matches_true_cogging_and_difference_recovers_friction(tmp_path):
     profile = load_profile("gbm2804")
     path = tmp_path / "hold.mcap"

@@ -3,8 +3,9 @@
 The grid is N angles ``2*pi*k/N`` in the encoder frame. Each pass visits its points in
 order of travel, forward then backward, so every point is approached from one side by one
 grid step: the holding effort then carries the friction with one sign, and the forward /
-backward average cancels it. At each point: ramp there, wait until settled (|mean
-velocity| and |mean position error| below thresholds for a dwell; per-attempt timeout),
+backward average cancels it; interleaved passes creep over the extra grid steps to the next
+point, so each approach ends as on a one-pass grid. At each point: ramp there, wait until
+settled (|mean velocity| and |mean position error| below thresholds for a dwell; per-attempt timeout),
 average the effort over a window and record the **measured** angle. The approach ends
 with a slow creep: a PI controller overshoots a ramp that stops abruptly, and a rotor that
 came back last rests with the friction of the wrong sign. A point that does not
@@ -106,7 +107,7 @@ def run_holds(rec: Recorder, settings: HoldSettings, targets: Iterable[HoldTarge
         contiguous = (previous is not None and (previous.pass_index, previous.direction) == phase
                       and target.index - previous.index == target.direction * step_index)
         if not contiguous:  # approach from one grid step before, in the pass direction
-            before = goal - target.direction * TWO_PI * step_index / n
+            before = goal - target.direction * TWO_PI / n
             rec.move(position_rad, before, settings.move_speed_rad_s, direction=target.direction,
                      pass_index=target.pass_index, point=target.point)
             position_rad = before
@@ -136,13 +137,12 @@ def _hold_point(rec: Recorder, settings: HoldSettings, target: HoldTarget, posit
                 goal_rad: float, turn: int) -> dict:
     """Move onto one point, settle (retry once), average; the point's summary."""
     tags = dict(direction=target.direction, pass_index=target.pass_index, point=target.point)
-    step = TWO_PI * settings.passes / settings.points
     settled, settle_s, window = _approach_and_hold(rec, settings, position_rad, goal_rad, tags)
     attempts = 1
     if not settled:
         rec.log("warning", f"point {target.point} ({_name(target.direction)}, pass {target.pass_index + 1}) "
                            f"did not settle in {settings.timeout_s:g} s: retrying")
-        before = goal_rad - target.direction * step
+        before = goal_rad - target.direction * TWO_PI / settings.points
         rec.move(goal_rad, before, settings.move_speed_rad_s, **tags)
         settled, settle_s, window = _approach_and_hold(rec, settings, before, goal_rad, tags)
         attempts = 2
@@ -182,8 +182,15 @@ def _approach_and_hold(rec: Recorder, settings: HoldSettings, start_rad: float, 
     report". The creep, the dwell and the averaging window are one device stream (no gaps
     on a real-time device); the settle criterion is checked every ``check_s`` of it: the
     last ``dwell_s`` still (|mean velocity|) and on target (|mean position error|).
-    Returns (settled, seconds from arrival to settled or to the timeout, the window)."""
-    creep = min(abs(goal_rad - start_rad), settings.creep_speed_rad_s * settings.creep_s)
+    Returns (settled, seconds from arrival to settled or to the timeout, the window).
+
+    A move longer than one grid step (interleaved passes: P steps) creeps its extra steps too, so
+    the fast part of every approach is the one-pass grid's: ramped over P steps, the rotor was
+    still faster than the creep when it arrived, and a gbm2804 unit rested with the friction of the
+    wrong sign at 13 % of its points (2 passes: holds 3.6-5.9 % off the true cogging, 1.9 % in one)."""
+    distance, step = abs(goal_rad - start_rad), TWO_PI / settings.points
+    extra = distance - step if distance > step * (1 + 1e-9) else 0.0
+    creep = min(distance, settings.creep_speed_rad_s * settings.creep_s + extra)
     before = goal_rad - np.copysign(creep, goal_rad - start_rad)
     if before != start_rad:
         rec.move(start_rad, before, settings.approach_speed_rad_s, **tags)

@@ -89,7 +89,8 @@ def collection_options(method_default: str, converge_default: bool, sweep_speed_
         click.option("--creep-speed", type=POSITIVE, default=None,
                      help="Hold: speed of the final creep onto each point [rad/s; default: 0.03]."),
         click.option("--creep", type=POSITIVE, default=None,
-                     help="Hold: duration of the final creep onto each point [s; default: 0.15]."),
+                     help="Hold: duration of the final creep onto each point, plus the grid steps beyond the first "
+                          "(interleaved passes) [s; default: 0.15]."),
         click.option("--settle-velocity", type=POSITIVE, default=None,
                      help="Hold: settled below this |mean velocity| [rad/s; default: 0.1 at 16384 cpr, "
                           "x sqrt(16384/cpr)]."),
