@@ -14,7 +14,8 @@ estimated error against the truth (Stein's unbiased risk estimate: w^2 noise + (
 (|c|^2 - noise) summed over orders), with the one-standard-error rule, and that same sum is the
 predicted error. Noise both directions share is not in their difference; no order's noise is
 taken lower than the level in the top half of the searched band, where signal is sparse, and for
-the predicted error the mean's power there is its noise (no signal is counted there).
+the predicted error the mean's power there, above the chosen taper, is its noise (no signal is
+counted there).
 With one direction only, :mod:`.broadband_cells` chooses the taper by cross-validation.
 
 Pure functions on arrays; no I/O.
@@ -131,13 +132,17 @@ def fit_broadband_directions(forward: np.ndarray, backward: np.ndarray, max_orde
     # for the predicted error, on the same premise: in the top half the mean's power is its noise, so
     # the difference's noise is scaled up (or down) to it there and no signal is counted there. What
     # both directions share in a sweep's top half (joint24n22p: their errors correlate by +0.055 over
-    # orders 528-1056) otherwise read as left-out content the truth lacks, 2-4x the true error
+    # orders 528-1056) otherwise read as left-out content the truth lacks, 2-4x the true error. Only
+    # above the chosen taper, though: where it still holds orders the premise fails (a cm12n14p sweep
+    # at 0.3 rad/s keeps orders to 332 of 512: the mean's power in the top half was 14x its noise, and
+    # scaled up by that the prediction read 2.0x the true error)
     signal_to = math.inf
-    if top.sum() >= 16:
-        difference = float(np.sum(difference_power[top]))
-        ratio = float(np.sum(top_power)) / difference if difference > 0 else 1.0
-        measured = np.where(orders > max_order / 2, measured * ratio, measured)
-        signal_to = max_order / 2
+    quiet = top & (orders > tapers[best][1])
+    if quiet.sum() >= 16:
+        difference = float(np.sum(difference_power[quiet]))
+        ratio = float(np.sum(np.abs(coeff[quiet]) ** 2)) / difference if difference > 0 else 1.0
+        signal_to = max(max_order / 2, tapers[best][1])
+        measured = np.where(orders > signal_to, measured * ratio, measured)
     result = tapered(coeff, np.ones(coeff.size), measured, n_band, tapers[best], excluded, free, 0, 0, math.nan,
                       math.nan, math.nan, predicted, signal_to)
     held = excluded.copy()
