@@ -101,3 +101,20 @@ def test_content_both_directions_share_is_no_noise():
         predicted.append(tracker.standard_errors[-1])
     ratio = np.sqrt(np.mean(np.square(predicted)) / np.mean(np.square(actual)))
     assert 0.7 < ratio < 1.4, (predicted, actual)
+
+
+def test_interleaved_holds_do_not_stop_before_their_angles_resolve_the_highest_order():
+    """Three of four interleaved passes of a 1024-point grid (768 angles, 2-step gaps) do not
+    resolve order 252 (3 x LCM) for the fit, however little the estimate changes: collection goes
+    on to the fourth (it stopped after the third, and the model left 6.5 % of the cogging)."""
+    rng = np.random.default_rng(0)
+    tracker = HarmonicConvergence(12, 14, 252, tolerance=0.5, noise_budget=0.005)
+    stops, said = [], []
+    for offset in (0, 2, 1, 3):  # collect's bit-reversed pass order
+        angle = (np.arange(offset, 1024, 4) + 0.5) * 2 * np.pi / 1024
+        cogging = 0.02 * np.cos(84 * angle + 0.3) + 0.006 * np.cos(168 * angle) + 0.003 * np.cos(252 * angle + 1)
+        for direction, friction in ((1, 0.003), (-1, -0.003)):
+            tracker.add(angle, cogging + friction + 2e-4 * rng.standard_normal(angle.size), direction)
+        stops.append(tracker.after_pass(len(stops) + 1, said.append))
+    assert stops == [False, False, False, True]
+    assert "768 angles so far: order 252 needs 1008" in said[2]

@@ -34,6 +34,11 @@ TWO_PI = 2.0 * math.pi
 # derivative): each fitted order's noise is taken from the unfitted orders within this many of it.
 NOISE_WINDOW = 24
 FALSE_ALARM = 1e-3  # chance that a predicted order with no signal counts as kept
+# distinct angles per unit of the highest tracked order before an estimate may stop collection: what
+# collect's default grid holds (N >= 4x the highest order). Three of four interleaved hold passes of
+# gbm2804 (768 of 1024 angles) fitted order 252 here, but the model's sampling does not resolve it
+# (2-step gaps): it left 6.5 % of the cogging where one pass leaves 0.5-0.7 %
+POINTS_PER_ORDER = 4
 _KEEP = math.sqrt(-2.0 * math.log(FALSE_ALARM))  # that Rayleigh quantile, in units of the noise scale
 
 
@@ -42,6 +47,8 @@ class HarmonicConvergence:
 
     def __init__(self, slots: int, poles: int, max_order: int, tolerance: float, noise_budget: float):
         self.orders = np.array(sorted(predicted_orders(slots, poles, max_order)), dtype=np.int64)
+        self.max_order = max_order
+        self.covered = 0  # distinct angle bins of the best-covered direction so far
         self.tolerance = tolerance
         self.noise_budget = noise_budget
         self.bins = 1 << max(6, math.ceil(math.log2(8 * max_order)))  # finer than any order fitted
@@ -76,6 +83,7 @@ class HarmonicConvergence:
             angles.append(sums[0][full] / sums[2][full])
             values.append(mean_effort - mean_effort.mean())  # friction and mean load are per direction
             counts.append(sums[2][full])
+        self.covered = covered
         if not angles:
             return None
         orders = self.orders[self.orders < covered / 2]  # only what the coverage can resolve
@@ -138,9 +146,17 @@ class HarmonicConvergence:
             variance[i] = float(np.median(spectrum[near])) / math.log(2)
         return variance
 
+    @property
+    def resolves(self) -> bool:
+        """Whether the angles so far are enough for the highest tracked order (POINTS_PER_ORDER)."""
+        return self.covered >= POINTS_PER_ORDER * self.max_order
+
     def converged(self, change: float | None) -> bool:
-        """Good enough: the last estimate's standard error within the noise budget, or its
-        change since the previous one within the tolerance."""
+        """Good enough: the angles so far resolve the highest tracked order, and the last estimate's
+        standard error is within the noise budget or its change since the previous one within the
+        tolerance."""
+        if not self.resolves:
+            return False
         if self.standard_errors and self.standard_errors[-1] is not None and self.standard_errors[-1] < self.noise_budget:
             return True
         return change is not None and change < self.tolerance
@@ -151,6 +167,8 @@ class HarmonicConvergence:
         change = self.estimate()
         last = self.standard_errors[-1] if self.standard_errors else None
         error = "" if last is None else f", standard error {100 * last:.2f}%"
+        short = "" if self.resolves else (f" ({self.covered} angles so far: order {self.max_order} needs "
+                                          f"{POINTS_PER_ORDER * self.max_order})")
         say(f"pass {pass_number}: harmonic estimate " + ("first estimate" if change is None else
-                                                         f"change {100 * change:.2f}%") + error)
+                                                         f"change {100 * change:.2f}%") + error + short)
         return self.converged(change)
