@@ -187,7 +187,7 @@ def _approach_and_hold(rec: Recorder, settings: HoldSettings, start_rad: float, 
     A move longer than one grid step (interleaved passes: P steps) creeps its extra steps too, so
     the fast part of every approach is the one-pass grid's: ramped over P steps, the rotor was
     still faster than the creep when it arrived, and a gbm2804 unit rested with the friction of the
-    wrong sign at 13 % of its points (2 passes: holds 3.6-5.9 % off the true cogging, 1.9 % in one)."""
+    wrong sign at 9 % of its points (2 passes: holds 2.7-5.9 % off the true cogging, 1.7-1.9 % in one)."""
     distance, step = abs(goal_rad - start_rad), TWO_PI / settings.points
     extra = distance - step if distance > step * (1 + 1e-9) else 0.0
     creep = min(distance, settings.creep_speed_rad_s * settings.creep_s + extra)
