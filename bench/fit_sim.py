@@ -1,8 +1,8 @@
 """Model error against the simulator's truth: every shipped profile, several units, the
 recordings ``mavcal calibrate`` and ``mavcal collect`` make by default, fitted by ``mavcal fit``.
 
-    python bench/fit_sim.py [--profiles a,b] [--units 3] [--methods sweep,hold] [--cache DIR]
-                            [--baseline-json FILE] [--json OUT]
+    python bench/fit_sim.py [--profiles a,b] [--units 3] [--methods sweep,hold] [--directions both|fwd]
+                            [--cache DIR] [--baseline-json FILE] [--json OUT]
 
 Recordings are collected once into ``--cache`` (the simulator is deterministic per seed, so the
 same recording serves every version of the fit) and fitted by the ``mavcal`` on PATH. For
@@ -10,6 +10,7 @@ each fit it prints the RMS of (model - truth) / RMS(truth) [%] and the model's o
 of that error (``remaining_ripple_rms_predicted``) beside it, with their ratio. For broadband
 profiles an oracle column fits the same data with least squares on exactly the true orders.
 ``--baseline-json`` puts the figures of an earlier run (another version) beside these.
+``--directions fwd`` collects forward only (what a user gets with ``collect --directions fwd``).
 For holds whose drift law was applied it also prints the share of the law's effect the model
 error implies (:data:`mavcal.analysis.hold.LAW_UNCERTAINTY` is the share the prediction assumes).
 """
@@ -90,11 +91,11 @@ def oracle_error(profile: str, unit: int, recording: Path, theta: np.ndarray, tr
     return float(np.sqrt(np.mean((fit.evaluate(theta) - true) ** 2)) / np.sqrt(np.mean(true**2)))
 
 
-def collect(profile: str, unit: int, method: str, cache: Path) -> Path:
-    path = cache / f"{profile}-u{unit}-{method}.mcap"
+def collect(profile: str, unit: int, method: str, cache: Path, directions: str = "both") -> Path:
+    path = cache / f"{profile}-u{unit}-{method}{'' if directions == 'both' else '-' + directions}.mcap"
     if not path.exists():
         subprocess.run(["mavcal", "collect", "--device", f"sim://{profile}?seed={SEED}&unit={unit}", "-o", str(path),
-                        "--quiet", *COLLECT[method]], check=True)
+                        "--quiet", *COLLECT[method], "--directions", directions], check=True)
     return path
 
 
@@ -110,6 +111,7 @@ def main() -> int:
     ap.add_argument("--units", type=int, default=3)
     ap.add_argument("--first-unit", type=int, default=0, help="units FIRST .. FIRST+UNITS-1 (held-out units)")
     ap.add_argument("--methods", default="sweep,hold")
+    ap.add_argument("--directions", choices=("both", "fwd"), default="both")
     ap.add_argument("--cache", type=Path, default=Path("/tmp/mavcal-fit-sim"))
     ap.add_argument("--baseline-json", type=Path)
     ap.add_argument("--json", type=Path)
@@ -121,8 +123,8 @@ def main() -> int:
     for profile in args.profiles.split(","):
         for method in args.methods.split(","):
             for unit in range(args.first_unit, args.first_unit + args.units):
-                rec = collect(profile, unit, method, args.cache)
-                model, wall = fit(rec, args.cache / f"{profile}-u{unit}-{method}.json")
+                rec = collect(profile, unit, method, args.cache, args.directions)
+                model, wall = fit(rec, rec.with_suffix(".json"))
                 true = truth_effort(profile, unit, theta)
                 rms = float(np.sqrt(np.mean(true**2)))
                 error = float(np.sqrt(np.mean((model.evaluate(theta) - model.mean_effort * 0 - true) ** 2)) / rms)

@@ -62,3 +62,28 @@ def test_holds_are_taken_back_to_the_end_of_their_approach(run_cli, tmp_path):
     # the controller's integrator: vel_integrator_gain 20 A/rad x pos_gain 40 1/s = 800 A/(s rad), seen
     # through the position estimator and the stuck rotor's slips
     assert drift["applied"] and 300 < drift["gain_per_s_per_rad"] < 1000
+
+
+
+def test_forward_only_sweep_predicts_its_remaining_ripple(run_cli, tmp_path):
+    """A sweep's noise rises with order, so the least-squares standard errors of the selected
+    orders, which rest on the residual's mean level, overstate the noise where the cogging
+    sits. Measured in one direction, nothing else measures it: the running floor of the
+    residual spectrum at each order bounds it too (a forward-only arm5208 sweep predicted 14x
+    its true model error before). The prediction comes within a factor 2 of the truth, and the
+    model says what one direction leaves uncounted."""
+    recording, model_path = tmp_path / "fwd.mcap", tmp_path / "model.json"
+    result = run_cli("collect", "--device", "sim://arm5208?seed=5", "--method", "sweep", "--directions", "fwd",
+                     "-o", recording, "--quiet")
+    assert result.exit_code == 0, result.output
+    result = run_cli("fit", recording, "-o", model_path)
+    assert result.exit_code == 0, result.output
+    model = CoggingModel.load(model_path)
+    truth = SimDevice(SimMotor(load_profile("arm5208"), unit=0, seed=5)).motor.truth
+    theta = np.linspace(0, 2 * math.pi, 1 << 13, endpoint=False)
+    true = truth.holding_effort_in_encoder_frame(theta)
+    fitted = model.evaluate(theta)
+    error = float(np.sqrt(np.mean((fitted - fitted.mean() - true + true.mean()) ** 2)))
+    ratio = model.quality["remaining_ripple_rms_predicted"] / error
+    assert 0.5 <= ratio <= 2.0, f"predicted / true model error {ratio:.2f}"
+    assert any("lag or approach offset" in w and "does not count" in w for w in model.warnings)

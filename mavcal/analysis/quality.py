@@ -67,6 +67,13 @@ def _order_mean_squares(model: CoggingModel, orders: set[int]) -> list[float]:
             if h.order in orders and np.isfinite(h.amplitude_stderr) and np.isfinite(h.phase_stderr_rad)]
 
 
+def _local_noise_rms(selection: Selection) -> float:
+    """RMS [effort unit] of the noise in the selected orders at the residual spectrum's running
+    floor there (Rayleigh scale s: an order's noise adds s^2 to the mean square)."""
+    orders = np.asarray(selection.orders, dtype=np.int64)
+    return math.sqrt(float(np.sum(selection.floor[orders] ** 2))) if orders.size else 0.0
+
+
 def _selected_part(per_order: list[float], rms: float) -> ErrorPart:
     """The selected orders' error, ``rms`` in all, as independent orders shared out as their
     standard errors' ``per_order`` mean squares are (the noise the directions' difference
@@ -128,10 +135,17 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
     selected = {int(k) for k in selection.orders}
     per_order = _order_mean_squares(model, selected)
     model_unc = math.sqrt(sum(per_order))
-    if broadband is not None and math.isfinite(broadband.selected_noise_rms):
+    measured = broadband is not None and math.isfinite(broadband.selected_noise_rms)
+    local = _local_noise_rms(selection)
+    if measured or local < model_unc:
         # the selected orders' noise as the two directions' difference measures it: their standard
-        # errors rest on the residual spectrum's floor, which dense small orders raise
-        model_unc = broadband.selected_noise_rms
+        # errors rest on the residual spectrum's floor, which dense small orders raise. Measured in
+        # one direction only, nothing separates noise from content under them: their least-squares
+        # standard errors rest on the residual's mean level, its running floor at each order on the
+        # level nearby, and content raises both, so the lower is the nearer (a sweep's noise rises
+        # with order: a forward-only arm5208 sweep read 0.99 % of the cogging RMS where its model
+        # error is 0.07 %; a map whose content fills every order raises the floor instead)
+        model_unc = broadband.selected_noise_rms if measured else local
         if speed_stderr is not None:  # (the standard errors above hold it already)
             model_unc = math.hypot(model_unc, math.sqrt(float(np.sum(np.asarray(speed_stderr) ** 2)) / 2.0))
     selected_part = _selected_part(per_order, model_unc)
@@ -202,7 +216,8 @@ def warnings_for(points: Points, sampling: Sampling, selection: Selection, quali
         out.append("no harmonic stands above the noise floor: the model is empty")
     if not points.both_directions:
         out.append(f"{points.direction_label} data only: friction cannot be separated, the map includes "
-                   "the friction bias (its mean was removed); collect both directions")
+                   "the friction bias (its mean was removed) and any lag or approach offset, which two directions "
+                   "cancel and the predicted remaining ripple does not count; collect both directions")
     if sampling.n_distinct < MIN_DISTINCT:
         out.append(f"only {sampling.n_distinct} distinct angles: too few points for a trustworthy model")
     elif selection.orders and sampling.n_distinct < POINTS_PER_PERIOD * max(selection.orders):
