@@ -87,3 +87,28 @@ def test_forward_only_sweep_predicts_its_remaining_ripple(run_cli, tmp_path):
     ratio = model.quality["remaining_ripple_rms_predicted"] / error
     assert 0.5 <= ratio <= 2.0, f"predicted / true model error {ratio:.2f}"
     assert any("lag or approach offset" in w and "does not count" in w for w in model.warnings)
+
+
+def test_sweep_measures_the_inertial_scale_where_its_orders_agree(run_cli, tmp_path):
+    """A unit whose Kt is off the profile's leaves part of the inertial term in the model; the
+    two directions' difference at the orders where the inertial term differs most measures the
+    factor. joint24n22p's unit 4 has a Kt 5.5 % below the profile's: the measured factor comes
+    within 0.01 of the unit's ratio. On gbm2804 the driver's dead-time ripple at its LCM order
+    (12 x the pole pairs) differs between directions too, those orders disagree, and the
+    profile's constants stand (factor 1, uncertainty its Kt tolerance)."""
+    found = {}
+    for profile, unit in (("joint24n22p", 4), ("gbm2804", 0)):
+        recording, model_path = tmp_path / f"{profile}.mcap", tmp_path / f"{profile}.json"
+        result = run_cli("collect", "--device", f"sim://{profile}?seed=7&unit={unit}", "--method", "sweep",
+                         "--speed", "0.5", "-o", recording, "--quiet")
+        assert result.exit_code == 0, result.output
+        result = run_cli("fit", recording, "-o", model_path)
+        assert result.exit_code == 0, result.output
+        (correction,) = CoggingModel.load(model_path).friction["sweep_correction"].values()
+        prof = load_profile(profile)
+        ratio = prof.motor.kt_nm_per_a / SimMotor(prof, unit=unit, seed=7).truth.kt_nm_per_a
+        found[profile] = (correction["inertia_scale"], correction["inertia_scale_stderr"], ratio, prof.motor.kt_tolerance)
+    scale, stderr, ratio, _ = found["joint24n22p"]
+    assert abs(ratio - 1) > 0.05 and abs(scale - ratio) < 0.01 and stderr < 0.01, found
+    scale, stderr, _, tolerance = found["gbm2804"]
+    assert scale == 1.0 and stderr == tolerance, found

@@ -130,18 +130,19 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
         nan = np.full(len(w), np.nan)
         if w.kind == "sweep":
             w, probe = w.split_speed_probe()
-            if probe is not None and probe_order:
-                p = correct_sweep(probe, motor, probe_order, accel_window=max(ACCEL_WINDOWS))
+            s = correct_sweep(w, motor, max_order)
+            if probe is not None and probe_order:  # one direction: it takes the sweep's inertial scale
+                p = correct_sweep(probe, motor, probe_order, accel_window=max(ACCEL_WINDOWS), scale=s.inertia_scale)
                 probes.append((p.angle_rad, p.direction, p.effort))
                 speeds.add((float(w.sweep_speed_rad_s[0]), float(probe.sweep_speed_rad_s[0])))
             elif probe is not None:
                 notes.append(f"{w.source}: its speed probe is not used: no order to test for ripple that grows with "
                              "speed (no slots and poles, or 6 and 12 x the pole pairs are LCM multiples)")
-            s = correct_sweep(w, motor, max_order)
             notes += s.notes
             sweep[w.source] = {"inertial_rms_removed": None if math.isnan(s.inertial_rms) else s.inertial_rms,
                                "viscous_per_rad_s": s.viscous_per_rad_s, "points_after_thinning": int(s.angle_rad.size),
-                               "acceleration_window_periods": s.accel_window}
+                               "acceleration_window_periods": s.accel_window,
+                               "inertia_scale": s.inertia_scale[0], "inertia_scale_stderr": s.inertia_scale[1]}
             parts.append((s.angle_rad, s.direction, s.effort, s.temperature_c, np.full(s.angle_rad.size, np.nan),
                           s.correction_stderr))
         else:

@@ -21,6 +21,7 @@ import numpy as np
 from ..angles import wrap_angle
 from ..profiles import Profile
 from ..waveform import Waveform
+from .spectrum import noise_floor
 
 SWEEP_BINS = 16384  # bins per revolution when a long sweep is thinned
 _THIN_ABOVE = SWEEP_BINS  # samples per direction beyond which a sweep is thinned
@@ -37,6 +38,12 @@ BOXCAR_NOTE_ABOVE = 0.001  # boxcar attenuation of the highest order worth a not
 ACCEL_POLYORDER = 5
 ACCEL_WINDOWS = (0.125, 0.177, 0.25, 0.354, 0.5, 0.707)  # steps of sqrt(2)
 DEFAULT_ACCEL_WINDOW = 0.25  # with one direction only (nothing to compare)
+# Orders whose directions' difference of the inertial term is at least this share of its largest
+# measure the inertial term's scale (:func:`inertia_scale`); below it their noise biases the estimate
+INERTIA_SCALE_ORDERS = 0.1
+MIN_SCALE_ORDERS = 3
+SCALE_CONSISTENCY = 0.01  # p-value below which those orders disagree on one scale
+SCALE_PRECISION = 3.0  # the scale's measurement must be this many times more precise than the profile's tolerance
 
 
 @dataclass(frozen=True)
@@ -83,18 +90,21 @@ class SweepPoints:
     effort: np.ndarray
     temperature_c: np.ndarray
     notes: list[str]
-    correction_stderr: np.ndarray  # [effort unit] per point: the removed inertial and drag effort times the
-    # constants' relative uncertainty (one error for all points: fully correlated)
+    correction_stderr: np.ndarray  # [effort unit] per point: the removed inertial effort times its factor's
+    # uncertainty, and the drag times the constants' tolerance (one error for all points: fully correlated)
     inertial_rms: float  # RMS of the inertial effort removed [effort unit]; nan if not corrected
     viscous_per_rad_s: float | None  # drag coefficient removed [effort unit per rad/s]
     accel_window: float | None  # acceleration filter window [periods of max_order]; None if not corrected
+    inertia_scale: tuple[float, float]  # factor on the profile's J / Kt and its 1 sigma (:func:`inertia_scale`)
 
 
 def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
-                  accel_window: float | None = None) -> SweepPoints:
+                  accel_window: float | None = None, scale: tuple[float, float] | None = None) -> SweepPoints:
     """Subtract ``J*α`` and ``b*ω`` from a sweep's effort, place it at the fitted angle
     (:func:`fitted_motion`) and thin it to angle bins. ``accel_window`` [periods of
-    ``max_order``]: the acceleration filter's window; None: chosen (:func:`corrected_inertia`)."""
+    ``max_order``]: the acceleration filter's window; None: chosen (:func:`corrected_inertia`).
+    ``scale``: the factor on the inertial term and its 1 sigma; None: measured where both
+    directions were swept (:func:`inertia_scale`)."""
     notes: list[str] = []
     stream = waveform.metadata.get("stream") or {}
     if stream.get("boxcar") and stream.get("cycles_per_sample", 1) > 1 and waveform.velocity_rad_s is not None:
@@ -104,40 +114,44 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
             notes.append(f"{waveform.source}: samples are means of {stream['cycles_per_sample']} control cycles; at "
                          f"the sweep speed that attenuates order {max_order} by {100 * loss:.2g} % at most (not corrected)")
     effort = waveform.effort.astype(float)
-    removed = np.zeros(effort.size)  # the inertial and drag effort taken out
-    scale = motor.effort_per_nm(waveform.effort_unit)
+    tolerance = motor.correction_tolerance(waveform.effort_unit)
+    unscaled, drag = np.zeros(effort.size), np.zeros(effort.size)  # the profile's inertial effort, the drag
+    factor = (1.0, tolerance)  # on the inertial effort, and its 1 sigma
+    per_nm = motor.effort_per_nm(waveform.effort_unit)
     velocity, inertia = _velocity(waveform), motor.inertia_kg_m2
     inertial_rms = float("nan")
     viscous = window = None
     angle, drop = waveform.angle_rad, np.zeros(len(waveform), dtype=bool)
-    if waveform.time_s is not None and not (inertia and scale is not None):
+    if waveform.time_s is not None and not (inertia and per_nm is not None):
         angle, _, drop = fitted_motion(waveform, max_order, accel_window or DEFAULT_ACCEL_WINDOW)  # off the noise
     if velocity is None:
         notes.append(f"{waveform.source}: sweep has no time or velocity: inertial and drag terms not corrected")
-    elif scale is None:
+    elif per_nm is None:
         notes.append(f"{waveform.source}: effort unit {waveform.effort_unit} cannot be converted from Nm "
                      "(no torque constant): inertial and drag terms not corrected")
     else:
         if inertia and waveform.time_s is not None:
             windows = ACCEL_WINDOWS if accel_window is None else (accel_window,)
-            window, angle, inertial, drop = corrected_inertia(waveform, effort, inertia * scale, max_order, windows)
-            removed += inertial
-            inertial_rms = float(np.sqrt(np.mean(inertial**2)))
+            window, angle, unscaled, drop = corrected_inertia(waveform, effort, inertia * per_nm, max_order, windows)
+            factor = scale if scale is not None else inertia_scale(waveform, effort, unscaled, angle, drop, max_order,
+                                                                     tolerance)
+            inertial_rms = factor[0] * float(np.sqrt(np.mean(unscaled**2)))
         elif inertia:
             notes.append(f"{waveform.source}: sweep has no time: inertial term not corrected")
         else:
             notes.append(f"{waveform.source}: rotor inertia unknown (give --profile): inertial term not corrected")
         if motor.viscous_nm_s_per_rad is not None:
-            viscous = motor.viscous_nm_s_per_rad * scale
-            removed += viscous * velocity
+            viscous = motor.viscous_nm_s_per_rad * per_nm
+            drag = viscous * velocity
         else:
             notes.append(f"{waveform.source}: viscous drag unknown (give --profile): it stays in the friction estimate")
     temperature = waveform.temperature_c if waveform.temperature_c is not None else np.full(len(waveform), np.nan)
     keep = ~drop
-    stderr = removed * motor.correction_tolerance(waveform.effort_unit)
+    stderr = unscaled * factor[1] + drag * tolerance
+    corrected = effort - factor[0] * unscaled - drag
     angle, direction, effort, temperature, stderr = thin(wrap_angle(angle[keep]), waveform.direction[keep],
-                                                         (effort - removed)[keep], temperature[keep], stderr[keep])
-    return SweepPoints(angle, direction, effort, temperature, notes, stderr, inertial_rms, viscous, window)
+                                                         corrected[keep], temperature[keep], stderr[keep])
+    return SweepPoints(angle, direction, effort, temperature, notes, stderr, inertial_rms, viscous, window, factor)
 
 
 def boxcar_gain(order: float | np.ndarray, speed_rad_s: float, cycles: int, loop_rate_hz: float) -> np.ndarray:
@@ -273,6 +287,55 @@ def corrected_inertia(waveform: Waveform, effort: np.ndarray, effort_per_accel: 
         if disagreement < best[0]:
             best = (disagreement, window, angle, inertial, drop)
     return best[1:]
+
+
+def inertia_scale(waveform: Waveform, effort: np.ndarray, inertial: np.ndarray, angle: np.ndarray,
+                  drop: np.ndarray, max_order: int, tolerance: float) -> tuple[float, float]:
+    """The factor s on the inertial effort the profile's J / Kt gives, and its 1 sigma: the
+    profile's (1 +- ``tolerance``), or that combined with what the two directions measure.
+
+    A unit whose J / Kt is off leaves (s - 1) x the inertial term in the effort. The speed
+    ripple's part out of phase with the cogging has opposite signs in the two directions, so at
+    the orders where the inertial term's directions differ most (INERTIA_SCALE_ORDERS of the
+    largest difference) the effort's difference is s times it plus noise: s by least squares
+    weighted by the difference's noise there (its running floor over the other orders). Used only
+    where those orders agree on one s within their noise (chi-square, p >= SCALE_CONSISTENCY) and
+    measure it at least SCALE_PRECISION times more precisely than the profile states it: other
+    ripple that differs between directions at the same orders (dead time at 12 x the pole pairs,
+    gbm2804's LCM order) fails the first; weak estimates carry the filter's own errors (arm5208:
+    standard errors 0.013-0.020 and 1.2-2.7 of them below the unit's Kt ratio; cm12n14p 0.03-0.04
+    and 3-6 above). joint24n22p sweeps at 0.5 rad/s, units 0-14: s within 0.0002-0.013 (0.1-3.3
+    standard errors of 0.003-0.004) of the unit's Kt ratio, which is up to 9.9 % off the profile's."""
+    forward, backward = waveform.direction > 0, waveform.direction < 0
+    if not forward.any() or not backward.any() or tolerance <= 0:
+        return 1.0, tolerance
+    orders = 2 * max_order
+    masks = (forward & ~drop, backward & ~drop)
+    cells = _common_cells(wrap_angle(angle), masks, orders)
+    measured, removed = (np.fft.rfft(_cell_means(cells, masks[0], v))[: orders + 1]
+                         - np.fft.rfft(_cell_means(cells, masks[1], v))[: orders + 1] for v in (effort, inertial))
+    measured[0] = removed[0] = 0.0
+    strong = np.abs(removed) >= INERTIA_SCALE_ORDERS * np.abs(removed).max()
+    strong[0] = False
+    if strong.sum() < MIN_SCALE_ORDERS:
+        return 1.0, tolerance
+    noise = 2.0 * noise_floor(np.abs(measured), exclude=frozenset(np.flatnonzero(strong).tolist()))[strong] ** 2
+    x, y = removed[strong], measured[strong]
+    information = 2.0 * float(np.sum(np.abs(x) ** 2 / noise))  # of s: 1 / variance
+    s = 2.0 * float(np.sum(np.real(np.conj(x) * y) / noise)) / information
+    chi2 = 2.0 * float(np.sum(np.abs(y - s * x) ** 2 / noise))
+    if chi2_survival(chi2, 2 * x.size - 1) < SCALE_CONSISTENCY or information < (SCALE_PRECISION / tolerance) ** 2:
+        return 1.0, tolerance
+    precision = 1.0 / tolerance**2 + information
+    return (1.0 / tolerance**2 + s * information) / precision, math.sqrt(1.0 / precision)
+
+
+def chi2_survival(value: float, dof: int) -> float:
+    """P(chi-square with ``dof`` degrees of freedom > ``value``), by Wilson and Hilferty's cube-root
+    normal approximation (within 0.01 of the exact tail from 3 degrees of freedom on)."""
+    k = float(max(dof, 1))
+    z = ((max(value, 0.0) / k) ** (1.0 / 3.0) - (1.0 - 2.0 / (9.0 * k))) / math.sqrt(2.0 / (9.0 * k))
+    return 0.5 * math.erfc(z / math.sqrt(2.0))
 
 
 def _common_cells(angle: np.ndarray, masks: tuple[np.ndarray, ...], orders: int) -> tuple[np.ndarray, int]:
