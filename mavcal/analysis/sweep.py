@@ -280,10 +280,8 @@ def corrected_inertia(waveform: Waveform, effort: np.ndarray, effort_per_accel: 
         angle, accel, drop = fitted_motion(waveform, max_order, window)
         inertial = effort_per_accel * accel
         corrected = effort - inertial
-        masks = (forward & ~drop, backward & ~drop)
-        cells = _common_cells(wrap_angle(angle), masks, orders)
-        fwd, bwd = (np.fft.rfft(_cell_means(cells, mask, corrected))[1 : orders + 1] for mask in masks)
-        disagreement = float(np.sum(np.abs(fwd - bwd) ** 2))
+        disagreement = float(np.sum(np.abs(_direction_difference(angle, (forward & ~drop, backward & ~drop),
+                                                                 orders, corrected)[0][1:]) ** 2))
         if disagreement < best[0]:
             best = (disagreement, window, angle, inertial, drop)
     return best[1:]
@@ -309,11 +307,8 @@ def inertia_scale(waveform: Waveform, effort: np.ndarray, inertial: np.ndarray, 
     forward, backward = waveform.direction > 0, waveform.direction < 0
     if not forward.any() or not backward.any() or tolerance <= 0:
         return 1.0, tolerance
-    orders = 2 * max_order
-    masks = (forward & ~drop, backward & ~drop)
-    cells = _common_cells(wrap_angle(angle), masks, orders)
-    measured, removed = (np.fft.rfft(_cell_means(cells, masks[0], v))[: orders + 1]
-                         - np.fft.rfft(_cell_means(cells, masks[1], v))[: orders + 1] for v in (effort, inertial))
+    measured, removed = _direction_difference(angle, (forward & ~drop, backward & ~drop), 2 * max_order,
+                                              effort, inertial)
     measured[0] = removed[0] = 0.0
     strong = np.abs(removed) >= INERTIA_SCALE_ORDERS * np.abs(removed).max()
     strong[0] = False
@@ -336,6 +331,16 @@ def chi2_survival(value: float, dof: int) -> float:
     k = float(max(dof, 1))
     z = ((max(value, 0.0) / k) ** (1.0 / 3.0) - (1.0 - 2.0 / (9.0 * k))) / math.sqrt(2.0 / (9.0 * k))
     return 0.5 * math.erfc(z / math.sqrt(2.0))
+
+
+def _direction_difference(angle: np.ndarray, masks: tuple[np.ndarray, np.ndarray], orders: int,
+                          *values: np.ndarray) -> list[np.ndarray]:
+    """For each of ``values``: the Fourier coefficients 0..``orders`` of its forward cell means
+    (``masks[0]``) minus those of its backward ones, on the cells :func:`_common_cells` gives
+    (FFT scaling: only compared with each other)."""
+    cells = _common_cells(wrap_angle(angle), masks, orders)
+    spectra = [[np.fft.rfft(_cell_means(cells, mask, v))[: orders + 1] for mask in masks] for v in values]
+    return [forward - backward for forward, backward in spectra]
 
 
 def _common_cells(angle: np.ndarray, masks: tuple[np.ndarray, ...], orders: int) -> tuple[np.ndarray, int]:

@@ -107,7 +107,7 @@ def run_holds(rec: Recorder, settings: HoldSettings, targets: Iterable[HoldTarge
         contiguous = (previous is not None and (previous.pass_index, previous.direction) == phase
                       and target.index - previous.index == target.direction * step_index)
         if not contiguous:  # approach from one grid step before, in the pass direction
-            before = goal - target.direction * TWO_PI / n
+            before = goal - target.direction * settings.step_rad
             rec.move(position_rad, before, settings.move_speed_rad_s, direction=target.direction,
                      pass_index=target.pass_index, point=target.point)
             position_rad = before
@@ -142,7 +142,7 @@ def _hold_point(rec: Recorder, settings: HoldSettings, target: HoldTarget, posit
     if not settled:
         rec.log("warning", f"point {target.point} ({_name(target.direction)}, pass {target.pass_index + 1}) "
                            f"did not settle in {settings.timeout_s:g} s: retrying")
-        before = goal_rad - target.direction * TWO_PI / settings.points
+        before = goal_rad - target.direction * settings.step_rad
         rec.move(goal_rad, before, settings.move_speed_rad_s, **tags)
         settled, settle_s, window = _approach_and_hold(rec, settings, before, goal_rad, tags)
         attempts = 2
@@ -188,7 +188,7 @@ def _approach_and_hold(rec: Recorder, settings: HoldSettings, start_rad: float, 
     the fast part of every approach is the one-pass grid's: ramped over P steps, the rotor was
     still faster than the creep when it arrived, and a gbm2804 unit rested with the friction of the
     wrong sign at 9 % of its points (2 passes: holds 2.7-5.9 % off the true cogging, 1.7-1.9 % in one)."""
-    distance, step = abs(goal_rad - start_rad), TWO_PI / settings.points
+    distance, step = abs(goal_rad - start_rad), settings.step_rad
     extra = distance - step if distance > step * (1 + 1e-9) else 0.0
     creep = min(distance, settings.creep_speed_rad_s * settings.creep_s + extra)
     before = goal_rad - np.copysign(creep, goal_rad - start_rad)

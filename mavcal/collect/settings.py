@@ -187,6 +187,11 @@ class HoldSettings(_Common):
         if self.timeout_s < self.dwell_s:
             raise InputError(f"--timeout ({self.timeout_s:g} s) must be at least --dwell ({self.dwell_s:g} s)")
 
+    @property
+    def step_rad(self) -> float:
+        """One grid step [rad]: every approach ends with one (a pass of an interleaved grid moves ``passes``)."""
+        return 2 * math.pi / self.points
+
     @classmethod
     def for_profile(cls, profile: Profile, *, until_converged: bool = False, limits: SafetyLimits | None = None,
                     **overrides: Any) -> HoldSettings:
