@@ -85,3 +85,29 @@ def test_compare_refuses_different_effort_units():
     with pytest.raises(InputError, match="effort units differ"):
         compare_models(a, b)
     assert np.isfinite(compare_models(a, a)["correlation"])
+
+
+def test_two_sweeps_of_one_motor_differ_by_their_standard_errors(run_cli, tmp_path):
+    """Two sweeps of one simulated unit (different noise) differ, at the orders both models
+    select, as their standard errors say: |difference| / combined standard error is Rayleigh,
+    mean square 2. A sweep's least-squares standard errors rest on the residual's mean level,
+    which the orders left out raise, and read 5-10x high (mean square / 2: 0.07); the noise the
+    two directions' difference measures at each order is the one a repeat shows."""
+    models = []
+    for seed in (1, 2):
+        recording, model_path = tmp_path / f"s{seed}.mcap", tmp_path / f"s{seed}.json"
+        result = run_cli("collect", "--device", f"sim://gbm2804?seed={seed}", "--method", "sweep", "--speed", "0.5",
+                         "-o", recording, "--quiet")
+        assert result.exit_code == 0, result.output
+        result = run_cli("fit", recording, "-o", model_path, "--quiet")
+        assert result.exit_code == 0, result.output
+        models.append(model_path)
+    result = run_cli("fit", "--compare", *models, "-o", tmp_path / "compare.json", "--quiet")
+    assert result.exit_code == 0, result.output
+    doc = json.loads((tmp_path / "compare.json").read_text())
+    kept = [{e["order"] for e in json.loads(m.read_text())["quality"]["orders"] if e["kept"]} for m in models]
+    z = np.array([row["difference_sigma"] for row in doc["orders"] if row["order"] in kept[0] & kept[1]])
+    assert z.size >= 20 and np.all(np.isfinite(z))
+    half_mean_square = float(np.mean(z**2)) / 2
+    assert 0.5 <= half_mean_square <= 2.0, f"mean square / 2 {half_mean_square:.2f} over {z.size} orders"
+    assert doc["verdict"].startswith("same motor, same frame")

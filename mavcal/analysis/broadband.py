@@ -62,6 +62,9 @@ class Broadband:
     cv_error_rms_none: float  # the same without any broadband order
     error_parts: tuple[ErrorPart, ...]  # of predicted_error_rms^2: kept orders' noise, content left out
     selected_noise_rms: float = math.nan  # RMS noise of the selected orders, measured with the broadband's (nan: not measured)
+    # per order 0..max_order: the noise power E|n|^2 of the direction mean's complex coefficient, as
+    # the directions' difference measures it (None: one direction, nothing measures it under the signal)
+    noise_power: np.ndarray | None = None
 
     @property
     def predicted_error_rms(self) -> float:
@@ -147,7 +150,8 @@ def fit_broadband_directions(forward: np.ndarray, backward: np.ndarray, max_orde
                       math.nan, math.nan, predicted, signal_to)
     held = excluded.copy()
     held[0] = False
-    return dataclasses.replace(result, selected_noise_rms=math.sqrt(float(np.sum(measured[held])) / 2.0))
+    return dataclasses.replace(result, selected_noise_rms=math.sqrt(float(np.sum(measured[held])) / 2.0),
+                               noise_power=measured)
 
 
 def excluded_orders(top: int, exclude) -> np.ndarray:

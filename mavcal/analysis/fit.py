@@ -131,7 +131,7 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
                             f"{samp.n_distinct} distinct angles: searched up to {samp.resolvable_order}")
     reference = quality.rated_effort(profile, points.effort_unit)
     model.quality = json_ready(quality.figures(points, samp, selection, model, curve, reference, broadband,
-                                               None if ripple is None else ripple.correction_stderr,
+                                               ripple,
                                                correction_uncertainty(points, selection.orders), sidebands))
     model.quality["max_order"] = max_order
     if sidebands is not None:
@@ -181,17 +181,41 @@ def broadband_stage(points: Points, samp: Sampling, selection: Selection,
 
     On non-uniform angles (sweeps) the orders left out leak into the fitted ones, so the selected
     orders are fitted once more with the broadband part taken out of the data, and the broadband
-    part again from that fit's residual (backfitting: one round removes nearly all of the leak)."""
+    part again from that fit's residual (backfitting: one round removes nearly all of the leak).
+
+    Where the two directions' difference measured the noise, the selected orders' standard errors
+    are that noise at each of them (:func:`measured_stderr`)."""
     broadband = _broadband(points, samp, selection, predicted)
     if broadband is None:
         points.notes.append("the angles fill no uniform grid of 64 or more cells: only the orders selected "
                             "by evidence are modelled")
         return selection, None
-    if samp.uniform_points is not None or not broadband.orders.size:
-        return selection, broadband  # on a uniform grid the two parts are orthogonal already
-    cleaned = dataclasses.replace(points, effort=points.effort - broadband.evaluate(points.angle_rad))
-    selection = dataclasses.replace(selection, fit=joint_fit(cleaned, selection.orders))
-    return selection, _broadband(points, samp, selection, predicted)
+    if samp.uniform_points is None and broadband.orders.size:  # on a uniform grid the parts are orthogonal
+        cleaned = dataclasses.replace(points, effort=points.effort - broadband.evaluate(points.angle_rad))
+        selection = dataclasses.replace(selection, fit=joint_fit(cleaned, selection.orders))
+        broadband = _broadband(points, samp, selection, predicted)
+    return measured_stderr(selection, broadband), broadband
+
+
+def measured_stderr(selection: Selection, broadband: Broadband) -> Selection:
+    """``selection`` with each selected order's standard errors (amplitude, and phase as amplitude
+    stderr / amplitude) taken from the noise the directions' difference measured at it
+    (``broadband.noise_power``: E|n|^2 of the complex coefficient, so sqrt(E|n|^2 / 2) per
+    component); unchanged with one direction. The least-squares ones rest on the residual's mean
+    level, which the orders left out raise: two sweeps of one simulated unit differed, at the
+    orders both fits select, by a median 0.07-0.27 of their combined least-squares standard errors
+    (every profile; right ones give 1.18), and by 0.99-1.50 of these (``bench/compare_repeat.py``)."""
+    noise = broadband.noise_power
+    fit = selection.fit
+    if noise is None:
+        return selection
+    inside = fit.orders < noise.size
+    stderr = fit.amplitude_stderr.copy()
+    stderr[inside] = np.sqrt(noise[fit.orders[inside]] / 2.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        phase = np.where(fit.amplitudes > 0, stderr / fit.amplitudes, np.inf)
+    phase = np.where(inside, phase, fit.phase_stderr_rad)
+    return dataclasses.replace(selection, fit=dataclasses.replace(fit, amplitude_stderr=stderr, phase_stderr_rad=phase))
 
 
 def sideband_stage(selection: Selection, shifts: tuple[int, ...], probed) -> Sidebands:
@@ -242,20 +266,20 @@ def correction_uncertainty(points: Points, orders) -> float:
 def standstill(selection: Selection, broadband: Broadband | None,
                ripple: SpeedRipple) -> tuple[Selection, Broadband | None]:
     """The model with the speed probe's correction taken out at each order it applies to
-    (:mod:`.speed`), its standard error added in quadrature; an order neither part holds
+    (:mod:`.speed`), its error added in quadrature (a complex coefficient's expected error,
+    so 1/sqrt(2) of it per component, as the standard errors are); an order neither part holds
     stays out."""
     fit = selection.fit
     coefficients = fit.amplitudes * np.exp(1j * fit.phases_rad)
     stderr, phase_stderr = fit.amplitude_stderr.copy(), fit.phase_stderr_rad.copy()
     bb = None if broadband is None else (broadband.coefficients.copy(), broadband.coefficient_stderr.copy())
-    for k, correction, se in zip(ripple.orders, ripple.correction, ripple.correction_stderr):
-        if correction == 0:
-            continue
+    for k, correction, error in zip(ripple.orders, ripple.correction, ripple.correction_stderr):
+        se = error / math.sqrt(2.0)  # with no correction: the ripple it leaves in the order
         if k in fit.orders:
             i = int(np.flatnonzero(fit.orders == k)[0])
             coefficients[i] -= correction
             stderr[i] = math.hypot(stderr[i], se)
-            phase_stderr[i] = stderr[i] / abs(coefficients[i]) if coefficients[i] else math.inf
+            phase_stderr[i] = stderr[i] / abs(coefficients[i]) if abs(coefficients[i]) > 0 else math.inf
         elif bb is not None and k in broadband.orders:
             i = int(np.flatnonzero(broadband.orders == k)[0])
             bb[0][i] -= correction

@@ -24,6 +24,7 @@ from .points import Points
 from .selection import Selection, residual
 from .sidebands import Sidebands
 from .spectrum import Sampling, amplitude_spectrum, noise_floor
+from .speed import SpeedRipple
 
 BIG_RESIDUAL = 0.5  # residual RMS / cogging RMS above which the model may not explain the data ...
 # ... said when the model's predicted error is also above this share of the cogging RMS: a sweep's
@@ -112,13 +113,14 @@ def noise_estimates(points: Points, sampling: Sampling, selection: Selection, fr
 
 def figures(points: Points, sampling: Sampling, selection: Selection, model: CoggingModel,
             friction: FrictionCurve | None, reference: Reference, broadband: Broadband | None = None,
-            speed_stderr: np.ndarray | None = None, correction_rms: float = 0.0,
+            ripple: SpeedRipple | None = None, correction_rms: float = 0.0,
             sidebands: Sidebands | None = None) -> dict:
     """The quality section of the model file. With a broadband stage the predicted remaining
     ripple is its cross-validated error (held-out error minus held-out noise) combined with the
     selected orders' own uncertainty; without, the structure the residual spectrum shows above
-    its floor plus that uncertainty. ``speed_stderr``: the standard errors of the speed probe's
-    corrections (:mod:`.speed`), part of that uncertainty; ``correction_rms``: the error the
+    its floor plus that uncertainty. ``ripple``: the speed probe's corrections (:mod:`.speed`),
+    whose errors are part of that uncertainty (at the selected orders their standard errors
+    hold them already); ``correction_rms``: the error the
     corrections made to the points may leave in the selected orders (:func:`.fit.correction_uncertainty`);
     ``sidebands``: the torque-per-amp ripple's sidebands (:mod:`.sidebands`), whose error is part of it too."""
     fit = selection.fit
@@ -133,21 +135,22 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
             resid = resid - part.evaluate(points.angle_rad)
     residual_rms = _rms(resid, w)
     selected = {int(k) for k in selection.orders}
+    # each probed order's mean square error, E|error|^2 / 2 of its complex correction
+    probe = {} if ripple is None else {int(k): float(e) ** 2 / 2.0
+                                       for k, e in zip(ripple.orders, ripple.correction_stderr)}
     per_order = _order_mean_squares(model, selected)
     model_unc = math.sqrt(sum(per_order))
-    measured = broadband is not None and math.isfinite(broadband.selected_noise_rms)
-    local = _local_noise_rms(selection)
-    if measured or local < model_unc:
-        # the selected orders' noise as the two directions' difference measures it: their standard
-        # errors rest on the residual spectrum's floor, which dense small orders raise. Measured in
-        # one direction only, nothing separates noise from content under them: their least-squares
-        # standard errors rest on the residual's mean level, its running floor at each order on the
-        # level nearby, and content raises both, so the lower is the nearer (a sweep's noise rises
-        # with order: a forward-only arm5208 sweep read 0.99 % of the cogging RMS where its model
-        # error is 0.07 %; a map whose content fills every order raises the floor instead)
-        model_unc = broadband.selected_noise_rms if measured else local
-        if speed_stderr is not None:  # (the standard errors above hold it already)
-            model_unc = math.hypot(model_unc, math.sqrt(float(np.sum(np.asarray(speed_stderr) ** 2)) / 2.0))
+    local = math.hypot(_local_noise_rms(selection), math.sqrt(sum(v for k, v in probe.items() if k in selected)))
+    if (broadband is None or broadband.noise_power is None) and local < model_unc:
+        # measured in both directions, the standard errors are the noise their difference shows
+        # (:func:`.fit.measured_stderr`). In one direction only, nothing separates noise from content
+        # under the selected orders: their least-squares standard errors rest on the residual's mean
+        # level, its running floor at each order on the level nearby, and content raises both, so the
+        # lower is the nearer (a sweep's noise rises with order: a forward-only arm5208 sweep read
+        # 0.99 % of the cogging RMS where its model error is 0.07 %; a map whose content fills every
+        # order raises the floor instead)
+        model_unc = local
+    model_unc = math.hypot(model_unc, math.sqrt(sum(v for k, v in probe.items() if k not in selected)))
     selected_part = _selected_part(per_order, model_unc)
     sideband_part = sidebands.error_part if sidebands is not None else ErrorPart(0.0, 0.0)
     model_unc = math.sqrt(model_unc**2 + correction_rms**2 + sideband_part.mean_square)
