@@ -5,9 +5,10 @@ only in their noise (seeds 1 and 2, the collect settings of ``bench/fit_sim.py``
 ``mavcal fit`` and compared by ``mavcal fit --compare``. At the orders both models select (the
 same estimator on both sides), |difference| / combined standard error is Rayleigh distributed
 when the standard errors are right: median 1.18, mean square / 2 = 1, above 3 one order in 90.
-``--baseline-mavcal`` runs another mavcal on the same recordings, side by side.
+``--baseline-mavcal`` runs another mavcal on the same recordings, side by side; ``--directions fwd``
+collects forward only (nothing then measures the noise under the selected orders).
 
-    python bench/compare_repeat.py [--units 2] [--baseline-mavcal PATH] [--cache DIR]
+    python bench/compare_repeat.py [--units 2] [--directions both|fwd] [--baseline-mavcal PATH] [--cache DIR]
 """
 
 from __future__ import annotations
@@ -25,11 +26,11 @@ SEEDS = (1, 2)
 RAYLEIGH = {"median": 1.18, "mean_square_half": 1.0, "above_3": 0.011}
 
 
-def collect(profile: str, unit: int, seed: int, method: str, cache: Path) -> Path:
-    path = cache / f"{profile}-u{unit}-{method}-s{seed}.mcap"
+def collect(profile: str, unit: int, seed: int, method: str, cache: Path, directions: str) -> Path:
+    path = cache / f"{profile}-u{unit}-{method}-s{seed}{'' if directions == 'both' else '-' + directions}.mcap"
     if not path.exists():
         subprocess.run(["mavcal", "collect", "--device", f"sim://{profile}?seed={seed}&unit={unit}", "-o", str(path),
-                        "--quiet", *COLLECT[method]], check=True)
+                        "--quiet", *COLLECT[method], "--directions", directions], check=True)
     return path
 
 
@@ -38,7 +39,8 @@ def differences(mavcal: str, recordings: list[Path], out: Path) -> np.ndarray:
     models = []
     for recording in recordings:
         model = out / (recording.stem + ".json")
-        subprocess.run([mavcal, "fit", str(recording), "-o", str(model), "--quiet"], check=True)
+        subprocess.run([mavcal, "fit", str(recording), "-o", str(model), "--quiet"], check=True,
+                       stderr=subprocess.DEVNULL)  # the fits' warnings (one direction only, ...) are known
         models.append(model)
     comparison = out / "compare.json"
     subprocess.run([mavcal, "fit", "--compare", *map(str, models), "-o", str(comparison), "--quiet"], check=True)
@@ -59,6 +61,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--profiles", default=",".join(PROFILES))
     ap.add_argument("--units", type=int, default=2, help="units 0..N-1 of each profile")
+    ap.add_argument("--directions", choices=["both", "fwd"], default="both")
     ap.add_argument("--cache", type=Path, default=Path("bench-cache/compare_repeat"))
     ap.add_argument("--baseline-mavcal", help="another mavcal executable, run on the same recordings")
     args = ap.parse_args()
@@ -73,9 +76,9 @@ def main() -> int:
         for method in COLLECT:
             found = {name: [] for name in versions}
             for unit in range(args.units):
-                recordings = [collect(profile, unit, seed, method, args.cache) for seed in SEEDS]
+                recordings = [collect(profile, unit, seed, method, args.cache, args.directions) for seed in SEEDS]
                 for name, exe in versions.items():
-                    work = args.cache / name / f"{profile}-u{unit}-{method}"
+                    work = args.cache / name / f"{profile}-u{unit}-{method}-{args.directions}"
                     work.mkdir(parents=True, exist_ok=True)
                     found[name].append(differences(exe, recordings, work))
             row = f"| {profile} | {method} | {sum(z.size for z in found['mavcal'])} |"
@@ -87,7 +90,8 @@ def main() -> int:
     total = sum(z.size for z in pooled["mavcal"])
     print(f"| all | | {total} |" + "".join(f" {stats(np.concatenate(pooled[name]))} |" for name in versions))
     print()
-    print(f"Units 0-{args.units - 1}, seeds {SEEDS[0]} and {SEEDS[1]} (the noise differs, the motor does not). "
+    print(f"Units 0-{args.units - 1}, seeds {SEEDS[0]} and {SEEDS[1]} (the noise differs, the motor does not), "
+          f"directions: {args.directions}. "
           f"Right standard errors: median {RAYLEIGH['median']}, mean square / 2 {RAYLEIGH['mean_square_half']}, "
           f"share above 3 {RAYLEIGH['above_3']}.")
     return 0

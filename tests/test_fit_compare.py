@@ -87,17 +87,20 @@ def test_compare_refuses_different_effort_units():
     assert np.isfinite(compare_models(a, a)["correlation"])
 
 
-def test_two_sweeps_of_one_motor_differ_by_their_standard_errors(run_cli, tmp_path):
+@pytest.mark.parametrize("directions", ["both", "fwd"])
+def test_two_sweeps_of_one_motor_differ_by_their_standard_errors(run_cli, tmp_path, directions):
     """Two sweeps of one simulated unit (different noise) differ, at the orders both models
     select, as their standard errors say: |difference| / combined standard error is Rayleigh,
     mean square 2. A sweep's least-squares standard errors rest on the residual's mean level,
-    which the orders left out raise, and read 5-10x high (mean square / 2: 0.07); the noise the
-    two directions' difference measures at each order is the one a repeat shows."""
+    which the orders left out raise, and read 3-10x high (gbm2804: mean square / 2 of 0.07 with
+    both directions, 0.10 forward only). With both, the noise the two directions' difference
+    measures at each order is the one a repeat shows; with one, the residual spectrum's running
+    floor there."""
     models = []
     for seed in (1, 2):
         recording, model_path = tmp_path / f"s{seed}.mcap", tmp_path / f"s{seed}.json"
         result = run_cli("collect", "--device", f"sim://gbm2804?seed={seed}", "--method", "sweep", "--speed", "0.5",
-                         "-o", recording, "--quiet")
+                         "--directions", directions, "-o", recording, "--quiet")
         assert result.exit_code == 0, result.output
         result = run_cli("fit", recording, "-o", model_path, "--quiet")
         assert result.exit_code == 0, result.output

@@ -183,35 +183,41 @@ def broadband_stage(points: Points, samp: Sampling, selection: Selection,
     orders are fitted once more with the broadband part taken out of the data, and the broadband
     part again from that fit's residual (backfitting: one round removes nearly all of the leak).
 
-    Where the two directions' difference measured the noise, the selected orders' standard errors
-    are that noise at each of them (:func:`measured_stderr`)."""
+    The selected orders' standard errors are then the noise at each of them (:func:`noise_stderr`)."""
     broadband = _broadband(points, samp, selection, predicted)
     if broadband is None:
         points.notes.append("the angles fill no uniform grid of 64 or more cells: only the orders selected "
                             "by evidence are modelled")
-        return selection, None
-    if samp.uniform_points is None and broadband.orders.size:  # on a uniform grid the parts are orthogonal
+    elif samp.uniform_points is None and broadband.orders.size:  # on a uniform grid the parts are orthogonal
         cleaned = dataclasses.replace(points, effort=points.effort - broadband.evaluate(points.angle_rad))
         selection = dataclasses.replace(selection, fit=joint_fit(cleaned, selection.orders))
         broadband = _broadband(points, samp, selection, predicted)
-    return measured_stderr(selection, broadband), broadband
+    return noise_stderr(selection, broadband), broadband
 
 
-def measured_stderr(selection: Selection, broadband: Broadband) -> Selection:
+def noise_stderr(selection: Selection, broadband: Broadband | None) -> Selection:
     """``selection`` with each selected order's standard errors (amplitude, and phase as amplitude
-    stderr / amplitude) taken from the noise the directions' difference measured at it
-    (``broadband.noise_power``: E|n|^2 of the complex coefficient, so sqrt(E|n|^2 / 2) per
-    component); unchanged with one direction. The least-squares ones rest on the residual's mean
-    level, which the orders left out raise: two sweeps of one simulated unit differed, at the
-    orders both fits select, by a median 0.07-0.27 of their combined least-squares standard errors
-    (every profile; right ones give 1.18), and by 0.99-1.50 of these (``bench/compare_repeat.py``)."""
-    noise = broadband.noise_power
+    stderr / amplitude) set to the noise at that order: the noise the two directions' difference
+    measured there (``broadband.noise_power``: E|n|^2 of the complex coefficient, sqrt(E|n|^2 / 2)
+    per component); where nothing measured it (one direction, or no grid for each direction), the
+    lower of the least-squares standard error and the residual spectrum's running floor there
+    (Rayleigh scale: the same per component). Content raises both: the least-squares one rests on
+    the residual's mean level, which the orders left out raise, and a sweep's noise rises with
+    order, so it overstates the noise where the cogging sits; the floor is the level nearby, which
+    a map whose content fills every order raises instead. Two sweeps of one simulated unit differed,
+    at the orders both fits select, by a mean square / 2 of 0.01-0.10 of their combined
+    least-squares standard errors (every profile, both directions; 1 if right), 0.01-0.12 forward
+    only; by 0.64-1.35 and (but for cm12n14p's dense map, still 0.01) 0.82-1.01 of these
+    (``bench/compare_repeat.py``)."""
     fit = selection.fit
-    if noise is None:
-        return selection
-    inside = fit.orders < noise.size
     stderr = fit.amplitude_stderr.copy()
-    stderr[inside] = np.sqrt(noise[fit.orders[inside]] / 2.0)
+    if broadband is not None and broadband.noise_power is not None:
+        noise = broadband.noise_power
+        inside = fit.orders < noise.size
+        stderr[inside] = np.sqrt(noise[fit.orders[inside]] / 2.0)
+    else:
+        inside = fit.orders < selection.floor.size
+        stderr[inside] = np.minimum(stderr[inside], selection.floor[fit.orders[inside]])
     with np.errstate(divide="ignore", invalid="ignore"):
         phase = np.where(fit.amplitudes > 0, stderr / fit.amplitudes, np.inf)
     phase = np.where(inside, phase, fit.phase_stderr_rad)

@@ -68,13 +68,6 @@ def _order_mean_squares(model: CoggingModel, orders: set[int]) -> list[float]:
             if h.order in orders and np.isfinite(h.amplitude_stderr) and np.isfinite(h.phase_stderr_rad)]
 
 
-def _local_noise_rms(selection: Selection) -> float:
-    """RMS [effort unit] of the noise in the selected orders at the residual spectrum's running
-    floor there (Rayleigh scale s: an order's noise adds s^2 to the mean square)."""
-    orders = np.asarray(selection.orders, dtype=np.int64)
-    return math.sqrt(float(np.sum(selection.floor[orders] ** 2))) if orders.size else 0.0
-
-
 def _selected_part(per_order: list[float], rms: float) -> ErrorPart:
     """The selected orders' error, ``rms`` in all, as independent orders shared out as their
     standard errors' ``per_order`` mean squares are (the noise the directions' difference
@@ -138,18 +131,9 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
     # each probed order's mean square error, E|error|^2 / 2 of its complex correction
     probe = {} if ripple is None else {int(k): float(e) ** 2 / 2.0
                                        for k, e in zip(ripple.orders, ripple.correction_stderr)}
+    # the selected orders' noise, order by order as their standard errors hold it (:func:`.fit.noise_stderr`)
     per_order = _order_mean_squares(model, selected)
     model_unc = math.sqrt(sum(per_order))
-    local = math.hypot(_local_noise_rms(selection), math.sqrt(sum(v for k, v in probe.items() if k in selected)))
-    if (broadband is None or broadband.noise_power is None) and local < model_unc:
-        # measured in both directions, the standard errors are the noise their difference shows
-        # (:func:`.fit.measured_stderr`). In one direction only, nothing separates noise from content
-        # under the selected orders: their least-squares standard errors rest on the residual's mean
-        # level, its running floor at each order on the level nearby, and content raises both, so the
-        # lower is the nearer (a sweep's noise rises with order: a forward-only arm5208 sweep read
-        # 0.99 % of the cogging RMS where its model error is 0.07 %; a map whose content fills every
-        # order raises the floor instead)
-        model_unc = local
     model_unc = math.hypot(model_unc, math.sqrt(sum(v for k, v in probe.items() if k not in selected)))
     selected_part = _selected_part(per_order, model_unc)
     sideband_part = sidebands.error_part if sidebands is not None else ErrorPart(0.0, 0.0)
