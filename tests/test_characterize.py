@@ -22,13 +22,13 @@ from mavcal.errors import ExitCode, InputError
 from mavcal.harmonics import fit_harmonics
 from mavcal.profiles import load_profile, shipped_profiles
 from mavcal.progress import Progress
-from mavcal.sim import SimMotor, draw_unit
 from mavcal.protocol.messages import ErrorCode
+from mavcal.sim import SimMotor, draw_unit
 from mavcal.sim.server import SimFirmware, _Refused
-from mavcal.sim.transport import SimServer
 from mavcal.sim.server_can import CanTransport
 from mavcal.sim.server_odrive import ODriveSimFirmware, RawCanTransport
 from mavcal.sim.server_serial import PtyTransport
+from mavcal.sim.transport import SimServer
 
 from .test_transport_fakes import firmware, serve
 

@@ -26,8 +26,8 @@ from mavcal.errors import ExitCode, InputError
 from mavcal.motion import move_to
 from mavcal.profiles import load_profile
 from mavcal.sim import SimMotor
-from mavcal.sim.transport import SimServer
 from mavcal.sim.server_odrive import ODriveSimFirmware, RawCanTransport
+from mavcal.sim.transport import SimServer
 
 from .test_transport_fakes import wait_for
 

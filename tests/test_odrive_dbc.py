@@ -23,9 +23,9 @@ from mavcal.profiles import load_profile
 from mavcal.protocol import odrive_can as cs
 from mavcal.protocol.odrive_can import Cmd
 from mavcal.sim import SimMotor
-from mavcal.sim.transport import SimServer
 from mavcal.sim.server_can import SlcanPty
 from mavcal.sim.server_odrive import ODriveSimFirmware, RawCanTransport
+from mavcal.sim.transport import SimServer
 
 odrive_can = pytest.importorskip("odrive_can", reason="odrive-can (a test extra) needs Python >= 3.11")
 

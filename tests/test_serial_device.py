@@ -19,8 +19,8 @@ from mavcal.device import (
     DeviceTimeout,
     Fault,
     open_device,
+    protocol_device,
 )
-from mavcal.device import protocol_device
 from mavcal.device.link import DeviceReset
 from mavcal.device.serial import SerialDevice
 from mavcal.errors import InputError
@@ -29,7 +29,7 @@ from mavcal.protocol.messages import Command, Heartbeat, Reply, Request, Sample
 from mavcal.protocol.serial_codec import encode_device, encode_host
 from mavcal.sim.server_serial import PtyTransport, SocketTransport
 
-from .test_transport_fakes import ManualClock, MangledPty, exercise, firmware, serve, wait_for
+from .test_transport_fakes import MangledPty, ManualClock, exercise, firmware, serve, wait_for
 
 FAST = "timeout=0.05&retries=2"
 

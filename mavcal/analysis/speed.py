@@ -25,6 +25,7 @@ import numpy as np
 
 from .broadband import running_noise
 from .spectrum import harmonic_coefficients
+
 SHRINK = 2.0  # the change is kept in proportion max(0, 1 - SHRINK * noise power / its power)
 
 
