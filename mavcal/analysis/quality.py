@@ -70,8 +70,8 @@ def _order_mean_squares(model: CoggingModel, orders: set[int]) -> list[float]:
 
 def _selected_part(per_order: list[float], rms: float) -> ErrorPart:
     """The selected orders' error, ``rms`` in all, as independent orders shared out as their
-    standard errors' ``per_order`` mean squares are (the noise the directions' difference
-    measured can differ from those in level)."""
+    standard errors' ``per_order`` mean squares are (``rms`` also holds the speed probe's errors
+    at the orders not selected)."""
     part = ErrorPart.orders(per_order)
     scale = rms**2 / part.mean_square if part.mean_square > 0 else 0.0
     return ErrorPart(rms**2, part.variance * scale**2)
