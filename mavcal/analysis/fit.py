@@ -272,15 +272,14 @@ def correction_uncertainty(points: Points, orders) -> float:
 def standstill(selection: Selection, broadband: Broadband | None,
                ripple: SpeedRipple) -> tuple[Selection, Broadband | None]:
     """The model with the speed probe's correction taken out at each order it applies to
-    (:mod:`.speed`), its error added in quadrature (a complex coefficient's expected error,
-    so 1/sqrt(2) of it per component, as the standard errors are); an order neither part holds
+    (:mod:`.speed`), its error per component added in quadrature; an order neither part holds
     stays out."""
     fit = selection.fit
     coefficients = fit.amplitudes * np.exp(1j * fit.phases_rad)
     stderr, phase_stderr = fit.amplitude_stderr.copy(), fit.phase_stderr_rad.copy()
     bb = None if broadband is None else (broadband.coefficients.copy(), broadband.coefficient_stderr.copy())
-    for k, correction, error in zip(ripple.orders, ripple.correction, ripple.correction_stderr):
-        se = error / math.sqrt(2.0)  # with no correction: the ripple it leaves in the order
+    for k, correction, se in zip(ripple.orders, ripple.correction, ripple.component_stderr):
+        # with no correction, se is the ripple it leaves in the order
         if k in fit.orders:
             i = int(np.flatnonzero(fit.orders == k)[0])
             coefficients[i] -= correction

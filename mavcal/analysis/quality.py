@@ -128,9 +128,8 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
             resid = resid - part.evaluate(points.angle_rad)
     residual_rms = _rms(resid, w)
     selected = {int(k) for k in selection.orders}
-    # each probed order's mean square error, E|error|^2 / 2 of its complex correction
-    probe = {} if ripple is None else {int(k): float(e) ** 2 / 2.0
-                                       for k, e in zip(ripple.orders, ripple.correction_stderr)}
+    # each probed order's mean square error
+    probe = {} if ripple is None else {int(k): float(se) ** 2 for k, se in zip(ripple.orders, ripple.component_stderr)}
     # the selected orders' noise, order by order as their standard errors hold it (:func:`.fit.noise_stderr`)
     per_order = _order_mean_squares(model, selected)
     model_unc = math.sqrt(sum(per_order))

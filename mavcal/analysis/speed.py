@@ -19,6 +19,7 @@ cogging there is large, and how well its inertial term is corrected changes with
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,6 +55,12 @@ class SpeedRipple:
         noise = self.noise_rms**2
         left = (1.0 - self.weight) ** 2 * np.maximum(np.abs(self.change) ** 2 - noise, 0.0)
         return np.sqrt(self.weight**2 * noise + left) * self.factor
+
+    @property
+    def component_stderr(self) -> np.ndarray:
+        """``correction_stderr`` per component of the complex coefficient (1/sqrt(2) of it), the
+        convention of the harmonics' standard errors: its square is the order's mean square error."""
+        return self.correction_stderr / math.sqrt(2.0)
 
     def as_dict(self) -> dict:
         return {
