@@ -15,11 +15,10 @@ from __future__ import annotations
 
 import importlib
 import os
-import signal
 
 import click
 
-from . import __version__
+from . import __version__, interrupts
 from .errors import ExitCode, MavcalError, Terminated
 
 # command name -> (module in mavcal.commands defining ``command``, the first line of its docstring, shown by
@@ -50,10 +49,6 @@ class CommandFailed(click.ClickException):
         click.echo(f"mavcal: {self.message}", err=True)
 
 
-def _raise_terminated(signum, frame):
-    raise Terminated()
-
-
 class MavcalGroup(click.Group):
     """Subcommands are imported only when used (numba, matplotlib... load only where needed)."""
 
@@ -79,11 +74,7 @@ class MavcalGroup(click.Group):
             formatter.write_dl(sorted(rows))
 
     def invoke(self, ctx: click.Context):
-        previous = None
-        try:
-            previous = signal.signal(signal.SIGTERM, _raise_terminated)
-        except ValueError:  # not the main thread: leave signals alone
-            pass
+        previous = interrupts.install()
         try:
             return super().invoke(ctx)
         except MavcalError as exc:
@@ -108,8 +99,7 @@ class MavcalGroup(click.Group):
                 ExitCode.INTERNAL,
             ) from None
         finally:
-            if previous is not None:
-                signal.signal(signal.SIGTERM, previous)
+            interrupts.restore(previous)
 
 
 def command_entry(name: str) -> tuple[str, str | None]:

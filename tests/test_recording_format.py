@@ -113,3 +113,47 @@ def test_a_block_that_does_not_match_its_schema_is_one_line(tmp_path, monkeypatc
         collect(device, profile, HoldSettings.for_profile(profile, points=8), bad)
     with pytest.raises(InputError, match="malformed sample block"):
         read_recording(bad)
+
+
+def test_a_signal_that_arrives_during_a_write_waits_until_the_record_is_whole(tmp_path, monkeypatch):
+    """SIGTERM (or Ctrl-C) as a block is being written: the block lands whole, the exception
+    follows it, and the recording the abort then finishes reads back (a signal raised inside the
+    MCAP writer used to leave a block with the abort's log line spliced into it)."""
+    import os
+    import signal
+
+    from mcap.writer import Writer
+
+    from mavcal import interrupts
+    from mavcal.errors import Terminated
+
+    old = read_recording(V1)
+    writer = RecordingWriter(tmp_path / "cut.mcap", {k: v for k, v in old.metadata.items() if k != "plan"})
+    real = Writer.add_message
+
+    def signalled(self, *args, **kwargs):  # the signal arrives as the record's write begins
+        os.kill(os.getpid(), signal.SIGTERM)
+        return real(self, *args, **kwargs)
+
+    previous = interrupts.install()
+    try:
+        monkeypatch.setattr(Writer, "add_message", signalled)
+        with pytest.raises(Terminated):
+            writer.write_samples(old.samples[:500])
+        monkeypatch.setattr(Writer, "add_message", real)
+        writer.log("error", "collection stopped: terminated (SIGTERM); motor disarmed", 1.0)
+        writer.close({"complete": False, "reason": "terminated (SIGTERM)"})
+    finally:
+        interrupts.restore(previous)
+    cut = read_recording(tmp_path / "cut.mcap")
+    assert not cut.complete and len(cut.samples) == 500
+    assert np.array_equal(cut.samples["effort"], old.samples["effort"][:500])
+    # and a signal outside any write is raised at once, as before
+    previous = interrupts.install()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(1000):  # the handler runs at the next bytecode boundary
+                pass
+    finally:
+        interrupts.restore(previous)

@@ -11,12 +11,12 @@ every running unit gets SIGTERM, which unwinds it through its ``finally`` blocks
 from __future__ import annotations
 
 import multiprocessing
-import signal
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from typing import Mapping, Sequence
 
+from .. import interrupts
 from ..calibrate import CalibrateSettings
 from ..errors import ExitCode, MavcalError, Terminated
 from ..profiles import Profile
@@ -71,14 +71,9 @@ class PipeProgress(Progress):
         self.conn.send(("note", text))
 
 
-def _raise_terminated(signum, frame):
-    raise Terminated()
-
-
 def _unit_main(job: UnitJob, outdir: str, settings: CalibrateSettings, db: str | None, conn: Connection) -> None:
     """A unit process: calibrate one device, send ("result", UnitResult) last."""
-    signal.signal(signal.SIGTERM, _raise_terminated)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    interrupts.install()
     base = {"index": job.index, "device_url": job.device_url}
 
     def opened(info) -> None:

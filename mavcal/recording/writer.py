@@ -10,6 +10,7 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from .. import __version__
+from ..interrupts import deferred
 from .schema import (
     _LOG_SCHEMA,
     COLUMNS_ENCODING,
@@ -64,7 +65,8 @@ class RecordingWriter:
     def add_plan(self, plan: dict[str, Any]) -> None:
         """What the method derived from the start position (a ``mavcal.plan`` metadata record,
         written once the motor is armed; the reader puts it under ``metadata["plan"]``)."""
-        self._writer.add_metadata("mavcal.plan", {"plan": json.dumps(plan)})
+        with deferred():
+            self._writer.add_metadata("mavcal.plan", {"plan": json.dumps(plan)})
         self._metadata["plan"] = json.loads(json.dumps(plan))
 
     def begin_session(self, device_time_s: float) -> None:
@@ -78,7 +80,8 @@ class RecordingWriter:
         if self._first_log_ns is None:
             self._first_log_ns = log_ns
         payload = data if isinstance(data, bytes) else _dumps(data)
-        self._writer.add_message(self._channels[topic], log_time=log_ns, data=payload, publish_time=log_ns)
+        with deferred():  # a record is written whole or not at all
+            self._writer.add_message(self._channels[topic], log_time=log_ns, data=payload, publish_time=log_ns)
 
     def write_samples(self, records: np.ndarray) -> None:
         """One binary block message of ``RECORD_DTYPE`` records, and their decimated plot points."""
@@ -136,7 +139,9 @@ class RecordingWriter:
         stamp = event.get("timestamp") or {"sec": 0, "nsec": 0}
         log_ns = int(stamp["sec"]) * 1_000_000_000 + int(stamp["nsec"])
         self._last_log_ns = max(self._last_log_ns, log_ns)
-        self._writer.add_message(self._channels["/mavcal/log"], log_time=log_ns, data=_dumps(event), publish_time=log_ns)
+        with deferred():
+            self._writer.add_message(self._channels["/mavcal/log"], log_time=log_ns, data=_dumps(event),
+                                     publish_time=log_ns)
         self._kept["events"].append(event)
 
     def abandon(self) -> None:
@@ -154,11 +159,12 @@ class RecordingWriter:
         self._closed = True
         self._status = json.loads(json.dumps(status, default=_finite))
         try:
-            self._writer.add_metadata("mavcal.status", {
-                "complete": "true" if status.get("complete") else "false",
-                "status": json.dumps(status, allow_nan=False, default=_finite),
-            })
-            self._writer.finish()
+            with deferred():  # a second Ctrl-C or SIGTERM waits until the file is finished
+                self._writer.add_metadata("mavcal.status", {
+                    "complete": "true" if status.get("complete") else "false",
+                    "status": json.dumps(status, allow_nan=False, default=_finite),
+                })
+                self._writer.finish()
         finally:
             self._file.close()
 
