@@ -29,7 +29,7 @@ from .profile_checks import profile_vs_device, settle, spectrum_vs_profile
 from .profiles import Profile
 from .progress import Progress
 from .report import render_report
-from .table import build_smallest_table, build_table
+from .table import MAX_SIZE, build_smallest_table, build_table
 from .verify import VerifyResult, VerifySettings, verify_table
 
 FORMATS = {"c": "table.h", "json": "table.json", "csv": "table.csv", "bin": "table.bin",
@@ -181,10 +181,12 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     warnings = model.warnings + warnings + settle(spectrum_vs_profile(
         [h.order for h in model.harmonics], [h.amplitude for h in model.harmonics], profile), settings.strict)
 
+    # the auto size stays within what the device holds: it verifies this table
+    largest = device.info().max_table_size or MAX_SIZE
     if settings.dtype == "auto":
-        table = build_smallest_table(model, size=settings.size)
+        table = build_smallest_table(model, size=settings.size, max_size=largest)
     else:
-        table = build_table(model, size=settings.size, dtype=settings.dtype)
+        table = build_table(model, size=settings.size, dtype=settings.dtype, max_size=largest)
     lossy = []
     table_info = {"size": table.size, "dtype": table.dtype, "bytes": int(table.stored.nbytes),
                   "crc32": f"0x{table.crc32:08x}", "budget": table.budget.summary_lines(table.units)}

@@ -46,6 +46,9 @@ def preflight(table: LookupTable, info: DeviceInfo, profile: Profile | None = No
             raise InputError(f"{source}: {message} (refused with --strict)")
         warnings.append(f"{source}: {message}")
 
+    if info.max_table_size is not None and table.size > info.max_table_size:
+        raise InputError(f"{source}: {table.size} entries, the device holds at most {info.max_table_size}: "
+                         f"export it with --size {info.max_table_size} or smaller")
     upload = table.to_compensation_table(info.effort_unit)
     limit, limit_source = effort_limit(info, profile)
     peak = float(np.max(np.abs(upload.values)))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import struct
@@ -289,6 +290,56 @@ def test_smallest_table_is_the_narrowest_dtype_within_the_error_target():
     assert tight.dtype == "int16" and tight.size == loose.size
     assert tight.stored.nbytes == 2 * loose.stored.nbytes
     assert build_smallest_table(model, max_total_error=1e-9).dtype == "float32"
+
+
+def _predicting(remaining_fraction: float) -> CoggingModel:
+    """The test model, saying it leaves ``remaining_fraction`` of its cogging RMS (as fit's do)."""
+    m = model()
+    return dataclasses.replace(m, quality={"remaining_ripple_rms_predicted": remaining_fraction * m.rms()})
+
+
+@pytest.mark.parametrize("remaining", [0.002, 0.006, 0.03])
+def test_auto_table_is_the_fewest_bytes_adding_at_most_a_third_of_what_the_model_leaves(remaining):
+    from mavcal.table import ADDED_RIPPLE_SHARE, DTYPES, build_smallest_table
+
+    m = _predicting(remaining)
+    table = build_smallest_table(m)
+    b = table.budget
+    assert b.model_remaining_rms == pytest.approx(remaining * m.rms())
+    assert b.allowance == pytest.approx(ADDED_RIPPLE_SHARE * remaining * m.rms())
+    assert b.total_rms <= b.allowance and b.total_max <= 0.02 * b.cogging_rms
+    assert b.remaining_with_table_rms <= 1.06 * b.model_remaining_rms
+    # nothing smaller meets it: every dtype at every size of fewer bytes misses the allowance
+    for dtype, storage in DTYPES.items():
+        size = table.size
+        while size >= 2:
+            if size * storage.itemsize < table.stored.nbytes:
+                smaller = build_table(m, size=size, dtype=dtype).budget
+                assert smaller.total_rms > smaller.allowance or smaller.total_max > 0.02 * smaller.cogging_rms
+            size //= 2
+
+
+def test_auto_table_stays_within_what_the_device_holds_and_says_what_it_costs(tmp_path):
+    from mavcal.table import build_smallest_table
+
+    m = _predicting(0.002)
+    full = build_smallest_table(m)
+    capped = build_smallest_table(m, max_size=full.size - 1)  # e.g. a device holding 3000 entries of 4096
+    assert capped.size == full.size // 2 and capped.budget.total_rms > capped.budget.allowance
+    # a model that predicts nothing keeps the interpolation target alone, as before
+    plain = build_smallest_table(model())
+    assert plain.budget.allowance is None and plain.dtype == "int8" and plain.size < full.size
+    path = tmp_path / "m.json"
+    m.save(path)
+    forced = export(path, "-o", tmp_path / "t.json", "--size", str(full.size // 2), "--dtype", "int8")
+    assert forced.exit_code == 0, forced.output
+    assert "model leaves (predicted RMS)" in forced.output and "with this table (RMS)" in forced.output
+    assert "more than its allowance" in forced.output
+    auto = export(path, "-o", tmp_path / "t.json")
+    assert auto.exit_code == 0 and "more than its allowance" not in auto.output
+    loaded = load_table(tmp_path / "t.json")
+    assert (loaded.size, loaded.dtype) == (full.size, full.dtype)
+    assert loaded.budget.model_remaining_rms == pytest.approx(full.budget.model_remaining_rms, rel=1e-9)
 
 
 # --- traceability and honest vendor maps (issue 13) ------------------------------------------

@@ -6,6 +6,7 @@ nothing may reach the motor before the table is checked.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 import json
@@ -104,6 +105,14 @@ def test_table_just_inside_the_limit_passes_and_just_beyond_is_refused():
     beyond = build_table(_model(amplitude=0.1 * 1.01 * info.effort_limit / peak), size=1024, dtype="float32")
     with pytest.raises(InputError, match="beyond the device's effort limit of 1 A"):
         preflight(beyond, info)
+
+
+def test_a_table_larger_than_the_device_holds_is_refused_before_upload():
+    with open_device(URL) as device:
+        info = dataclasses.replace(device.info(), max_table_size=512)
+    assert preflight(build_table(_model(amplitude=0.1), size=512, dtype="float32"), info).warnings == ()
+    with pytest.raises(InputError, match="1024 entries, the device holds at most 512: export it with --size 512"):
+        preflight(build_table(_model(amplitude=0.1), size=1024, dtype="float32"), info)
 
 
 def test_serial_mismatch_warns_and_strict_refuses(tmp_path, run_cli, device_calls):

@@ -47,6 +47,7 @@ def test_socket_url_reaches_the_simulator():
     with serve(firmware(), transport, transport.url):
         with open_device(f"serial://{transport.url}") as device:
             assert device.info().model == "simulator/gbm2804"
+            assert device.info().max_table_size == 16384  # from HELLO: calibrate sizes its table within it
             assert len(device.stream(0.01, rate_hz=1000.0)) == 10
 
 

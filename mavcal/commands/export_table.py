@@ -87,10 +87,11 @@ def _series(model_path, output, units, name, max_interp_error, c_source, size, d
 @click.option("--format", "fmt", metavar="|".join(FORMATS),
               help="Output format [default: from OUT's suffix: .h c, .json, .csv, .bin].")
 @click.option("--size", metavar="N|auto", help="Entries, a power of two [default: auto, the smallest meeting "
-              "--max-interp-error].")
+              "--max-interp-error whose RMS error is within a third of the ripple the model predicts to leave].")
 @click.option("--dtype", metavar="auto|" + "|".join(DTYPES), default="auto", show_default=True,
-              help="Entry type; auto: the narrowest whose interpolation + quantization error stays within 2 % of "
-                   "the cogging RMS (as calibrate picks it); integers carry a scale.")
+              help="Entry type; auto: with --size auto, the table of fewest bytes whose interpolation + quantization "
+                   "error stays within 2 % of the cogging RMS and, RMS, within a third of the ripple the model predicts "
+                   "to leave (as calibrate picks it); integers carry a scale.")
 @click.option("--units", metavar="|".join(UNITS), help="Effort unit of the table [default: the model's].")
 @click.option("--name", default=DEFAULT_NAME, show_default=True, help="C identifier prefix (formats c, c-series).")
 @click.option("--c-source", is_flag=True, help="Formats c and c-series: also write OUT with .c, the single "
@@ -145,14 +146,17 @@ def command(model_path, output, fmt, size, dtype, units, name, c_source, max_int
         raise InputError("--scale goes with an integer --dtype (int16, int8)")
     model = CoggingModel.load(model_path)
     options = dict(size=_size(size), units=units, max_interp_error=_fraction(max_interp_error),
-                   scale=_number(scale, "--scale"), bus_voltage_v=bus_voltage, phase_resistance_ohm=phase_resistance)
-    table = build_smallest_table(model, **options) if dtype == "auto" else build_table(model, dtype=dtype, **options)
+                   bus_voltage_v=bus_voltage, phase_resistance_ohm=phase_resistance)
+    table = build_smallest_table(model, **options) if dtype == "auto" else \
+        build_table(model, dtype=dtype, scale=_number(scale, "--scale"), **options)
     b = table.budget
     lines = [f"model: {model_path} ({len(model.harmonics)} harmonics, cogging RMS {b.cogging_rms:.4g} {table.units})",
              f"trace: {describe(table_trace(table))}"]
     if size in (None, "auto"):
+        allowance = "" if b.allowance is None else f" and RMS <= {b.allowance:.3g} {table.units}"
         lines.append(f"size: auto -> {table.size}, the smallest power of two with interpolation error "
-                     f"<= {100.0 * table.provenance['max_interp_error_fraction']:g}% of cogging RMS")
+                     f"<= {100.0 * table.provenance['max_interp_error_fraction']:g}% of cogging RMS{allowance}"
+                     + (f" ({table.dtype}: the fewest bytes within the allowance)" if dtype == "auto" else ""))
     vendor = vendor_map_error(model, table, fmt) if fmt in VENDOR_FORMATS else None
     if vendor is None:
         lines.append(f"table: {table.size} x {table.dtype} ({table.size * table.storage.itemsize} bytes), units "
@@ -164,6 +168,10 @@ def command(model_path, output, fmt, size, dtype, units, name, c_source, max_int
         elif b.total_max > b.target:
             lines.append(f"note: total error exceeds the interpolation target ({b.target:.3g} {table.units}): "
                          f"{table.dtype} quantization adds {b.quantization_max:.3g}; a wider dtype avoids it")
+        if b.allowance is not None and b.total_rms > b.allowance:
+            lines.append(f"note: the table adds {b.total_rms:.3g} {table.units} RMS to the {b.model_remaining_rms:.3g} "
+                         f"the model predicts to leave, more than its allowance ({b.allowance:.3g}): "
+                         "--size auto --dtype auto keep within it")
     else:
         lines.append(vendor.describe())
     if vendor is not None and not vendor.within_budget and not allow_lossy:

@@ -120,6 +120,7 @@ class ProtocolDevice(TableTransfer, StreamTransfer, Device):
             loop_rate_hz=float(info["loop_rate_hz"]),
             capabilities=frozenset(c for c, bit in CAPABILITY_BITS.items() if bits & bit),
             effort_limit=float(info["effort_limit"]),
+            max_table_size=self._max_table_size or None,
         )
 
     def _live(self) -> Link:

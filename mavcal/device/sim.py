@@ -18,7 +18,7 @@ from ..errors import InputError
 from ..profiles import load_profile
 from ..sim import SimMotor
 from ..sim import kernel as k
-from ..sim.motor import samples_from_rows
+from ..sim.motor import MAX_TABLE_SIZE, samples_from_rows
 from .base import Device
 from .errors import DeviceDisconnected, DeviceFault
 from .registry import DeviceURL
@@ -96,6 +96,7 @@ class SimDevice(Device):
             loop_rate_hz=pr.controller.loop_rate_hz,
             capabilities=frozenset(Capability),
             effort_limit=pr.limits.current_a,
+            max_table_size=MAX_TABLE_SIZE,
         )
 
     # --- control --------------------------------------------------------------------
@@ -169,6 +170,8 @@ class SimDevice(Device):
 
     # --- compensation ---------------------------------------------------------------
     def upload_table(self, table: CompensationTable) -> None:
+        if table.size > MAX_TABLE_SIZE:
+            raise InputError(f"compensation table has {table.size} values; the device holds at most {MAX_TABLE_SIZE}")
         self._link().set_table(table.values)
         self._table = table
 

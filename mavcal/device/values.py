@@ -85,6 +85,7 @@ class DeviceInfo:
     loop_rate_hz: float
     capabilities: frozenset[Capability]
     effort_limit: float  # the device's own effort limit, in effort_unit
+    max_table_size: int | None = None  # most entries upload_table takes; None: the device states no limit
 
     def as_dict(self) -> dict:
         return {
@@ -97,6 +98,7 @@ class DeviceInfo:
             "loop_rate_hz": self.loop_rate_hz,
             "capabilities": sorted(c.value for c in self.capabilities),
             "effort_limit": self.effort_limit,
+            "max_table_size": self.max_table_size,
         }
 
 

@@ -15,6 +15,7 @@ from ..profiles import Profile
 from . import kernel as k
 from .unit import UnitTruth, draw_unit
 
+MAX_TABLE_SIZE = 16384  # entries the simulated firmware's compensation table holds
 SETTLE_S = 3.0  # simulated seconds the unpowered rotor is left to come to rest before time zero
 # What the simulated driver accepts: PWM frequency [Hz], dead time [s], and the share of each
 # PWM period the two dead-time edges may take.

@@ -48,14 +48,13 @@ from ..protocol.messages import (
     StreamStatus,
 )
 from . import kernel as k
-from .motor import SimMotor, samples_from_rows
+from .motor import MAX_TABLE_SIZE, SimMotor, samples_from_rows
 from .pacing import Pacer
 from .transport import Malformed
 
 _KERNEL_MODES = {Mode.IDLE: k.MODE_IDLE, Mode.POSITION: k.MODE_POSITION, Mode.VELOCITY: k.MODE_VELOCITY,
                  Mode.EFFORT: k.MODE_EFFORT}
 LOCKSTEP_CHUNK_SAMPLES = 64  # samples simulated and sent per step while streaming in lockstep
-MAX_TABLE_SIZE = 16384
 MAX_READ_COUNT = 64  # values per TABLE_READ (a serial payload's limit; CAN asks for at most 32)
 
 

@@ -29,6 +29,7 @@ from .build import (
     quantize,
 )
 from .lookup import (
+    ADDED_RIPPLE_SHARE,
     DEFAULT_MAX_INTERP_ERROR,
     DTYPES,
     MAX_SIZE,
@@ -44,11 +45,12 @@ from .lookup import (
     StorageType,
     check_size,
     load_table,
+    ripple_allowance,
 )
 
 __all__ = [
-    "DEFAULT_MAX_INTERP_ERROR", "DEFAULT_MAX_TOTAL_ERROR", "DTYPES", "MAX_SIZE", "MIN_GRID_POINTS", "MIN_SIZE",
+    "ADDED_RIPPLE_SHARE", "DEFAULT_MAX_INTERP_ERROR", "DEFAULT_MAX_TOTAL_ERROR", "DTYPES", "MAX_SIZE", "MIN_GRID_POINTS", "MIN_SIZE",
     "SCHEMA", "SEMANTICS", "UNITS", "VERSION", "EffortConversion", "ErrorBudget", "LookupTable", "StorageType",
     "build_smallest_table", "build_table", "check_size", "choose_size", "load_table", "model_effort",
-    "model_sha256", "quantize",
+    "model_sha256", "quantize", "ripple_allowance",
 ]

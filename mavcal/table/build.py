@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import hashlib
 import math
-from typing import Any, Callable
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -25,6 +26,7 @@ from .lookup import (
     ErrorBudget,
     LookupTable,
     check_size,
+    ripple_allowance,
 )
 
 
@@ -58,16 +60,21 @@ def _interpolation_error(grid: _Grid, size: int) -> tuple[float, float]:
     return float(np.max(np.abs(err))), float(np.sqrt(np.mean(err**2)))
 
 
-def choose_size(grid: _Grid, target: float) -> int:
-    """The smallest power of two whose interpolation error stays within ``target``."""
+def choose_size(grid: _Grid, target: float, allowance: float | None = None, largest: int = MAX_SIZE) -> int:
+    """The smallest power of two up to ``largest`` whose interpolation error stays within
+    ``target`` (max) and ``allowance`` (RMS); ``largest`` if the target is met there but the
+    allowance is not met up to it (a device that holds no more)."""
     size = MIN_SIZE
-    while size <= MAX_SIZE:
-        if _interpolation_error(grid, size)[0] <= target:
+    while size <= largest:
+        worst, rms = _interpolation_error(grid, size)
+        if worst <= target and (allowance is None or rms <= allowance):
             return size
         size *= 2
-    worst = _interpolation_error(grid, MAX_SIZE)[0]
-    raise InputError(f"no table size up to {MAX_SIZE} meets the interpolation target {target:.3g} "
-                     f"(at {MAX_SIZE}: {worst:.3g}); raise --max-interp-error")
+    worst = _interpolation_error(grid, largest)[0]
+    if worst <= target:
+        return largest
+    raise InputError(f"no table size up to {largest} meets the interpolation target {target:.3g} "
+                     f"(at {largest}: {worst:.3g}); raise --max-interp-error")
 
 
 def _float32_scale(scale: float) -> float:
@@ -107,7 +114,7 @@ def quantize(values: np.ndarray, dtype: str, scale: float | None = None) -> tupl
 
 
 def _budget(table_values: np.ndarray, stored_values: np.ndarray, scale: float, dtype: str,
-            grid: _Grid, cogging_rms: float, target: float) -> ErrorBudget:
+            grid: _Grid, cogging_rms: float, target: float, model_remaining: float | None) -> ErrorBudget:
     size = table_values.size
     angle, exact, _ = grid.for_size(size)
     interp_max, interp_rms = _interpolation_error(grid, size)
@@ -128,12 +135,76 @@ def _budget(table_values: np.ndarray, stored_values: np.ndarray, scale: float, d
         total_max=float(np.max(np.abs(total))),
         total_rms=float(np.sqrt(np.mean(total**2))),
         grid_points=int(angle.size),
+        model_remaining_rms=model_remaining,
     )
 
 
 def model_sha256(model: CoggingModel) -> str:
     """Content hash of a model (its canonical JSON), independent of where the file lives."""
     return hashlib.sha256(model.to_json().encode("utf-8")).hexdigest()
+
+
+@dataclass(frozen=True)
+class _Request:
+    """What every table of one export shares: the model, its sampled effort and the targets."""
+
+    model: CoggingModel
+    units: str
+    motor: EffortConversion
+    grid: _Grid
+    cogging_rms: float  # [units]
+    target: float  # interpolation target, max [units]
+    model_remaining: float | None  # the model's predicted remaining ripple, RMS [units]
+    max_interp_error: float
+    size_choice: str
+    model_sha256: str
+
+    @classmethod
+    def of(cls, model: CoggingModel, size, units: str | None, max_interp_error: float, bus_voltage_v,
+           phase_resistance_ohm) -> _Request:
+        units = units or model.effort_unit
+        if units not in UNITS:
+            raise InputError(f"units {units!r} is not one of {', '.join(UNITS)}")
+        if not (math.isfinite(max_interp_error) and max_interp_error > 0.0):
+            raise InputError(f"--max-interp-error must be a positive fraction, got {max_interp_error!r}")
+        if not model.harmonics or model.rms() == 0.0:
+            raise InputError("the model has no cogging harmonics: there is nothing to put in a table")
+        motor = EffortConversion(model.kt_nm_per_a, bus_voltage_v, phase_resistance_ohm)
+        factor = motor.factor(model.effort_unit, units)
+        cogging_rms = model.rms() * factor
+        remaining = model.quality.get("remaining_ripple_rms_predicted")
+        known = isinstance(remaining, (int, float)) and math.isfinite(remaining) and remaining >= 0
+        remaining = float(remaining) * factor if known else None
+        return cls(model, units, motor, _Grid(model_effort(model, units, motor)), cogging_rms,
+                   max_interp_error * cogging_rms, remaining, max_interp_error,
+                   "auto" if size == "auto" else "fixed", model_sha256(model))
+
+    @property
+    def allowance(self) -> float | None:
+        return ripple_allowance(self.model_remaining, self.cogging_rms)
+
+    def auto_size(self, largest: int) -> int:
+        return choose_size(self.grid, self.target, self.allowance, largest)
+
+    def exact(self, size: int) -> np.ndarray:
+        """The model at the entries of a ``size``-entry table [units]."""
+        _, exact, step = self.grid.for_size(size)
+        return exact[::step]
+
+    def table(self, size: int, dtype: str, scale: float | None = None) -> LookupTable:
+        table_values = self.exact(size)
+        stored, scale = quantize(table_values, dtype, scale)
+        budget = _budget(table_values, stored.astype(np.float64) * scale, scale, dtype, self.grid, self.cogging_rms,
+                         self.target, self.model_remaining)
+        provenance = {
+            "model_sha256": self.model_sha256,
+            "model": self.model.provenance,
+            "size_choice": self.size_choice,
+            "max_interp_error_fraction": self.max_interp_error,
+            "mavcal_version": __version__,
+        }
+        return LookupTable(stored=stored, dtype=dtype, scale=scale, units=self.units, frame=self.model.frame,
+                           motor=self.motor, budget=budget, quality=dict(self.model.quality), provenance=provenance)
 
 
 def build_table(
@@ -145,58 +216,67 @@ def build_table(
     scale: float | None = None,
     bus_voltage_v: float | None = None,
     phase_resistance_ohm: float | None = None,
+    max_size: int = MAX_SIZE,
 ) -> LookupTable:
     """Sample ``model`` into a firmware table.
 
-    ``size="auto"``: the smallest power of two whose linear-interpolation error (max over a
-    dense grid) is at most ``max_interp_error`` x the cogging RMS. ``units`` defaults to the
-    model's effort unit; converting needs kt (A <-> Nm) or bus voltage and phase resistance
-    (duty). ``scale`` fixes the LSB of an integer table [units]; by default the finest that
-    holds the range.
+    ``size="auto"``: the smallest power of two (up to ``max_size``, what the device holds) whose
+    linear-interpolation error (max over a dense grid) is at most ``max_interp_error`` x the
+    cogging RMS and whose RMS is within the budget's :attr:`~ErrorBudget.allowance` (a share of
+    the model's predicted remaining ripple). ``units`` defaults to the model's effort unit;
+    converting needs kt (A <-> Nm) or bus voltage and phase resistance (duty). ``scale`` fixes
+    the LSB of an integer table [units]; by default the finest that holds the range.
     """
     if dtype not in DTYPES:
         raise InputError(f"dtype {dtype!r} is not one of {', '.join(DTYPES)}")
-    units = units or model.effort_unit
-    if units not in UNITS:
-        raise InputError(f"units {units!r} is not one of {', '.join(UNITS)}")
-    if not (math.isfinite(max_interp_error) and max_interp_error > 0.0):
-        raise InputError(f"--max-interp-error must be a positive fraction, got {max_interp_error!r}")
-    if not model.harmonics or model.rms() == 0.0:
-        raise InputError("the model has no cogging harmonics: there is nothing to put in a table")
-    motor = EffortConversion(model.kt_nm_per_a, bus_voltage_v, phase_resistance_ohm)
-    effort = model_effort(model, units, motor)
-    cogging_rms = model.rms() * motor.factor(model.effort_unit, units)
-    target = max_interp_error * cogging_rms
-    grid = _Grid(effort)
-    if size == "auto":
-        n = choose_size(grid, target)
-    else:
-        n = check_size(int(size))
-    _, exact, step = grid.for_size(n)
-    table_values = exact[::step]
-    stored, scale = quantize(table_values, dtype, scale)
-    budget = _budget(table_values, stored.astype(np.float64) * scale, scale, dtype, grid, cogging_rms, target)
-    provenance = {
-        "model_sha256": model_sha256(model),
-        "model": model.provenance,
-        "size_choice": "auto" if size == "auto" else "fixed",
-        "max_interp_error_fraction": max_interp_error,
-        "mavcal_version": __version__,
-    }
-    return LookupTable(stored=stored, dtype=dtype, scale=scale, units=units, frame=model.frame, motor=motor,
-                       budget=budget, quality=dict(model.quality), provenance=provenance)
+    request = _Request.of(model, size, units, max_interp_error, bus_voltage_v, phase_resistance_ohm)
+    n = request.auto_size(_largest_size(max_size)) if size == "auto" else check_size(int(size))
+    return request.table(n, dtype, scale)
+
+
+def _largest_size(max_size: int) -> int:
+    """The largest table size (a power of two) of at most ``max_size`` entries."""
+    if max_size < MIN_SIZE:
+        raise InputError(f"a table needs at least {MIN_SIZE} entries; at most {max_size} allowed")
+    return min(1 << (int(max_size).bit_length() - 1), MAX_SIZE)
 
 
 DEFAULT_MAX_TOTAL_ERROR = 0.02  # of cogging RMS: interpolation + quantization, worst case
 
 
 def build_smallest_table(model: CoggingModel, size: int | str = "auto", units: str | None = None,
-                         max_total_error: float = DEFAULT_MAX_TOTAL_ERROR, **options: Any) -> LookupTable:
-    """The table of fewest bytes whose total error (max over angle, interpolation plus
-    quantization) stays within ``max_total_error`` of the cogging RMS: the narrowest dtype
-    that meets it, at the auto (or given) size; float32 if none of the integers does."""
+                         max_total_error: float = DEFAULT_MAX_TOTAL_ERROR, max_interp_error: float = DEFAULT_MAX_INTERP_ERROR,
+                         bus_voltage_v: float | None = None, phase_resistance_ohm: float | None = None,
+                         max_size: int = MAX_SIZE) -> LookupTable:
+    """The table of fewest bytes whose total error (interpolation plus quantization) stays within
+    ``max_total_error`` of the cogging RMS (max over angle) and within the budget's allowance
+    (RMS, a share of the model's predicted remaining ripple): each dtype at the auto size, or
+    larger up to ``max_size`` where that meets the allowance; at a given ``size``, the narrowest
+    dtype that meets both. float32 at the auto size if none does. Of equal bytes, the more accurate."""
+    request = _Request.of(model, size, units, max_interp_error, bus_voltage_v, phase_resistance_ohm)
+    largest = _largest_size(max_size)
+    start = request.auto_size(largest) if size == "auto" else check_size(int(size))
+    allowance = request.allowance
+
+    def within(table: LookupTable) -> bool:
+        b = table.budget
+        return b.total_max <= max_total_error * b.cogging_rms and (allowance is None or b.total_rms <= allowance)
+
+    best = None
     for dtype in sorted(DTYPES, key=lambda d: DTYPES[d].itemsize):
-        table = build_table(model, size=size, dtype=dtype, units=units, **options)
-        if dtype == "float32" or table.budget.total_max <= max_total_error * table.budget.cogging_rms:
-            return table
-    raise AssertionError("float32 always qualifies")  # pragma: no cover
+        n = start
+        while True:
+            table = request.table(n, dtype)
+            if best is not None and (table.stored.nbytes, table.budget.total_rms) >= (best.stored.nbytes,
+                                                                                      best.budget.total_rms):
+                break  # no fewer bytes to be had with this dtype
+            if within(table):
+                best = table
+                break
+            # rounding does not shrink with the size: the interpolated rounding error of independent
+            # entries is sqrt(2/3) of theirs; a dtype whose rounding alone misses the allowance is done
+            rounding = float(np.sqrt(np.mean((table.values - request.exact(n)) ** 2)))
+            if size != "auto" or n >= largest or allowance is None or math.sqrt(2.0 / 3.0) * rounding > allowance:
+                break
+            n *= 2
+    return best if best is not None else request.table(start, "float32")

@@ -26,6 +26,13 @@ UNITS = ("A", "Nm", "duty")
 MIN_SIZE = 2
 MAX_SIZE = 65536  # 256 kB as float32: larger than any motor-driver table needs
 DEFAULT_MAX_INTERP_ERROR = 0.01  # of cogging RMS
+# A table adds its own error to the ripple the model leaves. The auto choices keep the table's RMS
+# error against the model within this share of the model's predicted remaining ripple, so that
+# compensating with the table leaves at most sqrt(1 + 1/9) = 1.054x what the model would ...
+ADDED_RIPPLE_SHARE = 1.0 / 3.0
+# ... but never ask less than this share of the cogging RMS: a model that predicts almost nothing
+# left (noise-free data) would otherwise want the largest table for no measurable gain
+MIN_ADDED_RIPPLE = 3e-4
 MIN_GRID_POINTS = 65536  # dense grid per revolution the errors are measured on
 FLOAT32_EPS = 2.0**-24  # unit roundoff of float32
 FLOAT32_MAX = float(np.finfo(np.float32).max)
@@ -93,6 +100,15 @@ class EffortConversion:
         return self.amps_per(from_unit) / self.amps_per(to_unit)
 
 
+def ripple_allowance(model_remaining_rms: float | None, cogging_rms: float) -> float | None:
+    """The RMS error the auto size and dtype allow a table [units]: ADDED_RIPPLE_SHARE of the
+    model's predicted remaining ripple, at least MIN_ADDED_RIPPLE of the cogging RMS; None when
+    the model predicts none."""
+    if model_remaining_rms is None:
+        return None
+    return max(ADDED_RIPPLE_SHARE * model_remaining_rms, MIN_ADDED_RIPPLE * cogging_rms)
+
+
 @dataclass(frozen=True)
 class ErrorBudget:
     """Errors of the table against the cogging model, in the table's units.
@@ -103,6 +119,8 @@ class ErrorBudget:
     (angles within one revolution either side of zero). ``count_rounding_max``: the C integer
     count path rounds its result to the nearest LSB. ``total_*``: measured ``|table - model|``.
     All maxima and RMS are over ``grid_points`` evenly spaced angles per revolution.
+    ``model_remaining_rms``: the ripple the model itself predicts to leave (RMS; None if it
+    predicts none), against which :attr:`allowance` measures what the table adds.
     """
 
     cogging_rms: float
@@ -115,6 +133,19 @@ class ErrorBudget:
     total_max: float
     total_rms: float
     grid_points: int
+    model_remaining_rms: float | None = None
+
+    @property
+    def allowance(self) -> float | None:
+        return ripple_allowance(self.model_remaining_rms, self.cogging_rms)
+
+    @property
+    def remaining_with_table_rms(self) -> float | None:
+        """The ripple predicted to remain when the table compensates: the model's and the
+        table's own error, independent, added in quadrature."""
+        if self.model_remaining_rms is None:
+            return None
+        return math.hypot(self.model_remaining_rms, self.total_rms)
 
     @property
     def c_float_tolerance(self) -> float:
@@ -133,7 +164,7 @@ class ErrorBudget:
         def row(name: str, value: float) -> str:
             return f"  {name:<28} {value:11.4g} {units:<4} {100.0 * value / rms:8.3f} %"
 
-        return [
+        lines = [
             f"error budget vs model (max over {self.grid_points} angles; cogging RMS {self.cogging_rms:.4g} {units})",
             row("interpolation", self.interpolation_max),
             row("interpolation target", self.target),
@@ -143,6 +174,11 @@ class ErrorBudget:
             row("total, measured", self.total_max),
             row("total RMS, measured", self.total_rms),
         ]
+        if self.model_remaining_rms is not None:
+            lines += [row("total RMS allowance", self.allowance),
+                      row("model leaves (predicted RMS)", self.model_remaining_rms),
+                      row("with this table (RMS)", self.remaining_with_table_rms)]
+        return lines
 
 
 @dataclass(frozen=True)
