@@ -50,9 +50,10 @@ def main() -> None:
     args = parser.parse_args()
     print("gcc -std=c99 -Os -c, x86-64 objects; bytes = size(1) text + data + bss (with .eh_frame / "
           "with -fno-asynchronous-unwind-tables)\n")
-    print("| profile | unit | model orders | series orders | max error float | max error int32 Q | both bytes "
-          "| float only | int32 Q only | ops/call float | M4F cycles (est.) | table.h entries x dtype |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    print("| profile | unit | model orders | series orders | max error float | max error int32 Q | RMS error "
+          "| RMS allowance | both bytes | float only | int32 Q only | ops/call float | M4F cycles (est.) "
+          "| table.h entries x dtype |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.profiles.split(","):
             for unit in args.units.split(","):
@@ -71,9 +72,12 @@ def main() -> None:
                 ops, cycles = series.cost("float")
                 print(f"| {name} | {unit} | {series.model_orders} | {len(series.orders)} | "
                       f"{100 * series.max_error_float / rms:.2f} % | {100 * series.max_error_q / rms:.2f} % | "
+                      f"{100 * series.rms_error / rms:.3f} % | "
+                      + (f"{100 * series.allowance / rms:.3f} % | " if series.allowance is not None else "| ") +
                       f"{sizes['both']} | {sizes['float']} | {sizes['int32 Q']} | {ops} | {cycles} | "
                       f"{table.size} x {table.dtype} = {table.stored.nbytes} B |", flush=True)
-    print("\nmax error: over 2^17 phases against the whole model, as a % of its cogging RMS; cycles: an "
+    print("\nmax and RMS error: over 2^17 phases against the whole model, as a % of its cogging RMS (RMS: the "
+          "worse path); RMS allowance: a third of the ripple the model predicts to leave; cycles: an "
           "estimate from the operation count, not a measurement")
 
 

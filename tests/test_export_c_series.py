@@ -114,6 +114,22 @@ def test_fewest_orders_that_meet_the_budget():
     assert counts[0] < counts[1] < counts[2] < len(HARMONICS)
 
 
+def test_a_model_that_predicts_little_left_keeps_the_orders_its_accuracy_needs():
+    """The max budget alone (1 % of the cogging RMS) would drop orders that are worth more than
+    what the model leaves; the series also keeps its RMS error within a third of that."""
+    import dataclasses
+
+    plain = model(AngleFrame(cpr=16384))
+    m = dataclasses.replace(plain, quality={"remaining_ripple_rms_predicted": 0.003 * plain.rms()})
+    angle = np.linspace(0, 2 * np.pi, 1 << 16, endpoint=False)
+    loose, series = c_series.build_series(plain), c_series.build_series(m)
+    assert loose.allowance is None and len(loose.orders) < len(series.orders)
+    assert series.allowance == pytest.approx(0.003 * plain.rms() / 3)
+    assert series.rms_error <= series.allowance
+    fewer = sum(a * np.cos(k * angle + p) for k, a, p in HARMONICS if k in series.orders[:-1])
+    assert np.sqrt(np.mean((m.evaluate(angle) - fewer) ** 2)) > series.allowance
+
+
 def test_the_sine_is_within_its_interpolation_error():
     """The shared Q15 sine (the C code's, bit for bit by the tests above) against sin over a turn."""
     phase = np.arange(1 << 20, dtype=np.uint64) << np.uint64(12)

@@ -3,7 +3,8 @@
 A table must be large to follow high orders under linear interpolation (4096 entries for a
 12N14P motor); the model itself is a few dozen harmonics, and evaluating them is exact at
 every angle. This writes a C99 header whose functions sum the fewest of the model's orders
-(largest first) that keep the max error against the whole model within the budget:
+(largest first) that keep the max error against the whole model within the budget, and its
+RMS within a third of the ripple the model predicts to leave (the tables' allowance):
 
 - ``float PREFIX_effort(float angle_rad)``: effort [units] at a mechanical angle in the
   model's frame (the lookup table's frame: the same meaning as ``PREFIX_lookup_rad``).
@@ -33,7 +34,7 @@ from .. import __version__
 from ..angles import AngleFrame
 from ..errors import InputError
 from ..model import CoggingModel
-from ..table import UNITS, EffortConversion
+from ..table import UNITS, EffortConversion, ripple_allowance
 from ..table.build import model_sha256
 from .c_header import _frame_counts_code, _pow2_log, c_float, check_name
 
@@ -91,6 +92,8 @@ class HarmonicSeries:
     max_error_float: float  # max |series - model| over angle [units], float path as compiled
     max_error_q: float  # the same for the integer path
     budget: float  # allowed max error [units]
+    rms_error: float  # RMS |series - model| over angle [units], the worse of the two paths
+    allowance: float | None  # allowed RMS error [units] (table.ripple_allowance; None: the model predicts none)
     q_lsb: float  # units per LSB of the integer path's result (float32)
     q_cos: np.ndarray = field(repr=False)  # int16 coefficients [q_lsb]
     q_sin: np.ndarray = field(repr=False)
@@ -153,7 +156,8 @@ def evaluate_q(series: HarmonicSeries, phase: np.ndarray) -> np.ndarray:
 def build_series(model: CoggingModel, units: str | None = None, motor: EffortConversion | None = None,
                  max_error: float = 0.01) -> HarmonicSeries:
     """The fewest of ``model``'s orders (largest amplitude first) whose float and integer
-    paths both stay within ``max_error`` x the cogging RMS of the whole model (max over angle)."""
+    paths both stay within ``max_error`` x the cogging RMS of the whole model (max over angle)
+    and, RMS, within the allowance a table gets (a third of the model's predicted remaining ripple)."""
     units = units or model.effort_unit
     if units not in UNITS:
         raise InputError(f"units {units!r} is not one of {', '.join(UNITS)}")
@@ -175,20 +179,29 @@ def build_series(model: CoggingModel, units: str | None = None, motor: EffortCon
     exact = model.evaluate(angle) * factor
     cogging_rms = model.rms() * factor
     budget = max_error * cogging_rms
+    remaining = model.quality.get("remaining_ripple_rms_predicted")
+    allowance = ripple_allowance(float(remaining) * factor, cogging_rms) \
+        if isinstance(remaining, (int, float)) and np.isfinite(remaining) and remaining >= 0 else None
     # truncation error per count of kept orders (exact arithmetic) picks where to start checking
     terms = amps[None, :] * np.cos(orders[None, :] * angle[:, None] + phases[None, :])
     left = exact[:, None] - np.cumsum(terms, axis=1)
-    truncation = np.max(np.abs(left), axis=0)
-    start = int(np.argmax(truncation <= budget)) if np.any(truncation <= budget) else len(orders) - 1
+    enough = np.max(np.abs(left), axis=0) <= budget
+    if allowance is not None:
+        enough &= np.sqrt(np.mean(left**2, axis=0)) <= allowance
+    start = int(np.argmax(enough)) if np.any(enough) else len(orders) - 1
     for n in range(start + 1, len(orders) + 1):
-        series = _series(model, orders[:n], cos_coef[:n], sin_coef[:n], units, cogging_rms, budget, phase, exact)
-        if max(series.max_error_float, series.max_error_q) <= budget:
+        series = _series(model, orders[:n], cos_coef[:n], sin_coef[:n], units, cogging_rms, budget, allowance,
+                         phase, exact)
+        if max(series.max_error_float, series.max_error_q) <= budget and (allowance is None
+                                                                           or series.rms_error <= allowance):
             return series
     raise InputError(f"even all {len(orders)} orders miss the {100 * max_error:g} % budget "
-                     f"(error {max(series.max_error_float, series.max_error_q):.3g} {units}): raise it")
+                     f"(error {max(series.max_error_float, series.max_error_q):.3g} {units}, RMS {series.rms_error:.3g}"
+                     + ("" if allowance is None else f" against an allowance of {allowance:.3g}") + "): raise it")
 
 
-def _series(model, orders, cos_coef, sin_coef, units, cogging_rms, budget, phase, exact) -> HarmonicSeries:
+def _series(model, orders, cos_coef, sin_coef, units, cogging_rms, budget, allowance, phase,
+            exact) -> HarmonicSeries:
     lsb = max(np.sum(np.abs(cos_coef) + np.abs(sin_coef)) / ACC_LIMIT,
               np.max(np.abs(np.concatenate([cos_coef, sin_coef]))) / Q15)
     lsb = float(np.float32(lsb))
@@ -198,11 +211,13 @@ def _series(model, orders, cos_coef, sin_coef, units, cogging_rms, budget, phase
     series = HarmonicSeries(
         orders=orders, cos_coef=cos_coef, sin_coef=sin_coef, units=units, frame=model.frame,
         cogging_rms=cogging_rms, model_orders=len(model.harmonics), max_error_float=0.0, max_error_q=0.0,
-        budget=budget, q_lsb=lsb, q_cos=q_cos, q_sin=q_sin,
+        budget=budget, rms_error=0.0, allowance=allowance, q_lsb=lsb, q_cos=q_cos, q_sin=q_sin,
         provenance={"model_sha256": model_sha256(model), "mavcal_version": __version__})
-    error_float = float(np.max(np.abs(evaluate_float(series, phase) - exact)))
-    error_q = float(np.max(np.abs(evaluate_q(series, phase) * lsb - exact)))
-    return HarmonicSeries(**{**series.__dict__, "max_error_float": error_float, "max_error_q": error_q})
+    off_float = evaluate_float(series, phase) - exact
+    off_q = evaluate_q(series, phase) * lsb - exact
+    rms = max(float(np.sqrt(np.mean(off_float**2))), float(np.sqrt(np.mean(off_q**2))))
+    return HarmonicSeries(**{**series.__dict__, "max_error_float": float(np.max(np.abs(off_float))),
+                             "max_error_q": float(np.max(np.abs(off_q))), "rms_error": rms})
 
 
 def summary_lines(series: HarmonicSeries) -> list[str]:
@@ -214,7 +229,9 @@ def summary_lines(series: HarmonicSeries) -> list[str]:
         f"series: {len(series.orders)} of the model's {series.model_orders} orders, the fewest within "
         f"{100 * series.budget / rms:g} % of the cogging RMS ({rms:.4g} {u}): {', '.join(map(str, series.orders))}",
         f"max error vs the model: float {series.max_error_float:.3g} {u} ({100 * series.max_error_float / rms:.2f} %), "
-        f"int32 Q {series.max_error_q:.3g} {u} ({100 * series.max_error_q / rms:.2f} %)",
+        f"int32 Q {series.max_error_q:.3g} {u} ({100 * series.max_error_q / rms:.2f} %); RMS {series.rms_error:.3g} {u}"
+        + ("" if series.allowance is None else
+           f" (allowance {series.allowance:.3g}: at most a third of the ripple the model predicts to leave)"),
         f"cost per call: float ~{ops_f} operations (~{cyc_f} cycles on a Cortex-M4F, estimate), "
         f"int32 Q ~{ops_q} operations (~{cyc_q} cycles)",
     ]
