@@ -10,6 +10,7 @@ at once, except inside :func:`deferred`, where it is held until the block is don
 from __future__ import annotations
 
 import signal
+import threading
 from contextlib import contextmanager
 from typing import Iterator
 
@@ -52,8 +53,12 @@ def restore(previous: dict[int, object]) -> None:
 @contextmanager
 def deferred() -> Iterator[None]:
     """A block a signal does not interrupt: its exception is raised when the block ends (if the
-    block raised, that propagates and the signal's waits for the next block)."""
+    block raised, that propagates and the signal's waits for the next block). Only the main
+    thread counts: signals are handled there, and another thread's block must not hold them."""
     global _depth, _pending
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
     _depth += 1
     try:
         yield

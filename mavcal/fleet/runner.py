@@ -164,9 +164,12 @@ def _drain(unit: _Running, display: FleetDisplayBase) -> None:
     """Every message the unit has sent so far, to the display; notes end-of-file."""
     try:
         while unit.conn.poll():
-            kind, *args = unit.conn.recv()
-            if kind == "result":
-                unit.result = args[0]
-            display.event(unit.job.index, kind, *args)
+            # a message is read whole: a signal between its length and its body would leave the pipe
+            # out of step, and the unit's last word ("terminated (disarmed)") unread
+            with interrupts.deferred():
+                kind, *args = unit.conn.recv()
+                if kind == "result":
+                    unit.result = args[0]
+                display.event(unit.job.index, kind, *args)
     except (EOFError, OSError):
         unit.open = False
