@@ -225,6 +225,20 @@ def test_cli_vendor_format_prints_what_it_loses(model_file, tmp_path):
     assert "moteus map: error of the moteus firmware's lookup vs the model" in result.output
 
 
+def test_a_vendor_map_says_what_compensating_through_it_leaves(tmp_path):
+    m = _predicting(0.005)
+    path = tmp_path / "m.json"
+    m.save(path)
+    for fmt, units in (("moteus", "A"), ("odrive", "Nm")):
+        doc = json.loads(export(path, "-o", tmp_path / f"{fmt}.out", "--format", fmt, "--allow-lossy", "--json").output)
+        vendor = doc["vendor_map"]
+        factor = 1.0 if units == "A" else KT
+        assert vendor["model_remaining_rms"] == pytest.approx(0.005 * m.rms() * factor, rel=1e-9)
+        assert 0 < vendor["rms_error"] <= vendor["max_error"]
+        assert vendor["remaining_with_map_rms"] == pytest.approx(math.hypot(vendor["model_remaining_rms"],
+                                                                            vendor["rms_error"]))
+
+
 def _bad_model(tmp_path, **changes):
     doc = model().as_dict()
     doc.update(changes)

@@ -9,6 +9,7 @@ fine error grid, as a fraction of the cogging RMS, and compared with the table's
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +36,8 @@ class VendorMapError:
     units: str  # the vendor map's effort unit
     cogging_rms: float  # of the model [units]
     budget_fraction: float  # allowed max error, fraction of the cogging RMS
+    rms_error: float  # RMS over angle of |vendor lookup - model| [units]
+    model_remaining_rms: float | None  # the ripple the model predicts to leave [units]; None: no prediction
 
     @property
     def fraction(self) -> float:
@@ -44,14 +47,26 @@ class VendorMapError:
     def within_budget(self) -> bool:
         return self.fraction <= self.budget_fraction
 
+    @property
+    def remaining_with_map_rms(self) -> float | None:
+        """What compensating through the vendor map is predicted to leave: the model's and the
+        map's own error, independent, in quadrature."""
+        return None if self.model_remaining_rms is None else math.hypot(self.model_remaining_rms, self.rms_error)
+
     def describe(self) -> str:
-        return (f"{self.fmt} map: error of the {self.fmt} firmware's lookup vs the model: max {self.max_error:.4g} "
+        text = (f"{self.fmt} map: error of the {self.fmt} firmware's lookup vs the model: max {self.max_error:.4g} "
                 f"{self.units} = {100 * self.fraction:.2f} % of the cogging RMS (budget "
-                f"{100 * self.budget_fraction:g} %)")
+                f"{100 * self.budget_fraction:g} %), RMS {self.rms_error:.4g} {self.units}")
+        if self.model_remaining_rms is not None:
+            text += (f"; the model leaves {self.model_remaining_rms:.4g} {self.units} RMS, compensating through "
+                     f"this map {self.remaining_with_map_rms:.4g}")
+        return text
 
     def as_dict(self) -> dict:
         return {"max_error": self.max_error, "units": self.units, "fraction_of_cogging_rms": self.fraction,
-                "budget_fraction": self.budget_fraction, "within_budget": self.within_budget}
+                "budget_fraction": self.budget_fraction, "within_budget": self.within_budget,
+                "rms_error": self.rms_error, "model_remaining_rms": self.model_remaining_rms,
+                "remaining_with_map_rms": self.remaining_with_map_rms}
 
 
 def vendor_map_error(model: CoggingModel, table: LookupTable, fmt: str) -> VendorMapError:
@@ -62,4 +77,8 @@ def vendor_map_error(model: CoggingModel, table: LookupTable, fmt: str) -> Vendo
     exact = model_effort(model, units, table.motor)(angle)
     rms = table.budget.cogging_rms * table.motor.factor(table.units, units)
     budget = float(table.provenance.get("max_interp_error_fraction") or 0.01)
-    return VendorMapError(fmt, float(np.max(np.abs(vendor.evaluate(angle) - exact))), units, rms, budget)
+    off = vendor.evaluate(angle) - exact
+    remaining = table.budget.model_remaining_rms
+    remaining = None if remaining is None else remaining * table.motor.factor(table.units, units)
+    return VendorMapError(fmt, float(np.max(np.abs(off))), units, rms, budget, float(np.sqrt(np.mean(off**2))),
+                          remaining)
