@@ -137,6 +137,13 @@ class CoggingModel:
         """RMS over one revolution of the modelled cogging (orthogonal harmonics)."""
         return float(np.sqrt(sum(h.amplitude**2 for h in self.harmonics) / 2.0))
 
+    def remaining_rms_predicted(self) -> float | None:
+        """The ripple the fit predicts to remain after compensation with this model, RMS [effort
+        unit] (``quality.remaining_ripple_rms_predicted``); None where it predicts none."""
+        value = self.quality.get("remaining_ripple_rms_predicted")
+        known = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0
+        return float(value) if known else None
+
     def as_dict(self) -> dict[str, Any]:
         return {
             "schema": SCHEMA,

@@ -179,9 +179,8 @@ def build_series(model: CoggingModel, units: str | None = None, motor: EffortCon
     exact = model.evaluate(angle) * factor
     cogging_rms = model.rms() * factor
     budget = max_error * cogging_rms
-    remaining = model.quality.get("remaining_ripple_rms_predicted")
-    allowance = ripple_allowance(float(remaining) * factor, cogging_rms) \
-        if isinstance(remaining, (int, float)) and np.isfinite(remaining) and remaining >= 0 else None
+    remaining = model.remaining_rms_predicted()
+    allowance = None if remaining is None else ripple_allowance(remaining * factor, cogging_rms)
     # truncation error per count of kept orders (exact arithmetic) picks where to start checking
     terms = amps[None, :] * np.cos(orders[None, :] * angle[:, None] + phases[None, :])
     left = exact[:, None] - np.cumsum(terms, axis=1)

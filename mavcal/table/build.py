@@ -172,9 +172,8 @@ class _Request:
         motor = EffortConversion(model.kt_nm_per_a, bus_voltage_v, phase_resistance_ohm)
         factor = motor.factor(model.effort_unit, units)
         cogging_rms = model.rms() * factor
-        remaining = model.quality.get("remaining_ripple_rms_predicted")
-        known = isinstance(remaining, (int, float)) and math.isfinite(remaining) and remaining >= 0
-        remaining = float(remaining) * factor if known else None
+        remaining = model.remaining_rms_predicted()
+        remaining = None if remaining is None else remaining * factor
         return cls(model, units, motor, _Grid(model_effort(model, units, motor)), cogging_rms,
                    max_interp_error * cogging_rms, remaining, max_interp_error,
                    "auto" if size == "auto" else "fixed", model_sha256(model))
