@@ -21,8 +21,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
 from fit_sim import SEED, collect, fit, truth_effort
+
 from mavcal.model import CoggingModel
 from mavcal.profiles import load_profile, shipped_profiles
 from mavcal.sim.unit import draw_unit

@@ -36,10 +36,10 @@ from mavcal.protocol.messages import Sample
 from mavcal.protocol.serial_codec import encode_device
 from mavcal.sim import SimMotor
 from mavcal.sim.server import SimFirmware
-from mavcal.sim.transport import SimServer
 from mavcal.sim.server_can import CanTransport, SlcanPty
 from mavcal.sim.server_odrive import ODriveSimFirmware, RawCanTransport
 from mavcal.sim.server_serial import PtyTransport, SocketTransport
+from mavcal.sim.transport import SimServer
 
 SEED = 1
 BAUD = 921600

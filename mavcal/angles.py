@@ -11,7 +11,6 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-
 MAX_CPR = 2**31 - 1  # counts per revolution and zero offsets must fit the int32 fields of the exports
 
 

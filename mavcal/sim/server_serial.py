@@ -15,9 +15,8 @@ import termios
 import tty
 
 from ..protocol.framing import FrameReader, encode_frame
-from ..protocol.messages import DeviceMessage, HostMessage
+from ..protocol.messages import DeviceMessage, HostMessage, Sample
 from ..protocol.serial_codec import DecodeError, decode_host, encode_device
-from ..protocol.messages import Sample
 from .pacing import LineModel
 from .transport import FirmwareTransport, Malformed
 
