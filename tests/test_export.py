@@ -46,11 +46,18 @@ def export(*args):
 
 
 # --- semantics and sizing ------------------------------------------------------------------
-def test_entries_are_the_model_at_their_angles_and_interpolate_like_the_simulator_firmware():
+def test_entries_interpolate_closest_to_the_model_and_like_the_simulator_firmware():
+    """The entries are the least-squares fit of the interpolated table to the model (not its
+    samples): a brute-force solve over the hat functions on the budget's grid gives the same."""
     m = model()
-    table = build_table(m, size=1024)
-    angles = 2 * np.pi * np.arange(1024) / 1024
-    assert np.allclose(table.values, m.evaluate(angles), atol=1e-9)
+    size = 64  # order 84 and up alias: the solve must hold them too
+    table = build_table(m, size=size)
+    grid = 2 * np.pi * np.arange(table.budget.grid_points) / table.budget.grid_points
+    hats = np.stack([CompensationTable(np.eye(size)[i]).evaluate(grid) for i in range(size)], axis=1)
+    best, *_ = np.linalg.lstsq(hats, m.evaluate(grid), rcond=None)
+    assert np.allclose(table.values, best, atol=1e-12)
+    samples = m.evaluate(2 * np.pi * np.arange(size) / size)
+    assert table.budget.total_rms < 0.9 * np.sqrt(np.mean((hats @ samples - m.evaluate(grid)) ** 2))
     probe = np.random.default_rng(1).uniform(-10, 10, 200)
     sim = np.array([table_lookup(table.values, a) for a in probe])  # the simulator's firmware lookup
     assert np.allclose(table.evaluate(probe), sim, atol=1e-15)
@@ -167,7 +174,9 @@ def test_moteus_conf_lines_follow_moteus_semantics():
     left = np.floor(x).astype(int)
     by_hand = (comp[left] + (x - left) * (comp[(left + 1) % 1024] - comp[left])) * scale
     assert np.allclose(vendor.evaluate(angle), by_hand, atol=1e-12)
-    coarse = build_table(m, size=1024).budget.interpolation_max
+    # moteus interpolates samples of the table: the model's own samples at those positions bound it
+    exact = CompensationTable(m.evaluate(2 * np.pi * (np.arange(1024) / 1024 - FRAME.zero_counts / FRAME.cpr)))
+    coarse = np.max(np.abs(exact.evaluate(angle + 2 * np.pi * FRAME.zero_counts / FRAME.cpr) - m.evaluate(angle)))
     assert np.max(np.abs(by_hand - m.evaluate(angle))) <= coarse + 0.5 * scale + table.budget.total_max
 
 
@@ -300,7 +309,9 @@ def test_smallest_table_is_the_narrowest_dtype_within_the_error_target():
                          "A", AngleFrame(cpr=16384))
     loose = build_smallest_table(model, max_total_error=0.02)
     assert loose.dtype == "int8" and loose.budget.total_max <= 0.02 * loose.budget.cogging_rms
-    tight = build_smallest_table(model, max_total_error=0.012)  # int8 rounding alone is ~0.8 %
+    # just below what int8 reaches at that size: the next wider dtype, at the same size
+    int8 = build_table(model, size=loose.size, dtype="int8").budget
+    tight = build_smallest_table(model, max_total_error=0.99 * int8.total_max / int8.cogging_rms)
     assert tight.dtype == "int16" and tight.size == loose.size
     assert tight.stored.nbytes == 2 * loose.stored.nbytes
     assert build_smallest_table(model, max_total_error=1e-9).dtype == "float32"

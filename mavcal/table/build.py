@@ -37,11 +37,13 @@ def model_effort(model: CoggingModel, units: str, motor: EffortConversion) -> Ca
 
 
 class _Grid:
-    """The model evaluated on dense grids of angles, each computed once."""
+    """The model evaluated on dense grids of angles, each computed once, and the entries of each
+    table size."""
 
     def __init__(self, effort: Callable[[np.ndarray], np.ndarray]):
         self.effort = effort
         self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._entries: dict[int, np.ndarray] = {}
 
     def for_size(self, size: int) -> tuple[np.ndarray, np.ndarray, int]:
         """(angles, model effort, points per table interval) with >= 8 points per interval."""
@@ -52,11 +54,38 @@ class _Grid:
         angle, effort = self._cache[points]
         return angle, effort, points // size
 
+    def entries(self, size: int) -> np.ndarray:
+        """The ``size`` entries whose linear interpolation is closest to the model [units]."""
+        if size not in self._entries:
+            _, exact, step = self.for_size(size)
+            self._entries[size] = least_squares_entries(exact, step)
+        return self._entries[size]
+
+
+def least_squares_entries(exact: np.ndarray, step: int) -> np.ndarray:
+    """Periodic table entries whose linear interpolation is closest to ``exact`` (a curve at
+    ``step`` evenly spaced points per table interval, starting on an entry) in least squares.
+
+    Samples of the curve are not: interpolating between them cuts every arc short by about
+    (h/2)^2/2 of its curvature, the same sign all round a lobe, which adds coherently to the
+    model's own shrinkage (arm5208: table vs truth 0.184 % against the model's 0.160 %). The
+    least-squares entries cut the interpolation error's RMS about 2.4x at a given size (0.038 -> 0.016 %
+    of the cogging RMS there). The normal equations of the hat functions are circulant, so an FFT
+    solves them exactly, aliased orders included."""
+    size = exact.size // step
+    t = np.arange(step) / step  # where each point lies between entry i (weight 1 - t) and i + 1 (t)
+    curve = exact.reshape(size, step)
+    rhs = curve @ (1.0 - t) + np.roll(curve @ t, 1)
+    diagonal = float(np.sum((1.0 - t) ** 2) + np.sum(t**2))
+    neighbour = float(np.sum((1.0 - t) * t))
+    eigen = diagonal + 2.0 * neighbour * np.cos(2.0 * np.pi * np.arange(size // 2 + 1) / size)
+    return np.fft.irfft(np.fft.rfft(rhs) / eigen, size)
+
 
 def _interpolation_error(grid: _Grid, size: int) -> tuple[float, float]:
-    """(max, rms) of linear interpolation between exact samples, against the model."""
-    angle, exact, step = grid.for_size(size)
-    err = CompensationTable(exact[::step]).evaluate(angle) - exact
+    """(max, rms) of linear interpolation between the table's exact entries, against the model."""
+    angle, exact, _ = grid.for_size(size)
+    err = CompensationTable(grid.entries(size)).evaluate(angle) - exact
     return float(np.max(np.abs(err))), float(np.sqrt(np.mean(err**2)))
 
 
@@ -185,13 +214,8 @@ class _Request:
     def auto_size(self, largest: int) -> int:
         return choose_size(self.grid, self.target, self.allowance, largest)
 
-    def exact(self, size: int) -> np.ndarray:
-        """The model at the entries of a ``size``-entry table [units]."""
-        _, exact, step = self.grid.for_size(size)
-        return exact[::step]
-
     def table(self, size: int, dtype: str, scale: float | None = None) -> LookupTable:
-        table_values = self.exact(size)
+        table_values = self.grid.entries(size)
         stored, scale = quantize(table_values, dtype, scale)
         budget = _budget(table_values, stored.astype(np.float64) * scale, scale, dtype, self.grid, self.cogging_rms,
                          self.target, self.model_remaining)
@@ -274,7 +298,7 @@ def build_smallest_table(model: CoggingModel, size: int | str = "auto", units: s
                 break
             # rounding does not shrink with the size: the interpolated rounding error of independent
             # entries is sqrt(2/3) of theirs; a dtype whose rounding alone misses the allowance is done
-            rounding = float(np.sqrt(np.mean((table.values - request.exact(n)) ** 2)))
+            rounding = float(np.sqrt(np.mean((table.values - request.grid.entries(n)) ** 2)))
             if size != "auto" or n >= largest or allowance is None or math.sqrt(2.0 / 3.0) * rounding > allowance:
                 break
             n *= 2
