@@ -163,10 +163,13 @@ def test_moteus_conf_lines_follow_moteus_semantics():
     comp = np.array([int(line.split()[-1]) for line in lines[1:-1]])
     assert [line.split()[2] for line in lines[1:-1]] == [f"motor.cogging_dq_comp.{i}" for i in range(1024)]
     assert np.max(np.abs(comp)) == 127
-    # entry i is the current [A] at raw encoder position i/1024 turn: mavcal angle 2*pi*(i/1024 - zero/cpr)
-    raw = np.arange(1024) / 1024
-    expected = m.evaluate(2 * np.pi * (raw - FRAME.zero_counts / FRAME.cpr))
-    assert np.max(np.abs(comp * scale - expected)) <= 0.5 * scale + table.budget.total_max
+    # entry i is at raw encoder position i/1024 turn (mavcal angle 2*pi*(i/1024 - zero/cpr)): the int8
+    # rounding of the least-squares fit of moteus's interpolation to the model, anchored there
+    from mavcal.table import least_squares_entries
+
+    dense = 2 * np.pi * (np.arange(1024 * 16) / (1024 * 16) - FRAME.zero_counts / FRAME.cpr)
+    best = least_squares_entries(m.evaluate(dense), 16)
+    assert np.max(np.abs(comp * scale - best)) <= 0.5 * scale + 3 * table.budget.total_max
     # moteus's own lookup of that map (linear between left and right bins), against the model
     vendor = moteus.sample(table)
     angle = np.random.default_rng(3).uniform(0, 2 * np.pi, 5000)
@@ -174,10 +177,11 @@ def test_moteus_conf_lines_follow_moteus_semantics():
     left = np.floor(x).astype(int)
     by_hand = (comp[left] + (x - left) * (comp[(left + 1) % 1024] - comp[left])) * scale
     assert np.allclose(vendor.evaluate(angle), by_hand, atol=1e-12)
-    # moteus interpolates samples of the table: the model's own samples at those positions bound it
-    exact = CompensationTable(m.evaluate(2 * np.pi * (np.arange(1024) / 1024 - FRAME.zero_counts / FRAME.cpr)))
-    coarse = np.max(np.abs(exact.evaluate(angle + 2 * np.pi * FRAME.zero_counts / FRAME.cpr) - m.evaluate(angle)))
-    assert np.max(np.abs(by_hand - m.evaluate(angle))) <= coarse + 0.5 * scale + table.budget.total_max
+    # closer to the model than moteus interpolating the model's own samples at those positions
+    samples = CompensationTable(m.evaluate(dense[::16]))
+    sampled = samples.evaluate(angle + 2 * np.pi * FRAME.zero_counts / FRAME.cpr) - m.evaluate(angle)
+    rms = lambda e: float(np.sqrt(np.mean(e**2)))  # noqa: E731
+    assert rms(by_hand - m.evaluate(angle)) < 0.8 * rms(sampled)
 
 
 def test_moteus_needs_amps_and_odrive_needs_newton_metres():

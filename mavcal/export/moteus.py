@@ -12,10 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..table import LookupTable, quantize
+from ..table import LookupTable, least_squares_entries, quantize
 from .raw_frame import angle_to_raw_turns, raw_turns_to_angle
 
 SIZE = 1024
+DENSE = 16  # points per moteus interval its entries are fitted on
 
 
 @dataclass(frozen=True)
@@ -36,9 +37,11 @@ class MoteusMap:
 
 
 def sample(table: LookupTable) -> MoteusMap:
-    """Resample ``table`` at moteus's 1024 positions, in A (needs kt for an Nm table)."""
-    angle = raw_turns_to_angle(table, np.arange(SIZE) / SIZE)
-    amps = table.evaluate(angle) * table.motor.factor(table.units, "A")
+    """``table`` on moteus's 1024 positions, in A (needs kt for an Nm table): the entries whose
+    linear interpolation is closest to the table's curve (least squares, as the table's own are
+    to the model), then int8."""
+    angle = raw_turns_to_angle(table, np.arange(SIZE * DENSE) / (SIZE * DENSE))
+    amps = least_squares_entries(table.evaluate(angle), DENSE) * table.motor.factor(table.units, "A")
     comp, scale = quantize(amps, "int8")
     return MoteusMap(comp=comp, scale_a=scale, table=table)
 
