@@ -143,3 +143,22 @@ def test_table_survives_its_json_round_trip(harmonics, dtype, size, cpr, zero, d
     # the model round-trips too, field for field
     again = CoggingModel.from_dict(json.loads(model.to_json()))
     assert again.as_dict() == model.as_dict()
+
+
+# --- least-squares table entries ------------------------------------------------------------------
+@SETTINGS
+@given(nodes=st.lists(finite, min_size=2, max_size=64), step=st.sampled_from([2, 3, 8, 16]),
+       wiggle=st.lists(st.tuples(st.integers(1, 200), finite), max_size=4))
+def test_least_squares_entries_reproduce_a_table_and_never_lose_to_its_samples(nodes, step, wiggle):
+    """A curve that is itself a table (linear between nodes) gives back its nodes; any other curve
+    is followed at least as closely, in RMS over the points, as by interpolating its samples."""
+    from mavcal.device import CompensationTable
+    from mavcal.table import least_squares_entries
+
+    nodes = np.asarray(nodes)
+    points = 2 * np.pi * np.arange(nodes.size * step) / (nodes.size * step)
+    table = CompensationTable(nodes).evaluate(points)
+    assert np.allclose(least_squares_entries(table, step), nodes, atol=1e-9 * (1 + np.max(np.abs(nodes))))
+    curve = table + sum(a * np.cos(k * points) for k, a in wiggle)
+    rms = lambda values: float(np.sqrt(np.mean((CompensationTable(values).evaluate(points) - curve) ** 2)))  # noqa: E731
+    assert rms(least_squares_entries(curve, step)) <= rms(curve[::step]) * (1 + 1e-9) + 1e-9
