@@ -24,7 +24,14 @@ def test_calibrate_removes_at_least_85_percent_of_the_ripple(tmp_path, run_cli, 
     assert summary["verify"]["reduction_rms_percent"] >= 85.0
     model = CoggingModel.load(out / "model.json")
     assert model.directions == "both" and model.harmonics
-    assert load_table(out / "table.json").size >= 256
+    table = load_table(out / "table.json")
+    assert table.size >= 256
+    # the table keeps within its allowance of what the model leaves, and says what is left with it
+    b = table.budget
+    assert b.model_remaining_rms == pytest.approx(model.quality["remaining_ripple_rms_predicted"], rel=1e-12)
+    assert b.total_rms <= b.allowance and summary["table"]["error_rms"] == pytest.approx(b.total_rms)
+    assert summary["table"]["remaining_with_table_rms"] <= 1.06 * b.model_remaining_rms
+    assert f"(predicted left with it: {summary['table']['remaining_with_table_rms']:.3g} A)" in result.output
     for row in ("device", "collect", "fit", "table", "verify", "device time", "files"):
         assert any(line.startswith(row) for line in result.output.splitlines()), row
     # device time: collect + verify = total, in the summary and printed; the verification reused
