@@ -290,10 +290,18 @@ def table_error_figure(model: CoggingModel, table) -> Figure | None:
     for sign in (1, -1):
         ax.axhline(sign * b.target, color=_BACKWARD, lw=0.8, ls="--",
                    label="interpolation target" if sign > 0 else None)
+    if b.allowance is not None:
+        for sign in (1, -1):
+            ax.axhline(sign * b.allowance, color=_BACKWARD, lw=0.8, ls=":",
+                       label="RMS allowance (a third of what the model leaves)" if sign > 0 else None)
     _angle_axes(ax, f"table error [{table.units}]", table.units, model.kt_nm_per_a)
     _legend(ax)
+    left = "" if b.remaining_with_table_rms is None else \
+        (f"\nRMS {b.total_rms:.3g} {table.units} (allowance {b.allowance:.3g}); predicted left with the table "
+         f"{b.remaining_with_table_rms:.3g} {table.units}")
     ax.set_title(f"Table error: max {b.total_max:.3g} {table.units} = {100 * b.total_max / b.cogging_rms:.2f} % of the "
-                 "cogging RMS")
+                 f"cogging RMS{left}", fontsize=10)
     _arrange(fig)
     return Figure("table", "Table error", "What the exported table adds minus what the model says, at every angle: "
-                  "linear interpolation between entries plus the entry type's rounding.", png(fig))
+                  "linear interpolation between entries plus the entry type's rounding. Its RMS allowance is a third of "
+                  "the ripple the model predicts to leave.", png(fig))
