@@ -164,6 +164,10 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     outdir = make_dir(outdir)
     files: dict[str, str] = {}
     warnings = settle(profile_vs_device(profile, device.info()), settings.strict)
+    # the table will be verified on this device: a fixed size it cannot hold is refused before the motor moves
+    largest = device.info().max_table_size or MAX_SIZE
+    if settings.verify and settings.size != "auto" and int(settings.size) > largest:
+        raise InputError(f"--size {settings.size}: the device holds at most {largest} table entries")
 
     recording_path = outdir / "recording.mcap"
     gains = known_gains(device)
@@ -181,8 +185,6 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     warnings = model.warnings + warnings + settle(spectrum_vs_profile(
         [h.order for h in model.harmonics], [h.amplitude for h in model.harmonics], profile), settings.strict)
 
-    # the auto size stays within what the device holds: it verifies this table
-    largest = device.info().max_table_size or MAX_SIZE
     if settings.dtype == "auto":
         table = build_smallest_table(model, size=settings.size, max_size=largest)
     else:

@@ -435,3 +435,20 @@ def test_an_output_that_is_not_a_regular_file_is_refused_not_replaced(run_cli, t
     result = run_cli(*args, "-o", fifo)
     assert result.exit_code == 2 and "not a regular file" in result.output
     assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+
+
+def test_calibrate_refuses_a_table_size_the_device_cannot_hold_before_the_motor_moves(tmp_path, run_cli, monkeypatch):
+    import mavcal.fleet.unit as unit_module
+
+    calls = []
+
+    def spy(url):
+        device = open_device(url)
+        original = device.arm
+        device.arm = lambda *a, **k: (calls.append("arm"), original(*a, **k))[1]
+        return device
+
+    monkeypatch.setattr(unit_module, "open_device", spy)
+    result = run_cli("calibrate", "--device", URL, "-o", tmp_path / "cal", "--size", "32768", "-q")
+    assert result.exit_code == 2 and "--size 32768: the device holds at most 16384 table entries" in result.output
+    assert calls == [] and not (tmp_path / "cal" / "recording.mcap").exists()
