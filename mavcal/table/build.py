@@ -241,7 +241,8 @@ def build_table(
     phase_resistance_ohm: float | None = None,
     max_size: int = MAX_SIZE,
 ) -> LookupTable:
-    """Sample ``model`` into a firmware table.
+    """``model`` as a firmware table: the entries whose linear interpolation is closest to it
+    (:func:`least_squares_entries`), rounded to ``dtype``.
 
     ``size="auto"``: the smallest power of two (up to ``max_size``, what the device holds) whose
     linear-interpolation error (max over a dense grid) is at most ``max_interp_error`` x the
