@@ -163,9 +163,10 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     started = time.monotonic()
     outdir = make_dir(outdir)
     files: dict[str, str] = {}
-    warnings = settle(profile_vs_device(profile, device.info()), settings.strict)
+    info = device.info()
+    warnings = settle(profile_vs_device(profile, info), settings.strict)
     # the table will be verified on this device: a fixed size it cannot hold is refused before the motor moves
-    largest = device.info().max_table_size or MAX_SIZE
+    largest = info.max_table_size or MAX_SIZE
     if settings.verify and settings.size != "auto" and int(settings.size) > largest:
         raise InputError(f"--size {settings.size}: the device holds at most {largest} table entries")
 
@@ -207,7 +208,7 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
 
     verified = None
     if settings.verify:
-        checked = preflight(table, device.info(), profile, strict=settings.strict, source="calibration table")
+        checked = preflight(table, info, profile, strict=settings.strict, source="calibration table")
         warnings += checked.warnings  # printed with the summary, kept in summary.json
         verified = verify_table(device, profile, checked.upload, settings.verify_settings, outdir, progress,
                                 reference=collected.recording)

@@ -9,14 +9,13 @@ fine error grid, as a fraction of the cogging RMS, and compared with the table's
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import ExitCode, MavcalError
 from ..model import CoggingModel
-from ..table import LookupTable, model_effort
+from ..table import LookupTable, model_effort, remaining_with
 from . import moteus, odrive
 
 VENDOR_FORMATS = {"moteus": moteus, "odrive": odrive}
@@ -49,9 +48,8 @@ class VendorMapError:
 
     @property
     def remaining_with_map_rms(self) -> float | None:
-        """What compensating through the vendor map is predicted to leave: the model's and the
-        map's own error, independent, in quadrature."""
-        return None if self.model_remaining_rms is None else math.hypot(self.model_remaining_rms, self.rms_error)
+        """What compensating through the vendor map is predicted to leave."""
+        return remaining_with(self.model_remaining_rms, self.rms_error)
 
     def describe(self) -> str:
         text = (f"{self.fmt} map: error of the {self.fmt} firmware's lookup vs the model: max {self.max_error:.4g} "

@@ -109,6 +109,12 @@ def ripple_allowance(model_remaining_rms: float | None, cogging_rms: float) -> f
     return max(ADDED_RIPPLE_SHARE * model_remaining_rms, MIN_ADDED_RIPPLE * cogging_rms)
 
 
+def remaining_with(model_remaining_rms: float | None, added_rms: float) -> float | None:
+    """The ripple predicted to remain when compensating through a table or map that adds
+    ``added_rms`` to the model's own: the two, independent, in quadrature (None: no prediction)."""
+    return None if model_remaining_rms is None else math.hypot(model_remaining_rms, added_rms)
+
+
 @dataclass(frozen=True)
 class ErrorBudget:
     """Errors of the table against the cogging model, in the table's units.
@@ -141,11 +147,7 @@ class ErrorBudget:
 
     @property
     def remaining_with_table_rms(self) -> float | None:
-        """The ripple predicted to remain when the table compensates: the model's and the
-        table's own error, independent, added in quadrature."""
-        if self.model_remaining_rms is None:
-            return None
-        return math.hypot(self.model_remaining_rms, self.total_rms)
+        return remaining_with(self.model_remaining_rms, self.total_rms)
 
     @property
     def c_float_tolerance(self) -> float:
