@@ -35,10 +35,13 @@ def handle(signum, frame) -> None:
 
 def install() -> dict[int, object]:
     """Install :func:`handle` for SIGINT and SIGTERM; the previous handlers, to restore.
-    Only the main thread may install handlers: elsewhere this does nothing."""
+    Only the main thread may install handlers: elsewhere this does nothing. A SIGINT the process
+    was started ignoring (``nohup``, a background job) stays ignored, as Python itself leaves it."""
     previous = {}
     try:
         for signum in (signal.SIGINT, signal.SIGTERM):
+            if signum == signal.SIGINT and signal.getsignal(signum) is signal.SIG_IGN:
+                continue
             previous[signum] = signal.signal(signum, handle)
     except ValueError:  # not the main thread: leave signals alone
         pass

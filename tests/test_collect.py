@@ -208,6 +208,24 @@ def test_sigterm_disarms_and_finishes_the_recording(tmp_path):
     assert not rec.complete and rec.status["reason"].startswith("terminated")
 
 
+def test_a_run_started_ignoring_ctrl_c_keeps_ignoring_it(tmp_path):
+    """nohup or a background job starts mavcal with SIGINT ignored: it stays ignored (SIGTERM still stops)."""
+    out = tmp_path / "bg.mcap"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "mavcal.cli", "collect", "--device", "sim://gbm2804?seed=1",
+                             "-o", str(out), "--points", "2048"], stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        proc.stderr.readline()  # collecting
+        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, err
+    assert read_recording(out).status["reason"].startswith("terminated")
+
+
 def test_safety_limit_aborts_with_exit_4(tmp_path, devices):
     out = tmp_path / "limit.mcap"
     result = run("--device", "sim://arm5208?seed=1", "-o", str(out), *FAST_HOLD, "--effort-limit", "0.05", "-q")
