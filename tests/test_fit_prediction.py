@@ -62,6 +62,41 @@ def test_both_directions_measure_the_noise_under_dense_small_orders():
     assert result.model.quality["remaining_ripple_rms_predicted"] == pytest.approx(error, rel=0.35)
 
 
+def test_one_direction_keeps_the_small_orders_under_noise_that_rises_past_the_band():
+    """A one-direction map with small orders up to 300 near its noise, whose noise power rises as
+    order^4 (a sweep's inertial correction): over 4096 cells the orders above the searched band (512)
+    hold nearly all the residual's noise. Scoring tapers by the error at a repeat with that noise as
+    the penalty's level kept no small order (8-18x least squares on the true orders); scored in the
+    band it keeps them, comes within 3x of that oracle and predicts its own error within 35 %."""
+    rng = np.random.default_rng(1)
+    dense = {**TRUTH, **{k: (float(1e-4 * (30.0 / k) * rng.rayleigh(1.0)), float(rng.uniform(-3, 3)))
+                         for k in range(2, 301) if k not in TRUTH}}
+    n = 4096
+    angle = np.arange(n) * 2 * math.pi / n
+    k = np.arange(1, n // 2)
+    noise = 1e-5 * (k / 300.0) ** 2 * (rng.standard_normal(k.size) + 1j * rng.standard_normal(k.size)) / math.sqrt(2)
+    effort = cogging(angle, dense) + np.real(noise[:, None] * np.exp(1j * k[:, None] * angle)).sum(axis=0)
+    wave = Waveform(angle, np.ones(n, np.int8), effort, "A", "map", "rising-noise map")
+    model = analyze([wave], slots=12, poles=14, max_order=512).model
+    assert model.quality["broadband"]["taper_zero_from_order"] > 200
+    theta = np.linspace(0, 2 * math.pi, 8192, endpoint=False)
+    true = cogging(theta, dense)
+    difference = model.evaluate(theta) - true
+    error = float(np.std(difference))
+    orders = sorted(dense)
+    columns = [np.ones(n)] + [f(order * angle) for order in orders for f in (np.cos, np.sin)]
+    coef, *_ = np.linalg.lstsq(np.stack(columns, 1), effort, rcond=None)
+    oracle = sum(coef[1 + 2 * i] * np.cos(order * theta) + coef[2 + 2 * i] * np.sin(order * theta)
+                 for i, order in enumerate(orders))
+    assert error < 3.0 * float(np.std(oracle - true))
+    assert model.quality["remaining_ripple_rms_predicted"] == pytest.approx(error, rel=0.35)
+    # the selected orders' noise follows the floor's trend down under the taper (the level just above
+    # it would read the noise at order 12 a thousand times too high)
+    for harmonic in (h for h in model.harmonics if h.order in (12, 14)):
+        true_stderr = 1e-5 * (harmonic.order / 300.0) ** 2 / math.sqrt(2)  # per component
+        assert 0.25 < harmonic.amplitude_stderr / true_stderr < 4.0
+
+
 def test_noise_rising_past_the_band_top_is_no_signal_at_the_top():
     """A sweep's noise can peak just above the searched band (the velocity loop's resonance:
     drone1306 unit 7 kept order 510 of 512 on noise, 2.6 % model error). The floor at the top

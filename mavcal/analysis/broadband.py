@@ -62,8 +62,9 @@ class Broadband:
     cv_error_rms_none: float  # the same without any broadband order
     error_parts: tuple[ErrorPart, ...]  # of predicted_error_rms^2: kept orders' noise, content left out
     selected_noise_rms: float = math.nan  # RMS noise of the selected orders, measured with the broadband's (nan: not measured)
-    # per order 0..max_order: the noise power E|n|^2 of the direction mean's complex coefficient, as
-    # the directions' difference measures it (None: one direction, nothing measures it under the signal)
+    # per order 0..max_order: the noise power E|n|^2 of the complex coefficient: the direction mean's,
+    # as the directions' difference measures it; with one direction and cells whose noise is their own,
+    # the trend of the floor under the taper (nan above it); None: nothing measures it under the signal
     noise_power: np.ndarray | None = None
 
     @property
@@ -102,7 +103,7 @@ class Broadband:
                        "difference of the two directions" if self.folds == 0 else
                        "taper over all orders chosen by cross-validation over angle cells (fit every m-th "
                        "cell, predict the cells between; m = 1: the full grid, scored by its error predicting a "
-                       "repeat at the same angles)"),
+                       "repeat at the same angles in the searched band)"),
         }
 
 

@@ -2,22 +2,26 @@
 selected orders averaged into uniform angle cells, the taper (:mod:`.broadband`) chosen by
 cross-validation over them.
 
-The cross-validation fits one sub-grid (every ``m``-th cell) and predicts the cells in between.
-Neighbouring points of a measured map often share their noise (a slow integrator or
-estimator), so a model fitted to a cell's neighbours predicts it unusually well; leaving out
-``m - 1`` cells between training cells and scoring the one midway weakens that bias (``m`` = 4
-where a quarter of the cells still resolve 256 orders, else 2). Training on fewer cells also
-makes each coefficient noisier, which biases the choice toward short tapers; so where the
-held-out errors of neighbouring cells show no shared noise, the full grid is used, scored by its error
-predicting a repeat at the same angles. The noise under the signal band is taken as the level
-just above the taper; with each cell's noise its own, as the chosen smoother's residual level
-where that is lower (content raises both).
+First the held-out errors of neighbouring cells (every 4th cell fitted) tell whether the cells
+share their noise. Where they do not (a simulator's hold or sweep, a sparse map), the full grid is
+used, scored by its error predicting a repeat at the same angles in the searched band; the noise
+under the taper is then taken along the trend of the residual spectrum's floor above it (a power
+law, never falling with order: white, or rising as a sweep's noise does).
+
+Where neighbouring cells share their noise (a slow integrator or estimator), a model fitted to a
+cell's neighbours predicts it unusually well: the cross-validation then fits one sub-grid (every
+``m``-th cell) and predicts the cells in between (``m`` = 4 where a quarter of the cells still
+resolve 256 orders, else 2), which weakens that bias. Training on fewer cells also makes each
+coefficient noisier, which biases the choice toward short tapers, hence the full grid where the
+noise allows it. The noise under the signal band is taken as the level just above the taper (noise
+that neighbours share does not fall toward low orders).
 
 Pure functions on arrays; no I/O.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -39,6 +43,7 @@ from .spectrum import Sampling
 MIN_CELLS = 64  # fewer uniform cells give too coarse a view for this stage
 WIDE_FOLD_CELLS = 2048  # from this many cells on, train on every 4th cell (else every 2nd)
 SHARED_NOISE = 0.25  # held-out errors of neighbouring cells correlating less than this share no noise
+TREND_ORDERS = 32  # fewest orders above the taper the noise's trend under it is fitted to
 EDGE = 0.9  # a chosen taper ending above this fraction of what the sub-grid resolves wants more orders
 
 
@@ -100,63 +105,82 @@ def _grid(index: np.ndarray, values: np.ndarray, direction: np.ndarray, size: in
 
 def fit_broadband(grid: CellGrid, max_order: int, exclude=(), predicted=()) -> Broadband:
     """Choose and fit the broadband part of the model from the residual ``grid`` (the data
-    minus the selected orders, offset and friction terms) by cross-validation over its cells.
-    ``exclude``: orders the model already holds (they get no broadband weight); ``predicted``: the
-    orders physics predicts (:func:`.broadband.tapered`)."""
+    minus the selected orders, offset and friction terms). ``exclude``: orders the model already
+    holds (they get no broadband weight); ``predicted``: the orders physics predicts
+    (:func:`.broadband.tapered`). Where the cells' noise is their own, the result's
+    ``noise_power`` holds the noise under the taper (nan above it) for the selected orders there."""
     r = grid.mean - np.average(grid.mean, weights=grid.weight)
     excluded = excluded_orders(grid.size // 2, exclude)
     coeff = 2.0 * np.fft.rfft(r) / grid.size
-    m, shared, tapers, best, cv_error, cv_none = _cross_validatedtaper_weights(r, grid, max_order, excluded)
-    noise, n_band = _coefficient_noise(coeff, tapers[best][1], excluded)
-    if m == 1:
-        # each cell's noise its own: the chosen smoother's residual bounds it too, and content
-        # raises both bounds, so the lower one is the nearer
-        white, dof = _residual_noise(r, tapers[best], excluded)
-        if white[0] < np.median(noise[: int(tapers[best][1]) + 1]):
-            noise, n_band = white, dof
     orders = np.arange(coeff.size)
-    # coefficients in the angle frame: cell 0 sits at start_rad, and a cell's width attenuates order k
-    frame = np.exp(-1j * orders * grid.start_rad) / (np.sinc(orders / grid.size) if grid.binned else 1.0)
     free = ~excluded & (orders < grid.size // 2) & (orders <= max_order)
-    return tapered(coeff, frame, noise, n_band, tapers[best], excluded, free, grid.size, m, shared, cv_error, cv_none,
-                   predicted)
-
-
-def _cross_validatedtaper_weights(r: np.ndarray, grid: CellGrid, max_order: int, excluded: np.ndarray):
-    """The taper chosen by held-out error over cells: (m, neighbour correlation, candidates,
-    chosen index, its held-out RMS error, that of no broadband order)."""
     cell_w = grid.weight / grid.weight.sum()
     # are the cells' noises their own? ask the held-out errors of neighbouring cells (every 4th cell fitted)
     tapers = candidate_tapers(min(max_order, grid.size // 8 - 1))
     probe = _one_standard_error(_cell_errors(r, 4, tapers, excluded), cell_w, tapers)
     shared = _neighbour_correlation(r, 4, tapers[probe], excluded)
+    under = None
     if shared < SHARED_NOISE:
-        # independent noise: the full grid's error predicting a repeat at the same angles sees every order
-        m = 1
-        tapers = candidate_tapers(min(max_order, grid.size // 2 - 1))
-        errors = _held_out_errors(r, tapers, excluded, repeat=True)
+        # each cell's noise its own: the full grid's error predicting a repeat at the same angles
+        m, tapers = 1, candidate_tapers(min(max_order, grid.size // 2 - 1))
+        errors = _held_out_errors(r, tapers, excluded, band=max_order)
         best = _one_standard_error(errors, cell_w, tapers)
+        cv_error, cv_none = (math.sqrt(e) for e in (cell_w @ errors)[[best, 0]])
+        floor, _ = running_noise(np.abs(coeff) ** 2, excluded)
+        noise, n_band = _trend_below(floor, tapers[best][1], excluded)
+        under = np.where(orders <= tapers[best][1], noise, np.nan)[: max_order + 1]
     else:
-        # shared noise: fit every m-th cell, predict the ones between
-        m = 4 if grid.size >= WIDE_FOLD_CELLS else 2
-        limit = min(max_order, grid.size // (2 * m) - 1)  # highest order one training sub-grid resolves
-        tapers = candidate_tapers(limit)
-        errors = _cell_errors(r, m, tapers, excluded)
-        # next to a training cell (m = 2) the shared noise still flatters long tapers: guard with the
-        # one-standard-error rule; scored midway (m = 4) that bias is gone, and the rule's own bias
-        # toward short tapers would cost (cm1.npy -> cm.npy: 0.0962 against 0.0953 at the least error)
-        best = _one_standard_error(errors, cell_w, tapers) if m < 4 else int(np.argmin(cell_w @ errors))
-        # sparse data want more orders than a sub-grid resolves: leave-one-out judges the longer
-        # tapers; its bias against them offsets what the shared noise flatters (the repeat's error
-        # would flatter twice: every 8th point of cm1.npy -> cm.npy, 0.1129 against 0.1072)
-        if tapers[best][1] >= EDGE * limit:
-            top = min(max_order, grid.size // 2 - 1)
-            wider = [tapers[best]] + [(float(k1), float(k1 * ratio)) for k1 in np.unique(np.geomspace(limit / 3, top, TAPER_STARTS).astype(int))
-                                      for ratio in TAPER_RATIOS if limit < k1 * ratio <= top + 1]
-            loo = _held_out_errors(r, wider, excluded)
-            tapers, errors, best = wider, loo, int(np.argmin(cell_w @ loo))
+        m, tapers, best, cv_error, cv_none = _cross_validated_taper(r, cell_w, max_order, excluded)
+        noise, n_band = _coefficient_noise(coeff, tapers[best][1], excluded)
+    # coefficients in the angle frame: cell 0 sits at start_rad, and a cell's width attenuates order k
+    frame = np.exp(-1j * orders * grid.start_rad) / (np.sinc(orders / grid.size) if grid.binned else 1.0)
+    result = tapered(coeff, frame, noise, n_band, tapers[best], excluded, free, grid.size, m, shared, cv_error,
+                     cv_none, predicted)
+    return result if under is None else dataclasses.replace(result, noise_power=under)
+
+
+def _cross_validated_taper(r: np.ndarray, cell_w: np.ndarray, max_order: int, excluded: np.ndarray):
+    """The taper chosen by held-out error over cells whose noise neighbours share: (m, candidates,
+    chosen index, its held-out RMS error, that of no broadband order)."""
+    # fit every m-th cell, predict the ones between
+    n = r.size
+    m = 4 if n >= WIDE_FOLD_CELLS else 2
+    limit = min(max_order, n // (2 * m) - 1)  # highest order one training sub-grid resolves
+    tapers = candidate_tapers(limit)
+    errors = _cell_errors(r, m, tapers, excluded)
+    # next to a training cell (m = 2) the shared noise still flatters long tapers: guard with the
+    # one-standard-error rule; scored midway (m = 4) that bias is gone, and the rule's own bias
+    # toward short tapers would cost (cm1.npy -> cm.npy: 0.0962 against 0.0953 at the least error)
+    best = _one_standard_error(errors, cell_w, tapers) if m < 4 else int(np.argmin(cell_w @ errors))
+    # sparse data want more orders than a sub-grid resolves: leave-one-out judges the longer
+    # tapers; its bias against them offsets what the shared noise flatters (the repeat's error
+    # would flatter twice: every 8th point of cm1.npy -> cm.npy, 0.1129 against 0.1072)
+    if tapers[best][1] >= EDGE * limit:
+        top = min(max_order, n // 2 - 1)
+        wider = [tapers[best]] + [(float(k1), float(k1 * ratio))
+                                  for k1 in np.unique(np.geomspace(limit / 3, top, TAPER_STARTS).astype(int))
+                                  for ratio in TAPER_RATIOS if limit < k1 * ratio <= top + 1]
+        loo = _held_out_errors(r, wider, excluded)
+        tapers, errors, best = wider, loo, int(np.argmin(cell_w @ loo))
     mean_error = cell_w @ errors
-    return m, shared, tapers, best, math.sqrt(mean_error[best]), math.sqrt(mean_error[0])
+    return m, tapers, best, math.sqrt(mean_error[best]), math.sqrt(mean_error[0])
+
+
+def _trend_below(floor: np.ndarray, k2: float, excluded: np.ndarray) -> tuple[np.ndarray, int]:
+    """``floor`` (noise power per order, read where signal is sparse) with the orders at and below
+    ``k2``, where content raises it, taken along its trend above: a power law fitted to the orders
+    k2..4 k2 (at least TREND_ORDERS of them), never falling with order. With it, the orders the
+    level rests on."""
+    usable = np.flatnonzero(~excluded[: floor.size - 1])
+    above = usable[usable > k2]
+    band = above[(above <= 4 * k2) | (np.arange(above.size) < TREND_ORDERS)]
+    if k2 < 1 or band.size < 2:
+        return floor, int(band.size)
+    x, y = np.log(band), np.log(np.maximum(floor[band], np.finfo(float).tiny))
+    slope = max(0.0, float(np.polyfit(x, y, 1)[0]))
+    level = float(np.exp(np.mean(y) - slope * np.mean(x)))
+    orders = np.arange(floor.size)
+    return np.where(orders <= k2, level * np.maximum(orders, 1) ** slope, floor), int(band.size)
 
 
 def _coefficient_noise(coeff: np.ndarray, k2: float, excluded: np.ndarray) -> tuple[np.ndarray, int]:
@@ -182,22 +206,6 @@ def _coefficient_noise(coeff: np.ndarray, k2: float, excluded: np.ndarray) -> tu
     return noise, int(band.size)
 
 
-def _residual_noise(r: np.ndarray, taper: tuple[float, float], excluded: np.ndarray) -> tuple[np.ndarray, int]:
-    """Noise power of each coefficient where each cell's noise is its own: white, at the level
-    the chosen smoother's residual leaves (sum of squares / its degrees of freedom, n - 2 tr H +
-    tr H^2), and the orders that level rests on (half those degrees: an order is a cos and a sin)."""
-    n = r.size
-    coeff = np.fft.rfft(r)
-    orders = np.arange(coeff.size)
-    w = taper_weights(orders, *taper) * ~excluded
-    diagonal = np.maximum(w, excluded.astype(float))
-    pair = np.where((orders == 0) | ((n % 2 == 0) & (orders == n // 2)), 1.0, 2.0)
-    dof = float(np.sum(pair * (1.0 - diagonal) ** 2))
-    residual = np.fft.irfft(coeff * (1.0 - diagonal), n)
-    sigma2 = float(np.sum(residual**2)) / max(dof, 1.0)
-    return np.full(coeff.size, 4.0 * sigma2 / n), max(1, int(round(dof / 2.0)))
-
-
 def _one_standard_error(errors: np.ndarray, cell_w: np.ndarray, tapers) -> int:
     """The candidate to use: the shortest taper (smallest k2; no broadband order at all is the
     shortest) whose held-out error is within one standard error of the best one's (the usual
@@ -212,28 +220,39 @@ def _one_standard_error(errors: np.ndarray, cell_w: np.ndarray, tapers) -> int:
     return int(min(close, key=lambda c: (tapers[c][1], tapers[c][0])))
 
 
-def _held_out_errors(r: np.ndarray, tapers, excluded: np.ndarray, repeat: bool = False) -> np.ndarray:
+def _held_out_errors(r: np.ndarray, tapers, excluded: np.ndarray, band: int | None = None) -> np.ndarray:
     """Squared held-out error per cell and candidate taper on the full grid, for this linear,
-    circulant smoother (its diagonal h0 = the fitted orders' share of the cells): leave-one-out,
-    residual / (1 - h0), exact; or, with ``repeat``, the error predicting a repeat measurement at
-    the same angles, residual^2 (1 + h0) / (1 - h0) (Akaike's final prediction error: Mallows' Cp
-    with the noise read off the residual). Both are unbiased where each cell's noise is its own,
-    flattering where neighbours share it. They differ where a taper holds most of what the grid
-    resolves: leave-one-out then asks a near-interpolation to predict a point it never saw, which
-    no table has to do. A 256-point map whose content fills every order it resolves (every 16th
-    point of ``cm.npy``): leave-one-out kept no broadband order, repeat error 0.177, the raw map
-    0.126; the repeat's error chooses orders to 126, 0.122."""
+    circulant smoother (its diagonal's share h0 of the dimensions it works in): leave-one-out,
+    residual / (1 - h0), exact; or, with ``band``, the error predicting a repeat measurement at the
+    same angles, residual^2 (1 + h0) / (1 - h0) (Akaike's final prediction error: Mallows' Cp with
+    the noise read off the residual), in the orders up to ``band``. Both are unbiased where each
+    cell's noise is its own, flattering where neighbours share it.
+
+    They differ where a taper holds most of what the grid resolves: leave-one-out then asks a
+    near-interpolation to predict a point it never saw, which no table has to do. A 256-point map
+    whose content fills every order it resolves (every 16th point of ``cm.npy``): leave-one-out kept
+    no broadband order, repeat error 0.177, the raw map 0.126; the repeat's error chooses orders to
+    126, 0.122. The band keeps the penalty's noise where the tapers are: over every order the cells
+    resolve, a sweep's noise (rising with order, two orders of magnitude higher near the top of 4096
+    cells than at the cogging's orders) made each kept order look too costly (cm12n14p forward sweeps:
+    orders to 153 of the 311 that carry content, 4.6-5.8x the error of least squares on the true
+    orders)."""
     n = r.size
     coeff = np.fft.rfft(r)
     orders = np.arange(coeff.size)
+    dims = n
+    if band is not None and band < n // 2:
+        coeff = np.where(orders <= band, coeff, 0.0)
+        r = np.fft.irfft(coeff, n)
+        dims = 2 * band + 1
     fitted = excluded.astype(float)  # the offset and the selected orders are fitted too
     errors = np.empty((n, len(tapers)))
     for c, (k1, k2) in enumerate(tapers):
         w = taper_weights(orders, k1, k2) * ~excluded
         smooth = np.fft.irfft(coeff * w, n)
         diagonal = np.maximum(w, fitted)
-        h0 = (diagonal[0] + 2.0 * diagonal[1 : (n + 1) // 2].sum() + (diagonal[n // 2] if n % 2 == 0 else 0.0)) / n
-        inflation = (1.0 + h0) / (1.0 - h0) if repeat else 1.0 / (1.0 - h0) ** 2
+        h0 = (diagonal[0] + 2.0 * diagonal[1 : (n + 1) // 2].sum() + (diagonal[n // 2] if n % 2 == 0 else 0.0)) / dims
+        inflation = (1.0 + h0) / (1.0 - h0) if band is not None else 1.0 / (1.0 - h0) ** 2
         errors[:, c] = (r - smooth) ** 2 * inflation if h0 < 1 else np.inf
     return errors
 

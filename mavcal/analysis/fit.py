@@ -198,9 +198,9 @@ def broadband_stage(points: Points, samp: Sampling, selection: Selection,
 def noise_stderr(selection: Selection, broadband: Broadband | None) -> Selection:
     """``selection`` with each selected order's standard errors (amplitude, and phase as amplitude
     stderr / amplitude) set to the noise at that order: the noise the two directions' difference
-    measured there (``broadband.noise_power``: E|n|^2 of the complex coefficient, sqrt(E|n|^2 / 2)
-    per component); where nothing measured it (one direction, or no grid for each direction), the
-    lower of the least-squares standard error and the residual spectrum's running floor there
+    measured there, or with one direction under the broadband taper the trend of the floor above it
+    (``broadband.noise_power``: E|n|^2 of the complex coefficient, sqrt(E|n|^2 / 2) per component);
+    where nothing measured it (nan there, or no ``noise_power``), the lower of the least-squares standard error and the residual spectrum's running floor there
     (Rayleigh scale: the same per component). Content raises both: the least-squares one rests on
     the residual's mean level, which the orders left out raise, and a sweep's noise rises with
     order, so it overstates the noise where the cogging sits; the floor is the level nearby, which
@@ -211,13 +211,12 @@ def noise_stderr(selection: Selection, broadband: Broadband | None) -> Selection
     (``bench/compare_repeat.py``)."""
     fit = selection.fit
     stderr = fit.amplitude_stderr.copy()
-    if broadband is not None and broadband.noise_power is not None:
-        noise = broadband.noise_power
-        inside = fit.orders < noise.size
-        stderr[inside] = np.sqrt(noise[fit.orders[inside]] / 2.0)
-    else:
-        inside = fit.orders < selection.floor.size
-        stderr[inside] = np.minimum(stderr[inside], selection.floor[fit.orders[inside]])
+    noise = np.full(selection.floor.size, np.nan) if broadband is None or broadband.noise_power is None \
+        else broadband.noise_power
+    inside = fit.orders < min(noise.size, selection.floor.size)
+    at = fit.orders[inside]
+    stderr[inside] = np.where(np.isfinite(noise[at]), np.sqrt(noise[at] / 2.0),
+                              np.minimum(stderr[inside], selection.floor[at]))
     with np.errstate(divide="ignore", invalid="ignore"):
         phase = np.where(fit.amplitudes > 0, stderr / fit.amplitudes, np.inf)
     phase = np.where(inside, phase, fit.phase_stderr_rad)
