@@ -27,8 +27,9 @@ class Waveform:
 
     ``direction`` is the approach / travel direction (+1 forward, -1 backward) and is what
     separates friction from cogging. For hold data, ``effort_std`` and ``n_samples`` carry
-    the spread inside each hold; for sweeps, ``velocity_rad_s`` and ``time_s`` allow
-    correcting the inertial and viscous terms.
+    the spread inside each hold, and ``velocity_rad_s`` its window's mean velocity (a creeping
+    rotor's, see analysis.hold); for sweeps, ``velocity_rad_s`` and ``time_s`` allow correcting
+    the inertial and viscous terms.
     """
 
     angle_rad: np.ndarray  # measured mechanical angle in ``frame`` (may be multi-turn)

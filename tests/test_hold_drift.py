@@ -87,3 +87,52 @@ def test_the_prediction_carries_a_share_of_the_drift_laws_effect_on_the_selected
     assert quality["remaining_ripple_rms_predicted"] >= quality["correction_uncertainty_rms"]
     without, _ = _stuck_holds(gain=600.0, law_columns=False)  # no drift measured: no law, nothing to carry
     assert analyze([without], slots=12, poles=14).model.quality["correction_uncertainty_rms"] == 0.0
+
+
+def _creeping_holds(directions: tuple[int, ...], velocity: bool = True):
+    """Holds of cogging at order 84 (0.05 A) whose rotors crept on in the approach direction at
+    3-8 mrad/s after arriving: the effort taken back to the arrival is the cogging where the
+    rotor arrived, the window's mean angle is 0.1-0.5 mrad further on."""
+    from mavcal.waveform import Waveform
+
+    rng = np.random.default_rng(6)
+    grid = np.arange(1024) * 2 * np.pi / 1024
+    arrived, direction = np.tile(grid, len(directions)), np.repeat(directions, grid.size)
+    since = rng.uniform(0.03, 0.06, arrived.size)
+    speed = direction * rng.uniform(3e-3, 8e-3, arrived.size)  # the window's mean velocity [rad/s]
+    error = 2e-5 * np.cos(84 * arrived + 0.3) + rng.normal(0.0, 2e-5, arrived.size)  # [rad]
+    effort = 0.05 * np.cos(84 * arrived + 0.3) + 0.01 * direction + 600.0 * error * since
+    effort += rng.normal(0.0, 2e-4, arrived.size)
+    rate = 600.0 * error + rng.normal(0.0, 0.01, arrived.size)
+    return Waveform(arrived + speed * since, direction, effort, "A", "hold", "creeping",
+                    velocity_rad_s=speed if velocity else None, effort_rate_per_s=rate, position_error_rad=error,
+                    since_arrival_s=since)
+
+
+def _phase_84(model) -> float:
+    theta = np.arange(4096) * 2 * np.pi / 4096
+    return float(np.angle(np.fft.rfft(model.evaluate(theta))[84])) - 0.3
+
+
+def test_one_direction_puts_each_hold_where_its_rotor_arrived():
+    """With one direction nothing cancels the creep since arrival: read at the window's angle the
+    cogging is shifted by it (order 84: 84 x 0.25 mrad = 0.02 rad of phase). Taken back to the
+    arrival angle as well as to the arrival effort, the phase reads true, and the fit says so."""
+    from mavcal.analysis.fit import analyze
+
+    creeping = analyze([_creeping_holds((1,))], slots=12, poles=14)
+    assert abs(_phase_84(creeping.model)) < 0.003
+    assert any("taken back to the angle its rotor arrived at" in note for note in creeping.points.notes)
+    unknown = analyze([_creeping_holds((1,), velocity=False)], slots=12, poles=14).model
+    assert _phase_84(unknown) < -0.015  # no velocity recorded: the shift stays
+
+
+def test_both_directions_leave_the_angles_to_the_direction_average():
+    """Both ways the two creeps are opposite and the direction average cancels them; each hold's
+    estimate would only add its noise, so the angles stay as measured."""
+    from mavcal.analysis.fit import analyze
+
+    both = analyze([_creeping_holds((1, -1))], slots=12, poles=14)
+    blind = analyze([_creeping_holds((1, -1), velocity=False)], slots=12, poles=14)
+    assert both.model.harmonics == blind.model.harmonics
+    assert abs(_phase_84(both.model)) < 0.003

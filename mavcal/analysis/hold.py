@@ -23,6 +23,15 @@ show a negative one (the loop closing its error as the rotor moves: gbm2804 with
 -18 +- 1.5, which taken out raised the model error from 0.20 to 0.31 %); their holds are left as
 measured.
 
+A rotor that creeps through its window (a few mrad/s on the simulator's gimbal and joint profiles)
+is no longer where it arrived: the effort taken back to the arrival belongs to the angle it had
+then, the window's mean angle less its mean velocity times the time since arrival
+(:func:`arrival_travel`). With both directions the two travels are opposite and the direction
+average cancels them to first order; each hold's estimate (the window's mean velocity) would only
+add its noise (cm12n14p holds: model errors 4-12 % higher with it, units 0-5). With one direction
+nothing cancels them, and the effort read at the window's angle is the cogging shifted by the
+travel: a shift of 0.2-0.3 mrad explained most of forward-only hold errors (gbm2804, joint24n22p).
+
 Pure functions on arrays; no I/O.
 """
 
@@ -107,3 +116,15 @@ def at_arrival(effort: np.ndarray, rate_per_s: np.ndarray, position_error_rad: n
         per_direction_per_s=float(coef[1]), explained=1.0 - float(np.var(residual)) / variance if variance > 0 else 0.0,
         holds=int(usable.sum()), correction_rms=float(np.sqrt(np.mean(change**2))), applied=applied)
     return effort - change, drift
+
+
+def arrival_travel(velocity_rad_s: np.ndarray | None, since_arrival_s: np.ndarray,
+                   drift: IntegratorDrift | None) -> np.ndarray:
+    """How far [rad] each hold's rotor moved from the end of its approach to its window's centre:
+    the window's mean ``velocity_rad_s`` times ``since_arrival_s``, where the drift law took the
+    effort back to the arrival (0 elsewhere, and where either is not finite)."""
+    size = np.asarray(since_arrival_s).size
+    if velocity_rad_s is None or drift is None or not drift.applied:
+        return np.zeros(size)
+    travel = np.asarray(velocity_rad_s, dtype=float) * np.asarray(since_arrival_s, dtype=float)
+    return np.where(np.isfinite(travel), travel, 0.0)

@@ -16,7 +16,7 @@ import numpy as np
 from ..angles import AngleFrame, wrap_angle
 from ..errors import InputError
 from ..waveform import Waveform
-from .hold import LAW_UNCERTAINTY, at_arrival
+from .hold import LAW_UNCERTAINTY, arrival_travel, at_arrival
 from .sweep import ACCEL_WINDOWS, SWEEP_BINS, MotorConstants, correct_sweep, thin
 
 MIN_POINTS = 8  # distinct angles below which no harmonic model is attempted
@@ -144,30 +144,37 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
                                "acceleration_window_periods": s.accel_window,
                                "inertia_scale": s.inertia_scale[0], "inertia_scale_stderr": s.inertia_scale[1]}
             parts.append((s.angle_rad, s.direction, s.effort, s.temperature_c, np.full(s.angle_rad.size, np.nan),
-                          s.correction_stderr))
+                          s.correction_stderr, np.zeros(s.angle_rad.size)))
         else:
             sem = nan
             if w.effort_std is not None and w.n_samples is not None:
                 sem = np.asarray(w.effort_std, float) / np.sqrt(np.maximum(np.asarray(w.n_samples, float), 1.0))
             temperature = nan if w.temperature_c is None else np.asarray(w.temperature_c, float)
-            effort, stderr = w.effort, np.zeros(len(w))
+            effort, stderr, travel = w.effort, np.zeros(len(w)), np.zeros(len(w))
             if w.effort_rate_per_s is not None and w.position_error_rad is not None and w.since_arrival_s is not None:
                 effort, drift = at_arrival(w.effort, w.effort_rate_per_s, w.position_error_rad, w.direction,
                                            w.since_arrival_s)
                 if drift is not None:
                     hold[w.source] = drift.as_dict()
                     stderr = LAW_UNCERTAINTY * (w.effort - effort)
+                    travel = arrival_travel(w.velocity_rad_s, w.since_arrival_s, drift)
             if max((w.direction == d).sum() for d in (1, -1)) > THIN_POINTS_ABOVE:
                 # millions of points (a torque-sensor log): their means in fine angle bins, as for sweeps
                 angle, direction, effort, temperature, stderr = thin(wrap_angle(w.angle_rad), w.direction,
                                                                      effort.astype(float), temperature, stderr)
                 notes.append(f"{w.source}: {len(w)} points averaged into {angle.size} angle bins")
                 parts.append((angle, direction.astype(np.int8), effort, temperature, np.full(angle.size, np.nan),
-                              stderr))
+                              stderr, np.zeros(angle.size)))
             else:
-                parts.append((wrap_angle(w.angle_rad), w.direction.astype(np.int8), effort, temperature, sem, stderr))
+                parts.append((wrap_angle(w.angle_rad), w.direction.astype(np.int8), effort, temperature, sem, stderr,
+                              travel))
         notes += list(w.metadata.get("notes", []))
-    angle, direction, effort, temperature, sem, stderr = (np.concatenate(column) for column in zip(*parts))
+    angle, direction, effort, temperature, sem, stderr, travel = (np.concatenate(column) for column in zip(*parts))
+    if np.any(travel) and len(np.unique(direction)) == 1:
+        # one direction: nothing cancels the travel since arrival (see .hold); both: their average does
+        angle = wrap_angle(angle - travel)
+        notes.append(f"one direction: each hold taken back to the angle its rotor arrived at (it crept on by "
+                     f"{1e3 * float(np.sqrt(np.mean(travel**2))):.3g} mrad RMS before the window's centre)")
     points = Points(angle, direction.astype(np.int8), effort, units.pop(), frame, temperature, sem, notes, sweep, hold,
                     correction_stderr=stderr)
     if len(speeds) > 1:

@@ -106,6 +106,7 @@ class Recording:
                 n_samples=good["n_samples"].to_numpy(np.int64),
                 temperature_c=good["temperature_c"].to_numpy(float),
                 time_s=good["time_s"].to_numpy(float),
+                velocity_rad_s=good["velocity_mean_rad_s"].to_numpy(float),
                 effort_rate_per_s=rate,
                 position_error_rad=error,
                 since_arrival_s=(good["settle_s"] + (good["window_end_s"] - good["window_start_s"]) / 2)
