@@ -200,8 +200,9 @@ def noise_stderr(selection: Selection, broadband: Broadband | None) -> Selection
     stderr / amplitude) set to the noise at that order: the noise the two directions' difference
     measured there, or with one direction under the broadband taper the trend of the floor above it
     (``broadband.noise_power``: E|n|^2 of the complex coefficient, sqrt(E|n|^2 / 2) per component);
-    where nothing measured it (nan there, or no ``noise_power``), the lower of the least-squares standard error and the residual spectrum's running floor there
-    (Rayleigh scale: the same per component). Content raises both: the least-squares one rests on
+    where nothing measured it (nan there, or no ``noise_power``), the lower of the least-squares
+    standard error and the residual spectrum's running floor there (Rayleigh scale: the same per
+    component). Content raises both: the least-squares one rests on
     the residual's mean level, which the orders left out raise, and a sweep's noise rises with
     order, so it overstates the noise where the cogging sits; the floor is the level nearby, which
     a map whose content fills every order raises instead. Two sweeps of one simulated unit differed,

@@ -173,8 +173,9 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
     if np.any(travel) and len(np.unique(direction)) == 1:
         # one direction: nothing cancels the travel since arrival (see .hold); both: their average does
         angle = wrap_angle(angle - travel)
+        moved = travel[travel != 0]
         notes.append(f"one direction: each hold taken back to the angle its rotor arrived at (it crept on by "
-                     f"{1e3 * float(np.sqrt(np.mean(travel**2))):.3g} mrad RMS before the window's centre)")
+                     f"{1e3 * float(np.sqrt(np.mean(moved**2))):.3g} mrad RMS before the window's centre)")
     points = Points(angle, direction.astype(np.int8), effort, units.pop(), frame, temperature, sem, notes, sweep, hold,
                     correction_stderr=stderr)
     if len(speeds) > 1:
