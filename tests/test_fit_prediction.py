@@ -319,3 +319,29 @@ def test_what_both_directions_share_in_the_top_half_is_not_counted_as_left_out_c
     ratios = [ratio(seed) for seed in range(20)]
     assert np.median(ratios) == pytest.approx(1.0, abs=0.35)
     assert max(ratios) < 2.5
+
+
+def test_holds_a_little_off_their_grid_fill_a_cell_each():
+    """One-direction holds on a 1024-point commanded grid, their measured angles a little to either
+    side of it, with small orders up to 300: bins with an edge at angle 0 split the holds, so only
+    512 filled every bin, and the orders from 256 were out of reach (2.3x least squares on the true
+    orders). Cells centred on the grid hold one each and resolve them."""
+    rng = np.random.default_rng(0)
+    dense = {**TRUTH, **{k: (float(2e-4 * (30.0 / k) * rng.rayleigh(1.0)), float(rng.uniform(-3, 3)))
+                         for k in range(2, 301) if k not in TRUTH}}
+    n = 1024
+    angle = (np.arange(n) + rng.normal(0.0, 0.05, n)) * 2 * math.pi / n
+    effort = cogging(angle, dense) + rng.normal(0.0, 2e-4, n)
+    model = analyze([Waveform(angle, np.ones(n, np.int8), effort, "A", "hold", "jittered holds")],
+                    slots=12, poles=14).model
+    assert model.quality["broadband"]["cells"] == n
+    theta = np.linspace(0, 2 * math.pi, 8192, endpoint=False)
+    true = cogging(theta, dense)
+    error = float(np.std(model.evaluate(theta) - true))
+    orders = sorted(dense)
+    columns = [np.ones(n)] + [f(order * angle) for order in orders for f in (np.cos, np.sin)]
+    coef, *_ = np.linalg.lstsq(np.stack(columns, 1), effort, rcond=None)
+    oracle = sum(coef[1 + 2 * i] * np.cos(order * theta) + coef[2 + 2 * i] * np.sin(order * theta)
+                 for i, order in enumerate(orders))
+    assert error < 2.0 * float(np.std(oracle - true))
+    assert model.quality["remaining_ripple_rms_predicted"] == pytest.approx(error, rel=0.35)

@@ -65,8 +65,8 @@ class CellGrid:
 
 def cell_grid(angle_rad: np.ndarray, values: np.ndarray, direction: np.ndarray, sampling: Sampling,
               max_order: int) -> CellGrid | None:
-    """Average ``values`` into uniform cells: the data's own grid where the angles lie on one,
-    else the most power-of-two bins (at most 8 per period of ``max_order``) in which every bin
+    """Average ``values`` into uniform cells: the data's own grid where the angles lie on one or
+    each direction's lie a little off one of 2^k angles, else the most power-of-two bins (at most 8 per period of ``max_order``) in which every bin
     has data. Each direction is averaged on its own and the cell is the mean of its
     directions, so what differs between directions cancels as in the model. None if no such
     grid of at least MIN_CELLS exists."""
@@ -77,6 +77,15 @@ def cell_grid(angle_rad: np.ndarray, values: np.ndarray, direction: np.ndarray, 
         index = np.round((theta - start) / (2 * math.pi / n)).astype(np.int64) % n
         if np.bincount(index, minlength=n).min() > 0:
             return _grid(index, values, direction, n, start, binned=False)
+    # holds on a commanded grid of 2^k angles, measured a little off it: cells centred on the grid
+    # hold one point of each direction (bins with an edge at angle 0 would split them, and half as
+    # many cells would be all that every bin fills: cm12n14p's forward holds lost orders 256-511)
+    counts = [int(np.sum(direction == d)) for d in np.unique(direction)]
+    n = counts[0]
+    if len(set(counts)) == 1 and n >= MIN_CELLS and n & (n - 1) == 0:
+        index = np.floor(theta / (2 * math.pi) * n + 0.5).astype(np.int64) % n
+        if all(np.bincount(index[direction == d], minlength=n).max() == 1 for d in np.unique(direction)):
+            return _grid(index, values, direction, n, 0.0, binned=False)
     size = 1 << max(0, int(math.floor(math.log2(max(1, sampling.n_distinct // 2)))))
     size = min(size, 1 << math.ceil(math.log2(max(MIN_CELLS, 8 * max_order))))
     while size >= MIN_CELLS:
