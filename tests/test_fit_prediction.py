@@ -19,6 +19,18 @@ from mavcal.waveform import Waveform
 from .test_fit import TRUTH, cogging
 
 
+def _oracle_rms(angle, effort, truth: dict, theta, true, *extra_columns) -> float:
+    """RMS error at ``theta`` of least squares on exactly the true orders (the oracle), fitted to
+    ``effort`` with an offset and ``extra_columns`` (a direction's friction) beside them."""
+    orders = sorted(truth)
+    columns = [np.ones(angle.size), *extra_columns] + [f(order * angle) for order in orders for f in (np.cos, np.sin)]
+    coef, *_ = np.linalg.lstsq(np.stack(columns, 1), effort, rcond=None)
+    first = 1 + len(extra_columns)
+    oracle = sum(coef[first + 2 * i] * np.cos(order * theta) + coef[first + 1 + 2 * i] * np.sin(order * theta)
+                 for i, order in enumerate(orders))
+    return float(np.sqrt(np.mean((oracle - true) ** 2)))
+
+
 def test_both_directions_measure_the_noise_under_dense_small_orders():
     """A sweep-like recording (one sample per angle step, jittered, both directions) of a motor with dense small
     orders up to 150, whose noise rises with order (differenced white noise, as a velocity
@@ -51,14 +63,7 @@ def test_both_directions_measure_the_noise_under_dense_small_orders():
     true = cogging(theta, dense)
     error = float(np.sqrt(np.mean((result.model.evaluate(theta) - true) ** 2)))
     # the oracle: least squares on exactly the true orders, with both directions' friction
-    orders = sorted(dense)
-    cols = [np.ones_like(w.angle_rad), w.direction.astype(float)]
-    for k in orders:
-        cols += [np.cos(k * w.angle_rad), np.sin(k * w.angle_rad)]
-    coef, *_ = np.linalg.lstsq(np.stack(cols, 1), w.effort, rcond=None)
-    oracle = sum(coef[2 + 2 * i] * np.cos(k * theta) + coef[3 + 2 * i] * np.sin(k * theta) for i, k in enumerate(orders))
-    oracle_error = float(np.sqrt(np.mean((oracle - true) ** 2)))
-    assert error < 3.0 * oracle_error
+    assert error < 3.0 * _oracle_rms(w.angle_rad, w.effort, dense, theta, true, w.direction.astype(float))
     assert result.model.quality["remaining_ripple_rms_predicted"] == pytest.approx(error, rel=0.35)
 
 
@@ -81,14 +86,8 @@ def test_one_direction_keeps_the_small_orders_under_noise_that_rises_past_the_ba
     assert model.quality["broadband"]["taper_zero_from_order"] > 200
     theta = np.linspace(0, 2 * math.pi, 8192, endpoint=False)
     true = cogging(theta, dense)
-    difference = model.evaluate(theta) - true
-    error = float(np.std(difference))
-    orders = sorted(dense)
-    columns = [np.ones(n)] + [f(order * angle) for order in orders for f in (np.cos, np.sin)]
-    coef, *_ = np.linalg.lstsq(np.stack(columns, 1), effort, rcond=None)
-    oracle = sum(coef[1 + 2 * i] * np.cos(order * theta) + coef[2 + 2 * i] * np.sin(order * theta)
-                 for i, order in enumerate(orders))
-    assert error < 3.0 * float(np.std(oracle - true))
+    error = float(np.std(model.evaluate(theta) - true))
+    assert error < 3.0 * _oracle_rms(angle, effort, dense, theta, true)
     assert model.quality["remaining_ripple_rms_predicted"] == pytest.approx(error, rel=0.35)
     # the selected orders' noise follows the floor's trend down under the taper (the level just above
     # it would read the noise at order 12 a thousand times too high)
@@ -338,10 +337,5 @@ def test_holds_a_little_off_their_grid_fill_a_cell_each():
     theta = np.linspace(0, 2 * math.pi, 8192, endpoint=False)
     true = cogging(theta, dense)
     error = float(np.std(model.evaluate(theta) - true))
-    orders = sorted(dense)
-    columns = [np.ones(n)] + [f(order * angle) for order in orders for f in (np.cos, np.sin)]
-    coef, *_ = np.linalg.lstsq(np.stack(columns, 1), effort, rcond=None)
-    oracle = sum(coef[1 + 2 * i] * np.cos(order * theta) + coef[2 + 2 * i] * np.sin(order * theta)
-                 for i, order in enumerate(orders))
-    assert error < 2.0 * float(np.std(oracle - true))
+    assert error < 2.0 * _oracle_rms(angle, effort, dense, theta, true)
     assert model.quality["remaining_ripple_rms_predicted"] == pytest.approx(error, rel=0.35)
