@@ -98,7 +98,8 @@ def main() -> int:
         print("|---|---|---:|---|---:|")
         for train, repeat in (("cm", "cm1"), ("cm1", "cm")):
             subprocess.run([here, "fit", str(REAL / f"{train}.npy"), "--cpr", "32768", "--slots", "12", "--poles", "14",
-                            "-o", str(tmp / "real.json")], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                            "-o", str(tmp / "real.json")],
+                           check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             target = np.load(REAL / f"{repeat}.npy")
             target = target - target.mean()
             grid = np.arange(target.size) * 2 * math.pi / target.size

@@ -193,7 +193,8 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     lossy = []
     table_info = {"size": table.size, "dtype": table.dtype, "bytes": int(table.stored.nbytes),
                   "crc32": f"0x{table.crc32:08x}", "budget": table.budget.summary_lines(table.units),
-                  "error_rms": table.budget.total_rms, "remaining_with_table_rms": table.budget.remaining_with_table_rms}
+                  "error_rms": table.budget.total_rms,
+                  "remaining_with_table_rms": table.budget.remaining_with_table_rms}
     for fmt in settings.formats:
         source = settings.c_source and fmt == "c"
         write_table(table, outdir / FORMATS[fmt], fmt, name=settings.name, source=source)

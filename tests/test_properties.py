@@ -160,5 +160,8 @@ def test_least_squares_entries_reproduce_a_table_and_never_lose_to_its_samples(n
     table = CompensationTable(nodes).evaluate(points)
     assert np.allclose(least_squares_entries(table, step), nodes, atol=1e-9 * (1 + np.max(np.abs(nodes))))
     curve = table + sum(a * np.cos(k * points) for k, a in wiggle)
-    rms = lambda values: float(np.sqrt(np.mean((CompensationTable(values).evaluate(points) - curve) ** 2)))  # noqa: E731
+
+    def rms(values):
+        return float(np.sqrt(np.mean((CompensationTable(values).evaluate(points) - curve) ** 2)))
+
     assert rms(least_squares_entries(curve, step)) <= rms(curve[::step]) * (1 + 1e-9) + 1e-9

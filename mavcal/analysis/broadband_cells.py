@@ -66,10 +66,10 @@ class CellGrid:
 def cell_grid(angle_rad: np.ndarray, values: np.ndarray, direction: np.ndarray, sampling: Sampling,
               max_order: int) -> CellGrid | None:
     """Average ``values`` into uniform cells: the data's own grid where the angles lie on one or
-    each direction's lie a little off one of 2^k angles, else the most power-of-two bins (at most 8 per period of ``max_order``) in which every bin
-    has data. Each direction is averaged on its own and the cell is the mean of its
-    directions, so what differs between directions cancels as in the model. None if no such
-    grid of at least MIN_CELLS exists."""
+    each direction's lie a little off one of 2^k angles, else the most power-of-two bins (at most 8
+    per period of ``max_order``) in which every bin has data. Each direction is averaged on its own
+    and the cell is the mean of its directions, so what differs between directions cancels as in
+    the model. None if no such grid of at least MIN_CELLS exists."""
     theta = wrap_angle(np.asarray(angle_rad, dtype=float))
     if sampling.uniform_points is not None and sampling.uniform_points >= MIN_CELLS:
         n = sampling.uniform_points

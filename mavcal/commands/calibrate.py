@@ -152,9 +152,10 @@ def _print_summary(summary, info) -> None:
         ("fit", f"{len(summary.model.harmonics)} harmonics, cogging RMS {q['cogging_rms']:.4g} {unit}, "
                 f"residual {100 * (q['residual_fraction'] or 0):.1f} %, predicted reduction "
                 f"{q['ripple_reduction_predicted_percent']:.1f} %"),
-        ("table", f"{t['size']} x {t['dtype']} = {t['bytes']} bytes, CRC-32 {t['crc32']}, adds {t['error_rms']:.3g} {unit} "
-                  "RMS to the model" + ("" if t["remaining_with_table_rms"] is None else
-                                        f" (predicted left with it: {t['remaining_with_table_rms']:.3g} {unit})")),
+        ("table", f"{t['size']} x {t['dtype']} = {t['bytes']} bytes, CRC-32 {t['crc32']}, "
+                  f"adds {t['error_rms']:.3g} {unit} RMS to the model"
+                  + ("" if t["remaining_with_table_rms"] is None
+                     else f" (predicted left with it: {t['remaining_with_table_rms']:.3g} {unit})")),
     ]
     rows += [("vendor map", line) for line in summary.lossy]
     if summary.verify is not None:

@@ -89,9 +89,9 @@ def _series(model_path, output, units, name, max_interp_error, c_source, size, d
 @click.option("--size", metavar="N|auto", help="Entries, a power of two [default: auto, the smallest meeting "
               "--max-interp-error whose RMS error is within a third of the ripple the model predicts to leave].")
 @click.option("--dtype", metavar="auto|" + "|".join(DTYPES), default="auto", show_default=True,
-              help="Entry type; auto: with --size auto, the table of fewest bytes whose interpolation + quantization "
-                   "error stays within 2 % of the cogging RMS and, RMS, within a third of the ripple the model predicts "
-                   "to leave (as calibrate picks it); integers carry a scale.")
+              help="Entry type; auto: with --size auto, the table of fewest bytes whose interpolation + "
+                   "quantization error stays within 2 % of the cogging RMS and, RMS, within a third of the ripple "
+                   "the model predicts to leave (as calibrate picks it); integers carry a scale.")
 @click.option("--units", metavar="|".join(UNITS), help="Effort unit of the table [default: the model's].")
 @click.option("--name", default=DEFAULT_NAME, show_default=True, help="C identifier prefix (formats c, c-series).")
 @click.option("--c-source", is_flag=True, help="Formats c and c-series: also write OUT with .c, the single "

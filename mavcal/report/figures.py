@@ -303,5 +303,5 @@ def table_error_figure(model: CoggingModel, table) -> Figure | None:
                  f"cogging RMS{left}", fontsize=10)
     _arrange(fig)
     return Figure("table", "Table error", "What the exported table adds minus what the model says, at every angle: "
-                  "linear interpolation between entries plus the entry type's rounding. Its RMS allowance is a third of "
-                  "the ripple the model predicts to leave.", png(fig))
+                  "linear interpolation between entries plus the entry type's rounding. Its RMS allowance is a "
+                  "third of the ripple the model predicts to leave.", png(fig))

@@ -51,8 +51,9 @@ from .lookup import (
 )
 
 __all__ = [
-    "ADDED_RIPPLE_SHARE", "DEFAULT_MAX_INTERP_ERROR", "DEFAULT_MAX_TOTAL_ERROR", "DTYPES", "MAX_SIZE", "MIN_GRID_POINTS", "MIN_SIZE",
-    "SCHEMA", "SEMANTICS", "UNITS", "VERSION", "EffortConversion", "ErrorBudget", "LookupTable", "StorageType",
-    "build_smallest_table", "build_table", "check_size", "choose_size", "least_squares_entries", "load_table", "model_effort",
-    "model_sha256", "quantize", "remaining_with", "ripple_allowance",
+    "ADDED_RIPPLE_SHARE", "DEFAULT_MAX_INTERP_ERROR", "DEFAULT_MAX_TOTAL_ERROR", "DTYPES", "MAX_SIZE",
+    "MIN_GRID_POINTS", "MIN_SIZE", "SCHEMA", "SEMANTICS", "UNITS", "VERSION", "EffortConversion", "ErrorBudget",
+    "LookupTable", "StorageType", "build_smallest_table", "build_table", "check_size", "choose_size",
+    "least_squares_entries", "load_table", "model_effort", "model_sha256", "quantize", "remaining_with",
+    "ripple_allowance",
 ]

@@ -269,7 +269,8 @@ DEFAULT_MAX_TOTAL_ERROR = 0.02  # of cogging RMS: interpolation + quantization, 
 
 
 def build_smallest_table(model: CoggingModel, size: int | str = "auto", units: str | None = None,
-                         max_total_error: float = DEFAULT_MAX_TOTAL_ERROR, max_interp_error: float = DEFAULT_MAX_INTERP_ERROR,
+                         max_total_error: float = DEFAULT_MAX_TOTAL_ERROR,
+                         max_interp_error: float = DEFAULT_MAX_INTERP_ERROR,
                          bus_voltage_v: float | None = None, phase_resistance_ohm: float | None = None,
                          max_size: int = MAX_SIZE) -> LookupTable:
     """The table of fewest bytes whose total error (interpolation plus quantization) stays within
