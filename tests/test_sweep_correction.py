@@ -25,22 +25,29 @@ COGGING_PHASE = np.array([0.4, 1.7, -2.2])
 
 
 def sweep(speed_rad_s: float, inertia: float, ripple_rad: np.ndarray, noise_counts: float, seed: int = 0,
-          lag_rad: float = 0.6, reaction_a_per_rad: float = 0.0, context_rad: float = 0.0) -> Waveform:
+          lag_rad: float = 0.6, reaction_a_per_rad: float = 0.0, context_rad: float = 0.0,
+          delay_s: float = 0.0) -> Waveform:
     """One revolution forward and one back at ``speed_rad_s`` (and ``context_rad`` more at each
     end, as mavcal records). The rotor's position ripple at each order (``ripple_rad``) lags by
     ``lag_rad``, a phase that flips with the direction, as behind a controller; the effort is
     cogging + inertia * true acceleration / KT + friction, minus ``reaction_a_per_rad`` times
-    each reading's error (a controller reacting at once)."""
+    each reading's error (a controller reacting at once); its cogging is the torque ``delay_s``
+    later (a current command ahead of its current)."""
     rng = np.random.default_rng(seed)
     parts = []
     for d in (1, -1):
         t = np.arange(int((2 * math.pi + 2 * context_rad) / speed_rad_s * RATE_HZ)) / RATE_HZ
-        nominal = d * (speed_rad_s * t - context_rad)
-        phase = ORDERS[:, None] * nominal + d * lag_rad
-        theta = nominal + np.sum(ripple_rad[:, None] * np.sin(phase), axis=0)
+
+        def position(time):
+            nominal = d * (speed_rad_s * time - context_rad)
+            phase = ORDERS[:, None] * nominal + d * lag_rad
+            return nominal + np.sum(ripple_rad[:, None] * np.sin(phase), axis=0), phase
+
+        theta, phase = position(t)
         rate = (ORDERS * speed_rad_s)[:, None]
         accel = -np.sum(ripple_rad[:, None] * rate**2 * np.sin(phase), axis=0)
-        cogging = np.sum(COGGING_A[:, None] * np.cos(ORDERS[:, None] * theta + COGGING_PHASE[:, None]), axis=0)
+        ahead = position(t + delay_s)[0]
+        cogging = np.sum(COGGING_A[:, None] * np.cos(ORDERS[:, None] * ahead + COGGING_PHASE[:, None]), axis=0)
         counts = np.floor(theta / (2 * math.pi) * CPR + noise_counts * rng.standard_normal(t.size) + 0.5)
         reading = counts * 2 * math.pi / CPR
         effort = cogging + inertia * accel / KT + d * 0.01 - reaction_a_per_rad * (reading - theta)
@@ -185,3 +192,60 @@ def test_the_predicted_error_holds_a_torque_constant_off_by_its_tolerance(seed):
     # to 2.2x (a chi-square of one degree of freedom), not the few % its many orders' noise would give
     assert low < 0.1 * predicted and high > 1.8 * predicted
     assert low <= off <= high
+
+
+def test_the_current_loops_delay_is_the_group_delay_of_its_update():
+    """A first-order loop updated once per control cycle, ``i += a (command - i)``, follows a ramp
+    command that many seconds behind; without a loop rate, the continuous loop's 1 / (2π f)."""
+    from mavcal.analysis.sweep import current_loop_delay
+
+    for bandwidth, rate in ((1000.0, 8000.0), (2000.0, 8000.0), (300.0, 20000.0)):
+        a = 1.0 - math.exp(-2 * math.pi * bandwidth / rate)
+        current, command = 0.0, 0.0
+        for step in range(2000):  # a ramp of one unit per second
+            command = step / rate
+            current += a * (command - current)
+        assert current_loop_delay(bandwidth, rate) == pytest.approx(command - current, rel=1e-9)
+    assert current_loop_delay(1000.0, 8000.0) == pytest.approx(104.75e-6, rel=1e-3)
+    assert current_loop_delay(1000.0, None) == pytest.approx(1.0 / (2 * math.pi * 1000.0))
+    assert current_loop_delay(None, 8000.0) is None
+
+
+def test_one_direction_sweeps_count_the_current_loops_delay_in_the_predicted_error():
+    """The effort a driver reports is its current command, which runs ahead of the current (and
+    the torque) by the current loop's delay: at 0.7 rad/s and gbm2804's 105 us, 73 urad. The two
+    directions cancel it; one direction cannot tell that shift from the cogging, so the
+    predicted remaining ripple must hold it (the simulator's forward gbm2804 sweeps: 0.6 x their
+    error without it)."""
+    import dataclasses
+
+    from mavcal.analysis.fit import analyze
+    from mavcal.analysis.sweep import current_loop_delay
+
+    inertia = 6e-6
+    ripple = np.array([5e-3, 1e-3, 1.6e-3])
+    theta = np.linspace(0, 2 * math.pi, 4096, endpoint=False)
+    true = np.sum(COGGING_A[:, None] * np.cos(ORDERS[:, None] * theta + COGGING_PHASE[:, None]), axis=0)
+    profile = _gbm_like(KT, inertia, 0.0)  # its current loop: 1 kHz, run at 8 kHz
+    blind = dataclasses.replace(profile, controller=dataclasses.replace(profile.controller, current_bandwidth_hz=None))
+
+    def fitted(wave: Waveform, profile) -> tuple[float, float]:
+        model = analyze([wave], profile=profile).model
+        cogging = model.evaluate(theta)
+        return float(np.sqrt(np.mean((cogging - cogging.mean() - true) ** 2))), model.quality[
+            "remaining_ripple_rms_predicted"]
+
+    delay = current_loop_delay(1000.0, 8000.0)
+    ahead = sweep(0.7, inertia, ripple, noise_counts=0.1, delay_s=delay)
+    forward = ahead.subset(ahead.direction == 1)
+    on_time, _ = fitted(sweep(0.7, inertia, ripple, noise_counts=0.1).subset(ahead.direction == 1), profile)
+    error, predicted = fitted(forward, profile)
+    assert error > 5 * on_time  # the delay's shift is most of the error
+    assert 0.65 < predicted / error < 1.35
+    assert fitted(forward, blind)[1] < 0.5 * error  # nothing else in the budget holds it
+    # a torque sensor's reading has no current loop to lag behind (error and prediction in Nm)
+    sensed = analyze([dataclasses.replace(forward, effort=forward.effort * KT, effort_unit="Nm")], profile=profile)
+    assert sensed.model.quality["remaining_ripple_rms_predicted"] < 0.5 * error * KT
+    both, both_predicted = fitted(ahead, profile)
+    assert both < 0.2 * error  # the direction average cancels it
+    assert both_predicted == fitted(ahead, blind)[1]  # and so does the budget

@@ -43,6 +43,9 @@ class Points:
     # sweep's by its constants' tolerances (:class:`.sweep.SweepPoints`), a hold's drift law by
     # :data:`.hold.LAW_UNCERTAINTY`; 0 where nothing was corrected; None: not known
     correction_stderr: np.ndarray | None = None
+    # [rad] per point: how far a sweep's rotor turned in the current loop's delay, signed with its
+    # travel (the effort there is the torque that far on); 0 for holds and where not known; None: none
+    lag_rad: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.angle_rad.size)
@@ -142,9 +145,10 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
             sweep[w.source] = {"inertial_rms_removed": None if math.isnan(s.inertial_rms) else s.inertial_rms,
                                "viscous_per_rad_s": s.viscous_per_rad_s, "points_after_thinning": int(s.angle_rad.size),
                                "acceleration_window_periods": s.accel_window,
-                               "inertia_scale": s.inertia_scale[0], "inertia_scale_stderr": s.inertia_scale[1]}
+                               "inertia_scale": s.inertia_scale[0], "inertia_scale_stderr": s.inertia_scale[1],
+                               "current_loop_lag_rad": float(np.max(np.abs(s.lag_rad), initial=0.0))}
             parts.append((s.angle_rad, s.direction, s.effort, s.temperature_c, np.full(s.angle_rad.size, np.nan),
-                          s.correction_stderr, np.zeros(s.angle_rad.size)))
+                          s.correction_stderr, np.zeros(s.angle_rad.size), s.lag_rad))
         else:
             sem = nan
             if w.effort_std is not None and w.n_samples is not None:
@@ -164,20 +168,25 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
                                                                      effort.astype(float), temperature, stderr)
                 notes.append(f"{w.source}: {len(w)} points averaged into {angle.size} angle bins")
                 parts.append((angle, direction.astype(np.int8), effort, temperature, np.full(angle.size, np.nan),
-                              stderr, np.zeros(angle.size)))
+                              stderr, np.zeros(angle.size), np.zeros(angle.size)))
             else:
                 parts.append((wrap_angle(w.angle_rad), w.direction.astype(np.int8), effort, temperature, sem, stderr,
-                              travel))
+                              travel, np.zeros(len(w))))
         notes += list(w.metadata.get("notes", []))
-    angle, direction, effort, temperature, sem, stderr, travel = (np.concatenate(column) for column in zip(*parts))
+    angle, direction, effort, temperature, sem, stderr, travel, lag = (np.concatenate(column) for column in zip(*parts))
     if np.any(travel) and len(np.unique(direction)) == 1:
         # one direction: nothing cancels the travel since arrival (see .hold); both: their average does
         angle = wrap_angle(angle - travel)
         moved = travel[travel != 0]
         notes.append(f"one direction: each hold taken back to the angle its rotor arrived at (it crept on by "
                      f"{1e3 * float(np.sqrt(np.mean(moved**2))):.3g} mrad RMS before the window's centre)")
+    if np.any(lag) and len(np.unique(direction)) == 1:
+        # both: the lag is opposite in the two directions, and their average cancels it (see .fit.delay_uncertainty)
+        notes.append(f"one direction: the sweep's effort runs ahead of the torque by the current loop's delay (the "
+                     f"rotor turns {1e6 * float(np.max(np.abs(lag))):.3g} urad in it), a shift one direction "
+                     "cannot tell from the cogging: the error it may leave is in the predicted remaining ripple")
     points = Points(angle, direction.astype(np.int8), effort, units.pop(), frame, temperature, sem, notes, sweep, hold,
-                    correction_stderr=stderr)
+                    correction_stderr=stderr, lag_rad=lag)
     if len(speeds) > 1:
         notes.append("the inputs' speed probes ran at different speeds: none is used")
     elif probes:

@@ -203,7 +203,8 @@ def warnings_for(points: Points, sampling: Sampling, selection: Selection, quali
     if not points.both_directions:
         out.append(f"{points.direction_label} data only: friction cannot be separated, the map includes "
                    "the friction bias (its mean was removed) and any lag or approach offset, which two directions "
-                   "cancel and the predicted remaining ripple does not count; collect both directions")
+                   "cancel and the predicted remaining ripple does not count beyond the current loop's delay; "
+                   "collect both directions")
     if sampling.n_distinct < MIN_DISTINCT:
         out.append(f"only {sampling.n_distinct} distinct angles: too few points for a trustworthy model")
     elif selection.orders and sampling.n_distinct < POINTS_PER_PERIOD * max(selection.orders):

@@ -55,15 +55,17 @@ class MotorConstants:
     viscous_nm_s_per_rad: float | None = None
     kt_tolerance: float = 0.0  # 1-sigma relative uncertainty of the unit's torque constant
     inertia_tolerance: float = 0.0  # and of the inertia
+    current_delay_s: float | None = None  # of the current behind its command (:func:`current_loop_delay`)
 
     @classmethod
     def from_profile(cls, profile: Profile | None) -> MotorConstants:
-        """The profile's torque constant, inertia and viscous drag, with their tolerances
-        (nothing known without one)."""
+        """The profile's torque constant, inertia and viscous drag, with their tolerances, and its
+        current loop's delay (nothing known without one)."""
         if profile is None:
             return cls()
-        m = profile.motor
-        return cls(m.kt_nm_per_a, m.inertia_kg_m2, m.viscous_nm_s_per_rad, m.kt_tolerance, m.inertia_tolerance)
+        m, c = profile.motor, profile.controller
+        return cls(m.kt_nm_per_a, m.inertia_kg_m2, m.viscous_nm_s_per_rad, m.kt_tolerance, m.inertia_tolerance,
+                   current_loop_delay(c.current_bandwidth_hz, c.loop_rate_hz))
 
     def correction_tolerance(self, effort_unit: str) -> float:
         """1-sigma relative uncertainty of the inertial and drag effort removed from a sweep in
@@ -81,6 +83,20 @@ class MotorConstants:
         return None
 
 
+def current_loop_delay(bandwidth_hz: float | None, loop_rate_hz: float | None) -> float | None:
+    """How long [s] the current lags its command (the effort a device reports) at low frequency:
+    a first-order loop at ``bandwidth_hz`` updated once per control cycle, ``i += a (command - i)``
+    with ``a = 1 - exp(-2π f / loop rate)``, has the group delay ``(1 - a) / a`` cycles (105 µs at
+    1 kHz and 8 kHz; ``1 / (2π f)`` without a loop rate). A driver's own transport delay (the PWM
+    update) adds to it and is not known here. None without a bandwidth."""
+    if not bandwidth_hz:
+        return None
+    if not loop_rate_hz:
+        return 1.0 / (2.0 * math.pi * bandwidth_hz)
+    a = -math.expm1(-2.0 * math.pi * bandwidth_hz / loop_rate_hz)
+    return (1.0 - a) / a / loop_rate_hz
+
+
 @dataclass
 class SweepPoints:
     """A sweep's samples after correction (and thinning): angle wrapped to [0, 2π)."""
@@ -96,6 +112,8 @@ class SweepPoints:
     viscous_per_rad_s: float | None  # drag coefficient removed [effort unit per rad/s]
     accel_window: float | None  # acceleration filter window [periods of max_order]; None if not corrected
     inertia_scale: tuple[float, float]  # factor on the profile's J / Kt and its 1 sigma (:func:`inertia_scale`)
+    lag_rad: np.ndarray  # per point [rad]: how far the rotor turns in the current loop's delay, signed with
+    # the direction (0: not known)
 
 
 def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
@@ -149,9 +167,16 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
     keep = ~drop
     stderr = unscaled * factor[1] + drag * tolerance
     corrected = effort - factor[0] * unscaled - drag
-    angle, direction, effort, temperature, stderr = thin(wrap_angle(angle[keep]), waveform.direction[keep],
-                                                         corrected[keep], temperature[keep], stderr[keep])
-    return SweepPoints(angle, direction, effort, temperature, notes, stderr, inertial_rms, viscous, window, factor)
+    # a current command runs ahead of the torque it makes by the loop's delay (other efforts: not known),
+    # at the sweep's mean speed (the share of its ripple is left out: the directions would not cancel it)
+    delay = motor.current_delay_s if waveform.effort_unit == "A" else None
+    speed = float(np.mean(np.abs(velocity))) if velocity is not None and delay else 0.0
+    lag = waveform.direction * speed * (delay or 0.0)
+    angle, direction, effort, temperature, stderr, lag = thin(wrap_angle(angle[keep]), waveform.direction[keep],
+                                                              corrected[keep], temperature[keep], stderr[keep],
+                                                              lag[keep])
+    return SweepPoints(angle, direction, effort, temperature, notes, stderr, inertial_rms, viscous, window, factor,
+                       lag)
 
 
 def boxcar_gain(order: float | np.ndarray, speed_rad_s: float, cycles: int, loop_rate_hz: float) -> np.ndarray:
