@@ -139,3 +139,51 @@ def test_fit_models_the_sidebands_of_a_rippled_map_and_reports_the_ripple(run_cl
     assert report.exit_code == 0, report.output
     row = next(line for line in (tmp_path / "report.md").read_text().splitlines() if "Drive torque-per-amp ripple" in line)
     assert f"{100 * six['kt_ripple_fraction']:.3g}% +/- {100 * six['kt_ripple_stderr']:.3g}%" in row and "at order 66" in row
+
+
+def _order(values: np.ndarray, k: int) -> complex:
+    return complex(_coefficients(values - values.mean(), k)[k])
+
+
+def test_one_direction_maps_leave_the_ripple_on_the_friction_current_out(run_cli, tmp_path):
+    """A one-direction map's effort holds friction too: ``(cogging + friction) / Kt(angle)``, and
+    the friction current times the 3 % ripple at 6 x electrical is content at order 66 that is
+    not cogging (0.6 A x 3 % = 18 mA, twenty times its noise). The fitted ratio takes it out of
+    the model, which then holds what the cogging current has at 66 (almost nothing) within the
+    error it states for the order, and says so; both directions average it away without that
+    step, and their note does not claim it."""
+    from mavcal.model import CoggingModel
+
+    phi, friction = 0.7, 0.6  # [A] at Kt = 1 Nm/A
+    kt = 1.0 + 0.03 * np.cos(66 * THETA + phi)
+    truth = _waveform(CARRIERS) / kt
+    leaked = abs(_order((_waveform(CARRIERS) + friction) / kt, 66) - _order(truth, 66))
+    assert leaked > 0.017
+    made, stated = [], []
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        forward = (_waveform(CARRIERS) + friction) / kt + 0.04 * rng.standard_normal(N)
+        np.save(tmp_path / "map.npy", forward)
+        result = run_cli("fit", tmp_path / "map.npy", "--cpr", N, "--slots", 24, "--poles", 22,
+                         "-o", tmp_path / "m.json")
+        assert result.exit_code == 0, result.output
+        assert "friction current" in result.output and "at order 66" in result.output
+        model = CoggingModel.load(tmp_path / "m.json")
+        made.append(abs(_order(model.evaluate(THETA), 66) - _order(truth, 66)))
+        assert made[-1] < 0.6 * leaked
+        stderr = next(h.amplitude_stderr for h in model.harmonics if h.order == 66)
+        stated.append(2 * stderr**2)  # E|error|^2 of the complex coefficient
+
+        if seed < 2:
+            backward = (_waveform(CARRIERS) - friction) / kt + 0.04 * rng.standard_normal(N)
+            rows = ["angle_rad,direction,effort"] + [f"{a:.17g},{d},{e:.17g}"
+                                                     for d, values in ((1, forward), (-1, backward))
+                                                     for a, e in zip(THETA, values)]
+            (tmp_path / "both.csv").write_text("\n".join(rows) + "\n")
+            result = run_cli("fit", tmp_path / "both.csv", "--slots", 24, "--poles", 22, "-o", tmp_path / "b.json")
+            assert result.exit_code == 0, result.output
+            assert "friction current" not in result.output
+            fitted = CoggingModel.load(tmp_path / "b.json").evaluate(THETA)
+            assert abs(_order(fitted, 66) - _order(truth, 66)) < 0.25 * leaked
+    assert np.mean(made) < 0.4 * leaked
+    assert 0.4 < np.mean(np.square(made)) / np.mean(stated) < 2.5

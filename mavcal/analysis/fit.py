@@ -29,7 +29,7 @@ from .document import json_ready
 from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
 from .points import Points, build_points
 from .selection import Selection, candidate_orders, joint_fit, residual, select_orders, strong_candidates
-from .sidebands import Sidebands, fit_sidebands
+from .sidebands import FrictionRipple, Sidebands, fit_sidebands
 from .spectrum import Sampling, harmonic_coefficients, sampling
 from .speed import SpeedRipple, speed_ripple
 from .sweep import MotorConstants
@@ -110,7 +110,12 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
         ripple = speed_ripple(points.angle_rad, points.direction, points.effort, points.probe.angle_rad,
                               points.probe.direction, points.probe.effort, probed, selection.orders,
                               *points.probe_speeds_rad_s)
-        selection, broadband = standstill(selection, broadband, ripple)
+        selection, broadband = take_out(selection, broadband, ripple)
+    if sidebands is not None and not points.both_directions:
+        on_friction = sidebands.on_friction(selection.fit.offset)
+        if on_friction.orders:
+            selection, broadband = take_out(selection, broadband, on_friction)
+            points.notes.append(on_friction.note(points.effort_unit))
     fit = selection.fit
     cogging = fit.evaluate(points.angle_rad) + sum(
         (part.evaluate(points.angle_rad) for part in (broadband, sidebands) if part is not None), np.zeros(len(points)))
@@ -286,11 +291,12 @@ def delay_uncertainty(points: Points, model: CoggingModel) -> float:
     return abs(float(lag)) * slope_rms
 
 
-def standstill(selection: Selection, broadband: Broadband | None,
-               ripple: SpeedRipple) -> tuple[Selection, Broadband | None]:
-    """The model with the speed probe's correction taken out at each order it applies to
-    (:mod:`.speed`), its error per component added in quadrature; an order neither part holds
-    stays out."""
+def take_out(selection: Selection, broadband: Broadband | None,
+             ripple: SpeedRipple | FrictionRipple) -> tuple[Selection, Broadband | None]:
+    """The model with a correction taken out at each order it applies to, its error per
+    component added in quadrature: the speed probe's (:mod:`.speed`, what the ripple at the
+    sweep's speed adds) or the friction current's torque-per-amp ripple (:mod:`.sidebands`, on
+    one direction). An order neither the selection nor the broadband stage holds stays out."""
     fit = selection.fit
     coefficients = fit.amplitudes * np.exp(1j * fit.phases_rad)
     stderr, phase_stderr = fit.amplitude_stderr.copy(), fit.phase_stderr_rad.copy()

@@ -17,6 +17,11 @@ The noise is the residual spectrum's floor, which on a dense map also holds the 
 orders: for one ratio they are noise too. Orders the speed probe tests (``m p`` itself, the
 dead-time ripple's) are not sidebands.
 
+The ripple acts on the friction current too: a one-direction map's effort holds friction as well,
+``tau_f / Kt(angle)``, so its mean effort ``I0`` puts ``2 I0 q`` at each shift itself
+(:meth:`Sidebands.on_friction`). Two directions cancel it in their average; one direction leaves
+it in the map, where it is not cogging.
+
 Pure functions on arrays; no I/O.
 """
 
@@ -44,6 +49,7 @@ class Sidebands:
     shifts: tuple[int, ...]  # m x pole pairs, one per ripple multiple
     ratio: np.ndarray  # complex per shift, as kept: upper sideband / carrier (-r/2 exp(i phi))
     ratio_noise_rms: np.ndarray  # RMS of the noise in each fitted ratio (complex amplitude)
+    ratio_error_rms: np.ndarray  # RMS error of each ratio as kept: its noise and what shrinking leaves (0: not kept)
     weight: np.ndarray  # shrinkage of each ratio, 0..1
     orders: np.ndarray  # int, the sideband orders modelled (those of the ratios kept)
     coefficients: np.ndarray  # complex, at ``orders``
@@ -59,6 +65,13 @@ class Sidebands:
         """The sideband content at ``angle_rad`` [effort unit]."""
         return series(self.orders, self.coefficients, angle_rad)
 
+    def on_friction(self, friction: float) -> FrictionRipple:
+        """The content the kept ratios put on a constant ``friction`` current [effort unit]:
+        ``2 friction q`` at each shift (the ripple's product with order 0)."""
+        kept = self.weight > 0
+        return FrictionRipple(tuple(int(s) for s in np.asarray(self.shifts)[kept]), 2.0 * friction * self.ratio[kept],
+                              2.0 * abs(friction) * self.ratio_error_rms[kept] / math.sqrt(2.0), friction)
+
     def as_dict(self) -> dict:
         return {
             "shifts": [
@@ -71,6 +84,23 @@ class Sidebands:
             "rms": float(np.sqrt(np.sum(np.abs(self.coefficients) ** 2) / 2.0)),
             "predicted_error_rms": float(np.sqrt(self.error_part.mean_square)),
         }
+
+
+@dataclass(frozen=True)
+class FrictionRipple:
+    """The torque-per-amp ripple on a one-direction map's friction current, at the ripple's
+    shifts: the part of the map there that is not cogging. Fields as the speed probe's
+    (:class:`.speed.SpeedRipple`), so one step takes either out of the model (:func:`.fit.take_out`)."""
+
+    orders: tuple[int, ...]  # the shifts whose ratio was kept
+    correction: np.ndarray  # complex content at each order [effort unit]
+    component_stderr: np.ndarray  # each one's error per component of the complex coefficient [effort unit]
+    friction: float  # the friction current it rides on (the map's mean effort) [effort unit]
+
+    def note(self, effort_unit: str) -> str:
+        parts = ", ".join(f"{abs(c):.3g} {effort_unit} at order {k}" for k, c in zip(self.orders, self.correction))
+        return (f"one direction: the map's friction current ({self.friction:.3g} {effort_unit}) times the drive's "
+                f"torque-per-amp ripple is not cogging: {parts}, taken out of the orders the model holds")
 
 
 def sideband_design(carriers: dict[int, complex], shifts: tuple[int, ...], top: int,
@@ -106,7 +136,8 @@ def fit_sidebands(residual: np.ndarray, floor: np.ndarray, carriers: dict[int, c
     orders, design = sideband_design(carriers, shifts, top, exclude)
     n = 2 * len(shifts)
     empty = Sidebands(tuple(shifts), np.zeros(len(shifts), complex), np.zeros(len(shifts)), np.zeros(len(shifts)),
-                      np.zeros(0, np.int64), np.zeros(0, complex), np.zeros(0), ErrorPart(0.0, 0.0))
+                      np.zeros(len(shifts)), np.zeros(0, np.int64), np.zeros(0, complex), np.zeros(0),
+                      ErrorPart(0.0, 0.0))
     if orders.size < len(shifts) or not np.all(floor[orders] > 0):
         return empty
     scale = 1.0 / floor[orders]
@@ -135,16 +166,18 @@ def fit_sidebands(residual: np.ndarray, floor: np.ndarray, carriers: dict[int, c
     # keeps or counts it as before.
     power = np.zeros(orders.size)
     per_shift = np.zeros(len(shifts))  # of the model's mean-square error
+    risk = np.where(weight > 0, 1.0 + (1.0 - weight) ** 2 * np.maximum(chi2 - 2.0, 0.0) / 2.0, 0.0)
     for i in np.flatnonzero(weight > 0):
         block = slice(2 * i, 2 * i + 2)
         var = np.einsum("ij,jk,ik->i", parts[:, block], cov[block, block], parts[:, block])
         var = var[: orders.size] + var[orders.size :]
         power += var
-        per_shift[i] = float(var.sum()) / 2.0 * (1.0 + (1.0 - weight[i]) ** 2 * max(chi2[i] - 2.0, 0.0) / 2.0)
+        per_shift[i] = float(var.sum()) / 2.0 * risk[i]
     ratio = kept[0::2] + 1j * kept[1::2]
     noise = np.sqrt(np.array([cov[2 * i, 2 * i] + cov[2 * i + 1, 2 * i + 1] for i in range(len(shifts))]))
     modelled = coefficients != 0  # the orders of the ratios kept
     # each shift's error is set by its two ratio parts: its square is about a chi-square of 2
-    return Sidebands(tuple(int(s) for s in shifts), ratio, noise, weight, orders[modelled], coefficients[modelled],
-                     np.sqrt(power[modelled] / 2.0), ErrorPart(float(per_shift.sum()), float(np.sum(per_shift**2))))
+    return Sidebands(tuple(int(s) for s in shifts), ratio, noise, noise * np.sqrt(risk), weight, orders[modelled],
+                     coefficients[modelled], np.sqrt(power[modelled] / 2.0),
+                     ErrorPart(float(per_shift.sum()), float(np.sum(per_shift**2))))
 
