@@ -36,7 +36,7 @@ MUTATIONS = [
     ("verify noise floor / 4 instead of / 2", "mavcal/verify_metrics.py",
      "floor = float(np.std(difference, ddof=1) / 2.0)", "floor = float(np.std(difference, ddof=1) / 4.0)"),
     ("sweep viscous drag sign flipped", "mavcal/analysis/sweep.py",
-     "effort -= viscous * velocity", "effort += viscous * velocity"),
+     "corrected = effort - factor[0] * unscaled - drag", "corrected = effort - factor[0] * unscaled + drag"),
     ("Gauss-Newton offset step sign flipped", "mavcal/analysis/friction.py",
      "delta += float(np.sum(w * k * r) / np.sum(w * k * k))",
      "delta -= float(np.sum(w * k * r) / np.sum(w * k * k))"),

@@ -12,7 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from mavcal.analysis.sweep import ACCEL_WINDOWS, MotorConstants, correct_sweep, savgol_derivative
+from mavcal.analysis.inertia import ACCEL_WINDOWS, savgol_derivative
+from mavcal.analysis.sweep import MotorConstants, correct_sweep
 from mavcal.harmonics import fit_harmonics
 from mavcal.waveform import Waveform
 

@@ -137,8 +137,8 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     reference = quality.rated_effort(profile, points.effort_unit)
     model.quality = json_ready(quality.figures(points, samp, selection, model, curve, reference, broadband,
                                                ripple,
-                                               math.hypot(correction_uncertainty(points, selection.orders),
-                                                          delay_uncertainty(points, model)), sidebands))
+                                               math.hypot(quality.correction_uncertainty(points, selection.orders),
+                                                          quality.delay_uncertainty(points, model)), sidebands))
     model.quality["max_order"] = max_order
     if sidebands is not None:
         model.quality["kt_ripple"] = json_ready(sidebands.as_dict())
@@ -257,38 +257,6 @@ def model_harmonics(fit, *parts) -> list[ModelHarmonic]:
         harmonics.append(ModelHarmonic(k, float(abs(c)), float(np.angle(c)), se,
                                        se / abs(c) if abs(c) > 0 else float("nan")))
     return sorted(harmonics, key=lambda h: h.order)
-
-
-def correction_uncertainty(points: Points, orders) -> float:
-    """RMS [effort unit] of the error the corrections made to the points may leave in the
-    selected ``orders``: ``points.correction_stderr`` (a sweep's inertial and drag effort times
-    its constants' 1-sigma tolerances; a hold's drift-law change times the law's uncertainty)
-    in the direction average at those orders. One such error is shared by every point, so it
-    does not average out, and the direction average keeps what is common to both directions.
-    gbm2804 sweeps: the inertial term is 6-10 % of the cogging at order 84, and a unit whose Kt
-    is 5 % off the profile's reads that order 0.34 % low."""
-    stderr = points.correction_stderr
-    if stderr is None or not np.any(stderr) or not len(orders):
-        return 0.0
-    sides = [points.direction == d for d in (1, -1) if (points.direction == d).any()]
-    mean = sum(harmonic_coefficients(points.angle_rad[s], stderr[s], int(max(orders))) for s in sides) / len(sides)
-    return math.sqrt(float(np.sum(np.abs(mean[np.asarray(orders, dtype=np.int64)]) ** 2)) / 2.0)
-
-
-def delay_uncertainty(points: Points, model: CoggingModel) -> float:
-    """RMS [effort unit] of the error the current loop's delay may leave in ``model``: a sweep's
-    effort at angle θ is the torque at θ + lag (``points.lag_rad``), an error of lag times the
-    cogging's slope. The direction average holds the directions' mean lag, which cancels with
-    both at one speed (the forward/backward offset then measures and corrects what is left,
-    :func:`.friction.direction_offset`); with one direction it does not, and nothing in the data
-    tells that shift from the cogging. Not corrected: on the simulator's forward sweeps it is the
-    main error of gbm2804 (50-80 urad at order 84), but joint24n22p's error holds a shift of the
-    opposite sign, and correcting makes it 1-10 % worse (units 0-5)."""
-    if points.lag_rad is None or not np.any(points.lag_rad):
-        return 0.0
-    lag = np.mean([points.lag_rad[points.direction == d].mean() for d in (1, -1) if (points.direction == d).any()])
-    slope_rms = math.sqrt(sum((h.order * h.amplitude) ** 2 for h in model.harmonics) / 2.0)
-    return abs(float(lag)) * slope_rms
 
 
 def take_out(selection: Selection, broadband: Broadband | None,

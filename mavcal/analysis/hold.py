@@ -52,7 +52,7 @@ MIN_GAIN_T = 3.0  # the gain must be this many standard errors above zero to be 
 # joint24n22p's, several of whose errors are below the rest of the prediction (units 0-11). A
 # third is the value whose worst predicted / measured ratio over units 0-5 of both is least
 # (gbm2804 unit 1 0.67x, joint24n22p unit 0 1.51x); half, the earlier guess, read joint24n22p's
-# holds 1.3-1.9x high once the sideband stage had lowered their error (:func:`.fit.correction_uncertainty`).
+# holds 1.3-1.9x high once the sideband stage had lowered their error (:func:`.quality.correction_uncertainty`).
 LAW_UNCERTAINTY = 1.0 / 3.0
 
 

@@ -17,7 +17,8 @@ from ..angles import AngleFrame, wrap_angle
 from ..errors import InputError
 from ..waveform import Waveform
 from .hold import LAW_UNCERTAINTY, arrival_travel, at_arrival
-from .sweep import ACCEL_WINDOWS, SWEEP_BINS, MotorConstants, correct_sweep, thin
+from .inertia import ACCEL_WINDOWS
+from .sweep import SWEEP_BINS, MotorConstants, correct_sweep, thin
 
 MIN_POINTS = 8  # distinct angles below which no harmonic model is attempted
 THIN_POINTS_ABOVE = 4 * SWEEP_BINS  # points per direction beyond which non-sweep inputs are binned too
@@ -181,7 +182,7 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
         notes.append(f"one direction: each hold taken back to the angle its rotor arrived at (it crept on by "
                      f"{1e3 * float(np.sqrt(np.mean(moved**2))):.3g} mrad RMS before the window's centre)")
     if np.any(lag) and len(np.unique(direction)) == 1:
-        # both: the lag is opposite in the two directions, and their average cancels it (see .fit.delay_uncertainty)
+        # both: the lag is opposite in the two directions, and their average cancels it (see .quality.delay_uncertainty)
         notes.append(f"one direction: the sweep's effort runs ahead of the torque by the current loop's delay (the "
                      f"rotor turns {1e6 * float(np.max(np.abs(lag))):.3g} urad in it), a shift one direction "
                      "cannot tell from the cogging: the error it may leave is in the predicted remaining ripple")

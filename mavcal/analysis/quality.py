@@ -23,7 +23,7 @@ from .interval import ErrorPart, rms_interval
 from .points import Points
 from .selection import Selection, residual
 from .sidebands import Sidebands
-from .spectrum import Sampling, amplitude_spectrum, noise_floor
+from .spectrum import Sampling, amplitude_spectrum, harmonic_coefficients, noise_floor
 from .speed import SpeedRipple
 
 BIG_RESIDUAL = 0.5  # residual RMS / cogging RMS above which the model may not explain the data ...
@@ -104,6 +104,38 @@ def noise_estimates(points: Points, sampling: Sampling, selection: Selection, fr
             "source": selection.noise_source}
 
 
+def correction_uncertainty(points: Points, orders) -> float:
+    """RMS [effort unit] of the error the corrections made to the points may leave in the
+    selected ``orders``: ``points.correction_stderr`` (a sweep's inertial and drag effort times
+    its constants' 1-sigma tolerances; a hold's drift-law change times the law's uncertainty)
+    in the direction average at those orders. One such error is shared by every point, so it
+    does not average out, and the direction average keeps what is common to both directions.
+    gbm2804 sweeps: the inertial term is 6-10 % of the cogging at order 84, and a unit whose Kt
+    is 5 % off the profile's reads that order 0.34 % low."""
+    stderr = points.correction_stderr
+    if stderr is None or not np.any(stderr) or not len(orders):
+        return 0.0
+    sides = [points.direction == d for d in (1, -1) if (points.direction == d).any()]
+    mean = sum(harmonic_coefficients(points.angle_rad[s], stderr[s], int(max(orders))) for s in sides) / len(sides)
+    return math.sqrt(float(np.sum(np.abs(mean[np.asarray(orders, dtype=np.int64)]) ** 2)) / 2.0)
+
+
+def delay_uncertainty(points: Points, model: CoggingModel) -> float:
+    """RMS [effort unit] of the error the current loop's delay may leave in ``model``: a sweep's
+    effort at angle θ is the torque at θ + lag (``points.lag_rad``), an error of lag times the
+    cogging's slope. The direction average holds the directions' mean lag, which cancels with
+    both at one speed (the forward/backward offset then measures and corrects what is left,
+    :func:`.friction.direction_offset`); with one direction it does not, and nothing in the data
+    tells that shift from the cogging. Not corrected: on the simulator's forward sweeps it is the
+    main error of gbm2804 (50-80 urad at order 84), but joint24n22p's error holds a shift of the
+    opposite sign, and correcting makes it 1-10 % worse (units 0-5)."""
+    if points.lag_rad is None or not np.any(points.lag_rad):
+        return 0.0
+    lag = np.mean([points.lag_rad[points.direction == d].mean() for d in (1, -1) if (points.direction == d).any()])
+    slope_rms = math.sqrt(sum((h.order * h.amplitude) ** 2 for h in model.harmonics) / 2.0)
+    return abs(float(lag)) * slope_rms
+
+
 def figures(points: Points, sampling: Sampling, selection: Selection, model: CoggingModel,
             friction: FrictionCurve | None, reference: Reference, broadband: Broadband | None = None,
             ripple: SpeedRipple | None = None, correction_rms: float = 0.0,
@@ -114,7 +146,7 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
     its floor plus that uncertainty. ``ripple``: the speed probe's corrections (:mod:`.speed`),
     whose errors are part of that uncertainty (at the selected orders their standard errors
     hold them already); ``correction_rms``: the error the
-    corrections made to the points may leave in the selected orders (:func:`.fit.correction_uncertainty`);
+    corrections made to the points may leave in the selected orders (:func:`correction_uncertainty`);
     ``sidebands``: the torque-per-amp ripple's sidebands (:mod:`.sidebands`), whose error is part of it too."""
     fit = selection.fit
     w = points.weights()

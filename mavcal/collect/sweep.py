@@ -103,7 +103,7 @@ def _traverse(rec: Recorder, settings: SweepSettings, trav: Traverse, start: flo
     progress.begin(title, chunks)
 
     # the revolution and, each side, the last SWEEP_CONTEXT_SHARE of the run-up: context for the
-    # analysis's filters at the ends, which it drops again (analysis.sweep.fitted_motion)
+    # analysis's filters at the ends, which it drops again (analysis.inertia.fitted_motion)
     margin = trav.speed_rad_s * settings.runup_s * SWEEP_CONTEXT_SHARE
 
     def in_revolution(samples: np.ndarray, margin: float = 0.0) -> np.ndarray:
