@@ -112,7 +112,8 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
                               *points.probe_speeds_rad_s)
         selection, broadband = take_out(selection, broadband, ripple)
     if sidebands is not None and not points.both_directions:
-        on_friction = sidebands.on_friction(selection.fit.offset)
+        held = {int(k) for k in (*selection.fit.orders, *(broadband.orders if broadband is not None else ()))}
+        on_friction = sidebands.on_friction(selection.fit.offset, held)
         if on_friction.orders:
             selection, broadband = take_out(selection, broadband, on_friction)
             points.notes.append(on_friction.note(points.effort_unit))

@@ -65,10 +65,11 @@ class Sidebands:
         """The sideband content at ``angle_rad`` [effort unit]."""
         return series(self.orders, self.coefficients, angle_rad)
 
-    def on_friction(self, friction: float) -> FrictionRipple:
+    def on_friction(self, friction: float, held) -> FrictionRipple:
         """The content the kept ratios put on a constant ``friction`` current [effort unit]:
-        ``2 friction q`` at each shift (the ripple's product with order 0)."""
-        kept = self.weight > 0
+        ``2 friction q`` at each shift (the ripple's product with order 0) among the orders
+        ``held`` (those the model holds: elsewhere there is nothing to take it out of)."""
+        kept = (self.weight > 0) & np.isin(np.asarray(self.shifts), list(held))
         return FrictionRipple(tuple(int(s) for s in np.asarray(self.shifts)[kept]), 2.0 * friction * self.ratio[kept],
                               2.0 * abs(friction) * self.ratio_error_rms[kept] / math.sqrt(2.0), friction)
 
@@ -100,7 +101,7 @@ class FrictionRipple:
     def note(self, effort_unit: str) -> str:
         parts = ", ".join(f"{abs(c):.3g} {effort_unit} at order {k}" for k, c in zip(self.orders, self.correction))
         return (f"one direction: the map's friction current ({self.friction:.3g} {effort_unit}) times the drive's "
-                f"torque-per-amp ripple is not cogging: {parts}, taken out of the orders the model holds")
+                f"torque-per-amp ripple is not cogging: {parts}, taken out of the model")
 
 
 def sideband_design(carriers: dict[int, complex], shifts: tuple[int, ...], top: int,
