@@ -137,9 +137,7 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
                             f"{samp.n_distinct} distinct angles: searched up to {samp.resolvable_order}")
     reference = quality.rated_effort(profile, points.effort_unit)
     model.quality = json_ready(quality.figures(points, samp, selection, model, curve, reference, broadband,
-                                               ripple,
-                                               math.hypot(quality.correction_uncertainty(points, selection.orders),
-                                                          quality.delay_uncertainty(points, model)), sidebands))
+                                               ripple, sidebands))
     model.quality["max_order"] = max_order
     if sidebands is not None:
         model.quality["kt_ripple"] = json_ready(sidebands.as_dict())

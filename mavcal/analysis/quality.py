@@ -138,17 +138,17 @@ def delay_uncertainty(points: Points, model: CoggingModel) -> float:
 
 def figures(points: Points, sampling: Sampling, selection: Selection, model: CoggingModel,
             friction: FrictionCurve | None, reference: Reference, broadband: Broadband | None = None,
-            ripple: SpeedRipple | None = None, correction_rms: float = 0.0,
-            sidebands: Sidebands | None = None) -> dict:
+            ripple: SpeedRipple | None = None, sidebands: Sidebands | None = None) -> dict:
     """The quality section of the model file. With a broadband stage the predicted remaining
     ripple is its cross-validated error (held-out error minus held-out noise) combined with the
     selected orders' own uncertainty; without, the structure the residual spectrum shows above
     its floor plus that uncertainty. ``ripple``: the speed probe's corrections (:mod:`.speed`),
     whose errors are part of that uncertainty (at the selected orders their standard errors
-    hold them already); ``correction_rms``: the error the
-    corrections made to the points may leave in the selected orders (:func:`correction_uncertainty`);
-    ``sidebands``: the torque-per-amp ripple's sidebands (:mod:`.sidebands`), whose error is part of it too."""
+    hold them already), as is the error the corrections made to the points may leave
+    (:func:`correction_uncertainty`, :func:`delay_uncertainty`); ``sidebands``: the torque-per-amp
+    ripple's sidebands (:mod:`.sidebands`), whose error is part of it too."""
     fit = selection.fit
+    correction_rms = math.hypot(correction_uncertainty(points, selection.orders), delay_uncertainty(points, model))
     w = points.weights()
     grid = np.linspace(0.0, 2 * math.pi, max(4096, 16 * (selection.searched_order + 1)), endpoint=False)
     cogging = model.evaluate(grid)

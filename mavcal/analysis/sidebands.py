@@ -99,6 +99,7 @@ class FrictionRipple:
     friction: float  # the friction current it rides on (the map's mean effort) [effort unit]
 
     def note(self, effort_unit: str) -> str:
+        """The fit's note: the friction current, and what came out at which orders."""
         parts = ", ".join(f"{abs(c):.3g} {effort_unit} at order {k}" for k, c in zip(self.orders, self.correction))
         return (f"one direction: the map's friction current ({self.friction:.3g} {effort_unit}) times the drive's "
                 f"torque-per-amp ripple is not cogging: {parts}, taken out of the model")
