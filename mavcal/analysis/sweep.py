@@ -148,8 +148,8 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
     keep = ~drop
     stderr = unscaled * factor[1] + drag * tolerance
     corrected = effort - factor[0] * unscaled - drag
-    # a current command runs ahead of the torque it makes by the loop's delay (other efforts: not known),
-    # at the sweep's mean speed (the share of its ripple is left out: the directions would not cancel it)
+    # a current command runs ahead of the torque it makes by the loop's delay (other efforts: not known):
+    # the lag is that delay at the sweep's mean speed, signed with its travel (.quality.delay_uncertainty)
     delay = motor.current_delay_s if waveform.effort_unit == "A" else None
     speed = float(np.mean(np.abs(velocity))) if velocity is not None and delay else 0.0
     lag = waveform.direction * speed * (delay or 0.0)
