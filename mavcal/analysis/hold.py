@@ -47,13 +47,18 @@ MIN_GAIN_T = 3.0  # the gain must be this many standard errors above zero to be 
 # What is known of the law's effect on the selected orders, 1 sigma, as a fraction of it. The law
 # is linear in the stuck rotor's position error, and what the integrator did since the approach
 # ended is not measured, so one run cannot check it. On the simulator the error it leaves differs
-# by motor: the share of its effect that the measured model error implies (sqrt((measured^2 -
-# predicted without it^2) / effect^2)) is 0.45-0.72 on gbm2804's holds and at most 0.40 on
-# joint24n22p's, several of whose errors are below the rest of the prediction (units 0-11). A
-# third is the value whose worst predicted / measured ratio over units 0-5 of both is least
-# (gbm2804 unit 1 0.67x, joint24n22p unit 0 1.51x); half, the earlier guess, read joint24n22p's
-# holds 1.3-1.9x high once the sideband stage had lowered their error (:func:`.quality.correction_uncertainty`).
-LAW_UNCERTAINTY = 1.0 / 3.0
+# by motor and by the directions measured: the share of its effect that the measured model error
+# implies (sqrt((measured^2 - predicted without it^2) / effect^2), bench/fit_sim.py) is 0.07-0.34
+# on the forward-only holds of gbm2804 and joint24n22p and up to 0.72 on gbm2804's two-direction
+# holds, whose effect the direction average mostly cancels. The value was chosen on units 0-2 of
+# every profile (both directions and forward only, sweeps and holds: the most rows predicted
+# within +-35 %, then the least worst ratio; 0.13-0.21 tie at 54 of 60) and checked on held-out
+# units: 3-5, 58 of 60 within (54 with the third chosen before the friction-ripple step of
+# :mod:`.sidebands` lowered the forward holds' errors), and units 6-8 of the three profiles whose
+# law applies (gbm2804, joint24n22p, cm12n14p; holds), 18 of 18 (15). gbm2804's two-direction holds
+# stay under-predicted (0.58-0.83x): their law error does not cancel in the direction average as its
+# effect does, and no one share fits them and the forward holds alike.
+LAW_UNCERTAINTY = 0.2
 
 
 @dataclass(frozen=True)
