@@ -105,7 +105,8 @@ def savgol_derivative(values: np.ndarray, size: int, polyorder: int, deriv: int,
     t = np.arange(-half, half + 1, dtype=float)
     fit = np.linalg.pinv(t[:, None] ** np.arange(polyorder + 1))  # polynomial coefficients from a window
     powers = np.arange(deriv, polyorder + 1)
-    falling = np.array([math.perm(int(n), deriv) for n in powers], dtype=float)  # d^deriv t^n = n!/(n-deriv)! t^(n-deriv)
+    # d^deriv t^n = n! / (n - deriv)! t^(n - deriv)
+    falling = np.array([math.perm(int(n), deriv) for n in powers], dtype=float)
     out = np.convolve(values, falling[0] * fit[deriv][::-1], mode="same")
 
     def at(x: np.ndarray) -> np.ndarray:  # rows: the derivative at ``x`` of a window's polynomial
