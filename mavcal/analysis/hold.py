@@ -15,13 +15,13 @@ not the window's alone, is what the integrator integrated, and it carries less o
 encoder's noise (gbm2804 unit 1: 1.12 % model error with the window's error, 0.79 % with it).
 Each hold's effort is then taken back along that law to the moment its approach ended, before
 the drift began, less each direction's mean change: the friction and the offset stay as
-measured (they would otherwise depend on how long each hold took to settle). The correction uses the law, not the window's own slope, which would triple
-the noise of each point; and only where the gain stands out of its standard error on the
-integrator's side: an error ahead of the rotor raises the effort toward it, so the gain is
-positive. A device whose integrator is still shows none, and a rotor that does not stick can
-show a negative one (the loop closing its error as the rotor moves: gbm2804 without friction,
--18 +- 1.5, which taken out raised the model error from 0.20 to 0.31 %); their holds are left as
-measured.
+measured (they would otherwise depend on how long each hold took to settle). The correction
+uses the law, not the window's own slope, which would triple the noise of each point; and only
+where the gain stands out of its standard error on the integrator's side: an error ahead of
+the rotor raises the effort toward it, so the gain is positive. A device whose integrator is
+still shows none, and a rotor that does not stick can show a negative one (the loop closing
+its error as the rotor moves: gbm2804 without friction, -18 +- 1.5, which taken out raised the
+model error from 0.20 to 0.31 %); their holds are left as measured.
 
 A rotor that creeps through its window (a few mrad/s on the simulator's gimbal and joint profiles)
 is no longer where it arrived: the effort taken back to the arrival belongs to the angle it had
