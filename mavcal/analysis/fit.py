@@ -207,10 +207,10 @@ def noise_stderr(selection: Selection, broadband: Broadband | None) -> Selection
     (``broadband.noise_power``: E|n|^2 of the complex coefficient, sqrt(E|n|^2 / 2) per component);
     where nothing measured it (nan there, or no ``noise_power``), the lower of the least-squares
     standard error and the residual spectrum's running floor there (Rayleigh scale: the same per
-    component). Content raises both: the least-squares one rests on
-    the residual's mean level, which the orders left out raise, and a sweep's noise rises with
-    order, so it overstates the noise where the cogging sits; the floor is the level nearby, which
-    a map whose content fills every order raises instead. Two sweeps of one simulated unit differed,
+    component). Content raises both: the least-squares one rests on the residual's mean level,
+    which the orders left out raise, and a sweep's noise rises with order, so it overstates the
+    noise where the cogging sits; the floor is the level nearby, which a map whose content fills
+    every order raises instead. Two sweeps of one simulated unit differed,
     at the orders both fits select, by a mean square / 2 of 0.01-0.10 of their combined
     least-squares standard errors (every profile, both directions; 1 if right), 0.01-0.12 forward
     only; by 0.64-1.35 and (but for cm12n14p's dense map, still 0.01) 0.82-1.01 of these
