@@ -67,6 +67,35 @@ def test_both_directions_measure_the_noise_under_dense_small_orders():
     assert result.model.quality["remaining_ripple_rms_predicted"] == pytest.approx(error, rel=0.35)
 
 
+def test_a_one_direction_sweep_over_two_revolutions_measures_its_noise_in_its_two_halves():
+    """A forward sweep over two revolutions of a motor with dense small orders up to 300, whose noise
+    rises toward low orders (a slow wander of the effort in time, low-passed white noise with its
+    corner at order 38 of the revolution, beside white sample noise): the residual spectrum's floor
+    above the taper reads it low under the signal (the cells' prediction: 0.64-0.69 of the true
+    error in seeds 0-7). Each angle is measured once in the first and once in the second half of
+    the travel, and half their difference is the noise of their mean, order by order: the model
+    then predicts its own error within 35 % (0.87-1.05 in those seeds) and says what measured it."""
+    from scipy.signal import lfilter
+
+    rate_hz, speed_rad_s, corner_hz = 8000.0, 1.0, 6.0
+    time_s = np.arange(int(2 * 2 * math.pi / speed_rad_s * rate_hz)) / rate_hz
+    angle = speed_rad_s * time_s + 0.3
+    theta = np.linspace(0, 2 * math.pi, 8192, endpoint=False)
+    pole = math.exp(-2 * math.pi * corner_hz / rate_hz)
+    for seed in (0, 1, 2):
+        rng = np.random.default_rng(seed)
+        dense = {**TRUTH, **{k: (float(2e-3 * (20.0 / k) * rng.rayleigh(1.0)), float(rng.uniform(-3, 3)))
+                             for k in range(2, 301) if k not in TRUTH}}
+        wander = lfilter([1 - pole], [1, -pole], rng.standard_normal(time_s.size)) * 3e-3 / math.sqrt(
+            (1 - pole) / (1 + pole))  # 3 mA RMS
+        effort = cogging(angle, dense) + 0.05 + wander + rng.normal(0, 0.02, time_s.size)
+        wave = Waveform(angle, np.ones(time_s.size, np.int8), effort, "A", "sweep", f"forward{seed}", time_s=time_s)
+        model = analyze([wave], slots=12, poles=14).model
+        assert "half of the sweep's travel" in model.quality["broadband"]["method"]
+        error = float(np.std(model.evaluate(theta) - cogging(theta, dense)))
+        assert model.quality["remaining_ripple_rms_predicted"] == pytest.approx(error, rel=0.35), seed
+
+
 def test_one_direction_keeps_the_small_orders_under_noise_that_rises_past_the_band():
     """A one-direction map with small orders up to 300 near its noise, whose noise power rises as
     order^4 (a sweep's inertial correction): over 4096 cells the orders above the searched band (512)
@@ -123,7 +152,7 @@ def test_content_at_the_predicted_orders_is_counted_in_the_predicted_error():
     (the sum's noise is larger than it, and it is kept non-negative), and the model would call
     itself perfect. Estimated family by family, over 40 seeds the predicted error of the
     broadband part is never below half of its actual error."""
-    from mavcal.analysis.broadband import fit_broadband_directions
+    from mavcal.analysis.broadband import fit_broadband_halves
 
     top = 1000
     predicted = tuple(range(14, top + 1, 14))
@@ -135,7 +164,7 @@ def test_content_at_the_predicted_orders_is_counted_in_the_predicted_error():
         truth[k] = 5e-4 * k**-0.3 * np.exp(1j * rng.uniform(-math.pi, math.pi, k.size))
         fw, bw = (truth + 1e-4 * (rng.standard_normal(top + 1) + 1j * rng.standard_normal(top + 1)) for _ in range(2))
         fw[0] = bw[0] = 0.0
-        bb = fit_broadband_directions(fw, bw, top, predicted=prior)
+        bb = fit_broadband_halves(fw, bw, top, predicted=prior)
         model = np.zeros(top + 1, complex)
         model[bb.orders] = bb.coefficients
         return bb.predicted_error_rms / math.sqrt(np.sum(np.abs(model - truth)[1:] ** 2) / 2.0)
@@ -150,7 +179,7 @@ def test_orders_physics_does_not_predict_need_more_evidence_to_count_as_content_
     counts as content the model left out (median 0.135 of the noise RMS here). Orders nobody
     predicts need twice the evidence: the median falls to 0.094; declared predicted, the same
     noise still counts as before."""
-    from mavcal.analysis.broadband import fit_broadband_directions
+    from mavcal.analysis.broadband import fit_broadband_halves
 
     top = 1000
     sigma = 1e-4
@@ -160,7 +189,7 @@ def test_orders_physics_does_not_predict_need_more_evidence_to_count_as_content_
         rng = np.random.default_rng(seed)
         fw, bw = (sigma * (rng.standard_normal(top + 1) + 1j * rng.standard_normal(top + 1)) for _ in range(2))
         fw[0] = bw[0] = 0.0
-        bb = fit_broadband_directions(fw, bw, top, predicted=predicted)
+        bb = fit_broadband_halves(fw, bw, top, predicted=predicted)
         return math.sqrt(sum(part.mean_square for part in bb.error_parts[1:])) / noise_rms
 
     unpredicted = np.median([counted(seed, ()) for seed in range(40)])
@@ -192,7 +221,7 @@ def test_content_left_out_under_noise_rising_with_order_is_estimated_octave_by_o
     the content left out (on 3 of these 40 seeds it read as none, on 4 more it was over 35 %
     low); octave by octave, each counted by its own evidence, the predicted error is within
     35 % of the actual one on at least 38 of 40 seeds and never under 0.65 of it."""
-    from mavcal.analysis.broadband import fit_broadband_directions
+    from mavcal.analysis.broadband import fit_broadband_halves
 
     top = 1000
     k = np.arange(top + 1)
@@ -205,7 +234,7 @@ def test_content_left_out_under_noise_rising_with_order_is_estimated_octave_by_o
         truth[low] = 1e-4 * np.exp(1j * rng.uniform(-math.pi, math.pi, low.sum()))
         fw, bw = (truth + sigma * (rng.standard_normal(top + 1) + 1j * rng.standard_normal(top + 1)) for _ in range(2))
         fw[0] = bw[0] = 0.0
-        bb = fit_broadband_directions(fw, bw, top)
+        bb = fit_broadband_halves(fw, bw, top)
         model = np.zeros(top + 1, complex)
         model[bb.orders] = bb.coefficients
         return bb.predicted_error_rms / math.sqrt(np.sum(np.abs(model - truth)[1:] ** 2) / 2.0)
@@ -226,7 +255,7 @@ def test_the_interval_of_the_predicted_error_holds_the_actual_error(noise_rise, 
     34 of them, and is no wider than needed (median upper / lower under 1.6). An interval from the
     noise level's uncertainty alone held it on 19-23 of 40 in the first two cases, one that took a
     content estimate's spread as its noise's alone on 23 in the first."""
-    from mavcal.analysis.broadband import fit_broadband_directions
+    from mavcal.analysis.broadband import fit_broadband_halves
 
     top = 1000
     k = np.arange(top + 1)
@@ -239,7 +268,7 @@ def test_the_interval_of_the_predicted_error_holds_the_actual_error(noise_rise, 
         truth[low] = amplitude * k[low] ** -0.5 * np.exp(1j * rng.uniform(-math.pi, math.pi, low.sum()))
         fw, bw = (truth + sigma * (rng.standard_normal(top + 1) + 1j * rng.standard_normal(top + 1)) for _ in range(2))
         fw[0] = bw[0] = 0.0
-        bb = fit_broadband_directions(fw, bw, top)
+        bb = fit_broadband_halves(fw, bw, top)
         model = np.zeros(top + 1, complex)
         model[bb.orders] = bb.coefficients
         actual = math.sqrt(np.sum(np.abs(model - truth)[1:] ** 2) / 2.0)
@@ -293,7 +322,7 @@ def test_what_both_directions_share_in_the_top_half_is_not_counted_as_left_out_c
     the model left out, it made the prediction 4-6x the error here (joint24n22p sweeps: 2-4x).
     Taken as noise there, the median over 20 seeds is within 35 % of the actual error, and no
     seed reads more than 2.5x."""
-    from mavcal.analysis.broadband import fit_broadband_directions
+    from mavcal.analysis.broadband import fit_broadband_halves
 
     top = 1000
     orders = np.arange(top + 1)
@@ -310,7 +339,7 @@ def test_what_both_directions_share_in_the_top_half_is_not_counted_as_left_out_c
         shared = complex_noise(0.5) * level * (orders > 500)
         fw, bw = (truth + complex_noise(1.0) * level + shared for _ in range(2))
         fw[0] = bw[0] = 0.0
-        bb = fit_broadband_directions(fw, bw, top)
+        bb = fit_broadband_halves(fw, bw, top)
         model = np.zeros(top + 1, complex)
         model[bb.orders] = bb.coefficients
         return bb.predicted_error_rms / math.sqrt(np.sum(np.abs(model - truth)[1:] ** 2) / 2.0)

@@ -15,8 +15,11 @@ estimated error against the truth (Stein's unbiased risk estimate: w^2 noise + (
 predicted error. Noise both directions share is not in their difference; no order's noise is
 taken lower than the level in the top half of the searched band, where signal is sparse, and for
 the predicted error the mean's power there, above the chosen taper, is its noise (no signal is
-counted there).
-With one direction only, :mod:`.broadband_cells` chooses the taper by cross-validation.
+counted there). A sweep in one direction over two revolutions or more measures every angle in
+the first and in the second half of its travel: half their difference serves the same way (what
+repeats every revolution cancels in it, as the cogging does between directions).
+Otherwise (one direction, one pass: an ODrive map, holds), :mod:`.broadband_cells` chooses the
+taper by cross-validation.
 
 Pure functions on arrays; no I/O.
 """
@@ -43,6 +46,8 @@ LINE = 20.0  # a power above this many times its neighbours' median is content, 
 # noise: on joint24n22p's unit 0 sweep 0.68 % of the cogging RMS counted as content left out where
 # the truth leaves 0.09 %, most of it from orders 256-511, whose noise read about one spread high.
 UNPREDICTED_BAR = 2.0
+HALVES = {"directions": "difference of the two directions",  # what measures the noise (least-risk taper)
+          "passes": "difference of the first and the second half of the sweep's travel"}
 
 
 @dataclass(frozen=True)
@@ -62,10 +67,12 @@ class Broadband:
     cv_error_rms_none: float  # the same without any broadband order
     error_parts: tuple[ErrorPart, ...]  # of predicted_error_rms^2: kept orders' noise, content left out
     selected_noise_rms: float = math.nan  # RMS noise of the selected orders, measured with the broadband's (nan: not measured)
-    # per order 0..max_order: the noise power E|n|^2 of the complex coefficient: the direction mean's,
-    # as the directions' difference measures it; with one direction and cells whose noise is their own,
-    # the trend of the floor under the taper (nan above it); None: nothing measures it under the signal
+    # per order 0..max_order: the noise power E|n|^2 of the complex coefficient: the mean's, as the
+    # difference of the two directions (or of a sweep's two halves) measures it; with cells whose
+    # noise is their own, the trend of the floor under the taper (nan above it); None: nothing
+    # measures it under the signal
     noise_power: np.ndarray | None = None
+    halves: str = ""  # what measured the noise by their difference: "directions", "passes" (folds == 0)
 
     @property
     def predicted_error_rms(self) -> float:
@@ -100,28 +107,32 @@ class Broadband:
             "predicted_error_interval": [lo, hi],
             "selected_orders_noise_rms": None if math.isnan(self.selected_noise_rms) else self.selected_noise_rms,
             "method": ("taper over all orders chosen by least estimated error, the noise measured by the "
-                       "difference of the two directions" if self.folds == 0 else
+                       + HALVES[self.halves] if self.folds == 0 else
                        "taper over all orders chosen by cross-validation over angle cells (fit every m-th "
                        "cell, predict the cells between; m = 1: the full grid, scored by its error predicting a "
                        "repeat at the same angles in the searched band)"),
         }
 
 
-def fit_broadband_directions(forward: np.ndarray, backward: np.ndarray, max_order: int, exclude=(),
-                             predicted=()) -> Broadband:
-    """The broadband part from the residual's coefficients in each direction (complex, index =
-    order, 0..max_order, as :func:`.spectrum.harmonic_coefficients` gives them): the model takes
-    their mean, and half their difference, which holds none of the direction-independent
-    cogging, measures the mean's noise order by order. The taper is the one of least expected
-    error against the truth (an unbiased risk estimate with the one-standard-error rule):
-    cross-validation over cells is biased where neighbouring cells share noise, as a sweep's do,
-    and cells alias the noise above their count into the band, which rises with order in a sweep.
-    ``predicted``: orders physics predicts (the content left out is estimated family by family)."""
-    coeff = (forward + backward) / 2.0
+def fit_broadband_halves(first: np.ndarray, second: np.ndarray, max_order: int, exclude=(),
+                         predicted=(), halves: str = "directions") -> Broadband:
+    """The broadband part from the residual's coefficients in two halves of the data that each
+    measured every angle (complex, index = order, 0..max_order, as
+    :func:`.spectrum.harmonic_coefficients` gives them): the two directions, or the first and
+    the second half of a one-direction sweep's travel. The model takes their mean, and half
+    their difference, which holds none of the cogging (the same in both), measures the mean's
+    noise order by order. The taper is the one of least expected error against the truth (an
+    unbiased risk estimate with the one-standard-error rule): cross-validation over cells is
+    biased where neighbouring cells share noise, as a sweep's do, and cells alias the noise above
+    their count into the band, which rises with order in a sweep; and where the noise rises toward
+    low orders, the floor's trend above the taper reads it low under the signal.
+    ``predicted``: orders physics predicts (the content left out is estimated family by family);
+    ``halves``: what the two are ("directions" or "passes"), for the model's description."""
+    coeff = (first + second) / 2.0
     excluded = excluded_orders(coeff.size - 1, exclude)
     orders = np.arange(coeff.size)
     free = ~excluded
-    difference_power = np.abs((forward - backward) / 2.0) ** 2
+    difference_power = np.abs((first - second) / 2.0) ** 2
     measured, n_band = running_noise(difference_power, excluded, mean=True)
     # noise common to both directions (drift, direction-independent dynamics) is missing from
     # their difference, but shows in the top half of the searched band, where signal is sparse:
@@ -152,7 +163,7 @@ def fit_broadband_directions(forward: np.ndarray, backward: np.ndarray, max_orde
     held = excluded.copy()
     held[0] = False
     return dataclasses.replace(result, selected_noise_rms=math.sqrt(float(np.sum(measured[held])) / 2.0),
-                               noise_power=measured)
+                               noise_power=measured, halves=halves)
 
 
 def excluded_orders(top: int, exclude) -> np.ndarray:

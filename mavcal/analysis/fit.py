@@ -23,7 +23,7 @@ from ..profiles import Profile, ProfileError, from_document
 from ..waveform import Waveform
 from . import quality
 from .align import align_inputs
-from .broadband import Broadband, fit_broadband_directions
+from .broadband import Broadband, fit_broadband_halves
 from .broadband_cells import cell_grid, fit_broadband
 from .document import json_ready
 from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
@@ -181,7 +181,9 @@ def broadband_stage(points: Points, samp: Sampling, selection: Selection,
     """The residual of the selected orders (and friction terms), with its small orders kept
     where they are expected to bring the model closer to the truth (:mod:`.broadband`): from
     each direction's coefficients where each direction resolves RESOLVED_SHARE of the searched
-    orders (up to what both resolve), else from uniform angle cells by cross-validation.
+    orders (up to what both resolve), or from the two halves of a one-direction sweep's travel
+    where they measured that share of its points and resolve as much, else from uniform angle
+    cells by cross-validation.
     ``predicted``: the orders physics predicts.
 
     On non-uniform angles (sweeps) the orders left out leak into the fitted ones, so the selected
@@ -203,18 +205,18 @@ def broadband_stage(points: Points, samp: Sampling, selection: Selection,
 def noise_stderr(selection: Selection, broadband: Broadband | None) -> Selection:
     """``selection`` with each selected order's standard errors (amplitude, and phase as amplitude
     stderr / amplitude) set to the noise at that order: the noise the two directions' difference
-    measured there, or with one direction under the broadband taper the trend of the floor above it
-    (``broadband.noise_power``: E|n|^2 of the complex coefficient, sqrt(E|n|^2 / 2) per component);
-    where nothing measured it (nan there, or no ``noise_power``), the lower of the least-squares
-    standard error and the residual spectrum's running floor there (Rayleigh scale: the same per
-    component). Content raises both: the least-squares one rests on the residual's mean level,
-    which the orders left out raise, and a sweep's noise rises with order, so it overstates the
-    noise where the cogging sits; the floor is the level nearby, which a map whose content fills
-    every order raises instead. Two sweeps of one simulated unit differed,
-    at the orders both fits select, by a mean square / 2 of 0.01-0.10 of their combined
-    least-squares standard errors (every profile, both directions; 1 if right), 0.01-0.12 forward
-    only; by 0.64-1.35 and (but for cm12n14p's dense map, still 0.01) 0.82-1.01 of these
-    (``bench/compare_repeat.py``)."""
+    (or a one-direction sweep's two halves') measured there, or with one direction under the
+    broadband taper the trend of the floor above it (``broadband.noise_power``: E|n|^2 of the
+    complex coefficient, sqrt(E|n|^2 / 2) per component); where nothing measured it (nan there,
+    or no ``noise_power``), the lower of the least-squares standard error and the residual
+    spectrum's running floor there (Rayleigh scale: the same per component). Content raises
+    both: the least-squares one rests on the residual's mean level, which the orders left out
+    raise, and a sweep's noise rises with order, so it overstates the noise where the cogging
+    sits; the floor is the level nearby, which a map whose content fills every order raises
+    instead. Two sweeps of one simulated unit differed, at the orders both fits select, by a
+    mean square / 2 of 0.01-0.10 of their combined least-squares standard errors (every profile,
+    both directions; 1 if right), 0.01-0.12 forward only; by 0.64-1.35 and (but for cm12n14p's
+    dense map, still 0.01) 0.82-1.01 of these (``bench/compare_repeat.py``)."""
     fit = selection.fit
     stderr = fit.amplitude_stderr.copy()
     noise = np.full(selection.floor.size, np.nan) if broadband is None or broadband.noise_power is None \
@@ -299,7 +301,18 @@ def _broadband(points: Points, samp: Sampling, selection: Selection, predicted: 
     if each >= RESOLVED_SHARE * top:
         each = min(each, top)
         forward, backward = (harmonic_coefficients(points.angle_rad[mask], resid[mask], each) for mask in directions)
-        return fit_broadband_directions(forward, backward, each, exclude=selection.orders, predicted=predicted)
+        return fit_broadband_halves(forward, backward, each, exclude=selection.orders, predicted=predicted)
+    # one direction swept twice or more: the two halves of its travel measure the noise as two directions do
+    half = points.pass_half_difference
+    measured = np.isfinite(half) if half is not None else np.zeros(len(points), dtype=bool)
+    if not points.both_directions and measured.mean() >= RESOLVED_SHARE:
+        each = sampling(points.angle_rad[measured]).resolvable_order
+        if each >= RESOLVED_SHARE * top:
+            each = min(each, top)
+            mean = harmonic_coefficients(points.angle_rad, resid, each)
+            difference = harmonic_coefficients(points.angle_rad[measured], half[measured], each)
+            return fit_broadband_halves(mean + difference, mean - difference, each, exclude=selection.orders,
+                                        predicted=predicted, halves="passes")
     grid = cell_grid(points.angle_rad, resid, points.direction, samp, top)
     return None if grid is None else fit_broadband(grid, top, exclude=selection.orders, predicted=predicted)
 

@@ -47,6 +47,9 @@ class Points:
     # [rad] per point: how far a sweep's rotor turned in the current loop's delay, signed with its
     # travel (the effort there is the torque that far on); 0 for holds and where not known; None: none
     lag_rad: np.ndarray | None = None
+    # [effort_unit] per point: half the difference of a sweep's two halves in the point's angle bin
+    # (:func:`.sweep.pass_half_difference`): the noise of their mean; nan where not measured; None: none
+    pass_half_difference: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.angle_rad.size)
@@ -149,7 +152,7 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
                                "inertia_scale": s.inertia_scale[0], "inertia_scale_stderr": s.inertia_scale[1],
                                "current_loop_lag_rad": float(np.max(np.abs(s.lag_rad), initial=0.0))}
             parts.append((s.angle_rad, s.direction, s.effort, s.temperature_c, np.full(s.angle_rad.size, np.nan),
-                          s.correction_stderr, np.zeros(s.angle_rad.size), s.lag_rad))
+                          s.correction_stderr, np.zeros(s.angle_rad.size), s.lag_rad, s.half_difference))
         else:
             sem = nan
             if w.effort_std is not None and w.n_samples is not None:
@@ -169,12 +172,13 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
                                                                      effort.astype(float), temperature, stderr)
                 notes.append(f"{w.source}: {len(w)} points averaged into {angle.size} angle bins")
                 parts.append((angle, direction.astype(np.int8), effort, temperature, np.full(angle.size, np.nan),
-                              stderr, np.zeros(angle.size), np.zeros(angle.size)))
+                              stderr, np.zeros(angle.size), np.zeros(angle.size), np.full(angle.size, np.nan)))
             else:
                 parts.append((wrap_angle(w.angle_rad), w.direction.astype(np.int8), effort, temperature, sem, stderr,
-                              travel, np.zeros(len(w))))
+                              travel, np.zeros(len(w)), nan))
         notes += list(w.metadata.get("notes", []))
-    angle, direction, effort, temperature, sem, stderr, travel, lag = (np.concatenate(column) for column in zip(*parts))
+    angle, direction, effort, temperature, sem, stderr, travel, lag, halves = (np.concatenate(column)
+                                                                              for column in zip(*parts))
     if np.any(travel) and len(np.unique(direction)) == 1:
         # one direction: nothing cancels the travel since arrival (see .hold); both: their average does
         angle = wrap_angle(angle - travel)
@@ -187,7 +191,7 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
                      f"rotor turns {1e6 * float(np.max(np.abs(lag))):.3g} urad in it), a shift one direction "
                      "cannot tell from the cogging: the error it may leave is in the predicted remaining ripple")
     points = Points(angle, direction.astype(np.int8), effort, units.pop(), frame, temperature, sem, notes, sweep, hold,
-                    correction_stderr=stderr, lag_rad=lag)
+                    correction_stderr=stderr, lag_rad=lag, pass_half_difference=halves)
     if len(speeds) > 1:
         notes.append("the inputs' speed probes ran at different speeds: none is used")
     elif probes:

@@ -95,6 +95,7 @@ class SweepPoints:
     inertia_scale: tuple[float, float]  # factor on the profile's J / Kt and its 1 sigma (:func:`inertia_scale`)
     lag_rad: np.ndarray  # per point [rad]: how far the rotor turns in the current loop's delay, signed with
     # the direction (0: not known)
+    half_difference: np.ndarray  # per point [effort unit]: :func:`pass_half_difference` (nan: not measured)
 
 
 def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
@@ -153,11 +154,12 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
     delay = motor.current_delay_s if waveform.effort_unit == "A" else None
     speed = float(np.mean(np.abs(velocity))) if velocity is not None and delay else 0.0
     lag = waveform.direction * speed * (delay or 0.0)
-    angle, direction, effort, temperature, stderr, lag = thin(wrap_angle(angle[keep]), waveform.direction[keep],
-                                                              corrected[keep], temperature[keep], stderr[keep],
-                                                              lag[keep])
+    wrapped = wrap_angle(angle[keep])
+    half = pass_half_difference(wrapped, waveform.direction[keep], corrected[keep])
+    angle, direction, effort, temperature, stderr, lag = thin(wrapped, waveform.direction[keep], corrected[keep],
+                                                              temperature[keep], stderr[keep], lag[keep])
     return SweepPoints(angle, direction, effort, temperature, notes, stderr, inertial_rms, viscous, window, factor,
-                       lag)
+                       lag, half)
 
 
 def boxcar_gain(order: float | np.ndarray, speed_rad_s: float, cycles: int, loop_rate_hz: float) -> np.ndarray:
@@ -199,13 +201,53 @@ def thin(angle, direction, *values):
         if a.size <= _THIN_ABOVE:
             parts = (a, np.full(a.size, d), *columns)
         else:
-            index = np.minimum((a / (2 * math.pi) * SWEEP_BINS).astype(np.int64), SWEEP_BINS - 1)
-            count = np.bincount(index, minlength=SWEEP_BINS)
+            index, count = _bins(a)
             binned = _bin_means(index, count, a)
             parts = (binned, np.full(binned.size, d), *(_bin_means(index, count, v) for v in columns))
         for store, part in zip(out, parts):
             store.append(part)
     return tuple(np.concatenate(store) for store in out)
+
+
+def pass_half_difference(angle, direction, effort):
+    """Per point as :func:`thin` gives them: half the difference of the mean ``effort`` over the
+    first and over the second half of each direction's travel, in the point's bin [unit of
+    ``effort``]. A sweep of two or more revolutions measures each angle in both halves, and what
+    repeats every revolution (the cogging, its corrections' errors) cancels: what is left is the
+    noise of their mean at that angle, whose spectrum is the mean's noise order by order, under
+    the signal too (:func:`.broadband.fit_broadband_halves`). nan where a bin lacks one half, and
+    for a direction :func:`thin` keeps as it is (too few points to bin).
+
+    It reads a little high where a sweep's noise sits mostly at the highest orders: the halves'
+    counts in a bin differ as the samples fall, and that modulation carries some of it down into
+    the band, more than it does into the mean of all points (cm12n14p's forward sweeps: 1.1-1.9x
+    the mean's noise at orders 64-511; weighting each sample as the mean does leaves content that
+    repeats at the highest orders undone, 5-20x on joint24n22p)."""
+    out = []
+    for d in (1, -1):
+        mask = direction == d
+        if not mask.any():
+            continue
+        a, values = angle[mask], effort[mask]
+        if a.size <= _THIN_ABOVE:
+            out.append(np.full(a.size, np.nan))
+            continue
+        travel = np.concatenate(([0.0], np.cumsum(np.abs(wrap_angle(np.diff(a) + math.pi) - math.pi))))
+        first = travel < travel[-1] / 2.0
+        index, count = _bins(a)
+        means = []
+        for half in (first, ~first):
+            n = np.bincount(index[half], minlength=SWEEP_BINS)
+            total = np.bincount(index[half], weights=values[half], minlength=SWEEP_BINS)
+            means.append(np.where(n > 0, total / np.maximum(n, 1), np.nan))
+        out.append(((means[0] - means[1]) / 2.0)[count > 0])
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def _bins(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each angle's bin of ``SWEEP_BINS`` per revolution, and the points in each bin."""
+    index = np.minimum((a / (2 * math.pi) * SWEEP_BINS).astype(np.int64), SWEEP_BINS - 1)
+    return index, np.bincount(index, minlength=SWEEP_BINS)
 
 
 def _bin_means(index: np.ndarray, count: np.ndarray, values: np.ndarray) -> np.ndarray:
