@@ -212,6 +212,40 @@ def test_the_current_loops_delay_is_the_group_delay_of_its_update():
     assert current_loop_delay(None, 8000.0) is None
 
 
+def test_a_sweeps_noise_far_above_the_band_stays_out_of_the_model():
+    """A sweep's samples can hold noise far above any order a fit uses (an inertial correction's
+    rises with frequency squared). A bin's mean of the seven or eight samples that fall in it, their
+    count varying from bin to bin, lets it through and folds it into the band: with blue noise of
+    0.05 A per sample, swept once each way, the model's error was 8.1e-6 to 1.6e-5 A (seeds 0-3).
+    Where both directions were swept the samples are low-passed before they are binned, flat far
+    above the band: 2.5e-7 to 1.3e-6 A. A sweep in one direction is binned as it comes."""
+    from mavcal.analysis.fit import analyze
+    from mavcal.analysis.sweep import ANTI_ALIAS_PASS
+
+    from .test_fit import TRUTH, cogging
+
+    rate_hz, speed_rad_s = 8000.0, 0.4
+    each = int(2 * math.pi / speed_rad_s * rate_hz)  # samples per revolution
+    time_s = np.arange(2 * each) / rate_hz
+    forward = np.arange(2 * each) < each
+    theta = np.linspace(0, 2 * math.pi, 8192, endpoint=False)
+    for seed in (0, 1):
+        rng = np.random.default_rng(seed)
+        travel = np.where(forward, speed_rad_s * time_s, 2 * math.pi - speed_rad_s * (time_s - each / rate_hz))
+        angle = 0.3 + travel + 1e-4 * np.sin(84 * speed_rad_s * time_s)  # a little speed ripple
+        direction = np.where(forward, 1, -1).astype(np.int8)
+        effort = cogging(angle, TRUTH) + 0.01 * direction + 0.05 * np.diff(rng.standard_normal(time_s.size + 1))
+        wave = Waveform(angle, direction, effort, "A", "sweep", f"blue{seed}", time_s=time_s)
+        model = analyze([wave], slots=12, poles=14).model
+        error = float(np.std(model.evaluate(theta) - cogging(theta, TRUTH)))
+        assert error < 3e-6, f"seed {seed}: model error {error:.2e} A"
+        assert model.friction["sweep_correction"][f"blue{seed}"]["low_pass_full_to_order"] == ANTI_ALIAS_PASS
+    one_way = Waveform(angle[forward], direction[forward], effort[forward], "A", "sweep", "forward",
+                       time_s=time_s[forward])
+    (correction,) = analyze([one_way], slots=12, poles=14).model.friction["sweep_correction"].values()
+    assert correction["low_pass_full_to_order"] is None
+
+
 def test_one_direction_sweeps_count_the_current_loops_delay_in_the_predicted_error():
     """The effort a driver reports is its current command, which runs ahead of the current (and
     the torque) by the current loop's delay: at 0.7 rad/s and gbm2804's 105 us, 73 urad. The two

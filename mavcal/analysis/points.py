@@ -128,6 +128,11 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
     notes: list[str] = []
     sweep: dict = {}
     hold: dict = {}
+    # the low-pass before binning (.sweep.anti_alias) where both directions were swept: their difference
+    # measures the filtered noise under the signal. One direction's estimates of the content a model leaves
+    # out over-count once that noise is lower (forward sweeps predicted within +-35 %: 29 -> 24 of 30), so
+    # its sweeps are binned as they come
+    both = {1, -1} <= {int(d) for w in waveforms if w.kind == "sweep" for d in np.unique(w.direction)}
     for w in waveforms:
         if len(w) == 0:
             raise InputError(f"{w.source}: no data points")
@@ -137,7 +142,7 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
         nan = np.full(len(w), np.nan)
         if w.kind == "sweep":
             w, probe = w.split_speed_probe()
-            s = correct_sweep(w, motor, max_order)
+            s = correct_sweep(w, motor, max_order, low_pass=both)
             if probe is not None and probe_order:  # one direction: it takes the sweep's inertial scale
                 p = correct_sweep(probe, motor, probe_order, accel_window=max(ACCEL_WINDOWS), scale=s.inertia_scale)
                 probes.append((p.angle_rad, p.direction, p.effort))
@@ -150,7 +155,8 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
                                "viscous_per_rad_s": s.viscous_per_rad_s, "points_after_thinning": int(s.angle_rad.size),
                                "acceleration_window_periods": s.accel_window,
                                "inertia_scale": s.inertia_scale[0], "inertia_scale_stderr": s.inertia_scale[1],
-                               "current_loop_lag_rad": float(np.max(np.abs(s.lag_rad), initial=0.0))}
+                               "current_loop_lag_rad": float(np.max(np.abs(s.lag_rad), initial=0.0)),
+                               "low_pass_full_to_order": s.low_pass_order}
             parts.append((s.angle_rad, s.direction, s.effort, s.temperature_c, np.full(s.angle_rad.size, np.nan),
                           s.correction_stderr, np.zeros(s.angle_rad.size), s.lag_rad, s.half_difference))
         else:

@@ -5,9 +5,10 @@ the rotor through the cogging-induced speed ripple (``J * dω/dt``) and overcome
 drag (``b * ω``). Both are subtracted per sample, before the direction average, when the
 motor's inertia, viscous coefficient and torque constant are known (from the profile). The
 acceleration is the measured angle's second derivative through a filter whose window the
-two directions choose (:mod:`.inertia`). Long
-sweeps are then averaged into narrow angle bins (2π/16384 wide: order 500 loses 0.2 % of
-its amplitude), so the analysis works on a bounded number of points.
+two directions choose (:mod:`.inertia`). Where both directions were swept, the samples are
+low-passed far above the fit's orders (:func:`anti_alias`). Long sweeps are then averaged into
+narrow angle bins (2π/16384 wide: order 500 loses 0.2 % of its amplitude), so the analysis
+works on a bounded number of points.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from .inertia import ACCEL_WINDOWS, DEFAULT_ACCEL_WINDOW, corrected_inertia, fit
 SWEEP_BINS = 16384  # bins per revolution when a long sweep is thinned
 _THIN_ABOVE = SWEEP_BINS  # samples per direction beyond which a sweep is thinned
 BOXCAR_NOTE_ABOVE = 0.001  # boxcar attenuation of the highest order worth a note (0.1 %)
+ANTI_ALIAS_PASS = SWEEP_BINS // 8  # orders a sweep's samples keep in full before binning (:func:`anti_alias`)
 
 
 @dataclass(frozen=True)
@@ -96,15 +98,18 @@ class SweepPoints:
     lag_rad: np.ndarray  # per point [rad]: how far the rotor turns in the current loop's delay, signed with
     # the direction (0: not known)
     half_difference: np.ndarray  # per point [effort unit]: :func:`pass_half_difference` (nan: not measured)
+    low_pass_order: int | None = None  # orders the samples kept in full before binning (None: not low-passed)
 
 
 def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
-                  accel_window: float | None = None, scale: tuple[float, float] | None = None) -> SweepPoints:
+                  accel_window: float | None = None, scale: tuple[float, float] | None = None,
+                  low_pass: bool = False) -> SweepPoints:
     """Subtract ``J*α`` and ``b*ω`` from a sweep's effort, place it at the fitted angle
     (:func:`fitted_motion`) and thin it to angle bins. ``accel_window`` [periods of
     ``max_order``]: the acceleration filter's window; None: chosen (:func:`corrected_inertia`).
     ``scale``: the factor on the inertial term and its 1 sigma; None: measured where both
-    directions were swept (:func:`inertia_scale`)."""
+    directions were swept (:func:`inertia_scale`). ``low_pass``: low-pass the samples before
+    they are binned (:func:`anti_alias`)."""
     notes: list[str] = []
     stream = waveform.metadata.get("stream") or {}
     if stream.get("boxcar") and stream.get("cycles_per_sample", 1) > 1 and waveform.velocity_rad_s is not None:
@@ -154,12 +159,46 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
     delay = motor.current_delay_s if waveform.effort_unit == "A" else None
     speed = float(np.mean(np.abs(velocity))) if velocity is not None and delay else 0.0
     lag = waveform.direction * speed * (delay or 0.0)
+    corrected, low_pass_order = corrected[keep], None
+    if low_pass:
+        corrected, low_pass_order = anti_alias(corrected, waveform.subset(keep), angle[keep], max_order)
     wrapped = wrap_angle(angle[keep])
-    half = pass_half_difference(wrapped, waveform.direction[keep], corrected[keep])
-    angle, direction, effort, temperature, stderr, lag = thin(wrapped, waveform.direction[keep], corrected[keep],
+    half = pass_half_difference(wrapped, waveform.direction[keep], corrected)
+    angle, direction, effort, temperature, stderr, lag = thin(wrapped, waveform.direction[keep], corrected,
                                                               temperature[keep], stderr[keep], lag[keep])
     return SweepPoints(angle, direction, effort, temperature, notes, stderr, inertial_rms, viscous, window, factor,
-                       lag, half)
+                       lag, half, low_pass_order)
+
+
+def anti_alias(values: np.ndarray, waveform: Waveform, angle_rad: np.ndarray,
+               max_order: int) -> tuple[np.ndarray, int | None]:
+    """``values`` (one per sample) with what lies above twice the orders a fit may use taken out
+    before the samples are averaged into angle bins, and the order they keep in full (None: no
+    segment was filtered). A zero-phase low-pass over each segment (:func:`.inertia.segments`),
+    flat to ``ANTI_ALIAS_PASS`` or 2 x ``max_order`` (whichever is higher), zero from twice that,
+    a raised cosine between, in orders of the segment's mean travel per sample. A bin's mean is a
+    boxcar of a handful of samples whose count varies with where they fall: it lets through, and
+    folds into the band, the noise a sweep holds far above it (its inertial correction rises with
+    order^2). On joint24n22p's forward sweeps that was 70-80 % of the bins' noise power at orders
+    4-255, on cm12n14p's 25-35 %. Segments too short, or sampled too coarsely for any order above
+    the pass band, are left as they are. ``waveform``: the samples ``values`` belong to (those
+    kept: a dropped sample's correction, smeared by the filter, would reach its neighbours)."""
+    out = np.asarray(values, dtype=float).copy()
+    pass_order = max(ANTI_ALIAS_PASS, 2 * max_order)
+    filtered = False
+    for seg in segments(waveform):
+        x = out[seg]
+        step = float(np.median(np.abs(np.diff(angle_rad[seg])))) if x.size > 1 else 0.0
+        if step <= 0 or math.pi / step <= pass_order or x.size < 64:
+            continue
+        # the low-pass's impulse response spans a few periods of the transition: mirror that much at each end
+        pad = min(x.size - 1, int(8 * math.pi / (step * pass_order)) + 16)
+        y = np.pad(x, pad, mode="reflect")
+        order = np.fft.rfftfreq(y.size) * 2 * math.pi / step
+        gain = 0.5 + 0.5 * np.cos(math.pi * np.clip(order / pass_order - 1.0, 0.0, 1.0))
+        out[seg] = np.fft.irfft(np.fft.rfft(y) * gain, y.size)[pad : pad + x.size]
+        filtered = True
+    return out, pass_order if filtered else None
 
 
 def boxcar_gain(order: float | np.ndarray, speed_rad_s: float, cycles: int, loop_rate_hz: float) -> np.ndarray:
