@@ -179,10 +179,11 @@ def anti_alias(values: np.ndarray, waveform: Waveform, angle_rad: np.ndarray,
     a raised cosine between, in orders of the segment's mean travel per sample. A bin's mean is a
     boxcar of a handful of samples whose count varies with where they fall: it lets through, and
     folds into the band, the noise a sweep holds far above it (its inertial correction rises with
-    order^2). On joint24n22p's forward sweeps that was 70-80 % of the bins' noise power at orders
-    4-255, on cm12n14p's 25-35 %. Segments too short, or sampled too coarsely for any order above
-    the pass band, are left as they are. ``waveform``: the samples ``values`` belong to (those
-    kept: a dropped sample's correction, smeared by the filter, would reach its neighbours)."""
+    order^2): measured on forward sweeps, 70-80 % of the bins' noise power at orders 4-255 on
+    joint24n22p, 25-35 % on cm12n14p (:func:`.points.build_points` uses it where both directions
+    were swept). Segments too short, or sampled too coarsely for any order above the pass band,
+    are left as they are. ``waveform``: the samples ``values`` belong to (those kept: a dropped
+    sample's correction, smeared by the filter, would reach its neighbours)."""
     out = np.asarray(values, dtype=float).copy()
     pass_order = max(ANTI_ALIAS_PASS, 2 * max_order)
     filtered = False
