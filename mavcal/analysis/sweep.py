@@ -192,9 +192,11 @@ def anti_alias(values: np.ndarray, waveform: Waveform, angle_rad: np.ndarray,
         step = float(np.median(np.abs(np.diff(angle_rad[seg])))) if x.size > 1 else 0.0
         if step <= 0 or math.pi / step <= pass_order or x.size < 64:
             continue
-        # the low-pass's impulse response spans a few periods of the transition: mirror that much at each end
+        # the low-pass's impulse response spans a few periods of the transition: mirror that much at each end,
+        # and more at the far one up to a power of two (a segment's own length may factor badly: 5x slower)
         pad = min(x.size - 1, int(8 * math.pi / (step * pass_order)) + 16)
-        y = np.pad(x, pad, mode="reflect")
+        extra = min((1 << (x.size + 2 * pad - 1).bit_length()) - x.size - 2 * pad, x.size - 1 - pad)
+        y = np.pad(x, (pad, pad + extra), mode="reflect")
         order = np.fft.rfftfreq(y.size) * 2 * math.pi / step
         gain = 0.5 + 0.5 * np.cos(math.pi * np.clip(order / pass_order - 1.0, 0.0, 1.0))
         out[seg] = np.fft.irfft(np.fft.rfft(y) * gain, y.size)[pad : pad + x.size]
