@@ -96,6 +96,36 @@ def test_a_one_direction_sweep_over_two_revolutions_measures_its_noise_in_its_tw
         assert model.quality["remaining_ripple_rms_predicted"] == pytest.approx(error, rel=0.35), seed
 
 
+def test_a_map_measured_twice_measures_the_noise_its_neighbouring_points_share():
+    """Two one-direction maps of 4096 points (as an ODrive calibration writes them) of a motor with
+    dense small orders up to 300, whose noise neighbouring points share (white noise low-passed along
+    the map, its corner at order 30, beside white noise): one map repeats that noise as if it were
+    cogging, and its prediction reads 0.30-0.34 of its true error (seeds 0-7). Fitted
+    together, half the two runs' difference at each angle measures the noise of their mean, order by
+    order under the signal: the prediction comes within 35 % (0.80-1.26 in those seeds; 0.17-0.21
+    when the cells chose the taper)."""
+    from scipy.signal import lfilter
+
+    n = 4096
+    angle = np.arange(n) * 2 * math.pi / n
+    theta = np.linspace(0, 2 * math.pi, 8192, endpoint=False)
+    pole = math.exp(-2 * math.pi * 30 / n)
+    for seed in (0, 1, 2):
+        rng = np.random.default_rng(seed)
+        dense = {**TRUTH, **{k: (float(2e-3 * (20.0 / k) * rng.rayleigh(1.0)), float(rng.uniform(-3, 3)))
+                             for k in range(2, 301) if k not in TRUTH}}
+        runs = []
+        for run in range(2):
+            shared = lfilter([1 - pole], [1, -pole], rng.standard_normal(2 * n))[n:] * 3e-3 / math.sqrt(
+                (1 - pole) / (1 + pole))  # 3 mA RMS, settled
+            effort = cogging(angle, dense) + shared + rng.normal(0, 1e-3, n)
+            runs.append(Waveform(angle, np.ones(n, np.int8), effort, "A", "map", f"run{run}"))
+        model = analyze(runs, slots=12, poles=14).model
+        assert "two measurements of each angle" in model.quality["broadband"]["method"]
+        error = float(np.std(model.evaluate(theta) - cogging(theta, dense)))
+        assert model.quality["remaining_ripple_rms_predicted"] == pytest.approx(error, rel=0.35), seed
+
+
 def test_one_direction_keeps_the_small_orders_under_noise_that_rises_past_the_band():
     """A one-direction map with small orders up to 300 near its noise, whose noise power rises as
     order^4 (a sweep's inertial correction): over 4096 cells the orders above the searched band (512)

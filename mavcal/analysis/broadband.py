@@ -47,7 +47,8 @@ LINE = 20.0  # a power above this many times its neighbours' median is content, 
 # the truth leaves 0.09 %, most of it from orders 256-511, whose noise read about one spread high.
 UNPREDICTED_BAR = 2.0
 HALVES = {"directions": "difference of the two directions",  # what measures the noise (least-risk taper)
-          "passes": "difference of the first and the second half of the sweep's travel"}
+          "passes": "difference of the first and the second half of the sweep's travel",
+          "repeats": "difference of the two measurements of each angle"}
 
 
 @dataclass(frozen=True)
@@ -72,7 +73,7 @@ class Broadband:
     # noise is their own, the trend of the floor under the taper (nan above it); None: nothing
     # measures it under the signal
     noise_power: np.ndarray | None = None
-    halves: str = ""  # what measured the noise by their difference: "directions", "passes" (folds == 0)
+    halves: str = ""  # what measured the noise by their difference: "directions", "passes", "repeats" (folds == 0)
 
     @property
     def predicted_error_rms(self) -> float:
@@ -127,7 +128,7 @@ def fit_broadband_halves(first: np.ndarray, second: np.ndarray, max_order: int, 
     their count into the band, which rises with order in a sweep; and where the noise rises toward
     low orders, the floor's trend above the taper reads it low under the signal.
     ``predicted``: orders physics predicts (the content left out is estimated family by family);
-    ``halves``: what the two are ("directions" or "passes"), for the model's description."""
+    ``halves``: what the two are ("directions", "passes" or "repeats"), for the model's description."""
     coeff = (first + second) / 2.0
     excluded = excluded_orders(coeff.size - 1, exclude)
     orders = np.arange(coeff.size)

@@ -27,7 +27,7 @@ from .broadband import Broadband, fit_broadband_halves
 from .broadband_cells import cell_grid, fit_broadband
 from .document import json_ready
 from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
-from .points import Points, build_points
+from .points import REPEAT_TOLERANCE, Points, build_points
 from .selection import Selection, candidate_orders, joint_fit, residual, select_orders, strong_candidates
 from .sidebands import FrictionRipple, Sidebands, fit_sidebands
 from .spectrum import Sampling, harmonic_coefficients, sampling
@@ -302,8 +302,11 @@ def _broadband(points: Points, samp: Sampling, selection: Selection, predicted: 
         each = min(each, top)
         forward, backward = (harmonic_coefficients(points.angle_rad[mask], resid[mask], each) for mask in directions)
         return fit_broadband_halves(forward, backward, each, exclude=selection.orders, predicted=predicted)
-    # one direction swept twice or more: the two halves of its travel measure the noise as two directions do
-    half = points.pass_half_difference
+    # one direction swept twice or more, or measured twice (two maps): the two halves of its travel,
+    # or the two measurements of each angle, measure the noise as two directions do
+    half, halves = points.pass_half_difference, "passes"
+    if half is None or not np.isfinite(half).any():
+        half, halves = points.repeat_half_difference(REPEAT_TOLERANCE * samp.spacing_rad), "repeats"
     measured = np.isfinite(half) if half is not None else np.zeros(len(points), dtype=bool)
     if not points.both_directions and measured.mean() >= RESOLVED_SHARE:
         each = sampling(points.angle_rad[measured]).resolvable_order
@@ -312,7 +315,7 @@ def _broadband(points: Points, samp: Sampling, selection: Selection, predicted: 
             mean = harmonic_coefficients(points.angle_rad, resid, each)
             difference = harmonic_coefficients(points.angle_rad[measured], half[measured], each)
             return fit_broadband_halves(mean + difference, mean - difference, each, exclude=selection.orders,
-                                        predicted=predicted, halves="passes")
+                                        predicted=predicted, halves=halves)
     grid = cell_grid(points.angle_rad, resid, points.direction, samp, top)
     return None if grid is None else fit_broadband(grid, top, exclude=selection.orders, predicted=predicted)
 

@@ -22,6 +22,7 @@ from .sweep import SWEEP_BINS, MotorConstants, correct_sweep, thin
 
 MIN_POINTS = 8  # distinct angles below which no harmonic model is attempted
 THIN_POINTS_ABOVE = 4 * SWEEP_BINS  # points per direction beyond which non-sweep inputs are binned too
+REPEAT_TOLERANCE = 0.1  # of the sampling's spacing: two points closer than this measured one angle twice
 
 
 @dataclass
@@ -91,6 +92,20 @@ class Points:
             else:
                 k += 1
         return np.asarray(first, dtype=np.int64), np.asarray(second, dtype=np.int64)
+
+    def repeat_half_difference(self, tolerance_rad: float) -> np.ndarray | None:
+        """[effort_unit] per point: half the difference of the pair it is in (:meth:`repeat_pairs`),
+        the earlier input's point minus the later one's, at both points (as
+        :attr:`pass_half_difference` holds a sweep's two halves); nan where measured once; None: no
+        pair. Each pair taken in input order, not at random: where the noise rises toward low orders
+        (a map's neighbouring points share it), random signs would whiten its spectrum."""
+        i, j = self.repeat_pairs(tolerance_rad)
+        if not i.size:
+            return None
+        first, second = np.minimum(i, j), np.maximum(i, j)
+        half = np.full(len(self), np.nan)
+        half[first] = half[second] = (self.effort[first] - self.effort[second]) / 2.0
+        return half
 
     def shifted(self, offset_rad: float) -> Points:
         """A copy with each direction's angles moved by half of ``offset_rad`` toward the other:

@@ -20,7 +20,7 @@ from ..profiles import Profile
 from .broadband import Broadband
 from .friction import FrictionCurve
 from .interval import ErrorPart, rms_interval
-from .points import Points
+from .points import REPEAT_TOLERANCE, Points
 from .selection import Selection, residual
 from .sidebands import Sidebands
 from .spectrum import Sampling, amplitude_spectrum, harmonic_coefficients, noise_floor
@@ -95,7 +95,7 @@ def noise_estimates(points: Points, sampling: Sampling, selection: Selection, fr
     out = {"residual_spectrum": float(np.median(residual_floor[free])) * math.sqrt(n_eff / 2.0) if free else None}
     if np.isfinite(points.hold_sem).any():
         out["within_hold"] = float(np.sqrt(np.nanmean(points.hold_sem**2)))
-    i, j = points.repeat_pairs(0.1 * sampling.spacing_rad)
+    i, j = points.repeat_pairs(REPEAT_TOLERANCE * sampling.spacing_rad)
     if i.size >= 2:
         out["repeat_points"] = float(np.std(points.effort[i] - points.effort[j]) / math.sqrt(2.0))
     if friction is not None and np.isfinite(friction.noise_sigma):

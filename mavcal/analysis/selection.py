@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..harmonics import HarmonicFit, fit_harmonics, predicted_orders
-from .points import Points
+from .points import REPEAT_TOLERANCE, Points
 from .spectrum import (
     Sampling,
     amplitude_spectrum,
@@ -238,7 +238,7 @@ def _repeat_floor(points: Points, sampling: Sampling, searched: int) -> np.ndarr
 
     The spectrum of half the pair differences has the Rayleigh scale of noise in the pairs'
     averages; scaled by sqrt(2 * pairs / points) to the whole data set."""
-    i, j = points.repeat_pairs(0.1 * sampling.spacing_rad)
+    i, j = points.repeat_pairs(REPEAT_TOLERANCE * sampling.spacing_rad)
     if 2 * i.size < REPEATED_FRACTION * len(points) or searched < 1:
         return None
     half_difference = (points.effort[i] - points.effort[j]) / 2.0
