@@ -100,10 +100,11 @@ def test_a_map_measured_twice_measures_the_noise_its_neighbouring_points_share()
     """Two one-direction maps of 4096 points (as an ODrive calibration writes them) of a motor with
     dense small orders up to 300, whose noise neighbouring points share (white noise low-passed along
     the map, its corner at order 30, beside white noise): one map repeats that noise as if it were
-    cogging, and its prediction reads 0.30-0.34 of its true error (seeds 0-7). Fitted
-    together, half the two runs' difference at each angle measures the noise of their mean, order by
-    order under the signal: the prediction comes within 35 % (0.80-1.26 in those seeds; 0.17-0.21
-    when the cells chose the taper)."""
+    cogging, and its prediction reads 0.30-0.34 of its true error (seeds 0-7). Fitted together (the
+    second run's points 0.4 of a step off the first's, as in a frame re-found after a reboot), each
+    run's coefficients on its own angles, half their difference measures the noise of their mean,
+    order by order under the signal: the prediction comes within 35 % (0.76-1.18 in those seeds;
+    0.16-0.20 when the cells chose the taper, with model errors 0.99-1.00x of these)."""
     from scipy.signal import lfilter
 
     n = 4096
@@ -118,8 +119,9 @@ def test_a_map_measured_twice_measures_the_noise_its_neighbouring_points_share()
         for run in range(2):
             shared = lfilter([1 - pole], [1, -pole], rng.standard_normal(2 * n))[n:] * 3e-3 / math.sqrt(
                 (1 - pole) / (1 + pole))  # 3 mA RMS, settled
-            effort = cogging(angle, dense) + shared + rng.normal(0, 1e-3, n)
-            runs.append(Waveform(angle, np.ones(n, np.int8), effort, "A", "map", f"run{run}"))
+            at = angle + run * 0.4 * 2 * math.pi / n  # the second run's points 0.4 of a step off the first's
+            effort = cogging(at, dense) + shared + rng.normal(0, 1e-3, n)
+            runs.append(Waveform(at, np.ones(n, np.int8), effort, "A", "map", f"run{run}"))
         model = analyze(runs, slots=12, poles=14).model
         assert "two measurements of each angle" in model.quality["broadband"]["method"]
         error = float(np.std(model.evaluate(theta) - cogging(theta, dense)))

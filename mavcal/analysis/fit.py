@@ -27,7 +27,7 @@ from .broadband import Broadband, fit_broadband_halves
 from .broadband_cells import cell_grid, fit_broadband
 from .document import json_ready
 from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
-from .points import REPEAT_TOLERANCE, Points, build_points
+from .points import Points, build_points
 from .selection import Selection, candidate_orders, joint_fit, residual, select_orders, strong_candidates
 from .sidebands import FrictionRipple, Sidebands, fit_sidebands
 from .spectrum import Sampling, harmonic_coefficients, sampling
@@ -292,21 +292,15 @@ def take_out(selection: Selection, broadband: Broadband | None,
 def _broadband(points: Points, samp: Sampling, selection: Selection, predicted: tuple[int, ...]) -> Broadband | None:
     resid = residual(points, selection.fit)
     top = selection.searched_order
-    directions = [points.direction == d for d in (1, -1)]
     # each direction on its own where each resolves all but the band's last few orders (holds on one
     # grid per direction resolve a little less than the two together: cm12n14p 494 of 496, where
     # cells of both would stop at 255 and the model read 1.4-1.6x the oracle); further below the band
     # top (jittered angles), the cells' exact FFT leaks less
-    each = min((sampling(points.angle_rad[mask]).resolvable_order if mask.any() else 0) for mask in directions)
-    if each >= RESOLVED_SHARE * top:
-        each = min(each, top)
-        forward, backward = (harmonic_coefficients(points.angle_rad[mask], resid[mask], each) for mask in directions)
-        return fit_broadband_halves(forward, backward, each, exclude=selection.orders, predicted=predicted)
-    # one direction swept twice or more, or measured twice (two maps): the two halves of its travel,
-    # or the two measurements of each angle, measure the noise as two directions do
-    half, halves = points.pass_half_difference, "passes"
-    if half is None or not np.isfinite(half).any():
-        half, halves = points.repeat_half_difference(REPEAT_TOLERANCE * samp.spacing_rad), "repeats"
+    halves = _two_halves(points, resid, [points.direction == d for d in (1, -1)], top)
+    if halves is not None:
+        return fit_broadband_halves(*halves, exclude=selection.orders, predicted=predicted)
+    # one direction swept twice or more: the two halves of its travel measure the noise as two directions do
+    half = points.pass_half_difference
     measured = np.isfinite(half) if half is not None else np.zeros(len(points), dtype=bool)
     if not points.both_directions and measured.mean() >= RESOLVED_SHARE:
         each = sampling(points.angle_rad[measured]).resolvable_order
@@ -315,10 +309,29 @@ def _broadband(points: Points, samp: Sampling, selection: Selection, predicted: 
             mean = harmonic_coefficients(points.angle_rad, resid, each)
             difference = harmonic_coefficients(points.angle_rad[measured], half[measured], each)
             return fit_broadband_halves(mean + difference, mean - difference, each, exclude=selection.orders,
-                                        predicted=predicted, halves=halves)
+                                        predicted=predicted, halves="passes")
+    # one direction measured by two inputs (two maps of one motor, lined up in step 0): likewise, each
+    # input's coefficients on its own angles, which need not be the other's (a frame shifted by a
+    # fraction of a count)
+    runs = np.unique(points.run) if points.run is not None else ()
+    if not points.both_directions and len(runs) == 2:
+        halves = _two_halves(points, resid, [points.run == r for r in runs], top)
+        if halves is not None:
+            return fit_broadband_halves(*halves, exclude=selection.orders, predicted=predicted, halves="repeats")
     grid = cell_grid(points.angle_rad, resid, points.direction, samp, top)
     return None if grid is None else fit_broadband(grid, top, exclude=selection.orders, predicted=predicted)
 
+
+def _two_halves(points: Points, resid: np.ndarray, masks: list[np.ndarray], top: int):
+    """The residual's coefficients in the two parts ``masks`` select, each on its own angles, up to
+    the order both resolve, and that order; None where either part resolves less than all but the
+    last 1/64 of the searched orders ``top``."""
+    each = min((sampling(points.angle_rad[mask]).resolvable_order if mask.any() else 0) for mask in masks)
+    if each < RESOLVED_SHARE * top:
+        return None
+    each = min(each, top)
+    first, second = (harmonic_coefficients(points.angle_rad[mask], resid[mask], each) for mask in masks)
+    return first, second, each
 
 
 def fit_waveforms(waveforms: list[Waveform], **options) -> CoggingModel:

@@ -51,6 +51,7 @@ class Points:
     # [effort_unit] per point: half the difference of a sweep's two halves in the point's angle bin
     # (:func:`.sweep.pass_half_difference`): the noise of their mean; nan where not measured; None: none
     pass_half_difference: np.ndarray | None = None
+    run: np.ndarray | None = None  # per point: which input it came from (0, 1, ...); None: not known
 
     def __len__(self) -> int:
         return int(self.angle_rad.size)
@@ -92,20 +93,6 @@ class Points:
             else:
                 k += 1
         return np.asarray(first, dtype=np.int64), np.asarray(second, dtype=np.int64)
-
-    def repeat_half_difference(self, tolerance_rad: float) -> np.ndarray | None:
-        """[effort_unit] per point: half the difference of the pair it is in (:meth:`repeat_pairs`),
-        the earlier input's point minus the later one's, at both points (as
-        :attr:`pass_half_difference` holds a sweep's two halves); nan where measured once; None: no
-        pair. Each pair taken in input order, not at random: where the noise rises toward low orders
-        (a map's neighbouring points share it), random signs would whiten its spectrum."""
-        i, j = self.repeat_pairs(tolerance_rad)
-        if not i.size:
-            return None
-        first, second = np.minimum(i, j), np.maximum(i, j)
-        half = np.full(len(self), np.nan)
-        half[first] = half[second] = (self.effort[first] - self.effort[second]) / 2.0
-        return half
 
     def shifted(self, offset_rad: float) -> Points:
         """A copy with each direction's angles moved by half of ``offset_rad`` toward the other:
@@ -212,7 +199,8 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
                      f"rotor turns {1e6 * float(np.max(np.abs(lag))):.3g} urad in it), a shift one direction "
                      "cannot tell from the cogging: the error it may leave is in the predicted remaining ripple")
     points = Points(angle, direction.astype(np.int8), effort, units.pop(), frame, temperature, sem, notes, sweep, hold,
-                    correction_stderr=stderr, lag_rad=lag, pass_half_difference=halves)
+                    correction_stderr=stderr, lag_rad=lag, pass_half_difference=halves,
+                    run=np.concatenate([np.full(part[0].size, i) for i, part in enumerate(parts)]))
     if len(speeds) > 1:
         notes.append("the inputs' speed probes ran at different speeds: none is used")
     elif probes:
