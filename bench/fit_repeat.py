@@ -9,7 +9,7 @@ as the measured pair's does. For each seed, two independent runs: the model of t
 and of both together, each as RMS(model - truth) / RMS(truth) and its predicted remaining ripple
 over the error it shows; and of both again with the second run re-indexed (its frame shifted by 1000.4
 entries, a fraction of a revolution plus 3.2 counts of 32768, as an encoder index re-found after a reboot
-moves it), which `fit` lines up before it combines them.
+moves it), which `fit` lines up before it combines them; and of three independent runs.
 
 Run: python bench/fit_repeat.py [--seeds N]   (PYTHONPATH=<other checkout> runs another version)
 """
@@ -57,35 +57,36 @@ def main() -> int:
                          cwd=Path(analyze.__code__.co_filename).parent).stdout.strip()
     print(f"mavcal at {rev}; truth RMS {scale:.4g} A, one run's noise RMS {np.sqrt(2 * noise.sum()):.4g} A\n")
     print("| seed | one map: error | predicted / shown | two runs: error | predicted / shown | "
-          "two runs: how the noise was found | re-indexed: error | predicted / shown |")
-    print("|---|---|---|---|---|---|---|---|")
+          "two runs: how the noise was found | re-indexed: error | predicted / shown | three runs: error | "
+          "predicted / shown |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     orders = np.arange(noise.size)
     rows = []
     for seed in range(args.seeds):
         rng = np.random.default_rng(seed)
         noises = [np.fft.irfft((rng.standard_normal(noise.size) + 1j * rng.standard_normal(noise.size))
-                               * np.sqrt(noise / 2.0) * POINTS, POINTS) for _ in range(2)]
+                               * np.sqrt(noise / 2.0) * POINTS, POINTS) for _ in range(3)]
         runs = [Waveform(angle, np.ones(POINTS, np.int8), truth + n, "A", "map", f"seed{seed}run{i}", FRAME)
                 for i, n in enumerate(noises)]
         # the same second run in a frame SHIFT entries on: its entry j holds the motor at entry j + SHIFT
         moved = np.fft.irfft(np.fft.rfft(truth) * np.exp(2j * np.pi * orders * SHIFT / POINTS), POINTS) + noises[1]
         reindexed = Waveform(angle, np.ones(POINTS, np.int8), moved, "A", "map", f"seed{seed}moved", FRAME)
         row = []
-        for inputs in (runs[:1], runs, [runs[0], reindexed]):
+        for inputs in (runs[:1], runs[:2], [runs[0], reindexed], runs):
             model = analyze(inputs, slots=12, poles=14).model
             fitted = model.evaluate(angle)
             error = float(np.sqrt(np.mean((fitted - fitted.mean() - true) ** 2))) / scale
             row += [error, model.quality["remaining_ripple_rms_predicted"] / scale / error]
-            if inputs is runs:
-                how = ("their difference" if "two measurements" in model.quality["broadband"]["method"]
+            if len(inputs) == 2 and inputs[1] is runs[1]:
+                how = ("their difference" if "difference of the inputs" in model.quality["broadband"]["method"]
                        else "cells (no repeat used)")
         rows.append(row)
         print(f"| {seed} | {row[0]:.4f} | {row[1]:.2f} | {row[2]:.4f} | {row[3]:.2f} | {how} | {row[4]:.4f} | "
-              f"{row[5]:.2f} |")
+              f"{row[5]:.2f} | {row[6]:.4f} | {row[7]:.2f} |")
     r = np.array(rows)
     print(f"| mean | {r[:, 0].mean():.4f} | {r[:, 1].min():.2f}-{r[:, 1].max():.2f} | {r[:, 2].mean():.4f} | "
           f"{r[:, 3].min():.2f}-{r[:, 3].max():.2f} | | {r[:, 4].mean():.4f} | "
-          f"{r[:, 5].min():.2f}-{r[:, 5].max():.2f} |")
+          f"{r[:, 5].min():.2f}-{r[:, 5].max():.2f} | {r[:, 6].mean():.4f} | {r[:, 7].min():.2f}-{r[:, 7].max():.2f} |")
     return 0
 
 

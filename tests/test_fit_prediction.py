@@ -96,15 +96,16 @@ def test_a_one_direction_sweep_over_two_revolutions_measures_its_noise_in_its_tw
         assert model.quality["remaining_ripple_rms_predicted"] == pytest.approx(error, rel=0.35), seed
 
 
-def test_a_map_measured_twice_measures_the_noise_its_neighbouring_points_share():
-    """Two one-direction maps of 4096 points (as an ODrive calibration writes them) of a motor with
+@pytest.mark.parametrize("maps", [2, 3])
+def test_maps_measured_again_measure_the_noise_their_neighbouring_points_share(maps):
+    """Two or three one-direction maps of 4096 points (as an ODrive calibration writes them) of a motor with
     dense small orders up to 300, whose noise neighbouring points share (white noise low-passed along
     the map, its corner at order 30, beside white noise): one map repeats that noise as if it were
-    cogging, and its prediction reads 0.30-0.34 of its true error (seeds 0-7). Fitted together (the
-    second run's points 0.4 of a step off the first's, as in a frame re-found after a reboot), each
-    run's coefficients on its own angles, half their difference measures the noise of their mean,
-    order by order under the signal: the prediction comes within 35 % (0.76-1.18 in those seeds;
-    0.16-0.20 when the cells chose the taper, with model errors 0.99-1.00x of these)."""
+    cogging, and its prediction reads 0.30-0.34 of its true error (seeds 0-7). Fitted together (each
+    run's points 0.4 of a step off the one before, as in a frame re-found after a reboot), each run's
+    coefficients on its own angles, their differences measure the noise of their mean, order by order
+    under the signal: the prediction comes within 35 % (two maps: 0.76-1.18 in those seeds, 0.16-0.20
+    when the cells chose the taper; three: 0.89-1.11, against 0.20-0.24; model errors 0.99-1.00x)."""
     from scipy.signal import lfilter
 
     n = 4096
@@ -116,14 +117,14 @@ def test_a_map_measured_twice_measures_the_noise_its_neighbouring_points_share()
         dense = {**TRUTH, **{k: (float(2e-3 * (20.0 / k) * rng.rayleigh(1.0)), float(rng.uniform(-3, 3)))
                              for k in range(2, 301) if k not in TRUTH}}
         runs = []
-        for run in range(2):
+        for run in range(maps):
             shared = lfilter([1 - pole], [1, -pole], rng.standard_normal(2 * n))[n:] * 3e-3 / math.sqrt(
                 (1 - pole) / (1 + pole))  # 3 mA RMS, settled
-            at = angle + run * 0.4 * 2 * math.pi / n  # the second run's points 0.4 of a step off the first's
+            at = angle + run * 0.4 * 2 * math.pi / n  # each run's points 0.4 of a step off the one before
             effort = cogging(at, dense) + shared + rng.normal(0, 1e-3, n)
             runs.append(Waveform(at, np.ones(n, np.int8), effort, "A", "map", f"run{run}"))
         model = analyze(runs, slots=12, poles=14).model
-        assert "two measurements of each angle" in model.quality["broadband"]["method"]
+        assert "difference of the inputs" in model.quality["broadband"]["method"]
         error = float(np.std(model.evaluate(theta) - cogging(theta, dense)))
         assert model.quality["remaining_ripple_rms_predicted"] == pytest.approx(error, rel=0.35), seed
 

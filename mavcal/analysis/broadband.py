@@ -48,7 +48,7 @@ LINE = 20.0  # a power above this many times its neighbours' median is content, 
 UNPREDICTED_BAR = 2.0
 HALVES = {"directions": "difference of the two directions",  # what measures the noise (least-risk taper)
           "passes": "difference of the first and the second half of the sweep's travel",
-          "repeats": "difference of the two measurements of each angle"}
+          "repeats": "difference of the inputs, each of which measured every angle"}
 
 
 @dataclass(frozen=True)

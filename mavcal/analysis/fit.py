@@ -296,7 +296,7 @@ def _broadband(points: Points, samp: Sampling, selection: Selection, predicted: 
     # grid per direction resolve a little less than the two together: cm12n14p 494 of 496, where
     # cells of both would stop at 255 and the model read 1.4-1.6x the oracle); further below the band
     # top (jittered angles), the cells' exact FFT leaks less
-    halves = _two_halves(points, resid, [points.direction == d for d in (1, -1)], top)
+    halves = _halves(points, resid, [points.direction == d for d in (1, -1)], top)
     if halves is not None:
         return fit_broadband_halves(*halves, exclude=selection.orders, predicted=predicted)
     # one direction swept twice or more: the two halves of its travel measure the noise as two directions do
@@ -310,28 +310,33 @@ def _broadband(points: Points, samp: Sampling, selection: Selection, predicted: 
             difference = harmonic_coefficients(points.angle_rad[measured], half[measured], each)
             return fit_broadband_halves(mean + difference, mean - difference, each, exclude=selection.orders,
                                         predicted=predicted, halves="passes")
-    # one direction measured by two inputs (two maps of one motor, lined up in step 0): likewise, each
-    # input's coefficients on its own angles, which need not be the other's (a frame shifted by a
+    # one direction measured by two inputs or more (maps of one motor, lined up in step 0): likewise,
+    # each input's coefficients on its own angles, which need not be another's (a frame shifted by a
     # fraction of a count)
     runs = np.unique(points.run) if points.run is not None else ()
-    if not points.both_directions and len(runs) == 2:
-        halves = _two_halves(points, resid, [points.run == r for r in runs], top)
+    if not points.both_directions and len(runs) >= 2:
+        halves = _halves(points, resid, [points.run == r for r in runs], top)
         if halves is not None:
             return fit_broadband_halves(*halves, exclude=selection.orders, predicted=predicted, halves="repeats")
     grid = cell_grid(points.angle_rad, resid, points.direction, samp, top)
     return None if grid is None else fit_broadband(grid, top, exclude=selection.orders, predicted=predicted)
 
 
-def _two_halves(points: Points, resid: np.ndarray, masks: list[np.ndarray], top: int):
-    """The residual's coefficients in the two parts ``masks`` select, each on its own angles, up to
-    the order both resolve, and that order; None where either part resolves less than all but the
-    last 1/64 of the searched orders ``top``."""
+def _halves(points: Points, resid: np.ndarray, masks: list[np.ndarray], top: int):
+    """The residual's coefficients in the parts ``masks`` select (two directions, or two inputs or
+    more), each on its own angles, as the two halves :func:`.broadband.fit_broadband_halves` takes:
+    their mean plus and minus the RMS noise of that mean, order by order, sum |c_r - mean|^2 /
+    (k (k - 1)) over the k parts (for two, half their difference's power); with the order every
+    part resolves. None where a part resolves less than all but the last 1/64 of the searched
+    orders ``top``."""
     each = min((sampling(points.angle_rad[mask]).resolvable_order if mask.any() else 0) for mask in masks)
     if each < RESOLVED_SHARE * top:
         return None
     each = min(each, top)
-    first, second = (harmonic_coefficients(points.angle_rad[mask], resid[mask], each) for mask in masks)
-    return first, second, each
+    parts = np.stack([harmonic_coefficients(points.angle_rad[mask], resid[mask], each) for mask in masks])
+    mean = parts.mean(axis=0)
+    noise = np.sqrt(np.sum(np.abs(parts - mean) ** 2, axis=0) / (len(masks) * (len(masks) - 1)))
+    return mean + noise, mean - noise, each
 
 
 def fit_waveforms(waveforms: list[Waveform], **options) -> CoggingModel:
