@@ -162,7 +162,8 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
     selected = {int(k) for k in selection.orders}
     # each probed order's mean square error
     probe = {} if ripple is None else {int(k): float(se) ** 2 for k, se in zip(ripple.orders, ripple.component_stderr)}
-    # the selected orders' noise, order by order as their standard errors hold it (:func:`.fit.noise_stderr`)
+    # the selected orders' noise, order by order as their standard errors hold it
+    # (:func:`.broadband_stage.noise_stderr`)
     per_order = _order_mean_squares(model, selected)
     model_unc = math.sqrt(sum(per_order))
     model_unc = math.hypot(model_unc, math.sqrt(sum(v for k, v in probe.items() if k not in selected)))
