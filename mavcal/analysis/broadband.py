@@ -17,9 +17,10 @@ taken lower than the level in the top half of the searched band, where signal is
 the predicted error the mean's power there, above the chosen taper, is its noise (no signal is
 counted there). A sweep in one direction over two revolutions or more measures every angle in
 the first and in the second half of its travel: half their difference serves the same way (what
-repeats every revolution cancels in it, as the cogging does between directions).
+repeats every revolution cancels in it, as the cogging does between directions), and so do two or
+more one-direction inputs (maps of one motor), each with its coefficients on its own angles.
 Otherwise (one direction, one pass: an ODrive map, holds), :mod:`.broadband_cells` chooses the
-taper by cross-validation.
+taper by cross-validation. Which way the data take: :mod:`.broadband_stage`.
 
 Pure functions on arrays; no I/O.
 """
@@ -69,9 +70,9 @@ class Broadband:
     error_parts: tuple[ErrorPart, ...]  # of predicted_error_rms^2: kept orders' noise, content left out
     selected_noise_rms: float = math.nan  # RMS noise of the selected orders, measured with the broadband's (nan: not measured)
     # per order 0..max_order: the noise power E|n|^2 of the complex coefficient: the mean's, as the
-    # difference of the two directions (or of a sweep's two halves) measures it; with cells whose
-    # noise is their own, the trend of the floor under the taper (nan above it); None: nothing
-    # measures it under the signal
+    # difference of the two directions (or of a sweep's two halves, or of the inputs) measures it;
+    # with cells whose noise is their own, the trend of the floor under the taper (nan above it);
+    # None: nothing measures it under the signal
     noise_power: np.ndarray | None = None
     halves: str = ""  # what measured the noise by their difference: "directions", "passes", "repeats" (folds == 0)
 
@@ -119,8 +120,9 @@ def fit_broadband_halves(first: np.ndarray, second: np.ndarray, max_order: int, 
                          predicted=(), halves: str = "directions") -> Broadband:
     """The broadband part from the residual's coefficients in two halves of the data that each
     measured every angle (complex, index = order, 0..max_order, as
-    :func:`.spectrum.harmonic_coefficients` gives them): the two directions, or the first and
-    the second half of a one-direction sweep's travel. The model takes their mean, and half
+    :func:`.spectrum.harmonic_coefficients` gives them): the two directions, the first and the
+    second half of a one-direction sweep's travel, or several inputs' mean plus and minus the
+    noise of that mean (:func:`.broadband_stage._halves`). The model takes their mean, and half
     their difference, which holds none of the cogging (the same in both), measures the mean's
     noise order by order. The taper is the one of least expected error against the truth (an
     unbiased risk estimate with the one-standard-error rule): cross-validation over cells is
