@@ -3,9 +3,10 @@ ODrive map and a 1e6-sample sweep recording, optionally side by side with an ear
 
     python bench/fit_speed.py [--runs 3] [--baseline-mavcal PATH] [--cache DIR]
 
-The sweep recording is made once with ``mavcal collect`` (the baseline's, if given) on the simulator (joint24n22p, a
-converging sweep at 0.2 rad/s: about 1e6 samples). Prints min / median / max over the runs and,
-with a baseline, the ratio of medians (this / baseline) measured in the same run, alternating.
+The sweep recording is made once with ``mavcal collect`` (the baseline's, if given) on the simulator
+(joint24n22p, two revolutions each way at 0.2 rad/s: about 1.15e6 samples; a converging sweep may stop
+after one, 0.65e6). Prints min / median / max over the runs and, with a baseline, the ratio of medians
+(this / baseline) measured in the same run, alternating.
 """
 
 from __future__ import annotations
@@ -34,10 +35,10 @@ def main() -> int:
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "mavcal-fit-speed")
     args = ap.parse_args()
     args.cache.mkdir(parents=True, exist_ok=True)
-    sweep = args.cache / "joint24n22p-sweep-0.2.mcap"
+    sweep = args.cache / "joint24n22p-sweep-0.2-2rev.mcap"
     if not sweep.exists():  # by the baseline when given: newer mavcal reads older recordings, not the reverse
         subprocess.run([args.baseline_mavcal or "mavcal", "collect", "--device", "sim://joint24n22p?seed=1", "--method", "sweep", "--speed", "0.2",
-                        "--until-converged", "-o", str(sweep), "--quiet"], check=True)
+                        "--revolutions", "2", "-o", str(sweep), "--quiet"], check=True)
     from mavcal.recording import read_recording
 
     samples = len(read_recording(sweep).samples)
