@@ -17,7 +17,7 @@ from .analysis.fit import analyze
 from .analysis.sweep import MotorConstants
 from .collect import HoldSettings, SweepSettings, collect
 from .collect.settings import CALIBRATION_RUNUP_S, calibration_sweep_speed, known_gains, velocity_bandwidth_rad_s
-from .device import Device
+from .device import Capability, Device, DeviceUnsupported
 from .device.values import Gains
 from .errors import InputError
 from .export import VENDOR_FORMATS, vendor_map_error, write_table
@@ -161,9 +161,14 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     """Run the whole chain on an open device; returns what each stage produced."""
     progress = progress or Progress()
     started = time.monotonic()
+    info = device.info()
+    if settings.verify and Capability.COMPENSATION not in info.capabilities:
+        # refused before the motor moves: the table could be made but never verified here
+        raise DeviceUnsupported(f"{info.vendor} {info.model} cannot take a table, so calibrate cannot verify one; "
+                                "--no-verify calibrates without (--format odrive or moteus writes the drive's own "
+                                "map: docs/tables.md)")
     outdir = make_dir(outdir)
     files: dict[str, str] = {}
-    info = device.info()
     warnings = settle(profile_vs_device(profile, info), settings.strict)
     # the table will be verified on this device: a fixed size it cannot hold is refused before the motor moves
     largest = info.max_table_size or MAX_SIZE

@@ -12,7 +12,9 @@ import time
 import can
 import numpy as np
 import pytest
+from click.testing import CliRunner
 
+from mavcal.cli import cli
 from mavcal.device import (
     CompensationTable,
     ControlMode,
@@ -158,3 +160,18 @@ def test_torque_commands_need_kt(odrive):
     with open_device(url.replace("&kt=0.05", "")) as device:
         with pytest.raises(InputError, match="kt="):
             device.command_effort(0.1)
+
+
+def test_calibrate_refuses_a_drive_that_cannot_take_a_table_before_anything_moves(odrive, tmp_path):
+    """ODrive's CAN Simple cannot upload a table, so the calibration's verification could never run:
+    calibrate exits 6 before the axis is energized (no device time spent) and names --no-verify."""
+    url, fw, _ = odrive
+    armed = []
+    arm = fw.motor.arm
+    fw.motor.arm = lambda mode: (armed.append(mode), arm(mode))
+    out = tmp_path / "cal"
+    result = CliRunner().invoke(cli, ["calibrate", "--device", url, "--profile", "gbm2804", "-o", str(out)])
+    assert result.exit_code == ExitCode.UNSUPPORTED, result.output
+    assert "cannot take a table" in result.output and "--no-verify" in result.output
+    assert "Traceback" not in result.output and len(result.output.strip().splitlines()) == 1
+    assert armed == [] and not out.exists()
