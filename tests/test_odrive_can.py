@@ -175,3 +175,20 @@ def test_calibrate_refuses_a_drive_that_cannot_take_a_table_before_anything_move
     assert "cannot take a table" in result.output and "--no-verify" in result.output
     assert "Traceback" not in result.output and len(result.output.strip().splitlines()) == 1
     assert armed == [] and not out.exists()
+
+
+def test_the_served_url_names_the_simulated_encoder_and_torque_constant():
+    """``mavcal sim serve --can ... --odrive`` prints the URL to open: CAN Simple carries neither the
+    encoder's counts nor Kt, so the URL names the simulated motor's (a profile check would warn of an
+    8192-count encoder, the ODrive default, on gbm2804's 16384)."""
+    from mavcal.sim.servers import open_server
+
+    profile = load_profile("gbm2804")
+    server = open_server("gbm2804", can_interface="virtual", channel=f"odrive-url-{next(_channels)}", odrive=True,
+                         speed=1.0).start()
+    try:
+        with open_device(server.url) as device:
+            assert device.info().cpr == profile.encoder.cpr == 16384
+            assert device.kt_nm_per_a == pytest.approx(profile.motor.kt_nm_per_a)
+    finally:
+        server.stop()

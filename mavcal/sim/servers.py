@@ -59,7 +59,10 @@ def open_server(profile: str = "gbm2804", unit: int = 0, seed: int = 0, *, seria
     if odrive:
         from .server_odrive import ODriveSimFirmware, RawCanTransport
 
-        url = f"odrive-can://{channel or ''}?node={node}&interface={can_interface}&{options}"
+        # the simulated motor's encoder and torque constant, as a real axis's URL would name them
+        motor_options = f"cpr={motor.profile.encoder.cpr}" + (
+            f"&kt={motor.profile.motor.kt_nm_per_a:g}" if motor.profile.motor.kt_nm_per_a else "")
+        url = f"odrive-can://{channel or ''}?node={node}&interface={can_interface}&{motor_options}&{options}"
         return SimServer(ODriveSimFirmware(motor, node=node, speed=speed, watchdog_s=watchdog_s),
                          RawCanTransport(bus), url)
     from .server_can import CanTransport, can_line
