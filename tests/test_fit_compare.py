@@ -114,3 +114,15 @@ def test_two_sweeps_of_one_motor_differ_by_their_standard_errors(run_cli, tmp_pa
     half_mean_square = float(np.mean(z**2)) / 2
     assert 0.5 <= half_mean_square <= 2.0, f"mean square / 2 {half_mean_square:.2f} over {z.size} orders"
     assert doc["verdict"].startswith("same motor, same frame")
+
+
+def test_a_model_whose_angle_counts_the_other_way_is_mirrored():
+    wave = hold_waveform(truth=TRUTH, seed=2)
+    wave.frame = AngleFrame(cpr=CPR)
+    wave.angle_rad = -wave.angle_rad  # the same rotor, its encoder counting the other way
+    doc = compare_models(_model(seed=1), fit_waveforms([wave], slots=12, poles=14))
+    assert doc["verdict"].startswith("mirrored"), doc["verdict"]
+    # order 84 dominates, so the best plain shift leaves only its smaller orders' mismatch
+    assert doc["relative_rms_difference_mirrored"] < 0.02 < 0.5 * doc["relative_rms_difference_after_shift"]
+    same = compare_models(_model(seed=1), _model(seed=2))  # as recorded, the mirror image fits worse
+    assert same["relative_rms_difference_mirrored"] > 2 * same["relative_rms_difference_after_shift"]

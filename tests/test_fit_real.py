@@ -118,3 +118,18 @@ def test_runs_that_do_not_line_up_are_refused(run_cli, tmp_path):
     result = run_cli("fit", ODRIVE / "cm.npy", path, "--cpr", "32768", "-o", tmp_path / "m.json")
     assert result.exit_code == 2 and "do not line up in angle" in result.output
     assert not (tmp_path / "m.json").exists()
+
+
+def test_a_run_whose_angle_counts_the_other_way_is_refused(run_cli, tmp_path):
+    """cm1 read by an encoder counting the other way (its map reversed): at its best shift it still
+    differs from cm by 39 % of the cogging RMS, under the 50 % at which runs are refused, so it
+    would be averaged in. Mirrored it lines up to 9 %: it is refused, and says why."""
+    path = tmp_path / "cm1-reversed.npy"
+    np.save(path, np.load(ODRIVE / "cm1.npy")[::-1])
+    with pytest.raises(InputError, match="cm1-reversed.npy runs the other way round from .*cm.npy"):
+        analyze([_map("cm.npy"), read_npy(path, cpr=32768)], slots=12, poles=14)
+    result = run_cli("fit", ODRIVE / "cm.npy", path, "--cpr", "32768", "-o", tmp_path / "m.json")
+    assert result.exit_code == 2 and "(an encoder or the phase order reversed)" in result.output
+    assert "Traceback" not in result.output and not (tmp_path / "m.json").exists()
+    # the same run as recorded lines up as it is (a repeat of the motor, not its mirror image)
+    assert analyze([_map("cm.npy"), _map("cm1.npy")], slots=12, poles=14).model.provenance["alignment"]

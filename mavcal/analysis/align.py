@@ -6,7 +6,8 @@ shifted in angle, and a direction-dependent lag shifts forward and backward runs
 Averaging two such runs silently smears every high order. So before inputs are combined,
 each input's map (per direction) is compared with the first input's: the peak of their
 circular cross-correlation gives the shift; a significant shift is corrected (and said), and
-runs that do not line up at all are refused.
+runs that do not line up at all are refused, and so are runs that line up only mirrored (an encoder
+or the phase order reversed: the angle counts the other way).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from ..waveform import Waveform
 from .spectrum import harmonic_coefficients, noise_floor, sampling
 
 SAME_MOTOR = 0.25  # relative RMS difference after alignment below which two maps agree
+MIRRORED = 0.5  # b is a's mirror image where mirrored it leaves less than this share of the best difference
 ALIGN_MODES = ("auto", "off")
 _ALIGN_ORDERS = 512  # highest order used to find the shift between two inputs
 
@@ -34,6 +36,13 @@ class FrameShift:
     correlation: float  # normalized correlation at the shift
     ambiguous: bool  # another local maximum aligns the maps almost as well
     difference: float  # RMS of b - a(+shift) / RMS of a
+    mirrored_difference: float = math.nan  # the same for b against a(-angle + s) at its best s
+
+    @property
+    def mirrored(self) -> bool:
+        """``b`` lines up with ``a``'s mirror image far better than with ``a``: its angle counts the
+        other way (a map whose every order has one phase mirrors onto itself and never reads so)."""
+        return self.mirrored_difference < MIRRORED * self.difference
 
 
 def frame_shift(orders: np.ndarray, ca: np.ndarray, cb: np.ndarray, se: np.ndarray | None = None) -> FrameShift:
@@ -41,32 +50,17 @@ def frame_shift(orders: np.ndarray, ca: np.ndarray, cb: np.ndarray, se: np.ndarr
     given by their complex harmonic coefficients ``ca``, ``cb`` at ``orders``
     (``map = sum Re(c_k exp(i k θ))``), with the standard error of ``s`` from the coefficients'
     standard errors ``se``; ambiguous when another local maximum (e.g. one period of a dominant
-    order away) leaves less than twice the best difference, within SAME_MOTOR."""
+    order away) leaves less than twice the best difference, within SAME_MOTOR. The mirror image
+    ``a(-θ)`` (coefficients conj(ca)) is tried the same way: ``mirrored_difference``."""
     orders = np.asarray(orders, dtype=np.int64)
     ca, cb = np.asarray(ca, dtype=complex), np.asarray(cb, dtype=complex)
     na, nb = math.sqrt(float(np.sum(np.abs(ca) ** 2))), math.sqrt(float(np.sum(np.abs(cb) ** 2)))
     if not orders.size or na == 0 or nb == 0:
         return FrameShift(0.0, float("nan"), float("nan"), False, float("nan"))
-    # <a(θ+s), b(θ)> ∝ Re sum_k ca_k conj(cb_k) exp(i k s): on a grid of 32 points per period
-    # of the highest order, by one inverse FFT
     cross = ca * np.conj(cb)
-    size = 1 << math.ceil(math.log2(32 * int(orders.max()) + 1))
-    spectrum = np.zeros(size, dtype=complex)
-    np.add.at(spectrum, orders, cross)
-    values = np.real(np.fft.ifft(spectrum)) * size / (na * nb)
-    grid = 2 * math.pi * np.arange(size) / size
-    best = int(np.argmax(values))
-    s = float(grid[best])
+    s, peak, values, best = _peak(orders, cross, na * nb)
+    mirror_peak = _peak(orders, np.conj(ca) * np.conj(cb), na * nb)[1]
     k = orders.astype(float)
-    for _ in range(4):  # Newton on d corr / ds = 0
-        e = np.exp(1j * k * s)
-        d1 = -np.sum(np.imag(e * cross) * k)
-        d2 = -np.sum(np.real(e * cross) * k**2)
-        if d2 >= 0:
-            break
-        s -= d1 / d2
-    s = float(np.angle(np.exp(1j * s)))
-    peak = float(np.real(np.sum(cross * np.exp(1j * k * s))) / (na * nb))
 
     def difference(c: float) -> float:
         return math.sqrt(max(0.0, na**2 + nb**2 - 2 * na * nb * c)) / na
@@ -85,7 +79,29 @@ def frame_shift(orders: np.ndarray, ca: np.ndarray, cb: np.ndarray, se: np.ndarr
         usable = np.isfinite(se) & (se > 0) & (magnitude > 0)
         info = float(np.sum((k[usable] * magnitude[usable] / se[usable]) ** 2))
         stderr = 1.0 / math.sqrt(info) if info > 0 else float("nan")
-    return FrameShift(s, stderr, peak, ambiguous, difference(peak))
+    return FrameShift(s, stderr, peak, ambiguous, difference(peak), difference(mirror_peak))
+
+
+def _peak(orders: np.ndarray, cross: np.ndarray, norm: float) -> tuple[float, float, np.ndarray, int]:
+    """The shift s maximizing Re sum_k cross_k exp(i k s) (<a(θ+s), b(θ)> for cross = ca conj(cb)):
+    on a grid of 32 points per period of the highest order by one inverse FFT, then Newton steps.
+    Returns s [rad], the peak / ``norm``, the grid's values / ``norm`` and the grid index of its maximum."""
+    size = 1 << math.ceil(math.log2(32 * int(orders.max()) + 1))
+    spectrum = np.zeros(size, dtype=complex)
+    np.add.at(spectrum, orders, cross)
+    values = np.real(np.fft.ifft(spectrum)) * size / norm
+    best = int(np.argmax(values))
+    s = 2 * math.pi * best / size
+    k = orders.astype(float)
+    for _ in range(4):  # Newton on d corr / ds = 0
+        e = np.exp(1j * k * s)
+        d1 = -np.sum(np.imag(e * cross) * k)
+        d2 = -np.sum(np.real(e * cross) * k**2)
+        if d2 >= 0:
+            break
+        s -= d1 / d2
+    s = float(np.angle(np.exp(1j * s)))
+    return s, float(np.real(np.sum(cross * np.exp(1j * k * s))) / norm), values, best
 
 
 @dataclass(frozen=True)
@@ -131,6 +147,11 @@ def align_inputs(waveforms: list[Waveform], mode: str = "auto") -> tuple[list[Wa
             shift = _input_shift(reference, a_mask, w, b_mask)
             if shift is None:
                 continue
+            if shift.mirrored:
+                raise InputError(f"{w.source} runs the other way round from {reference.source}: mirrored it lines up "
+                                 f"leaving {100 * shift.mirrored_difference:.0f}% of the cogging RMS, as recorded "
+                                 f"{100 * shift.difference:.0f}% (an encoder or the phase order reversed): fit them "
+                                 "separately, or reverse its angles")
             if shift.ambiguous or shift.difference > 2 * SAME_MOTOR:
                 raise InputError(f"{w.source} and {reference.source} do not line up in angle (best shift "
                                  f"{math.degrees(shift.shift_rad):+.3f} deg leaves {100 * shift.difference:.0f}% of the "

@@ -68,6 +68,10 @@ def compare_models(a: CoggingModel, b: CoggingModel, label_a: str = "A", label_b
         })
     if not np.isfinite(after):
         verdict = "nothing to compare: a model is empty"
+    elif found.mirrored:
+        verdict = (f"mirrored: {label_b} lines up with {label_a}'s mirror image, leaving "
+                   f"{100 * found.mirrored_difference:.0f}% of the cogging RMS (an encoder or the phase order "
+                   "reversed)")
     elif after <= SAME_MOTOR:
         # an encoder zero moves by whole counts: a shift below half a count (or, without a
         # cpr, an eighth of the highest order's period) or below 3 standard errors is no shift
@@ -90,6 +94,7 @@ def compare_models(a: CoggingModel, b: CoggingModel, label_a: str = "A", label_b
         "cogging_rms": {label_a: rms_a, label_b: b.rms()},
         "relative_rms_difference_before_shift": before,
         "relative_rms_difference_after_shift": after,
+        "relative_rms_difference_mirrored": found.mirrored_difference,
         "friction": friction,
         "orders": table,
         "verdict": verdict,
