@@ -133,3 +133,23 @@ def test_a_run_whose_angle_counts_the_other_way_is_refused(run_cli, tmp_path):
     assert "Traceback" not in result.output and not (tmp_path / "m.json").exists()
     # the same run as recorded lines up as it is (a repeat of the motor, not its mirror image)
     assert analyze([_map("cm.npy"), _map("cm1.npy")], slots=12, poles=14).model.provenance["alignment"]
+
+
+@pytest.mark.parametrize("scale, refused", [(1.2, False), (1.5, True)])
+def test_runs_of_one_shape_and_another_scale_are_said_to_differ_in_scale(tmp_path, scale, refused):
+    """cm1 in another effort scale: at 1.5x it differs from cm by 51 % of the cogging RMS and is refused,
+    named as a scale (the shapes correlate 0.996), not as a frame that does not line up; at 1.2x it is
+    averaged in, and the fit says so."""
+    path = tmp_path / "cm1-scaled.npy"
+    np.save(path, np.load(ODRIVE / "cm1.npy") * scale)
+    runs = [_map("cm.npy"), read_npy(path, cpr=32768)]
+    if refused:
+        with pytest.raises(InputError, match=r"line up in angle \(correlation 0\.99\d\) but the cogging RMS of the "
+                                             r"first is 1\.50x the second's"):
+            analyze(runs, slots=12, poles=14)
+    else:
+        model = analyze(runs, slots=12, poles=14).model
+        assert any("its cogging RMS is 1.20x" in w for w in model.warnings)
+        assert model.provenance["alignment"][0]["scale"] == pytest.approx(1.2, rel=0.01)
+        plain = analyze([_map("cm.npy"), _map("cm1.npy")], slots=12, poles=14).model
+        assert not any("cogging RMS is" in w for w in plain.warnings)

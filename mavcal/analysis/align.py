@@ -22,6 +22,8 @@ from ..waveform import Waveform
 from .spectrum import harmonic_coefficients, noise_floor, sampling
 
 SAME_MOTOR = 0.25  # relative RMS difference after alignment below which two maps agree
+SAME_SHAPE = 0.97  # correlation at the best shift from which two maps differ in scale, not in shape
+SCALE = 1.1  # two maps of one motor whose RMS differ by more than this factor are said to
 MIRRORED = 0.5  # b is a's mirror image where mirrored it leaves less than this share of the best difference
 ALIGN_MODES = ("auto", "off")
 _ALIGN_ORDERS = 512  # highest order used to find the shift between two inputs
@@ -37,6 +39,7 @@ class FrameShift:
     ambiguous: bool  # another local maximum aligns the maps almost as well
     difference: float  # RMS of b - a(+shift) / RMS of a
     mirrored_difference: float = math.nan  # the same for b against a(-angle + s) at its best s
+    scale: float = math.nan  # RMS of b / RMS of a
 
     @property
     def mirrored(self) -> bool:
@@ -79,7 +82,7 @@ def frame_shift(orders: np.ndarray, ca: np.ndarray, cb: np.ndarray, se: np.ndarr
         usable = np.isfinite(se) & (se > 0) & (magnitude > 0)
         info = float(np.sum((k[usable] * magnitude[usable] / se[usable]) ** 2))
         stderr = 1.0 / math.sqrt(info) if info > 0 else float("nan")
-    return FrameShift(s, stderr, peak, ambiguous, difference(peak), difference(mirror_peak))
+    return FrameShift(s, stderr, peak, ambiguous, difference(peak), difference(mirror_peak), nb / na)
 
 
 def _peak(orders: np.ndarray, cross: np.ndarray, norm: float) -> tuple[float, float, np.ndarray, int]:
@@ -114,17 +117,23 @@ class InputAlignment:
     shift: FrameShift
     corrected: bool
 
-    def note(self, cpr: int | None) -> str:
+    def notes(self, cpr: int | None) -> list[str]:
+        """What the fit says of this input: the shift it corrected, and a scale off by more than SCALE."""
         s = self.shift.shift_rad
         counts = f" ({s * cpr / (2 * math.pi):+.1f} counts)" if cpr else ""
         label = "forward" if self.direction > 0 else "backward"
-        return (f"{self.source} ({label}) is in a frame shifted by {math.degrees(s):+.4f} deg{counts} from "
-                f"{self.reference}: aligned before combining (correlation {self.shift.correlation:.3f})")
+        out = [f"{self.source} ({label}) is in a frame shifted by {math.degrees(s):+.4f} deg{counts} from "
+               f"{self.reference}: aligned before combining (correlation {self.shift.correlation:.3f})"] \
+            if self.corrected else []
+        if abs(math.log(self.shift.scale)) > math.log(SCALE):
+            out.append(f"{self.source} ({label}): its cogging RMS is {self.shift.scale:.2f}x {self.reference}'s, "
+                       "more than one motor's drift (effort unit, scale or temperature?); averaged as they are")
+        return out
 
     def as_dict(self) -> dict:
         return {"input": self.source, "direction": self.direction, "reference": self.reference,
                 "shift_rad": self.shift.shift_rad, "shift_stderr_rad": self.shift.stderr_rad,
-                "correlation": self.shift.correlation, "corrected": self.corrected}
+                "correlation": self.shift.correlation, "scale": self.shift.scale, "corrected": self.corrected}
 
 
 def align_inputs(waveforms: list[Waveform], mode: str = "auto") -> tuple[list[Waveform], list[InputAlignment]]:
@@ -153,6 +162,10 @@ def align_inputs(waveforms: list[Waveform], mode: str = "auto") -> tuple[list[Wa
                                  f"{100 * shift.difference:.0f}% (an encoder or the phase order reversed): fit them "
                                  "separately, or reverse its angles")
             if shift.ambiguous or shift.difference > 2 * SAME_MOTOR:
+                if shift.correlation >= SAME_SHAPE and not shift.ambiguous:
+                    raise InputError(f"{w.source} and {reference.source} line up in angle (correlation "
+                                     f"{shift.correlation:.3f}) but the cogging RMS of the first is {shift.scale:.2f}x "
+                                     "the second's: not one effort unit or scale? Fit them separately")
                 raise InputError(f"{w.source} and {reference.source} do not line up in angle (best shift "
                                  f"{math.degrees(shift.shift_rad):+.3f} deg leaves {100 * shift.difference:.0f}% of the "
                                  f"cogging RMS{', and is ambiguous' if shift.ambiguous else ''}): fit them separately "

@@ -85,7 +85,7 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     sweep_order = max_order or (2 * math.lcm(slots, poles) if physics else 256)
     probed = speed_orders(slots, poles, sweep_order) if physics else ()
     points = build_points(waveforms, motor, sweep_order, probe_order=2 * max(probed) if probed else None)
-    points.notes.extend(a.note(points.frame.cpr) for a in alignments if a.corrected)
+    points.notes.extend(note for a in alignments for note in a.notes(points.frame.cpr))
     samp = sampling(points.angle_rad)
     if max_order is None:
         max_order = default_max_order(samp, slots, poles)
