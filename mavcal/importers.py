@@ -130,7 +130,8 @@ def read_npy(path: str | Path, *, cpr: int | None = None, effort_unit: str = "A"
     if n < 2:
         raise InputError(f"{path}: only {n} value{'s' if n != 1 else ''}; a map needs one per encoder position")
     if cpr is not None and (cpr < n or cpr % n):
-        raise InputError(f"{path}: --cpr {cpr} is not a multiple of the {n} map entries")
+        raise InputError(f"{path}: --cpr {cpr} is not a multiple of the {n} map entries (entries that are not whole "
+                         "counts apart, as ODrive 0.5's 3600 bins: leave --cpr out, they span one revolution evenly)")
     values = values.astype(float)
     extreme = np.flatnonzero(np.abs(values) > MAX_ABS_EFFORT)  # inf too; NaN is missing
     if extreme.size:

@@ -134,7 +134,8 @@ def test_npy_nan_entries_are_skipped_and_reported(tmp_path):
     (lambda p: np.save(p, np.array([{"a": 1}], dtype=object)), "holds Python objects"),
     (lambda p: p.write_bytes(b"\x93NUMPY garbage"), "not a readable .npy file"),
     (lambda p: np.save(p, np.r_[1.0, np.inf, np.zeros(62)]), "entry 1 is infinite"),
-    (lambda p: np.save(p, np.ones(100)), "--cpr 4096 is not a multiple of the 100 map entries"),
+    (lambda p: np.save(p, np.ones(100)), "--cpr 4096 is not a multiple of the 100 map entries (entries that are "
+                                         "not whole counts apart, as ODrive 0.5's 3600 bins: leave --cpr out"),
 ])
 def test_bad_npy_exit_2(run_cli, tmp_path, make, message):
     path = tmp_path / "bad.npy"
