@@ -23,7 +23,7 @@ from .spectrum import harmonic_coefficients, noise_floor, sampling
 
 SAME_MOTOR = 0.25  # relative RMS difference after alignment below which two maps agree
 SAME_SHAPE = 0.97  # correlation at the best shift from which two maps differ in scale, not in shape
-SCALE = 1.1  # two maps of one motor whose RMS differ by more than this factor are said to
+SCALE = 1.1  # inputs whose RMS differ by more than this factor either way are combined with a warning
 MIRRORED = 0.5  # b is a's mirror image where mirrored it leaves less than this share of the best difference
 ALIGN_MODES = ("auto", "off")
 _ALIGN_ORDERS = 512  # highest order used to find the shift between two inputs
