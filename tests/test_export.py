@@ -306,6 +306,29 @@ def test_duty_export_with_bus_voltage_and_resistance(model_file, tmp_path):
     assert math.isclose(table.to_compensation_table("A").values[3], load_table(out).values[3] * 12.0 / 10.0)
 
 
+def test_nm_tables_of_a_model_without_kt_take_it_from_the_command_line(tmp_path):
+    """An ODrive map fitted without a profile records no kt: its Nm table (and ODrive's own map,
+    which is in Nm) needs --kt; given, the entries are the A entries times kt; a kt other than the
+    one a model records is refused, the recorded one is accepted."""
+    plain = tmp_path / "plain.json"
+    model(kt=None).save(plain)
+    result = export(plain, "-o", tmp_path / "nm.json", "--units", "Nm")
+    assert result.exit_code == 2 and "give --kt" in result.output and not (tmp_path / "nm.json").exists()
+    assert export(plain, "-o", tmp_path / "a.json", "--size", "1024").exit_code == 0
+    result = export(plain, "-o", tmp_path / "nm.json", "--units", "Nm", "--kt", "0.05", "--size", "1024")
+    assert result.exit_code == 0, result.output
+    amps, newton_metres = load_table(tmp_path / "a.json"), load_table(tmp_path / "nm.json")
+    assert newton_metres.units == "Nm" and newton_metres.motor.kt_nm_per_a == 0.05
+    assert np.allclose(newton_metres.values, amps.values * 0.05, rtol=1e-6, atol=1e-9)
+    result = export(plain, "-o", tmp_path / "od.json", "--format", "odrive", "--kt", "0.05", "--allow-lossy")
+    assert result.exit_code == 0, result.output
+    recorded = tmp_path / "recorded.json"
+    model().save(recorded)
+    result = export(recorded, "-o", tmp_path / "x.json", "--units", "Nm", "--kt", "0.05")
+    assert result.exit_code == 2 and f"differs from the model's kt, {KT:g} Nm/A" in result.output
+    assert export(recorded, "-o", tmp_path / "x.json", "--units", "Nm", "--kt", str(KT)).exit_code == 0
+
+
 def test_smallest_table_is_the_narrowest_dtype_within_the_error_target():
     from mavcal.table import build_smallest_table
 

@@ -65,14 +65,14 @@ def _number(text: str | None, flag: str) -> float | None:
 
 
 def _series(model_path, output, units, name, max_interp_error, c_source, size, dtype, scale, bus_voltage,
-            phase_resistance) -> None:
+            phase_resistance, kt) -> None:
     """``--format c-series``: the harmonic series header (and .c)."""
     fixed = {"--size": size, "--dtype": None if dtype == "auto" else dtype, "--scale": scale}
     given = [flag for flag, value in fixed.items() if value is not None]
     if given:
         raise InputError(f"c-series is not a table: drop {', '.join(given)}")
     model = CoggingModel.load(model_path)
-    motor = EffortConversion(model.kt_nm_per_a, bus_voltage, phase_resistance)
+    motor = EffortConversion.of(model.kt_nm_per_a, kt, bus_voltage, phase_resistance)
     series = build_series(model, units=units, motor=motor, max_error=_fraction(max_interp_error))
     click.echo(f"model: {model_path} ({len(model.harmonics)} harmonics, cogging RMS {series.cogging_rms:.4g} {series.units})")
     for line in summary_lines(series):
@@ -106,10 +106,12 @@ def _series(model_path, output, units, name, max_interp_error, c_source, size, d
               "holds the range].")
 @click.option("--bus-voltage", type=POSITIVE, help="Bus voltage, for duty tables [V].")
 @click.option("--phase-resistance", type=POSITIVE, help="Phase resistance, for duty tables [ohm].")
+@click.option("--kt", type=POSITIVE, help="Torque constant, for Nm tables of an A model or A tables of an Nm model "
+              "that records none (fitted without a profile's kt) [Nm/A].")
 @quiet_option
 @json_option
 def command(model_path, output, fmt, size, dtype, units, name, c_source, max_interp_error, allow_lossy, scale,
-            bus_voltage, phase_resistance, quiet, as_json):
+            bus_voltage, phase_resistance, kt, quiet, as_json):
     """Export a firmware lookup table from a cogging model.
 
     values[i] is the feedforward effort firmware ADDS at measured mechanical angle
@@ -130,7 +132,7 @@ def command(model_path, output, fmt, size, dtype, units, name, c_source, max_int
         check_name(name)
     if fmt in SERIES_FORMATS:
         _series(model_path, output, units, name, max_interp_error, c_source, size, dtype, scale,
-                bus_voltage, phase_resistance)
+                bus_voltage, phase_resistance, kt)
         return
     if c_source and fmt != "c":
         raise InputError(f"--c-source goes with --format c or c-series, not {fmt}")
@@ -146,7 +148,7 @@ def command(model_path, output, fmt, size, dtype, units, name, c_source, max_int
         raise InputError("--scale goes with an integer --dtype (int16, int8)")
     model = CoggingModel.load(model_path)
     options = dict(size=_size(size), units=units, max_interp_error=_fraction(max_interp_error),
-                   bus_voltage_v=bus_voltage, phase_resistance_ohm=phase_resistance)
+                   bus_voltage_v=bus_voltage, phase_resistance_ohm=phase_resistance, kt_nm_per_a=kt)
     table = build_smallest_table(model, **options) if dtype == "auto" else \
         build_table(model, dtype=dtype, scale=_number(scale, "--scale"), **options)
     b = table.budget

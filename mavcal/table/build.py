@@ -190,7 +190,7 @@ class _Request:
 
     @classmethod
     def of(cls, model: CoggingModel, size, units: str | None, max_interp_error: float, bus_voltage_v,
-           phase_resistance_ohm) -> _Request:
+           phase_resistance_ohm, kt_nm_per_a=None) -> _Request:
         units = units or model.effort_unit
         if units not in UNITS:
             raise InputError(f"units {units!r} is not one of {', '.join(UNITS)}")
@@ -198,7 +198,7 @@ class _Request:
             raise InputError(f"--max-interp-error must be a positive fraction, got {max_interp_error!r}")
         if not model.harmonics or model.rms() == 0.0:
             raise InputError("the model has no cogging harmonics: there is nothing to put in a table")
-        motor = EffortConversion(model.kt_nm_per_a, bus_voltage_v, phase_resistance_ohm)
+        motor = EffortConversion.of(model.kt_nm_per_a, kt_nm_per_a, bus_voltage_v, phase_resistance_ohm)
         factor = motor.factor(model.effort_unit, units)
         cogging_rms = model.rms() * factor
         remaining = model.remaining_rms_predicted()
@@ -240,6 +240,7 @@ def build_table(
     bus_voltage_v: float | None = None,
     phase_resistance_ohm: float | None = None,
     max_size: int = MAX_SIZE,
+    kt_nm_per_a: float | None = None,
 ) -> LookupTable:
     """``model`` as a firmware table: the entries whose linear interpolation is closest to it
     (:func:`least_squares_entries`), rounded to ``dtype``.
@@ -248,12 +249,13 @@ def build_table(
     linear-interpolation error (max over a dense grid) is at most ``max_interp_error`` x the
     cogging RMS and whose RMS is within the budget's :attr:`~ErrorBudget.allowance` (a share of
     the model's predicted remaining ripple). ``units`` defaults to the model's effort unit;
-    converting needs kt (A <-> Nm) or bus voltage and phase resistance (duty). ``scale`` fixes
+    converting needs kt (A <-> Nm: the model's, else ``kt_nm_per_a``) or bus voltage and phase
+    resistance (duty). ``scale`` fixes
     the LSB of an integer table [units]; by default the finest that holds the range.
     """
     if dtype not in DTYPES:
         raise InputError(f"dtype {dtype!r} is not one of {', '.join(DTYPES)}")
-    request = _Request.of(model, size, units, max_interp_error, bus_voltage_v, phase_resistance_ohm)
+    request = _Request.of(model, size, units, max_interp_error, bus_voltage_v, phase_resistance_ohm, kt_nm_per_a)
     n = request.auto_size(_largest_size(max_size)) if size == "auto" else check_size(int(size))
     return request.table(n, dtype, scale)
 
@@ -272,13 +274,13 @@ def build_smallest_table(model: CoggingModel, size: int | str = "auto", units: s
                          max_total_error: float = DEFAULT_MAX_TOTAL_ERROR,
                          max_interp_error: float = DEFAULT_MAX_INTERP_ERROR,
                          bus_voltage_v: float | None = None, phase_resistance_ohm: float | None = None,
-                         max_size: int = MAX_SIZE) -> LookupTable:
+                         max_size: int = MAX_SIZE, kt_nm_per_a: float | None = None) -> LookupTable:
     """The table of fewest bytes whose total error (interpolation plus quantization) stays within
     ``max_total_error`` of the cogging RMS (max over angle) and within the budget's allowance
     (RMS, a share of the model's predicted remaining ripple): each dtype at the auto size, or
     larger up to ``max_size`` where that meets the allowance; at a given ``size``, the narrowest
     dtype that meets both. float32 at the auto size if none does. Of equal bytes, the more accurate."""
-    request = _Request.of(model, size, units, max_interp_error, bus_voltage_v, phase_resistance_ohm)
+    request = _Request.of(model, size, units, max_interp_error, bus_voltage_v, phase_resistance_ohm, kt_nm_per_a)
     largest = _largest_size(max_size)
     start = request.auto_size(largest) if size == "auto" else check_size(int(size))
     allowance = request.allowance

@@ -78,13 +78,24 @@ class EffortConversion:
     bus_voltage_v: float | None = None
     phase_resistance_ohm: float | None = None
 
+    @classmethod
+    def of(cls, recorded_kt: float | None, kt_nm_per_a: float | None = None, bus_voltage_v: float | None = None,
+           phase_resistance_ohm: float | None = None) -> EffortConversion:
+        """The conversion for a model that records ``recorded_kt`` [Nm/A] (None: its profile gave none),
+        with ``kt_nm_per_a`` given where it records none; one that differs from the recorded kt is refused."""
+        if kt_nm_per_a is not None and recorded_kt and not math.isclose(kt_nm_per_a, recorded_kt, rel_tol=1e-9):
+            raise InputError(f"--kt {kt_nm_per_a:g} Nm/A differs from the model's kt, {recorded_kt:g} Nm/A (its "
+                             "profile's)")
+        return cls(recorded_kt or kt_nm_per_a, bus_voltage_v, phase_resistance_ohm)
+
     def amps_per(self, unit: str) -> float:
         """Current [A] that one ``unit`` of effort stands for."""
         if unit == "A":
             return 1.0
         if unit == "Nm":
             if not self.kt_nm_per_a:
-                raise InputError("converting between A and Nm needs the torque constant kt, which the model does not record")
+                raise InputError("converting between A and Nm needs the torque constant kt, which the model does not "
+                                 "record: give --kt [Nm/A], or fit with a --profile that has the motor's kt")
             return 1.0 / self.kt_nm_per_a
         if unit == "duty":
             if not (self.bus_voltage_v and self.phase_resistance_ohm):
