@@ -17,7 +17,7 @@ from .analysis.fit import analyze
 from .analysis.sweep import MotorConstants
 from .collect import HoldSettings, SweepSettings, collect
 from .collect.settings import CALIBRATION_RUNUP_S, calibration_sweep_speed, known_gains, velocity_bandwidth_rad_s
-from .device import Capability, Device, DeviceUnsupported
+from .device import Device
 from .device.values import Gains
 from .errors import InputError
 from .export import VENDOR_FORMATS, vendor_map_error, write_table
@@ -30,7 +30,7 @@ from .profiles import Profile
 from .progress import Progress
 from .report import render_report
 from .table import MAX_SIZE, build_smallest_table, build_table
-from .verify import VerifyResult, VerifySettings, verify_table
+from .verify import VerifyResult, VerifySettings, require_table, verify_table
 
 FORMATS = {"c": "table.h", "json": "table.json", "csv": "table.csv", "bin": "table.bin",
            "moteus": "table.moteus.txt", "odrive": "table.odrive.json"}
@@ -162,11 +162,8 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     progress = progress or Progress()
     started = time.monotonic()
     info = device.info()
-    if settings.verify and Capability.COMPENSATION not in info.capabilities:
-        # refused before the motor moves: the table could be made but never verified here
-        raise DeviceUnsupported(f"{info.vendor} {info.model} cannot take a table, so calibrate cannot verify one; "
-                                "--no-verify calibrates without (--format odrive or moteus writes the drive's own "
-                                "map: docs/tables.md)")
+    if settings.verify:  # refused before the motor moves: the table could be made but never verified here
+        require_table(info, "calibrate cannot verify one; --no-verify calibrates without")
     outdir = make_dir(outdir)
     files: dict[str, str] = {}
     warnings = settle(profile_vs_device(profile, info), settings.strict)

@@ -26,7 +26,7 @@ import numpy as np
 
 from .collect import HoldSettings, SweepSettings, collect
 from .collect.settings import CALIBRATION_RUNUP_S, calibration_sweep_speed, known_gains
-from .device import Capability, CompensationTable, Device
+from .device import Capability, CompensationTable, Device, DeviceInfo, DeviceUnsupported
 from .errors import ExitCode, MavcalError
 from .fileio import atomic_write
 from .profiles import Profile
@@ -115,6 +115,14 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
+def require_table(info: DeviceInfo, consequence: str) -> None:
+    """Raise DeviceUnsupported (exit 6) unless the device can take a compensation table, saying the
+    ``consequence`` and where the drive's own map comes from (checked before anything moves)."""
+    if Capability.COMPENSATION not in info.capabilities:
+        raise DeviceUnsupported(f"{info.vendor} {info.model} cannot take a table, so {consequence} (--format "
+                                "odrive or moteus writes the drive's own map: docs/tables.md)")
+
+
 def verify_table(device: Device, profile: Profile, table: CompensationTable, settings: VerifySettings,
                  workdir: str | Path, progress: Progress | None = None, reference: Recording | None = None) -> VerifyResult:
     """Upload ``table`` to the open ``device`` and measure ripple with compensation off and on.
@@ -125,8 +133,8 @@ def verify_table(device: Device, profile: Profile, table: CompensationTable, set
     failure means (``mavcal verify`` exits 5).
     """
     progress = progress or Progress()
-    device.require(Capability.COMPENSATION)
     info = device.info()
+    require_table(info, "nothing can be verified on it")
     workdir = Path(workdir)
     previous_table, previous_enabled = device.compensation()
     runs: dict[str, str] = {}

@@ -129,7 +129,8 @@ def test_unsupported_device_exits_6(tmp_path, run_cli):
     register_backend("nocomp", NoCompensation)
     table = truth_model_file(tmp_path, URL)
     result = run_cli("verify", "--device", "nocomp://gbm2804", "--profile", "gbm2804", table, "--quiet")
-    assert result.exit_code == 6 and "does not support compensation" in result.output
+    assert result.exit_code == 6 and "cannot take a table, so nothing can be verified on it" in result.output
+    assert "--format odrive or moteus" in result.output and "Traceback" not in result.output
 
 
 def test_bad_table_file_exits_2(tmp_path, run_cli):
