@@ -13,6 +13,7 @@ import csv
 import hashlib
 import io
 import math
+import re
 import warnings
 from pathlib import Path
 
@@ -297,7 +298,10 @@ def _numbers(path: Path, column: pd.Series, name: str) -> np.ndarray:
     missing_words = text.str.lower().isin(["", *{w.lower() for w in _MISSING_WORDS}])
     bad = np.flatnonzero(np.isnan(values) & ~missing_words.to_numpy())
     if bad.size:
-        raise InputError(f"{path}: data row {bad[0] + 1}: {name} {text.iloc[bad[0]]!r} is not a number")
+        value = text.iloc[bad[0]]
+        hint = " (+1 forward or -1 backward)" if name == "direction" else \
+            " (a decimal comma? write 0.5, not 0,5)" if re.fullmatch(r"[-+]?\d*,\d+", value) else ""
+        raise InputError(f"{path}: data row {bad[0] + 1}: {name} {value!r} is not a number{hint}")
     return values
 
 

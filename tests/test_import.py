@@ -95,6 +95,17 @@ def test_bad_csv_is_one_line_naming_the_file_exit_2(run_cli, tmp_path, name, mes
     assert not (tmp_path / "m.json").exists()
 
 
+@pytest.mark.parametrize("rows, message", [
+    ("0;fwd;0,1\n", "data row 1: direction 'fwd' is not a number (+1 forward or -1 backward)"),
+    ("0;1;0,1\n", "data row 1: effort '0,1' is not a number (a decimal comma? write 0.5, not 0,5)"),
+])
+def test_words_and_decimal_commas_are_named_as_such(run_cli, tmp_path, rows, message):
+    path = tmp_path / "sheet.csv"
+    path.write_text("angle_deg;direction;effort\n" + rows)
+    result = run_cli("fit", path, "-o", tmp_path / "m.json")
+    assert result.exit_code == 2 and message in _one_error_line(result)
+
+
 def test_nan_rows_in_a_good_csv_are_reported_and_skipped(run_cli, tmp_path):
     result = run_cli("fit", CSV / "nan_rows.csv", "--slots", "12", "--poles", "14", "-o", tmp_path / "m.json")
     assert result.exit_code == 0, result.output
