@@ -35,7 +35,7 @@ def test_sim_url_picks_the_simulator_backend():
         ("warp://x", "unknown scheme 'warp'"),
         ("sim://", "name a profile"),
         ("sim://nosuch", "no profile named 'nosuch'"),
-        ("sim://gbm2804?seed=abc", "seed='abc' is not a int"),
+        ("sim://gbm2804?seed=abc", "seed='abc' is not an integer"),
         ("sim://gbm2804?unit=-1", "unit must be >= 0"),
         ("sim://gbm2804?sed=1", "unknown option 'sed'"),
         ("sim://gbm2804?inject=explode", "inject must look like"),

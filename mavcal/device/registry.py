@@ -52,7 +52,8 @@ class DeviceURL:
         try:
             value = kind(self.params[key])
         except ValueError:
-            raise InputError(f"device URL {self.text!r}: {key}={self.params[key]!r} is not a {kind.__name__}") from None
+            noun = {int: "an integer", float: "a number"}.get(kind, f"a {kind.__name__}")
+            raise InputError(f"device URL {self.text!r}: {key}={self.params[key]!r} is not {noun}") from None
         if minimum is not None and value < minimum:
             raise InputError(f"device URL {self.text!r}: {key} must be >= {minimum}")
         return value
