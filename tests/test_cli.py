@@ -67,7 +67,8 @@ def _options(command):
 
 
 # Words that say a number's unit in a help line.
-UNIT_WORDS = ("rad", "[s", " s]", "s;", "Hz", "%", "degC", "[V]", "[ohm]", "[Nm]", "fraction", "effort unit", "real time", "LSB")
+UNIT_WORDS = ("rad", "[s", " s]", "s;", "Hz", "%", "degC", "[V]", "[ohm]", "[Nm]", "[Nm/A]", "fraction", "effort unit",
+              "real time", "LSB")
 
 
 @pytest.mark.parametrize("path", _leaves(), ids=" ".join)
