@@ -435,3 +435,23 @@ def test_holds_with_one_bad_point_keep_the_small_orders_their_grid_resolves(seed
     oracle = sum(coef[2 + 2 * i] * np.cos(k * theta) + coef[3 + 2 * i] * np.sin(k * theta) for i, k in enumerate(orders))
     error = np.sqrt(np.mean((model.evaluate(theta) - true) ** 2))
     assert error < 1.2 * np.sqrt(np.mean((oracle - true) ** 2))
+
+
+def test_inputs_of_other_profiles_are_refused_and_of_other_devices_said(run_cli, tmp_path):
+    """Two recordings of different profiles would be corrected and fitted with the first one's inertia,
+    Kt and orders: refused, unless --profile says to take them as one motor. Two units of one profile
+    are two motors: fitted together, with a warning naming both serials."""
+    paths = {}
+    for name, url in (("gbm0", "sim://gbm2804?unit=0"), ("gbm1", "sim://gbm2804?unit=1"),
+                      ("drone", "sim://drone1306?unit=0")):
+        paths[name] = tmp_path / f"{name}.mcap"
+        result = run_cli("collect", "--device", url, "--points", "64", "-o", paths[name], "--quiet")
+        assert result.exit_code == 0, result.output
+    result = run_cli("fit", paths["gbm0"], paths["drone"], "-o", tmp_path / "m.json")
+    assert result.exit_code == 2 and "were recorded with different profiles (gbm2804, drone1306)" in result.output
+    assert not (tmp_path / "m.json").exists()
+    result = run_cli("fit", paths["gbm0"], paths["gbm1"], "-o", tmp_path / "m.json")
+    assert result.exit_code == 0, result.output
+    assert "the inputs come from 2 devices (SIM-GBM2804-00000, SIM-GBM2804-00001)" in result.output
+    result = run_cli("fit", paths["gbm0"], paths["gbm0"], "-o", tmp_path / "same.json")
+    assert result.exit_code == 0 and "devices" not in result.output

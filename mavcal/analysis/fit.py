@@ -53,7 +53,17 @@ class FitResult:
 
 
 def profile_of(waveforms: list[Waveform]) -> Profile | None:
-    """The motor profile recorded in the first input that has one (mavcal recordings do)."""
+    """The motor profile recorded in the first input that has one (mavcal recordings do). Inputs
+    recorded with profiles of different names are refused: one profile's inertia, Kt and orders
+    would correct and fit the other motor's data."""
+    names = {}
+    for w in waveforms:
+        head = (w.metadata.get("profile") or {}).get("profile")
+        if isinstance(head, dict) and head.get("name"):
+            names.setdefault(head["name"], w.source)
+    if len(names) > 1:
+        raise InputError(f"{' and '.join(names.values())} were recorded with different profiles "
+                         f"({', '.join(names)}): fit them separately, or give --profile to fit them as one motor")
     for w in waveforms:
         doc = w.metadata.get("profile")
         if doc:
@@ -86,6 +96,10 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     probed = speed_orders(slots, poles, sweep_order) if physics else ()
     points = build_points(waveforms, motor, sweep_order, probe_order=2 * max(probed) if probed else None)
     points.notes.extend(note for a in alignments for note in a.notes(points.frame.cpr))
+    serials = dict.fromkeys(s for w in waveforms if (s := (w.metadata.get("device") or {}).get("serial_number")))
+    if len(serials) > 1:
+        points.notes.append(f"the inputs come from {len(serials)} devices ({', '.join(serials)}): one model of "
+                            "several motors fits none of them exactly; fit each on its own (--compare compares two)")
     samp = sampling(points.angle_rad)
     if max_order is None:
         max_order = default_max_order(samp, slots, poles)
