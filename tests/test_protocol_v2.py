@@ -150,3 +150,21 @@ def test_the_line_model_sends_at_its_rate_queues_replies_and_drops_samples_that_
     assert line.due() == ["sample 0"]
     now[0] = 0.12
     assert line.due() == ["sample 1", "reply"]  # the reply waited for the line, it was not dropped
+
+
+@pytest.mark.parametrize("cycles", [16, 755, 3200])
+def test_a_paced_stream_sends_one_sample_per_period_however_many_cycles_each_averages(cycles):
+    """On the wall clock (here a manual one, polled every 2 ms as the serve loop does), a paced stream
+    sends a sample each ``cycles`` control cycles. Samples of more cycles than the pacer's burst cap
+    (400: 50 ms) were never due; at the cap, each ran ahead of the reset clock and came every other
+    period."""
+    now = [0.0]
+    fw = firmware(speed=1.0, clock=lambda: now[0])
+    _hello(fw)
+    fw.handle(Request(Command.STREAM, 2, {"decimation": cycles, "count": 1000, "average": 1}))
+    period = cycles * fw.motor.dt_s
+    times = []
+    while now[0] < 20 * period:
+        now[0] += 0.002
+        times += [now[0] for m in fw.poll() if isinstance(m, Sample)]
+    assert len(times) >= 19 and np.allclose(np.diff(times), period, atol=0.0021)

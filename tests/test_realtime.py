@@ -92,3 +92,35 @@ def test_a_host_asking_for_more_than_the_line_carries_sees_the_loss(run_cli, tmp
         server.stop()
     assert result.exit_code == ExitCode.DEVICE
     assert "lost in sequence" in result.output
+
+
+@pytest.mark.parametrize("baud", [9600, 4800])
+def test_a_slow_line_streams_every_sample_at_the_rate_it_carries(baud):
+    """At 9600 baud the line carries 11 samples/s, so each averages 755 control cycles, more than the
+    400 the pacer let pile up between polls: no sample was ever due and the stream stalled with none.
+    At 4800 baud a 0.1 s TX queue (48 bytes) held no 86-byte sample frame: all were dropped."""
+    from mavcal.device import open_device
+    from mavcal.sim.servers import open_server
+
+    server = open_server("gbm2804", serial=True, speed=1.0, baud=baud, seed=SEED).start()
+    try:
+        with open_device(server.url) as device:
+            rate = device.decimation(None).rate_hz
+            samples = device.stream(0.6, None)
+    finally:
+        server.stop()
+    assert rate < 12.0 and len(samples) == round(0.6 * rate)
+
+
+def test_a_sweep_the_line_cannot_resolve_is_refused_before_anything_moves(run_cli, tmp_path):
+    """94 samples a revolution at 0.71 rad/s over a 9600-baud line, 375 over four passes: order 252
+    needs 1008. Refused (exit 2) before the motor moves, naming the speed that would do."""
+    server = _served("--serial")
+    try:
+        result = run_cli("collect", "--device", server.url + "?baud=9600", "--profile", "gbm2804", "-o",
+                         tmp_path / "x.mcap", "--method", "sweep", "--speed", "0.71", "--until-converged")
+    finally:
+        server.stop()
+    assert result.exit_code == ExitCode.INPUT, result.output
+    assert "gets 94 per revolution, 375 over 4 passes, under the 1008 that order 252 needs" in result.output
+    assert "sweep at 0.26 rad/s or slower" in result.output and not (tmp_path / "x.mcap").exists()

@@ -31,7 +31,7 @@ from .convergence import HarmonicConvergence
 from .hold import plan_holds, run_holds
 from .recorder import Recorder
 from .settings import HoldSettings, SweepSettings
-from .sweep import plan_sweep, run_sweep
+from .sweep import check_link_rate, plan_sweep, run_sweep
 
 TWO_PI = 2.0 * math.pi
 ARM_SETTLE_S = 0.25  # held after arming, before the start position is read
@@ -96,6 +96,8 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
         AngleFrame.from_dict({"cpr": info.cpr})
     except ValueError as exc:
         raise InputError(f"{info.vendor} {info.model}: the device reports an unusable encoder ({exc})") from None
+    if isinstance(settings, SweepSettings):
+        check_link_rate(settings, device.decimation(settings.sample_rate_hz).rate_hz)
     previous = None
     if resume:
         source = path if resume is True else Path(resume)

@@ -21,8 +21,9 @@ from typing import Callable, Iterable
 
 import numpy as np
 
+from ..errors import InputError
 from ..progress import Progress
-from .convergence import HarmonicConvergence
+from .convergence import POINTS_PER_ORDER, HarmonicConvergence
 from .recorder import Recorder
 from .settings import SWEEP_CONTEXT_SHARE, SweepSettings
 
@@ -60,6 +61,22 @@ def plan_sweep(settings: SweepSettings) -> list[Traverse]:
         plan.append(Traverse(settings.revolutions, 1, 0.0 if signs != (-1,) else -TWO_PI,
                              settings.probe_speed_rad_s, probe=True))
     return plan
+
+
+def check_link_rate(settings: SweepSettings, rate_hz: float) -> None:
+    """Refuse, before anything moves, a sweep whose samples at the rate the link carries
+    (``rate_hz``) cannot give its highest order the POINTS_PER_ORDER angles per cycle the fit and
+    the convergence check need, over all its planned passes (at 9600 baud: 10.6 samples/s, 94
+    per revolution at 0.71 rad/s, where order 252 needs 1008)."""
+    per_revolution = rate_hz * TWO_PI / settings.speed_rad_s
+    needed = POINTS_PER_ORDER * settings.max_order
+    if per_revolution * settings.revolutions < needed:
+        fastest = rate_hz * TWO_PI * settings.revolutions / needed
+        passes = f"{settings.revolutions} passes" if settings.revolutions > 1 else "its one pass"
+        raise InputError(f"the link carries {rate_hz:.3g} samples/s: a sweep at {settings.speed_rad_s:g} rad/s gets "
+                         f"{per_revolution:.0f} per revolution, {per_revolution * settings.revolutions:.0f} over "
+                         f"{passes}, under the {needed} that order {settings.max_order} needs; sweep at "
+                         f"{fastest:.2g} rad/s or slower (--speed), use a faster link, or --method hold")
 
 
 def run_sweep(rec: Recorder, settings: SweepSettings, traverses: Iterable[Traverse], *, origin_rad: float,

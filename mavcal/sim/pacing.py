@@ -54,10 +54,15 @@ class Pacer:
         self.speed = speed
         self._anchor = (now, motor.time_s)
 
-    def due(self, now: float) -> int:
+    def due(self, now: float, step_cycles: int = 1) -> int:
+        """Control cycles due by ``now``. ``step_cycles``: the fewest the caller runs at once (a
+        stream's cycles per sample). The burst cap stays above two steps: under one, a sample of 755
+        cycles (10.6 Hz, what a 9600-baud line carries) would never be due under a cap of 400; at one,
+        each capped step would run ahead of the reset clock and halve the rate."""
         dt = self.motor.dt_s
         due = int((now - self._anchor[0]) * self.speed / dt) - int(round((self.motor.time_s - self._anchor[1]) / dt))
-        if due > int(self.MAX_BURST_S / dt):
+        burst = max(int(self.MAX_BURST_S / dt), 2 * step_cycles)
+        if due > burst:
             self._anchor = (now, self.motor.time_s)
-            due = int(self.MAX_BURST_S / dt)
+            due = burst
         return due

@@ -140,7 +140,7 @@ class SimFirmware:
             self.watchdog_trips += 1
         if self.speed is None:
             return self._run_stream(LOCKSTEP_CHUNK_SAMPLES * (self._stream.decimation if self._stream else 0))
-        due = self._pacer.due(now)
+        due = self._pacer.due(now, self._stream.decimation if self._stream is not None else 1)
         if self._stream is not None:
             return self._run_stream(due)
         if due > 0:

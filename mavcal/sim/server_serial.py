@@ -16,7 +16,7 @@ import tty
 
 from ..protocol.framing import FrameReader, encode_frame
 from ..protocol.messages import DeviceMessage, HostMessage, Sample
-from ..protocol.serial_codec import DecodeError, decode_host, encode_device
+from ..protocol.serial_codec import SAMPLE_LINE_BYTES, DecodeError, decode_host, encode_device
 from .pacing import LineModel
 from .transport import FirmwareTransport, Malformed
 
@@ -25,8 +25,9 @@ TX_QUEUE_S = 0.1  # the modelled UART TX queue holds this much line time
 
 
 def serial_line(baud: int) -> LineModel:
-    """A UART at ``baud`` 8N1 (10 bits a byte) behind a TX queue of :data:`TX_QUEUE_S`."""
-    return LineModel(baud / 10.0, baud / 10.0 * TX_QUEUE_S)
+    """A UART at ``baud`` 8N1 (10 bits a byte) behind a TX queue of :data:`TX_QUEUE_S`, and of two
+    sample frames at least (at 4800 baud 0.1 s is 48 bytes, under one 86-byte sample: all were lost)."""
+    return LineModel(baud / 10.0, max(baud / 10.0 * TX_QUEUE_S, 2.0 * SAMPLE_LINE_BYTES))
 
 
 class _FramedTransport(FirmwareTransport):
