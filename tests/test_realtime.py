@@ -113,8 +113,9 @@ def test_a_slow_line_streams_every_sample_at_the_rate_it_carries(baud):
 
 
 def test_a_sweep_the_line_cannot_resolve_is_refused_before_anything_moves(run_cli, tmp_path):
-    """94 samples a revolution at 0.71 rad/s over a 9600-baud line, 375 over four passes: order 252
-    needs 1008. Refused (exit 2) before the motor moves, naming the speed that would do."""
+    """94 samples a revolution at 0.71 rad/s over a 9600-baud line, each the mean of 755 control cycles
+    (1/94 of a revolution: order 94 would average to nothing), where order 252 needs 1008. Refused
+    (exit 2) before the motor moves, naming the speed that would do."""
     server = _served("--serial")
     try:
         result = run_cli("collect", "--device", server.url + "?baud=9600", "--profile", "gbm2804", "-o",
@@ -122,5 +123,5 @@ def test_a_sweep_the_line_cannot_resolve_is_refused_before_anything_moves(run_cl
     finally:
         server.stop()
     assert result.exit_code == ExitCode.INPUT, result.output
-    assert "gets 94 per revolution, 375 over 4 passes, under the 1008 that order 252 needs" in result.output
-    assert "sweep at 0.26 rad/s or slower" in result.output and not (tmp_path / "x.mcap").exists()
+    assert "gets 94 per revolution, each the mean of 755 control cycles, where order 252 needs 1008" in result.output
+    assert "sweep at 0.066 rad/s or slower" in result.output and not (tmp_path / "x.mcap").exists()

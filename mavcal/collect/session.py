@@ -97,7 +97,7 @@ def collect(device: Device, profile: Profile, settings: Settings, path: str | Pa
     except ValueError as exc:
         raise InputError(f"{info.vendor} {info.model}: the device reports an unusable encoder ({exc})") from None
     if isinstance(settings, SweepSettings):
-        check_link_rate(settings, device.decimation(settings.sample_rate_hz).rate_hz)
+        check_link_rate(settings, device.decimation(settings.sample_rate_hz))
     previous = None
     if resume:
         source = path if resume is True else Path(resume)

@@ -21,6 +21,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
+from ..device.values import Decimation
 from ..errors import InputError
 from ..progress import Progress
 from .convergence import POINTS_PER_ORDER, HarmonicConvergence
@@ -63,20 +64,24 @@ def plan_sweep(settings: SweepSettings) -> list[Traverse]:
     return plan
 
 
-def check_link_rate(settings: SweepSettings, rate_hz: float) -> None:
-    """Refuse, before anything moves, a sweep whose samples at the rate the link carries
-    (``rate_hz``) cannot give its highest order the POINTS_PER_ORDER angles per cycle the fit and
-    the convergence check need, over all its planned passes (at 9600 baud: 10.6 samples/s, 94
-    per revolution at 0.71 rad/s, where order 252 needs 1008)."""
+def check_link_rate(settings: SweepSettings, decimation: Decimation) -> None:
+    """Refuse, before anything moves, a sweep whose samples at the rate the link carries cannot
+    give its highest order the POINTS_PER_ORDER angles per cycle the fit and the convergence check
+    need: in each revolution where the device averages each sample over its cycles (a mean over
+    1/(4 k) of a revolution keeps order k at 0.90, over 1/k at none), else over all its passes
+    (at 9600 baud: 10.6 samples/s, each the mean of 755 cycles, 94 a revolution at 0.71 rad/s,
+    where order 252 needs 1008)."""
+    rate_hz = decimation.rate_hz
     per_revolution = rate_hz * TWO_PI / settings.speed_rad_s
+    passes = 1 if decimation.boxcar else settings.revolutions
     needed = POINTS_PER_ORDER * settings.max_order
-    if per_revolution * settings.revolutions < needed:
-        fastest = rate_hz * TWO_PI * settings.revolutions / needed
-        passes = f"{settings.revolutions} passes" if settings.revolutions > 1 else "its one pass"
+    if per_revolution * passes < needed:
+        fastest = rate_hz * TWO_PI * passes / needed
+        got = (f"{per_revolution:.0f} per revolution, each the mean of {decimation.cycles} control cycles"
+               if decimation.boxcar else f"{per_revolution * passes:.0f} over its {passes} pass(es)")
         raise InputError(f"the link carries {rate_hz:.3g} samples/s: a sweep at {settings.speed_rad_s:g} rad/s gets "
-                         f"{per_revolution:.0f} per revolution, {per_revolution * settings.revolutions:.0f} over "
-                         f"{passes}, under the {needed} that order {settings.max_order} needs; sweep at "
-                         f"{fastest:.2g} rad/s or slower (--speed), use a faster link, or --method hold")
+                         f"{got}, where order {settings.max_order} needs {needed}; sweep at {fastest:.2g} rad/s or "
+                         "slower (--speed), lower --max-order, use a faster link, or --method hold")
 
 
 def run_sweep(rec: Recorder, settings: SweepSettings, traverses: Iterable[Traverse], *, origin_rad: float,
