@@ -16,9 +16,17 @@ from typing import Any
 from .analysis.fit import analyze
 from .analysis.sweep import MotorConstants
 from .collect import HoldSettings, SweepSettings, collect
-from .collect.settings import CALIBRATION_RUNUP_S, calibration_sweep_speed, known_gains, velocity_bandwidth_rad_s
+from .collect.settings import (
+    CALIBRATION_RUNUP_S,
+    MIN_CALIBRATION_SPEED_RAD_S,
+    calibration_sweep_speed,
+    known_gains,
+    round_down,
+    velocity_bandwidth_rad_s,
+)
+from .collect.sweep import link_speed_limit
 from .device import Device
-from .device.values import Gains
+from .device.values import Decimation, Gains
 from .errors import InputError
 from .export import VENDOR_FORMATS, vendor_map_error, write_table
 from .export.trace import model_trace
@@ -124,30 +132,42 @@ class CalibrationSummary:
         }
 
 
-def collect_settings(profile: Profile, settings: CalibrateSettings,
-                     gains: Gains | None = None) -> HoldSettings | SweepSettings:
+def collect_settings(profile: Profile, settings: CalibrateSettings, gains: Gains | None = None,
+                     decimation: Decimation | None = None) -> HoldSettings | SweepSettings:
     """The collection ``calibrate`` runs: sweeps at :func:`calibration_sweep_speed` (from the
-    velocity-loop bandwidth and the encoder; the fit corrects the dynamics) unless overridden,
-    then the speed probe :meth:`SweepSettings.for_profile` adds where the motor needs one
-    (:mod:`.analysis.speed`; the verification then runs at the probe's speed: the two
-    revolutions at twice the speed take the time of one at the sweep speed)."""
+    velocity-loop bandwidth and the encoder; the fit corrects the dynamics), or slower where the
+    link's samples (``decimation``) would not resolve the highest order at that speed
+    (:func:`~.collect.sweep.link_speed_limit`; never below MIN_CALIBRATION_SPEED_RAD_S, where
+    collect refuses instead), unless overridden; then the speed probe
+    :meth:`SweepSettings.for_profile` adds where the motor needs one (:mod:`.analysis.speed`; the
+    verification then runs at the probe's speed: the two revolutions at twice the speed take the
+    time of one at the sweep speed)."""
     overrides = dict(settings.collect_overrides)
     if settings.method == "sweep":
-        overrides.setdefault("speed_rad_s", calibration_sweep_speed(profile, gains))
+        speed = calibration_sweep_speed(profile, gains)
+        if decimation is not None:
+            revolutions = overrides.get("revolutions") or (4 if settings.until_converged else 1)
+            limit = link_speed_limit(decimation, overrides.get("max_order") or profile.motor.expected_max_order,
+                                     revolutions)
+            speed = max(MIN_CALIBRATION_SPEED_RAD_S, min(speed, round_down(limit)))
+        overrides.setdefault("speed_rad_s", speed)
         overrides.setdefault("runup_s", CALIBRATION_RUNUP_S)
         return SweepSettings.for_profile(profile, gains=gains, until_converged=settings.until_converged,
                                          speed_probe=True, **overrides)
     return HoldSettings.for_profile(profile, until_converged=settings.until_converged, **overrides)
 
 
-def describe_collection(profile: Profile, chosen: HoldSettings | SweepSettings, gains: Gains | None) -> str:
+def describe_collection(profile: Profile, chosen: HoldSettings | SweepSettings, gains: Gains | None,
+                        decimation: Decimation | None = None) -> str:
     """One line saying what the collection does and why (printed before it starts)."""
     if chosen.name != "sweep":
         return f"collect: holds at {chosen.points} points"
     bandwidth = velocity_bandwidth_rad_s(profile, gains)
+    link = (f", the link's {decimation.rate_hz:.3g} samples/s" if decimation is not None
+            and chosen.speed_rad_s < calibration_sweep_speed(profile, gains) else "")
     line = (f"collect: sweep at {chosen.speed_rad_s:g} rad/s"
-            + (f" (velocity-loop bandwidth {bandwidth:.0f} rad/s, {profile.encoder.cpr}-count encoder)" if bandwidth
-               else "")
+            + (f" (velocity-loop bandwidth {bandwidth:.0f} rad/s, {profile.encoder.cpr}-count encoder{link})"
+               if bandwidth else "")
             + (f", until the estimate's noise is within {100 * chosen.noise_budget:g} % (at most "
                f"{chosen.revolutions} passes)" if chosen.until_converged else f", {chosen.revolutions} pass(es)"))
     if chosen.probe_speed_rad_s:
@@ -174,8 +194,9 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
 
     recording_path = outdir / "recording.mcap"
     gains = known_gains(device)
-    chosen = collect_settings(profile, settings, gains)
-    progress.note(describe_collection(profile, chosen, gains))
+    decimation = device.decimation(settings.collect_overrides.get("sample_rate_hz"))
+    chosen = collect_settings(profile, settings, gains, decimation)
+    progress.note(describe_collection(profile, chosen, gains, decimation))
     collected = collect(device, profile, chosen, recording_path, progress)
     files["recording"] = recording_path.name
 

@@ -195,8 +195,9 @@ def _short(device: Device, profile: Profile, settings: VerifySettings, workdir: 
         measured["off"], speed = reference
     else:
         speed = settings.sweep_speed_rad_s or calibration_sweep_speed(profile, known_gains(device))
+    # a ripple measurement: it resolves the cogging's fundamental (what the link must carry), not the fit's top
     sweep_settings = SweepSettings.for_profile(profile, speed_rad_s=speed, directions="fwd", revolutions=1,
-                                               runup_s=CALIBRATION_RUNUP_S)
+                                               runup_s=CALIBRATION_RUNUP_S, max_order=profile.motor.cogging_fundamental)
     device_time = 0.0
     for state in ("off", "on"):
         if state in measured:
@@ -221,7 +222,8 @@ def _thorough(device: Device, profile: Profile, settings: VerifySettings, workdi
     hold_settings = HoldSettings.for_profile(profile, points=settings.points)
     # The slow run's figures are ripple statistics: 1 kHz samples are plenty and keep it light.
     sweep_settings = SweepSettings.for_profile(profile, speed_rad_s=settings.sweep_speed_rad_s,
-                                               sample_rate_hz=SWEEP_SAMPLE_RATE_HZ)
+                                               sample_rate_hz=SWEEP_SAMPLE_RATE_HZ,
+                                               max_order=profile.motor.cogging_fundamental)
     device_time = 0.0
     measured = {}
     for state in ("off", "on"):

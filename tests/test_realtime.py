@@ -125,3 +125,22 @@ def test_a_sweep_the_line_cannot_resolve_is_refused_before_anything_moves(run_cl
     assert result.exit_code == ExitCode.INPUT, result.output
     assert "gets 94 per revolution, each the mean of 755 control cycles, where order 252 needs 1008" in result.output
     assert "sweep at 0.066 rad/s or slower" in result.output and not (tmp_path / "x.mcap").exists()
+
+
+def test_calibrate_sweeps_as_fast_as_the_link_resolves_and_no_faster(run_cli, tmp_path):
+    """At 115200 baud the line carries 127 samples/s, each the mean of 63 cycles: cm12n14p's own
+    calibration speed (0.88 rad/s) would give 907 a revolution where order 252 needs 1008, so
+    calibrate sweeps at 0.79 rad/s and says why; at 9600 baud even its 0.5 rad/s floor is too fast,
+    and it stops before the motor moves."""
+    server = _served("--serial", "--profile", "cm12n14p")
+    try:
+        slow = run_cli("calibrate", "--device", server.url + "?baud=9600", "--profile", "cm12n14p",
+                       "-o", tmp_path / "slow", "--no-report")
+        result = run_cli("calibrate", "--device", server.url + "?baud=115200", "--profile", "cm12n14p",
+                         "-o", tmp_path / "cal", "--no-report")
+    finally:
+        server.stop()
+    assert slow.exit_code == ExitCode.INPUT and "a sweep at 0.5 rad/s gets 133 per revolution" in slow.output
+    assert result.exit_code == 0, result.output
+    assert "collect: sweep at 0.79 rad/s (" in result.output and "the link's 127 samples/s)" in result.output
+    assert read_recording(tmp_path / "cal" / "recording.mcap").metadata["method"]["speed_rad_s"] == 0.79

@@ -284,7 +284,9 @@ def running_noise(power: np.ndarray, excluded: np.ndarray, mean: bool = False) -
     orders = np.flatnonzero(usable)
     half = _window(power.size) // 2
     noise = np.empty(power.size)
-    lo = np.searchsorted(orders, np.arange(power.size) - half)
+    # an order whose window holds no usable order (all of them more than half a window below it)
+    # takes the nearest one, not the median of nothing (a calibrate of cm12n14p at 115200 baud)
+    lo = np.minimum(np.searchsorted(orders, np.arange(power.size) - half), max(orders.size - 1, 0))
     hi = np.searchsorted(orders, np.arange(power.size) + half + 1)
     values = power[orders]
     for k in range(power.size):

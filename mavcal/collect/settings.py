@@ -320,7 +320,11 @@ def _clamped(speed: float | None) -> float:
     """Within SWEEP_SPEED_RANGE_RAD_S (FALLBACK_SWEEP_SPEED_RAD_S when unknown); two significant
     figures, rounded down."""
     low, high = SWEEP_SPEED_RANGE_RAD_S
-    speed = min(max(FALLBACK_SWEEP_SPEED_RAD_S if speed is None else speed, low), high)
+    return round_down(min(max(FALLBACK_SWEEP_SPEED_RAD_S if speed is None else speed, low), high))
+
+
+def round_down(speed: float) -> float:
+    """``speed`` (> 0) to two significant figures, rounded down: a limit stays a limit."""
     digits = 1 - math.floor(math.log10(speed))
     return math.floor(speed * 10**digits) / 10**digits
 

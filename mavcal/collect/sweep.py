@@ -26,7 +26,7 @@ from ..errors import InputError
 from ..progress import Progress
 from .convergence import POINTS_PER_ORDER, HarmonicConvergence
 from .recorder import Recorder
-from .settings import SWEEP_CONTEXT_SHARE, SweepSettings
+from .settings import SWEEP_CONTEXT_SHARE, SweepSettings, round_down
 
 TWO_PI = 2.0 * math.pi
 
@@ -64,6 +64,14 @@ def plan_sweep(settings: SweepSettings) -> list[Traverse]:
     return plan
 
 
+def link_speed_limit(decimation: Decimation, max_order: int, revolutions: int) -> float:
+    """The fastest sweep [rad/s] whose samples, at the rate ``decimation`` delivers, give order
+    ``max_order`` POINTS_PER_ORDER angles a cycle: in each revolution where each sample is the mean of
+    its cycles, else over all ``revolutions``."""
+    passes = 1 if decimation.boxcar else revolutions
+    return decimation.rate_hz * TWO_PI * passes / (POINTS_PER_ORDER * max_order)
+
+
 def check_link_rate(settings: SweepSettings, decimation: Decimation) -> None:
     """Refuse, before anything moves, a sweep whose samples at the rate the link carries cannot
     give its highest order the POINTS_PER_ORDER angles per cycle the fit and the convergence check
@@ -75,13 +83,13 @@ def check_link_rate(settings: SweepSettings, decimation: Decimation) -> None:
     per_revolution = rate_hz * TWO_PI / settings.speed_rad_s
     passes = 1 if decimation.boxcar else settings.revolutions
     needed = POINTS_PER_ORDER * settings.max_order
-    if per_revolution * passes < needed:
-        fastest = rate_hz * TWO_PI * passes / needed
+    fastest = link_speed_limit(decimation, settings.max_order, settings.revolutions)
+    if settings.speed_rad_s > fastest * (1 + 1e-9):
         got = (f"{per_revolution:.0f} per revolution, each the mean of {decimation.cycles} control cycles"
                if decimation.boxcar else f"{per_revolution * passes:.0f} over its {passes} pass(es)")
         raise InputError(f"the link carries {rate_hz:.3g} samples/s: a sweep at {settings.speed_rad_s:g} rad/s gets "
-                         f"{got}, where order {settings.max_order} needs {needed}; sweep at {fastest:.2g} rad/s or "
-                         "slower (--speed), lower --max-order, use a faster link, or --method hold")
+                         f"{got}, where order {settings.max_order} needs {needed}; sweep at {round_down(fastest):g} "
+                         "rad/s or slower (--speed), lower --max-order, use a faster link, or --method hold")
 
 
 def run_sweep(rec: Recorder, settings: SweepSettings, traverses: Iterable[Traverse], *, origin_rad: float,
