@@ -50,9 +50,9 @@ def fit_one(name: str, unit: int, off: tuple[str, ...]):
         for cause in off:
             for index in CAUSES[cause]:
                 device.motor._params[index] = 0.0
-        settings = collect_settings(profile, CalibrateSettings(until_converged=False,
-                                                               collect_overrides={"revolutions": 1}),
-                                    known_gains(device))
+        settings, _ = collect_settings(profile, CalibrateSettings(until_converged=False,
+                                                                  collect_overrides={"revolutions": 1}),
+                                       known_gains(device))
         with tempfile.TemporaryDirectory() as workdir:
             recording = collect(device, profile, settings, Path(workdir) / "r.mcap").recording
             waveform = recording.waveform()

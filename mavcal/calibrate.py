@@ -133,7 +133,7 @@ class CalibrationSummary:
 
 
 def collect_settings(profile: Profile, settings: CalibrateSettings, gains: Gains | None = None,
-                     decimation: Decimation | None = None) -> HoldSettings | SweepSettings:
+                     decimation: Decimation | None = None) -> tuple[HoldSettings | SweepSettings, float | None]:
     """The collection ``calibrate`` runs: sweeps at :func:`calibration_sweep_speed` (from the
     velocity-loop bandwidth and the encoder; the fit corrects the dynamics), or slower where the
     link's samples (``decimation``) would not resolve the highest order at that speed
@@ -141,30 +141,34 @@ def collect_settings(profile: Profile, settings: CalibrateSettings, gains: Gains
     collect refuses instead), unless overridden; then the speed probe
     :meth:`SweepSettings.for_profile` adds where the motor needs one (:mod:`.analysis.speed`; the
     verification then runs at the probe's speed: the two revolutions at twice the speed take the
-    time of one at the sweep speed)."""
+    time of one at the sweep speed). Returns the settings and, where the link lowered the speed,
+    the sample rate it carries [Hz] (else None)."""
     overrides = dict(settings.collect_overrides)
-    if settings.method == "sweep":
-        speed = calibration_sweep_speed(profile, gains)
-        if decimation is not None:
-            revolutions = overrides.get("revolutions") or (4 if settings.until_converged else 1)
-            limit = link_speed_limit(decimation, overrides.get("max_order") or profile.motor.expected_max_order,
-                                     revolutions)
-            speed = max(MIN_CALIBRATION_SPEED_RAD_S, min(speed, round_down(limit)))
-        overrides.setdefault("speed_rad_s", speed)
-        overrides.setdefault("runup_s", CALIBRATION_RUNUP_S)
-        return SweepSettings.for_profile(profile, gains=gains, until_converged=settings.until_converged,
-                                         speed_probe=True, **overrides)
-    return HoldSettings.for_profile(profile, until_converged=settings.until_converged, **overrides)
+    if settings.method != "sweep":
+        return HoldSettings.for_profile(profile, until_converged=settings.until_converged, **overrides), None
+    given = "speed_rad_s" in overrides
+    overrides.setdefault("speed_rad_s", calibration_sweep_speed(profile, gains))
+    overrides.setdefault("runup_s", CALIBRATION_RUNUP_S)
+    chosen = SweepSettings.for_profile(profile, gains=gains, until_converged=settings.until_converged,
+                                       speed_probe=True, **overrides)
+    if given or decimation is None:
+        return chosen, None
+    limit = round_down(link_speed_limit(decimation, chosen.max_order, chosen.revolutions))
+    if limit >= chosen.speed_rad_s:
+        return chosen, None
+    overrides["speed_rad_s"] = max(MIN_CALIBRATION_SPEED_RAD_S, limit)
+    return SweepSettings.for_profile(profile, gains=gains, until_converged=settings.until_converged,
+                                     speed_probe=True, **overrides), decimation.rate_hz
 
 
 def describe_collection(profile: Profile, chosen: HoldSettings | SweepSettings, gains: Gains | None,
-                        decimation: Decimation | None = None) -> str:
-    """One line saying what the collection does and why (printed before it starts)."""
+                        link_rate_hz: float | None = None) -> str:
+    """One line saying what the collection does and why (printed before it starts); ``link_rate_hz``:
+    the link's sample rate, where it lowered the speed."""
     if chosen.name != "sweep":
         return f"collect: holds at {chosen.points} points"
     bandwidth = velocity_bandwidth_rad_s(profile, gains)
-    link = (f", the link's {decimation.rate_hz:.3g} samples/s" if decimation is not None
-            and chosen.speed_rad_s < calibration_sweep_speed(profile, gains) else "")
+    link = f", the link's {link_rate_hz:.3g} samples/s" if link_rate_hz else ""
     line = (f"collect: sweep at {chosen.speed_rad_s:g} rad/s"
             + (f" (velocity-loop bandwidth {bandwidth:.0f} rad/s, {profile.encoder.cpr}-count encoder{link})"
                if bandwidth else "")
@@ -195,8 +199,8 @@ def calibrate(device: Device, profile: Profile, outdir: str | Path, settings: Ca
     recording_path = outdir / "recording.mcap"
     gains = known_gains(device)
     decimation = device.decimation(settings.collect_overrides.get("sample_rate_hz"))
-    chosen = collect_settings(profile, settings, gains, decimation)
-    progress.note(describe_collection(profile, chosen, gains, decimation))
+    chosen, link_rate_hz = collect_settings(profile, settings, gains, decimation)
+    progress.note(describe_collection(profile, chosen, gains, link_rate_hz))
     collected = collect(device, profile, chosen, recording_path, progress)
     files["recording"] = recording_path.name
 

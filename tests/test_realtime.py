@@ -138,9 +138,13 @@ def test_calibrate_sweeps_as_fast_as_the_link_resolves_and_no_faster(run_cli, tm
                        "-o", tmp_path / "slow", "--no-report")
         result = run_cli("calibrate", "--device", server.url + "?baud=115200", "--profile", "cm12n14p",
                          "-o", tmp_path / "cal", "--no-report")
+        given = run_cli("calibrate", "--device", server.url + "?baud=115200", "--profile", "cm12n14p",
+                        "-o", tmp_path / "given", "--no-report", "--no-verify", "--speed", "0.6")
     finally:
         server.stop()
     assert slow.exit_code == ExitCode.INPUT and "a sweep at 0.5 rad/s gets 133 per revolution" in slow.output
     assert result.exit_code == 0, result.output
     assert "collect: sweep at 0.79 rad/s (" in result.output and "the link's 127 samples/s)" in result.output
     assert read_recording(tmp_path / "cal" / "recording.mcap").metadata["method"]["speed_rad_s"] == 0.79
+    # a speed the user gave is theirs, not the link's
+    assert given.exit_code == 0 and "collect: sweep at 0.6 rad/s (" in given.output and "the link's" not in given.output

@@ -79,14 +79,13 @@ def check_link_rate(settings: SweepSettings, decimation: Decimation) -> None:
     1/(4 k) of a revolution keeps order k at 0.90, over 1/k at none), else over all its passes
     (at 9600 baud: 10.6 samples/s, each the mean of 755 cycles, 94 a revolution at 0.71 rad/s,
     where order 252 needs 1008)."""
-    rate_hz = decimation.rate_hz
-    per_revolution = rate_hz * TWO_PI / settings.speed_rad_s
-    passes = 1 if decimation.boxcar else settings.revolutions
-    needed = POINTS_PER_ORDER * settings.max_order
     fastest = link_speed_limit(decimation, settings.max_order, settings.revolutions)
     if settings.speed_rad_s > fastest * (1 + 1e-9):
+        rate_hz, needed = decimation.rate_hz, POINTS_PER_ORDER * settings.max_order
+        per_revolution = rate_hz * TWO_PI / settings.speed_rad_s
         got = (f"{per_revolution:.0f} per revolution, each the mean of {decimation.cycles} control cycles"
-               if decimation.boxcar else f"{per_revolution * passes:.0f} over its {passes} pass(es)")
+               if decimation.boxcar else f"{per_revolution * settings.revolutions:.0f} over its "
+               f"{settings.revolutions} pass(es)")
         raise InputError(f"the link carries {rate_hz:.3g} samples/s: a sweep at {settings.speed_rad_s:g} rad/s gets "
                          f"{got}, where order {settings.max_order} needs {needed}; sweep at {round_down(fastest):g} "
                          "rad/s or slower (--speed), lower --max-order, use a faster link, or --method hold")
