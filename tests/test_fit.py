@@ -223,6 +223,33 @@ def test_temperature_drift_and_partial_coverage_are_warned():
     assert any("cover 50% of a revolution" in w for w in model.warnings)
 
 
+@pytest.mark.parametrize("passes", [8, 12])
+def test_clustered_angles_are_read_as_their_clusters_not_as_holes(passes):
+    """Passes that each sample 200 angles a revolution, each 2 % of the spacing after the last (a
+    slow link's sweep): clusters of angles, 3/4 of the gaps inside one. They resolve what 200 angles
+    resolve; read as a revolution 86 % in holes, they fit orders up to 484 and missed the cogging by
+    6.8x its RMS."""
+    rng = np.random.default_rng(0)
+    base = np.arange(200) * 2 * math.pi / 200
+    angle = np.concatenate([base + 0.02 * p * 2 * math.pi / 200 for p in range(passes)])
+    wave = Waveform(angle, np.ones(angle.size), cogging(angle) + 0.01 + rng.normal(0, 0.0005, angle.size), "A",
+                    "map", "clustered")
+    result = analyze([wave], slots=12, poles=14)
+    assert result.sampling.resolvable_order == 99 and result.sampling.coverage == 1.0
+    assert relative_error(result.model) < 0.01
+    assert not any("cover" in w for w in result.model.warnings)
+
+
+def test_a_few_stretches_without_data_are_holes():
+    wave = hold_waveform(n=1024, directions=(1,), uniform=True)
+    keep = ~np.isin(np.arange(1024) // 32, [3, 11, 20])  # three holes of 32 angles (11 deg each)
+    wave = Waveform(wave.angle_rad[keep], wave.direction[keep], wave.effort[keep], "A", "hold", "holes")
+    result = analyze([wave], slots=12, poles=14)
+    # each hole is a gap of 33 grid steps
+    assert len(result.sampling.holes_rad) == 3 and result.sampling.coverage == pytest.approx(1 - 3 * 33 / 1024)
+    assert relative_error(result.model) < 0.01
+
+
 def test_too_few_points_is_an_input_error():
     with pytest.raises(InputError, match="only 5 distinct angles"):
         fit_waveforms([hold_waveform(n=5, directions=(1,), uniform=True)])

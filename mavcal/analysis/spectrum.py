@@ -23,6 +23,8 @@ _MIN_WINDOW = 40  # usable orders the running median of the noise floor spans at
 # the noise above half the bin count into the band, and a sweep's noise rises with order (blue),
 # so binning overstates the floor the joint fit's coefficients actually have (drone1306: 1.6x)
 EXACT_POINT_ORDERS = 5e7
+# holes (gaps over 8 typical spacings) a revolution may have; more are the spacing of clustered angles
+MAX_HOLES = 8
 
 
 @dataclass(frozen=True)
@@ -50,17 +52,26 @@ def sampling(angle_rad: np.ndarray) -> Sampling:
     if grid is not None:
         return Sampling(n, grid, 2 * math.pi / grid, math.ceil(grid / 2) - 1, 1.0, ())
     typical = float(np.percentile(gaps, 75))
-    # near-duplicates (the forward and backward visit of one commanded angle, repeats) do not
-    # add resolution: merge angles closer than a third of the typical spacing
-    keep = np.concatenate([[True], np.diff(theta) >= typical / 3.0])
-    theta = theta[keep]
-    gaps = np.diff(np.concatenate([theta, [theta[0] + 2 * math.pi]]))
-    is_hole = gaps > 8.0 * typical
+    theta, gaps, is_hole = _merged(theta, typical)
+    if np.count_nonzero(is_hole) > MAX_HOLES:
+        # gaps this many are no stretches the data missed but the spacing of clusters (passes that
+        # each sample a little off the last, 3/4 of the gaps inside a cluster): a cluster is one angle
+        theta, gaps, is_hole = _merged(theta, float(np.median(gaps[is_hole])))
     holes = tuple((float(theta[i]), float(wrap_angle(theta[i] + gaps[i]))) for i in np.flatnonzero(is_hole))
     spacing = float(np.percentile(gaps[~is_hole], 95)) if np.any(~is_hole) else 2 * math.pi
     resolvable = max(0, math.ceil(math.pi / spacing * (1 - 1e-9)) - 1)
     coverage = 1.0 - float(gaps[is_hole].sum()) / (2 * math.pi)
     return Sampling(n, None, spacing, resolvable, coverage, holes)
+
+
+def _merged(theta: np.ndarray, typical: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The sorted distinct angles ``theta`` with near-duplicates merged, their gaps to the next,
+    and which gaps are holes, for the ``typical`` spacing [rad]. Near-duplicates (the forward and
+    backward visit of one commanded angle, repeats) add no resolution: angles closer than a third
+    of the typical spacing are one. A hole is a gap over 8 typical spacings."""
+    theta = theta[np.concatenate([[True], np.diff(theta) >= typical / 3.0])]
+    gaps = np.diff(np.concatenate([theta, [theta[0] + 2 * math.pi]]))
+    return theta, gaps, gaps > 8.0 * typical
 
 
 def _uniform_grid_size(theta: np.ndarray) -> int | None:
