@@ -206,6 +206,23 @@ def test_content_at_the_predicted_orders_is_counted_in_the_predicted_error():
     assert min(ratio(seed, ()) for seed in range(40)) < 0.1  # as one sum it reads nothing on some seeds
 
 
+def test_selected_orders_filling_the_band_leave_their_noise_unmeasured_not_zero():
+    """Where the selection keeps every order of the band (94 angles a revolution resolve orders to
+    46, and a coarse sweep's aliases fill them all), the directions' difference is fitted away at
+    each: it measures no order's noise. Read as a measurement it said none, every standard error 0
+    and a 100 % reduction; unmeasured, the selected orders keep their own standard errors."""
+    from mavcal.analysis.broadband import fit_broadband_halves
+
+    top = 46
+    rng = np.random.default_rng(0)
+    fw, bw = (1e-4 * (rng.standard_normal(top + 1) + 1j * rng.standard_normal(top + 1)) for _ in range(2))
+    bb = fit_broadband_halves(fw, bw, top, exclude=range(1, top + 1))
+    assert bb.noise_power is None and math.isnan(bb.selected_noise_rms) and bb.orders.size == 0
+    one_left = [k for k in range(1, top + 1) if k != 20]  # that one order measures the noise
+    some = fit_broadband_halves(fw, bw, top, exclude=one_left)
+    assert some.noise_power is not None and some.noise_power[1] > 0
+
+
 def test_orders_physics_does_not_predict_need_more_evidence_to_count_as_content_left_out():
     """Noise alone in both directions (1000 orders, 40 seeds): an octave's sum reads about one
     spread above zero one time in six, and at the evidence a predicted order needs part of that

@@ -163,6 +163,10 @@ def fit_broadband_halves(first: np.ndarray, second: np.ndarray, max_order: int, 
         measured = np.where(orders > signal_to, measured * ratio, measured)
     result = tapered(coeff, np.ones(coeff.size), measured, n_band, tapers[best], excluded, free, 0, 0, math.nan,
                       math.nan, math.nan, predicted, signal_to)
+    if not free[1:max_order].any():
+        # the selected orders fill the band: the halves' difference, fitted away at each of them,
+        # measured no order's noise (it would read as none: every standard error 0, a 100 % reduction)
+        return dataclasses.replace(result, halves=halves)
     held = excluded.copy()
     held[0] = False
     return dataclasses.replace(result, selected_noise_rms=math.sqrt(float(np.sum(measured[held])) / 2.0),
