@@ -27,17 +27,19 @@ COGGING_PHASE = np.array([0.4, 1.7, -2.2])
 
 def sweep(speed_rad_s: float, inertia: float, ripple_rad: np.ndarray, noise_counts: float, seed: int = 0,
           lag_rad: float = 0.6, reaction_a_per_rad: float = 0.0, context_rad: float = 0.0,
-          delay_s: float = 0.0) -> Waveform:
+          delay_s: float = 0.0, rate_hz: float = RATE_HZ, uneven: bool = False) -> Waveform:
     """One revolution forward and one back at ``speed_rad_s`` (and ``context_rad`` more at each
     end, as mavcal records). The rotor's position ripple at each order (``ripple_rad``) lags by
     ``lag_rad``, a phase that flips with the direction, as behind a controller; the effort is
     cogging + inertia * true acceleration / KT + friction, minus ``reaction_a_per_rad`` times
     each reading's error (a controller reacting at once); its cogging is the torque ``delay_s``
-    later (a current command ahead of its current)."""
+    later (a current command ahead of its current). ``uneven``: samples ``rate_hz`` a second on
+    average, their spacing a gamma of shape 2 (a host's timestamps), else evenly spaced."""
     rng = np.random.default_rng(seed)
     parts = []
     for d in (1, -1):
-        t = np.arange(int((2 * math.pi + 2 * context_rad) / speed_rad_s * RATE_HZ)) / RATE_HZ
+        n = int((2 * math.pi + 2 * context_rad) / speed_rad_s * rate_hz)
+        t = np.cumsum(rng.gamma(2.0, 0.5 / rate_hz, n)) if uneven else np.arange(n) / rate_hz
 
         def position(time):
             nominal = d * (speed_rad_s * time - context_rad)
@@ -113,6 +115,19 @@ def test_the_angle_and_acceleration_filters_are_scipys_savitzky_golay(points, si
     expected = savgol_filter(y, size, 5, deriv=deriv, delta=0.01)
     got = savgol_derivative(y, size, 5, deriv, 0.01)
     assert np.allclose(got, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_unevenly_timed_samples_are_differentiated_on_their_own_times(seed):
+    """A device the host timestamps (ODrive over CAN, 200-700 samples a second) delivers samples
+    unevenly. Differentiated as if evenly spaced at their median spacing, the acceleration was
+    wrong wherever the spacing differs from it: 1.7-2.0 % of order 84 left (its inertial term is
+    5 % of its cogging), against 0.03 %."""
+    inertia = 1.5e-5
+    ripple = np.array([3.6e-3, 1e-5, 1e-6])  # 30 % speed ripple at order 84
+    wave = sweep(0.5, inertia, ripple, noise_counts=0.3, seed=seed, rate_hz=700.0, uneven=True)
+    assert np.ptp(np.diff(wave.time_s[wave.direction > 0])) > np.median(np.diff(wave.time_s))
+    assert order_errors(wave, inertia)[0] < 0.002
 
 
 def test_effort_is_placed_at_the_fitted_angle_not_the_noisy_reading():

@@ -29,6 +29,10 @@ from .spectrum import noise_floor
 # longest window still passes max_order within 3 % (one period of max_order: 10 % low at it,
 # which left a 1 % error at 2 x 264 on joint24n22p, an order the motor does not have).
 ACCEL_POLYORDER = 5
+# sample times whose spacing varies by at most this share of its median are evenly spaced (a
+# device's clock; the host's are not): the filter is then a convolution (:func:`local_derivative`)
+EVEN_TIMES = 1e-3
+BLOCK_ELEMENTS = 1 << 21  # samples x window x coefficients the uneven filter solves at once
 ACCEL_WINDOWS = (0.125, 0.177, 0.25, 0.354, 0.5, 0.707)  # steps of sqrt(2)
 DEFAULT_ACCEL_WINDOW = 0.25  # with one direction only (nothing to compare)
 # Orders whose directions' difference of the inertial term is at least this share of its largest
@@ -85,14 +89,43 @@ def fitted_motion(waveform: Waveform, max_order: int, window: float) -> tuple[np
         period_s = 2 * math.pi / (speed * max(1, max_order))
         size = int(period_s * window / dt) | 1
         size = min(max(size, ACCEL_POLYORDER + 2 | 1), ts.size - (1 - ts.size % 2))
-        angle_out[seg] = savgol_derivative(angle, size, ACCEL_POLYORDER, 0, dt)
-        accel_out[seg] = savgol_derivative(angle, size, ACCEL_POLYORDER, 2, dt)
+        angle_out[seg], accel_out[seg] = local_derivative(ts, angle, size, ACCEL_POLYORDER, (0, 2))
         context = int(max(0.0, span - 2 * math.pi) / 2 / (speed * dt))  # samples past each end of the revolution
         edge = min(size // 2, context, (ts.size - 1) // 2)
         if edge > 0:
             drop[seg.start : seg.start + edge] = True
             drop[seg.stop - edge : seg.stop] = True
     return angle_out, accel_out, drop
+
+
+def local_derivative(time_s: np.ndarray, values: np.ndarray, size: int, polyorder: int,
+                     derivs: tuple[int, ...]) -> np.ndarray:
+    """Each of the ``derivs``-th derivatives [per s^deriv] (one row each), at each sample's own
+    time, of the least-squares polynomial of ``polyorder`` over the ``size`` (odd) samples around
+    it (within half a window of either end, the first or last ``size``). Evenly spaced times (a
+    device's clock): Savitzky-Golay's convolution, :func:`savgol_derivative`. Otherwise each window
+    is solved on its own times: the samples of a device the host timestamps are not evenly spaced
+    (ODrive over CAN at 690 samples/s: the spread of their spacing 2.7x its median), and read as if
+    they were, the acceleration missed 1 % of a gbm2804's order 84 and doubled the model error
+    (1.85 % against 0.91 %)."""
+    dt = np.diff(time_s)
+    step = float(np.median(dt))
+    if np.ptp(dt) <= EVEN_TIMES * step:
+        return np.array([savgol_derivative(values, size, polyorder, d, step) for d in derivs])
+    n, half = values.size, size // 2
+    powers = np.arange(polyorder + 1)
+    factor = np.array([math.factorial(d) for d in derivs], dtype=float)
+    out = np.empty((len(derivs), n))
+    block = max(1, BLOCK_ELEMENTS // (size * powers.size))
+    for lo in range(0, n, block):
+        centre = np.arange(lo, min(n, lo + block))
+        window = np.clip(centre - half, 0, n - size)[:, None] + np.arange(size)
+        scale = (time_s[window[:, -1]] - time_s[window[:, 0]]) / 2.0  # > 0: a segment's times increase
+        design = ((time_s[window] - time_s[centre][:, None]) / scale[:, None])[:, :, None] ** powers
+        across = design.transpose(0, 2, 1)
+        coefficients = np.linalg.solve(across @ design, across @ values[window][:, :, None])[:, :, 0]
+        out[:, centre] = (coefficients[:, list(derivs)] * factor / scale[:, None] ** np.array(derivs)).T
+    return out
 
 
 def savgol_derivative(values: np.ndarray, size: int, polyorder: int, deriv: int, dt: float) -> np.ndarray:
