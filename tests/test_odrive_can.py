@@ -68,6 +68,26 @@ def test_hold_primitives_track_the_simulated_axis_in_radians(odrive):
     assert not fw.motor.armed  # leaving the context disarmed the axis
 
 
+def test_a_stream_polls_as_fast_as_half_the_bus_carries(odrive):
+    """CAN Simple has no sample stream: each sample is a poll (two requests, their answers and the
+    setpoint, 515 bits). Asked for no rate, the polls take at most half the bus: 121 a second at
+    125 kbit/s, which the decimation the link check reads says too, 971 at 1 Mbit/s; on a bus of
+    unknown bitrate (virtual) 200, as before."""
+    url, _, _ = odrive
+    with open_device(url + "&bitrate=125000") as device:
+        assert device.poll_rate_hz(None) == pytest.approx(125000 / 2 / 515)
+        assert device.decimation(None).rate_hz == pytest.approx(121, rel=0.01)
+        assert not device.decimation(None).boxcar  # a poll reads one cycle's values
+        started = time.monotonic()
+        samples = device.stream(0.5)
+        assert time.monotonic() - started >= 0.5 and 2 <= len(samples) <= 0.5 * 125000 / 2 / 515 + 1
+        assert device.poll_rate_hz(50.0) == 50.0 and device.poll_rate_hz(500.0) == pytest.approx(121.4, rel=0.01)
+    with open_device(url + "&bitrate=1000000") as device:
+        assert device.poll_rate_hz(None) == pytest.approx(1e6 / 2 / 515)
+    with open_device(url) as device:
+        assert device.poll_rate_hz(None) == 200.0 and device.poll_rate_hz(800.0) == 800.0
+
+
 def test_frames_follow_the_can_simple_layout(odrive):
     url, fw, channel = odrive
     sniffer = can.Bus(interface="virtual", channel=channel)
