@@ -240,6 +240,22 @@ def test_clustered_angles_are_read_as_their_clusters_not_as_holes(passes):
     assert not any("cover" in w for w in result.model.warnings)
 
 
+def test_clustered_angles_whose_orders_the_selection_fills_leave_the_cells_nothing_to_fit():
+    """94 clusters of 8 angles resolve orders to 46; a motor with content at every order (and its
+    aliases) has 45 of them selected, every one the 64 cells the clusters fill resolve: the cells'
+    held-out errors were all infinite and the fit ended in an internal error."""
+    rng = np.random.default_rng(1)
+    base = np.arange(94) * 2 * math.pi / 94
+    angle = np.concatenate([base + 0.02 * p * 2 * math.pi / 94 for p in range(8)])
+    k = np.arange(1, 400)
+    phase = rng.uniform(0, 2 * math.pi, k.size)[:, None]
+    effort = (0.01 / np.sqrt(k)[:, None] * np.cos(k[:, None] * angle + phase)).sum(0)
+    result = analyze([Waveform(angle, np.ones(angle.size), effort + rng.normal(0, 1e-5, angle.size), "A", "map",
+                               "clustered")], slots=12, poles=14)
+    assert result.broadband is None and len(result.model.harmonics) >= 40
+    assert max(h.amplitude for h in result.model.harmonics) < 0.02
+
+
 def test_a_few_stretches_without_data_are_holes():
     wave = hold_waveform(n=1024, directions=(1,), uniform=True)
     keep = ~np.isin(np.arange(1024) // 32, [3, 11, 20])  # three holes of 32 angles (11 deg each)

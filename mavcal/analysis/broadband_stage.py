@@ -40,8 +40,8 @@ def broadband_stage(points: Points, samp: Sampling, selection: Selection,
     The selected orders' standard errors are then the noise at each of them (:func:`noise_stderr`)."""
     broadband = _broadband(points, samp, selection, predicted)
     if broadband is None:
-        points.notes.append("the angles fill no uniform grid of 64 or more cells: only the orders selected "
-                            "by evidence are modelled")
+        points.notes.append("the angles fill no uniform grid of 64 or more cells with orders the selection "
+                            "left free: only the orders selected by evidence are modelled")
     elif samp.uniform_points is None and broadband.orders.size:  # on a uniform grid the parts are orthogonal
         cleaned = dataclasses.replace(points, effort=points.effort - broadband.evaluate(points.angle_rad))
         selection = dataclasses.replace(selection, fit=joint_fit(cleaned, selection.orders))
@@ -108,7 +108,11 @@ def _broadband(points: Points, samp: Sampling, selection: Selection, predicted: 
         if halves is not None:
             return fit_broadband_halves(*halves, exclude=selection.orders, predicted=predicted, halves="repeats")
     grid = cell_grid(points.angle_rad, resid, points.direction, samp, top)
-    return None if grid is None else fit_broadband(grid, top, exclude=selection.orders, predicted=predicted)
+    # a grid whose orders below its half the selection holds already has none to fit or hold out
+    # (clustered angles, 94 a revolution, on 64 cells: every held-out error infinite)
+    if grid is None or set(range(1, min(top, grid.size // 2 - 1) + 1)) <= set(selection.orders):
+        return None
+    return fit_broadband(grid, top, exclude=selection.orders, predicted=predicted)
 
 
 def _halves(points: Points, resid: np.ndarray, masks: list[np.ndarray], top: int):
