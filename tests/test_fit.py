@@ -256,6 +256,19 @@ def test_clustered_angles_whose_orders_the_selection_fills_leave_the_cells_nothi
     assert max(h.amplitude for h in result.model.harmonics) < 0.02
 
 
+def test_more_angles_never_resolve_less():
+    """A real-time sweep over a 125 kbit/s bus (fixtures/angles): each pass's samples fall near the
+    last's, in clusters. Near-duplicates were merged into their neighbour, so a chain of close angles
+    ran into its first, and both directions together resolved order 112 where each alone resolved
+    197 and 225 (and the fit left 2 x and 3 x LCM out: 24 % model error)."""
+    from mavcal.analysis.spectrum import sampling
+
+    data = np.load(FIXTURES / "angles" / "can125k-sweep.npz")
+    angle, direction = data["angle_rad"].astype(float), data["direction"]
+    each = [sampling(angle[direction == d]).resolvable_order for d in (1, -1)]
+    assert sampling(angle).resolvable_order >= max(each) >= 197
+
+
 def test_a_few_stretches_without_data_are_holes():
     wave = hold_waveform(n=1024, directions=(1,), uniform=True)
     keep = ~np.isin(np.arange(1024) // 32, [3, 11, 20])  # three holes of 32 angles (11 deg each)

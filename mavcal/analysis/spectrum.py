@@ -67,9 +67,16 @@ def sampling(angle_rad: np.ndarray) -> Sampling:
 def _merged(theta: np.ndarray, typical: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The sorted distinct angles ``theta`` with near-duplicates merged, their gaps to the next,
     and which gaps are holes, for the ``typical`` spacing [rad]. Near-duplicates (the forward and
-    backward visit of one commanded angle, repeats) add no resolution: angles closer than a third
-    of the typical spacing are one. A hole is a gap over 8 typical spacings."""
-    theta = theta[np.concatenate([[True], np.diff(theta) >= typical / 3.0])]
+    backward visit of one commanded angle, repeats) add no resolution: an angle closer than a third
+    of the typical spacing to the last one kept is that one. Not to its neighbour: a chain of close
+    angles would merge into its first however long it runs (a 125 kbit/s sweep, both directions:
+    each resolved order 197, the two together 112). A hole is a gap over 8 typical spacings."""
+    keep = np.zeros(theta.size, dtype=bool)
+    last = -math.inf
+    for i, angle in enumerate(theta.tolist()):
+        if angle - last >= typical / 3.0:
+            keep[i], last = True, angle
+    theta = theta[keep]
     gaps = np.diff(np.concatenate([theta, [theta[0] + 2 * math.pi]]))
     return theta, gaps, gaps > 8.0 * typical
 
