@@ -71,11 +71,17 @@ def _merged(theta: np.ndarray, typical: float) -> tuple[np.ndarray, np.ndarray, 
     of the typical spacing to the last one kept is that one. Not to its neighbour: a chain of close
     angles would merge into its first however long it runs (a 125 kbit/s sweep, both directions:
     each resolved order 197, the two together 112). A hole is a gap over 8 typical spacings."""
-    keep = np.zeros(theta.size, dtype=bool)
-    last = -math.inf
-    for i, angle in enumerate(theta.tolist()):
-        if angle - last >= typical / 3.0:
-            keep[i], last = True, angle
+    width = typical / 3.0
+    keep = np.ones(theta.size, dtype=bool)
+    last, previous = -math.inf, -2
+    for i in (np.flatnonzero(np.diff(theta) < width) + 1).tolist():  # an angle further from its neighbour stays
+        if i != previous + 1:  # its neighbour stayed
+            last = theta[i - 1]
+        if theta[i] - last >= width:
+            last = theta[i]
+        else:
+            keep[i] = False
+        previous = i
     theta = theta[keep]
     gaps = np.diff(np.concatenate([theta, [theta[0] + 2 * math.pi]]))
     return theta, gaps, gaps > 8.0 * typical
