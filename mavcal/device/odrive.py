@@ -83,6 +83,7 @@ class ODriveCanDevice(Device):
         self._gains: Gains | None = None
         self._latest: dict[Cmd, tuple] = {}
         self._fresh: set[Cmd] = set()
+        self._arrived: dict[Cmd, float] = {}  # when each message's latest payload arrived [monotonic s]
         self._states_seen: set[int] = set()  # axis states in the heartbeats since arm() asked for closed loop
         self._setpoint = (0.0, 0.0, 0.0, 0.0)  # (angle rad, velocity rad/s, effort ff A, since monotonic s)
         self._t0 = 0.0
@@ -180,6 +181,7 @@ class ODriveCanDevice(Device):
                 cmd = Cmd(cmd_id)
                 if len(frame.data) >= shapes[cmd].size:
                     self._latest[cmd] = shapes[cmd].unpack(bytes(frame.data[: shapes[cmd].size]))
+                    self._arrived[cmd] = time.monotonic()
                     self._fresh.add(cmd)
                     if cmd is Cmd.HEARTBEAT:
                         self._states_seen.add(self._latest[cmd][1])
@@ -310,7 +312,9 @@ class ODriveCanDevice(Device):
         pos, vel = self._latest[Cmd.GET_ENCODER_ESTIMATES]
         iq_setpoint, iq_measured = self._latest[Cmd.GET_IQ]
         record = np.zeros((), SAMPLE_DTYPE)
-        record["time_s"] = time.monotonic() - self._t0
+        # the angle's time: when its answer arrived, not after the next one's (the fit differentiates
+        # it on these times; the Iq answer's wait made them jitter by 12 % of a poll at 125 kbit/s)
+        record["time_s"] = self._arrived[Cmd.GET_ENCODER_ESTIMATES] - self._t0
         record["angle_rad"] = pos * TURN_RAD
         record["velocity_rad_s"] = vel * TURN_RAD
         record["effort"] = iq_setpoint
