@@ -70,9 +70,10 @@ def test_hold_primitives_track_the_simulated_axis_in_radians(odrive):
 
 def test_a_stream_polls_as_fast_as_half_the_bus_carries(odrive):
     """CAN Simple has no sample stream: each sample is a poll (two requests, their answers and the
-    setpoint, 515 bits). Asked for no rate, the polls take at most half the bus: 121 a second at
-    125 kbit/s, which the decimation the link check reads says too, 971 at 1 Mbit/s; on a bus of
-    unknown bitrate (virtual) 200, as before."""
+    setpoint, 515 bits). Asked for no rate, the polls take at most half the bus the URL's bitrate
+    names: 121 a second at 125 kbit/s, which the decimation the link check reads says too, 971 at
+    1 Mbit/s; where the URL names none (socketcan's is set outside it; ODrive's default is 250 kbit/s)
+    200, as before."""
     url, _, _ = odrive
     with open_device(url + "&bitrate=125000") as device:
         assert device.poll_rate_hz(None) == pytest.approx(125000 / 2 / 515)
@@ -86,6 +87,7 @@ def test_a_stream_polls_as_fast_as_half_the_bus_carries(odrive):
         assert device.poll_rate_hz(None) == pytest.approx(1e6 / 2 / 515)
     with open_device(url) as device:
         assert device.poll_rate_hz(None) == 200.0 and device.poll_rate_hz(800.0) == 800.0
+    assert open_device("odrive-can://can0?interface=socketcan").poll_rate_hz(None) == 200.0  # not opened
 
 
 def test_frames_follow_the_can_simple_layout(odrive):

@@ -3,7 +3,7 @@
 Collection needs only what ODrive's public CAN Simple protocol offers: axis state, control
 mode, position/velocity/torque inputs, encoder estimates and Iq. CAN Simple has no sample
 stream, so :meth:`ODriveCanDevice.stream` polls (RTR) the encoder estimates and Iq in real
-time, at the requested rate or as fast as half the bus carries
+time, at the requested rate or as fast as half the bus the URL's ``bitrate`` names carries
 (:meth:`~ODriveCanDevice.poll_rate_hz`), and moves a moving position setpoint by sending
 Set_Input_Pos at every poll. It has no way to upload a table: ``upload_table`` raises
 DeviceUnsupported (``verify`` reports "unsupported"); the ODrive-style exported table is the deliverable.
@@ -35,7 +35,7 @@ from ..protocol import odrive_can as cs
 from ..protocol.can_codec import frame_bits
 from ..protocol.odrive_can import TURN_RAD, Cmd
 from .base import Device
-from .can import bus_bitrate, bus_kwargs, open_bus
+from .can import bus_kwargs, open_bus
 from .errors import DeviceDisconnected, DeviceError, DeviceFault, DeviceTimeout, DeviceUnsupported
 from .registry import DeviceURL
 from .values import (
@@ -52,7 +52,7 @@ from .values import (
 
 OWN_PARAMS = {"node", "cpr", "kt", "current_limit", "timeout", "firmware"}
 MAX_POLL_HZ = 1000.0  # each poll is two RTR round trips
-DEFAULT_POLL_HZ = 200.0  # on a bus of unknown bitrate (python-can's virtual one)
+DEFAULT_POLL_HZ = 200.0  # on a bus whose bitrate the URL does not name
 # a stream polls as fast as half the bus carries: two requests (RTR), their answers and the setpoint
 BUS_SHARE = 0.5
 POLL_BITS = 2 * frame_bits(0) + 3 * frame_bits(8)
@@ -327,12 +327,13 @@ class ODriveCanDevice(Device):
 
     def poll_rate_hz(self, rate_hz: float | None) -> float:
         """The rate [Hz] :meth:`stream` polls at for a requested ``rate_hz`` (None: as fast as it
-        may): at most what keeps the polls within BUS_SHARE of the bus's bitrate (971 Hz at 1 Mbit/s,
-        121 Hz at 125 kbit/s) and MAX_POLL_HZ; on a bus of unknown bitrate DEFAULT_POLL_HZ unless
-        asked for more. A sample is one poll's: at 200 Hz on a 1 Mbit/s bus a real-time gbm2804
-        calibration took two passes to a model error of 1.9 %, at this rate (690 polls/s there, the
-        round trips' pace) one pass to 1.3 %."""
-        bitrate = bus_bitrate(self.bus_options)
+        may): at most what keeps the polls within BUS_SHARE of the bitrate the URL names (971 Hz at
+        1 Mbit/s, 121 Hz at 125 kbit/s) and MAX_POLL_HZ. Where it names none, DEFAULT_POLL_HZ unless
+        asked for more: socketcan sets the bitrate outside the URL, and ODrive's default is 250 kbit/s,
+        which 971 polls a second would fill. A sample is one poll's: at 200 Hz on a 1 Mbit/s bus a
+        real-time gbm2804 calibration took two passes to a model error of 1.9 %, at this rate (690
+        polls/s there, the round trips' pace) one pass to 1.3 %."""
+        bitrate = float(self.bus_options["bitrate"]) if "bitrate" in self.bus_options else None
         limit = min(MAX_POLL_HZ, BUS_SHARE * bitrate / POLL_BITS) if bitrate else MAX_POLL_HZ
         return min(rate_hz, limit) if rate_hz else (limit if bitrate else DEFAULT_POLL_HZ)
 
