@@ -92,15 +92,6 @@ class SlcanBus(slcanBus):
                 return None
 
 
-def bus_bitrate(kwargs: dict) -> float | None:
-    """The bus's bitrate [bit/s] for python-can ``Bus`` keywords ``kwargs``: their ``bitrate``,
-    else 1 Mbit/s (classic CAN's highest), except python-can's in-process ``virtual`` bus, which
-    has none."""
-    if "bitrate" in kwargs:
-        return float(kwargs["bitrate"])
-    return None if kwargs.get("interface") == "virtual" else 1e6
-
-
 def open_bus(kwargs: dict, description: str) -> can.BusABC:
     """``can.Bus(**kwargs)`` with python-can's errors turned into mavcal's; slcan through
     :class:`SlcanBus`."""
@@ -186,6 +177,12 @@ class CanDevice(ProtocolDevice):
         return cls(kwargs, node=node, timeout_s=url.number("timeout", float, 0.5, minimum=0.001),
                    retries=url.number("retries", int, 3, minimum=0), description=url.text)
 
+    def link_bitrate(self) -> float | None:
+        """The bus's bitrate: the URL's ``bitrate``, else 1 Mbit/s (classic CAN's highest),
+        except python-can's in-process ``virtual`` bus, which has none."""
+        if "bitrate" in self.bus_options:
+            return float(self.bus_options["bitrate"])
+        return None if self.bus_options.get("interface") == "virtual" else 1e6
+
     def _connect(self) -> Link:
-        return CanLink(open_bus(self.bus_options, self.description), self.node, self.description,
-                       bus_bitrate(self.bus_options))
+        return CanLink(open_bus(self.bus_options, self.description), self.node, self.description, self.link_bitrate())
