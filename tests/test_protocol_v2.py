@@ -10,7 +10,6 @@ import math
 import numpy as np
 import pytest
 
-from mavcal.analysis.sweep import boxcar_gain
 from mavcal.device import ControlMode, open_device
 from mavcal.device.values import ramp_duration_s
 from mavcal.protocol.messages import Command, ErrorCode, ErrorReply, Reply, Request, Sample, StreamEnd, StreamStatus
@@ -69,10 +68,15 @@ def test_a_boxcar_sample_is_the_mean_of_its_cycles():
     assert np.allclose(means[:, columns], rows.reshape(10, 8, k.N_OUT).mean(axis=1)[:, columns], rtol=0, atol=1e-12)
 
 
-def test_boxcar_gain_is_the_sinc_of_half_the_window_phase():
-    # order 84 at 0.5 rad/s is 42 rad/s; 8 cycles at 8 kHz is 1 ms: sinc(0.021 rad)
-    assert float(boxcar_gain(84, 0.5, 8, 8000.0)) == pytest.approx(math.sin(0.021) / 0.021)
-    assert float(boxcar_gain(1, 2 * math.pi * 1000, 8, 8000.0)) == pytest.approx(0.0, abs=1e-12)  # a null at 1 kHz
+def test_a_boxcars_gain_is_the_mean_of_its_cycles_phasors():
+    """The mean of 8 cycles at 8 kHz: order 84 at 0.5 rad/s (6.68 Hz) passes at about the sinc of half
+    the window's phase (0.021 rad), 1 kHz (one period per window) not at all."""
+    from mavcal.analysis.ripple import boxcar_gain
+
+    assert float(boxcar_gain(84 * 0.5 / (2 * math.pi), 8, 8000.0)) == pytest.approx(math.sin(0.021) / 0.021, rel=1e-4)
+    assert float(boxcar_gain(1000.0, 8, 8000.0)) == pytest.approx(0.0, abs=1e-12)
+    phases = 2 * math.pi * 300.0 * np.arange(8) / 8000.0
+    assert float(boxcar_gain(300.0, 8, 8000.0)) == pytest.approx(abs(np.mean(np.exp(1j * phases))))
 
 
 def test_a_v2_host_negotiates_down_to_a_v1_device_and_still_collects():

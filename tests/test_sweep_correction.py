@@ -27,19 +27,21 @@ COGGING_PHASE = np.array([0.4, 1.7, -2.2])
 
 def sweep(speed_rad_s: float, inertia: float, ripple_rad: np.ndarray, noise_counts: float, seed: int = 0,
           lag_rad: float = 0.6, reaction_a_per_rad: float = 0.0, context_rad: float = 0.0,
-          delay_s: float = 0.0, rate_hz: float = RATE_HZ, uneven: bool = False) -> Waveform:
+          delay_s: float = 0.0, rate_hz: float = RATE_HZ, uneven: bool = False, boxcar_cycles: int = 1) -> Waveform:
     """One revolution forward and one back at ``speed_rad_s`` (and ``context_rad`` more at each
     end, as mavcal records). The rotor's position ripple at each order (``ripple_rad``) lags by
     ``lag_rad``, a phase that flips with the direction, as behind a controller; the effort is
     cogging + inertia * true acceleration / KT + friction, minus ``reaction_a_per_rad`` times
     each reading's error (a controller reacting at once); its cogging is the torque ``delay_s``
     later (a current command ahead of its current). ``uneven``: samples ``rate_hz`` a second on
-    average, their spacing a gamma of shape 2 (a host's timestamps), else evenly spaced."""
+    average, their spacing a gamma of shape 2 (a host's timestamps), else evenly spaced.
+    ``boxcar_cycles`` > 1: each sample is the mean of that many control cycles (a link-limited
+    protocol v2 stream, its ``stream`` metadata as a recording has it)."""
     rng = np.random.default_rng(seed)
     parts = []
     for d in (1, -1):
-        n = int((2 * math.pi + 2 * context_rad) / speed_rad_s * rate_hz)
-        t = np.cumsum(rng.gamma(2.0, 0.5 / rate_hz, n)) if uneven else np.arange(n) / rate_hz
+        n = int((2 * math.pi + 2 * context_rad) / speed_rad_s * rate_hz) * boxcar_cycles
+        t = np.cumsum(rng.gamma(2.0, 0.5 / rate_hz, n)) if uneven else np.arange(n) / (rate_hz * boxcar_cycles)
 
         def position(time):
             nominal = d * (speed_rad_s * time - context_rad)
@@ -54,9 +56,11 @@ def sweep(speed_rad_s: float, inertia: float, ripple_rad: np.ndarray, noise_coun
         counts = np.floor(theta / (2 * math.pi) * CPR + noise_counts * rng.standard_normal(t.size) + 0.5)
         reading = counts * 2 * math.pi / CPR
         effort = cogging + inertia * accel / KT + d * 0.01 - reaction_a_per_rad * (reading - theta)
+        t, reading, effort = (x.reshape(-1, boxcar_cycles).mean(axis=1) for x in (t, reading, effort))
         parts.append((t + (0 if d > 0 else t[-1] + 1.0), reading, np.full(t.size, d), effort))
     time, angle, direction, effort = (np.concatenate(c) for c in zip(*parts))
-    return Waveform(angle, direction, effort, "A", "sweep", "synthetic", time_s=time)
+    stream = {"cycles_per_sample": boxcar_cycles, "boxcar": boxcar_cycles > 1, "loop_rate_hz": rate_hz * boxcar_cycles}
+    return Waveform(angle, direction, effort, "A", "sweep", "synthetic", time_s=time, metadata={"stream": stream})
 
 
 def order_errors(wave: Waveform, inertia: float, max_order: int = 168) -> np.ndarray:
@@ -128,6 +132,22 @@ def test_unevenly_timed_samples_are_differentiated_on_their_own_times(seed):
     wave = sweep(0.5, inertia, ripple, noise_counts=0.3, seed=seed, rate_hz=700.0, uneven=True)
     assert np.ptp(np.diff(wave.time_s[wave.direction > 0])) > np.median(np.diff(wave.time_s))
     assert order_errors(wave, inertia)[0] < 0.002
+
+
+def test_a_link_limited_streams_boxcar_and_sparse_samples_are_undone():
+    """Over a slow link a v2 device sends each sample as the mean of its control cycles (88 a
+    second, 91 cycles each: a 125 kbit/s CAN link), and the sweep is as slow as the link resolves
+    (4 samples a period of order 252). The mean keeps order 84 at 0.989 and 252 at 0.906, and a
+    quintic filter over its shortest 7 samples, longer than the window asked for, finds 64 % of
+    the acceleration at 252, where the inertial term is 0.44 times the cogging. Orders 84, 168 and
+    252 come within 0.19 %, 0.87 % and 2.2 %; without undoing the mean 1.2 %, 4.4 % and 8.0 %, and
+    without undoing the filter's droop 0.22 %, 1.6 % and 13 %."""
+    inertia = 6e-6
+    ripple = np.array([2e-3, 2e-4, 4e-4])
+    wave = sweep(0.54, inertia, ripple, noise_counts=0.3, rate_hz=RATE_HZ / 91, boxcar_cycles=91)
+    assert inertia * ripple[2] * (252 * 0.54) ** 2 / KT > 0.4 * COGGING_A[2]
+    errors = order_errors(wave, inertia)
+    assert errors[0] < 0.005 and errors[1] < 0.012 and errors[2] < 0.04, errors
 
 
 def test_effort_is_placed_at_the_fitted_angle_not_the_noisy_reading():

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..angles import wrap_angle
 from ..waveform import Waveform
-from .spectrum import noise_floor
+from .spectrum import noise_floor, undone, zero_phase
 
 # The acceleration filter: a quintic Savitzky-Golay second derivative of the measured angle,
 # within 0.7 % of the true one up to frequencies whose period is twice the window (a cubic
@@ -87,9 +87,11 @@ def fitted_motion(waveform: Waveform, max_order: int, window: float) -> tuple[np
         span = abs(angle[-1] - angle[0])
         speed = max(span / max(ts[-1] - ts[0], 1e-12), 1e-9)
         period_s = 2 * math.pi / (speed * max(1, max_order))
-        size = int(period_s * window / dt) | 1
-        size = min(max(size, ACCEL_POLYORDER + 2 | 1), ts.size - (1 - ts.size % 2))
+        asked = int(period_s * window / dt) | 1
+        size = min(max(asked, ACCEL_POLYORDER + 2 | 1), ts.size - (1 - ts.size % 2))
         angle_out[seg], accel_out[seg] = local_derivative(ts, angle, size, ACCEL_POLYORDER, (0, 2))
+        if size > asked and evenly_spaced(ts):
+            accel_out[seg] = undo_droop(accel_out[seg], size, ACCEL_POLYORDER)
         context = int(max(0.0, span - 2 * math.pi) / 2 / (speed * dt))  # samples past each end of the revolution
         edge = min(size // 2, context, (ts.size - 1) // 2)
         if edge > 0:
@@ -108,9 +110,8 @@ def local_derivative(time_s: np.ndarray, values: np.ndarray, size: int, polyorde
     (ODrive over CAN at 690 samples/s: the spread of their spacing 2.7x its median), and read as if
     they were, the acceleration missed 1 % of a gbm2804's order 84 and doubled the model error
     (1.85 % against 0.91 %)."""
-    dt = np.diff(time_s)
-    step = float(np.median(dt))
-    if np.ptp(dt) <= EVEN_TIMES * step:
+    if evenly_spaced(time_s):
+        step = float(np.median(np.diff(time_s)))
         return np.array([savgol_derivative(values, size, polyorder, d, step) for d in derivs])
     n, half = values.size, size // 2
     powers = np.arange(polyorder + 1)
@@ -126,6 +127,34 @@ def local_derivative(time_s: np.ndarray, values: np.ndarray, size: int, polyorde
         coefficients = np.linalg.solve(across @ design, across @ values[window][:, :, None])[:, :, 0]
         out[:, centre] = (coefficients[:, list(derivs)] * factor / scale[:, None] ** np.array(derivs)).T
     return out
+
+
+def evenly_spaced(time_s: np.ndarray) -> bool:
+    """Whether sample times are a device's clock: their spacing varies by at most EVEN_TIMES of its median."""
+    dt = np.diff(time_s)
+    return bool(np.ptp(dt) <= EVEN_TIMES * float(np.median(dt)))
+
+
+def undo_droop(accel: np.ndarray, size: int, polyorder: int) -> np.ndarray:
+    """``accel``, a Savitzky-Golay second derivative over ``size`` evenly spaced samples, with the
+    filter's droop below the true derivative undone, for where the window asked for was shorter
+    than the shortest fit (``polyorder`` + 2 samples): samples too sparse for the cogging orders (a
+    link-limited stream, 88 samples/s at 0.54 rad/s: 4 a period of order 252). Its gain against
+    the true second derivative, 1 at low frequency and 0.64 at 0.246 cycles per sample (that order
+    252), is divided out, never by less than 0.5 (from 0.28 cycles per sample), over the band the
+    samples resolve (:func:`.spectrum.undone`). Not for host-stamped samples (ODrive over CAN at
+    122 samples/s): there it gained nothing, and on gbm2804's unit 1 the model error rose from
+    5.25 % to 5.66 %."""
+    t = np.arange(-(size // 2), size // 2 + 1, dtype=float)
+    kernel = 2.0 * np.linalg.pinv(t[:, None] ** np.arange(polyorder + 1))[2]  # second derivative per step^2
+
+    def inverse(per_sample: np.ndarray) -> np.ndarray:
+        ideal = -((2 * math.pi * per_sample) ** 2)
+        response = np.cos(2 * math.pi * np.outer(per_sample, t)) @ kernel
+        ratio = np.divide(response, ideal, out=np.ones(per_sample.size), where=per_sample > 0)
+        return undone(np.maximum(ratio, 0.5), per_sample)
+
+    return zero_phase(accel, inverse, 8 * size)
 
 
 def savgol_derivative(values: np.ndarray, size: int, polyorder: int, deriv: int, dt: float) -> np.ndarray:

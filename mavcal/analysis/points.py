@@ -130,7 +130,7 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
     notes: list[str] = []
     sweep: dict = {}
     hold: dict = {}
-    # the low-pass before binning (.sweep.anti_alias) where both directions were swept: their difference
+    # the low-pass before binning (.sweep.filter_samples) where both directions were swept: their difference
     # measures the filtered noise under the signal. One direction's estimates of the content a model leaves
     # out over-count once that noise is lower (forward sweeps predicted within +-35 %: 29 -> 24 of 30), so
     # its sweeps are binned as they come

@@ -10,6 +10,7 @@ median of the spectrum estimates its scale without knowing the noise in advance.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +24,7 @@ _MIN_WINDOW = 40  # usable orders the running median of the noise floor spans at
 # the noise above half the bin count into the band, and a sweep's noise rises with order (blue),
 # so binning overstates the floor the joint fit's coefficients actually have (drone1306: 1.6x)
 EXACT_POINT_ORDERS = 5e7
+RESOLVED_PER_SAMPLE = 0.25  # cycles per sample a sweep's sampling resolves (:func:`undone`)
 # holes (gaps over 8 typical spacings) a revolution may have; more are the spacing of clustered angles
 MAX_HOLES = 8
 
@@ -229,3 +231,27 @@ def floor_half_window(max_order: int) -> int:
 def rayleigh_threshold(false_alarm: float) -> float:
     """Multiple of the Rayleigh scale a no-signal amplitude exceeds with probability ``false_alarm``."""
     return math.sqrt(-2.0 * math.log(false_alarm))
+
+
+def undone(gain: np.ndarray, per_sample: np.ndarray) -> np.ndarray:
+    """The factor that undoes a sampling filter's ``gain`` (> 0) at ``per_sample`` cycles per
+    sample over the band a sweep's samples resolve (to RESOLVED_PER_SAMPLE: four samples a
+    period, what a link-limited collection asks for its highest order), fading to none (1) by
+    1.5x that with a raised cosine: above the band the samples hold mostly noise, and restored
+    it was kept as content (cm12n14p at 88 samples/s: 25 noise orders above 260, model error
+    0.55 % -> 0.80 %)."""
+    fade = np.clip((np.asarray(per_sample) / RESOLVED_PER_SAMPLE - 1.0) * 2.0, 0.0, 1.0)
+    share = 0.5 + 0.5 * np.cos(math.pi * fade)  # of the correction: 1 in the band, 0 from 1.5x
+    return np.exp(-share * np.log(gain))
+
+
+def zero_phase(values: np.ndarray, gain: Callable[[np.ndarray], np.ndarray], pad: int) -> np.ndarray:
+    """Evenly spaced ``values`` through a zero-phase filter whose amplitude gain is
+    ``gain(frequency)`` [frequency in cycles per sample, 0..0.5]. The run is mirrored ``pad``
+    samples at each end (the filter's impulse response should fit in it), and further at the far
+    one up to a power of two (a run's own length may factor badly: 5x slower)."""
+    x = np.asarray(values, dtype=float)
+    pad = min(x.size - 1, pad)
+    extra = min((1 << (x.size + 2 * pad - 1).bit_length()) - x.size - 2 * pad, x.size - 1 - pad)
+    y = np.pad(x, (pad, pad + extra), mode="reflect")
+    return np.fft.irfft(np.fft.rfft(y) * gain(np.fft.rfftfreq(y.size)), y.size)[pad : pad + x.size]

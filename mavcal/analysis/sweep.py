@@ -5,14 +5,16 @@ the rotor through the cogging-induced speed ripple (``J * dω/dt``) and overcome
 drag (``b * ω``). Both are subtracted per sample, before the direction average, when the
 motor's inertia, viscous coefficient and torque constant are known (from the profile). The
 acceleration is the measured angle's second derivative through a filter whose window the
-two directions choose (:mod:`.inertia`). Where both directions were swept, the samples are
-low-passed far above the fit's orders (:func:`anti_alias`). Long sweeps are then averaged into
+two directions choose (:mod:`.inertia`). Samples that are means of their control cycles (a
+link-limited stream) have that boxcar's gain undone, and where both directions were swept they
+are low-passed far above the fit's orders (:func:`filter_samples`). Long sweeps are then averaged into
 narrow angle bins (2π/16384 wide: order 500 loses 0.2 % of its amplitude), so the analysis
 works on a bounded number of points.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -22,11 +24,12 @@ from ..angles import wrap_angle
 from ..profiles import Profile
 from ..waveform import Waveform
 from .inertia import ACCEL_WINDOWS, DEFAULT_ACCEL_WINDOW, corrected_inertia, fitted_motion, inertia_scale, segments
+from .ripple import boxcar_gain
+from .spectrum import undone, zero_phase
 
 SWEEP_BINS = 16384  # bins per revolution when a long sweep is thinned
 _THIN_ABOVE = SWEEP_BINS  # samples per direction beyond which a sweep is thinned
-BOXCAR_NOTE_ABOVE = 0.001  # boxcar attenuation of the highest order worth a note (0.1 %)
-ANTI_ALIAS_PASS = SWEEP_BINS // 8  # orders a sweep's samples keep in full before binning (:func:`anti_alias`)
+ANTI_ALIAS_PASS = SWEEP_BINS // 8  # orders a sweep's samples keep in full before binning (:func:`filter_samples`)
 
 
 @dataclass(frozen=True)
@@ -109,15 +112,10 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
     ``max_order``]: the acceleration filter's window; None: chosen (:func:`corrected_inertia`).
     ``scale``: the factor on the inertial term and its 1 sigma; None: measured where both
     directions were swept (:func:`inertia_scale`). ``low_pass``: low-pass the samples before
-    they are binned (:func:`anti_alias`)."""
+    they are binned; samples the recording's ``stream`` metadata says are boxcar means are
+    corrected for it either way (:func:`filter_samples`)."""
     notes: list[str] = []
-    stream = waveform.metadata.get("stream") or {}
-    if stream.get("boxcar") and stream.get("cycles_per_sample", 1) > 1 and waveform.velocity_rad_s is not None:
-        loss = 1.0 - float(boxcar_gain(max_order, float(np.median(np.abs(waveform.velocity_rad_s))),
-                                       stream["cycles_per_sample"], stream["loop_rate_hz"]))
-        if loss > BOXCAR_NOTE_ABOVE:
-            notes.append(f"{waveform.source}: samples are means of {stream['cycles_per_sample']} control cycles; at "
-                         f"the sweep speed that attenuates order {max_order} by {100 * loss:.2g} % at most (not corrected)")
+    boxcar = _boxcar(waveform)
     effort = waveform.effort.astype(float)
     tolerance = motor.correction_tolerance(waveform.effort_unit)
     unscaled, drag = np.zeros(effort.size), np.zeros(effort.size)  # the profile's inertial effort, the drag
@@ -160,8 +158,9 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
     speed = float(np.mean(np.abs(velocity))) if velocity is not None and delay else 0.0
     lag = waveform.direction * speed * (delay or 0.0)
     corrected, low_pass_order = corrected[keep], None
-    if low_pass:
-        corrected, low_pass_order = anti_alias(corrected, waveform.subset(keep), angle[keep], max_order)
+    if low_pass or boxcar:
+        corrected, low_pass_order = filter_samples(corrected, waveform.subset(keep), angle[keep], max_order, low_pass,
+                                                   boxcar)
     wrapped = wrap_angle(angle[keep])
     half = pass_half_difference(wrapped, waveform.direction[keep], corrected)
     angle, direction, effort, temperature, stderr, lag = thin(wrapped, waveform.direction[keep], corrected,
@@ -170,49 +169,65 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
                        lag, half, low_pass_order)
 
 
-def anti_alias(values: np.ndarray, waveform: Waveform, angle_rad: np.ndarray,
-               max_order: int) -> tuple[np.ndarray, int | None]:
-    """``values`` (one per sample) with what lies above twice the orders a fit may use taken out
-    before the samples are averaged into angle bins, and the order they keep in full (None: no
-    segment was filtered). A zero-phase low-pass over each segment (:func:`.inertia.segments`),
-    flat to ``ANTI_ALIAS_PASS`` or 2 x ``max_order`` (whichever is higher), zero from twice that,
-    a raised cosine between, in orders of the segment's mean travel per sample. A bin's mean is a
-    boxcar of a handful of samples whose count varies with where they fall: it lets through, and
-    folds into the band, the noise a sweep holds far above it (its inertial correction rises with
-    order^2): measured on forward sweeps, 70-80 % of the bins' noise power at orders 4-255 on
-    joint24n22p, 25-35 % on cm12n14p (:func:`.points.build_points` uses it where both directions
-    were swept). Segments too short, or sampled too coarsely for any order above the pass band,
-    are left as they are. ``waveform``: the samples ``values`` belong to (those kept: a dropped
-    sample's correction, smeared by the filter, would reach its neighbours)."""
+def filter_samples(values: np.ndarray, waveform: Waveform, angle_rad: np.ndarray, max_order: int,
+                   low_pass: bool = True, boxcar: tuple[int, float] | None = None) -> tuple[np.ndarray, int | None]:
+    """``values`` (one per sample) through one zero-phase filter per segment
+    (:func:`.inertia.segments`), and the order they keep in full (None: none was low-passed).
+
+    ``boxcar`` (cycles per sample, loop rate [Hz]): each sample is the mean of the control
+    cycles since the last one (a link-limited v2 stream), which passes f Hz with
+    :func:`.ripple.boxcar_gain` (order 252 at 0.54 rad/s and 88 samples/s: 0.91): that gain is
+    undone, so the samples read as the effort at their times (without it a 125 kbit/s CAN
+    calibration of gbm2804 left 0.9 % of order 84 and 6 % of order 252 out).
+
+    ``low_pass``: what lies above twice the orders a fit may use is taken out before the samples
+    are averaged into angle bins: flat to ``ANTI_ALIAS_PASS`` or 2 x ``max_order`` (whichever is
+    higher), zero from twice that, a raised cosine between, in orders of the segment's mean travel
+    per sample. A bin's mean is a boxcar of a handful of samples whose count varies with where they
+    fall: it lets through, and folds into the band, the noise a sweep holds far above it (its
+    inertial correction rises with order^2): measured on forward sweeps, 70-80 % of the bins' noise
+    power at orders 4-255 on joint24n22p, 25-35 % on cm12n14p (:func:`.points.build_points` asks
+    for it where both directions were swept). Segments sampled too coarsely for any order above
+    the pass band are not low-passed; segments under 64 samples are left as they are.
+    ``waveform``: the samples ``values`` belong to (those kept: a dropped sample's correction,
+    smeared by the filter, would reach its neighbours)."""
     out = np.asarray(values, dtype=float).copy()
     pass_order = max(ANTI_ALIAS_PASS, 2 * max_order)
     filtered = False
     for seg in segments(waveform):
         x = out[seg]
         step = float(np.median(np.abs(np.diff(angle_rad[seg])))) if x.size > 1 else 0.0
-        if step <= 0 or math.pi / step <= pass_order or x.size < 64:
+        cut = low_pass and step > 0 and math.pi / step > pass_order
+        if x.size < 64 or not (cut or boxcar):
             continue
-        # the low-pass's impulse response spans a few periods of the transition: mirror that much at each end,
-        # and more at the far one up to a power of two (a segment's own length may factor badly: 5x slower)
-        pad = min(x.size - 1, int(8 * math.pi / (step * pass_order)) + 16)
-        extra = min((1 << (x.size + 2 * pad - 1).bit_length()) - x.size - 2 * pad, x.size - 1 - pad)
-        y = np.pad(x, (pad, pad + extra), mode="reflect")
-        order = np.fft.rfftfreq(y.size) * 2 * math.pi / step
-        gain = 0.5 + 0.5 * np.cos(math.pi * np.clip(order / pass_order - 1.0, 0.0, 1.0))
-        out[seg] = np.fft.irfft(np.fft.rfft(y) * gain, y.size)[pad : pad + x.size]
-        filtered = True
+        gain = functools.partial(_sample_gain, low_pass_step=step if cut else None, pass_order=pass_order,
+                                 boxcar=boxcar)
+        # the low-pass's impulse response spans a few periods of its transition
+        out[seg] = zero_phase(x, gain, (int(8 * math.pi / (step * pass_order)) if cut else 0) + 16)
+        filtered |= cut
     return out, pass_order if filtered else None
 
 
-def boxcar_gain(order: float | np.ndarray, speed_rad_s: float, cycles: int, loop_rate_hz: float) -> np.ndarray:
-    """Amplitude gain of a boxcar mean over ``cycles`` control cycles at harmonic ``order`` of
-    a sweep at ``speed_rad_s``: order n is a sine of n*speed rad/s, and the mean over a window
-    T = cycles/loop_rate passes it with gain sinc(n*speed*T/2) (no phase shift: the window is
-    centred on the sample's time)."""
-    half_phase = np.asarray(order, dtype=float) * speed_rad_s * cycles / loop_rate_hz / 2.0
-    return np.sinc(half_phase / np.pi)
+def _sample_gain(per_sample: np.ndarray, low_pass_step: float | None, pass_order: int,
+                 boxcar: tuple[int, float] | None) -> np.ndarray:
+    """:func:`filter_samples`' gain at ``per_sample`` cycles per sample: the low-pass (samples
+    ``low_pass_step`` rad apart; None: none) over the boxcar's gain (None: none)."""
+    gain = np.ones(per_sample.size)
+    if low_pass_step is not None:
+        order = per_sample * 2 * math.pi / low_pass_step
+        gain = 0.5 + 0.5 * np.cos(math.pi * np.clip(order / pass_order - 1.0, 0.0, 1.0))
+    if boxcar is not None:
+        cycles, loop_rate_hz = boxcar
+        gain = gain * undone(boxcar_gain(per_sample * loop_rate_hz / cycles, cycles, loop_rate_hz), per_sample)
+    return gain
 
 
+def _boxcar(waveform: Waveform) -> tuple[int, float] | None:
+    """(cycles per sample, loop rate [Hz]) where the recording's ``stream`` metadata says each
+    sample is the mean of more than one control cycle; else None."""
+    stream = waveform.metadata.get("stream") or {}
+    cycles, loop = int(stream.get("cycles_per_sample") or 1), stream.get("loop_rate_hz")
+    return (cycles, float(loop)) if stream.get("boxcar") and cycles > 1 and loop else None
 
 
 def _velocity(waveform: Waveform) -> np.ndarray | None:
