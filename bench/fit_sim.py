@@ -67,6 +67,18 @@ def truth_effort(profile: str, unit: int, theta: np.ndarray) -> np.ndarray:
     return true - true.mean()
 
 
+def model_errors(model_path: Path, profile: str, unit: int) -> tuple[float, float]:
+    """(model error, its predicted error) of a model of the simulator's ``profile`` ``unit``, as
+    fractions of the truth's RMS: RMS of (model - truth), means removed, and the model's own
+    ``remaining_rms_predicted``."""
+    theta = np.linspace(0, 2 * math.pi, 8192, endpoint=False)
+    true = truth_effort(profile, unit, theta)
+    model = CoggingModel.load(model_path)
+    fitted = model.evaluate(theta)
+    rms = float(np.std(true))
+    return float(np.sqrt(np.mean((fitted - fitted.mean() - true) ** 2))) / rms, model.remaining_rms_predicted() / rms
+
+
 def oracle_error(profile: str, unit: int, recording: Path, theta: np.ndarray, true: np.ndarray) -> float:
     """RMS error / RMS truth of least squares on exactly the true orders (every order the true
     waveform ``true`` holds), on the same corrected points the fit uses: what a fit that knew the

@@ -34,10 +34,9 @@ from pathlib import Path
 import numpy as np
 
 from mavcal.importers import read_recording_waveform
-from mavcal.model import CoggingModel
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fit_sim import truth_effort  # noqa: E402
+from fit_sim import model_errors  # noqa: E402
 
 PROFILE = "gbm2804"
 TARGETS = {  # name: (serve options, calibrate options)
@@ -56,16 +55,6 @@ def serve(options: tuple[str, ...], unit: int) -> tuple[subprocess.Popen, str]:
         process.terminate()
         raise RuntimeError("mavcal sim serve printed no URL")
     return process, process.stdout.readline().strip()
-
-
-def errors(model_path: Path, unit: int) -> tuple[float, float]:
-    """(model error, predicted error) as fractions of the truth's RMS."""
-    theta = np.linspace(0, 2 * np.pi, 8192, endpoint=False)
-    true = truth_effort(PROFILE, unit, theta)
-    model = CoggingModel.load(model_path)
-    fitted = model.evaluate(theta)
-    rms = float(np.std(true))
-    return float(np.sqrt(np.mean((fitted - fitted.mean() - true) ** 2))) / rms, model.remaining_rms_predicted() / rms
 
 
 def sample_rate(recording: Path) -> float:
@@ -105,14 +94,14 @@ def main() -> int:
                     print(f"| {target} | {unit} | FAILED: {result.stderr.strip()[-120:]} |")
                     continue
                 collect = json.loads((out / "summary.json").read_text())["collect"]
-                error, predicted = errors(out / "model.json", unit)
+                error, predicted = model_errors(out / "model.json", PROFILE, unit)
                 row = (f"| {target} | {unit} | {sample_rate(out / 'recording.mcap'):.0f} | {collect['finished']} | "
                        f"{collect['device_time_s']:.1f} | {100 * error:.2f} % | {100 * predicted:.2f} % | "
                        f"{predicted / error:.2f}")
                 if args.baseline_mavcal:
                     subprocess.run([args.baseline_mavcal, "fit", str(out / "recording.mcap"), "-o",
                                     str(out / "base.json"), "--quiet"], check=True)
-                    base, base_predicted = errors(out / "base.json", unit)
+                    base, base_predicted = model_errors(out / "base.json", PROFILE, unit)
                     row += f" | {100 * base:.2f} % | {100 * base_predicted:.2f} % | {error / base:.2f}"
                 print(row + f" | {wall:.0f} |", flush=True)
     return 0
