@@ -79,6 +79,15 @@ def model_errors(model_path: Path, profile: str, unit: int) -> tuple[float, floa
     return float(np.sqrt(np.mean((fitted - fitted.mean() - true) ** 2))) / rms, model.remaining_rms_predicted() / rms
 
 
+def baseline_cells(mavcal: str, directory: Path, profile: str, unit: int, error: float) -> str:
+    """Table cells for an earlier ``mavcal``'s fit of ``directory``'s recording.mcap: its model
+    error and prediction (:func:`model_errors`) and ``error`` (this fit's) over its error."""
+    subprocess.run([mavcal, "fit", str(directory / "recording.mcap"), "-o", str(directory / "base.json"), "--quiet"],
+                   check=True)
+    base, base_predicted = model_errors(directory / "base.json", profile, unit)
+    return f" | {100 * base:.2f} % | {100 * base_predicted:.2f} % | {error / base:.2f}"
+
+
 def oracle_error(profile: str, unit: int, recording: Path, theta: np.ndarray, true: np.ndarray) -> float:
     """RMS error / RMS truth of least squares on exactly the true orders (every order the true
     waveform ``true`` holds), on the same corrected points the fit uses: what a fit that knew the

@@ -36,7 +36,7 @@ import numpy as np
 from mavcal.importers import read_recording_waveform
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fit_sim import model_errors  # noqa: E402
+from fit_sim import baseline_cells, model_errors  # noqa: E402
 
 PROFILE = "gbm2804"
 TARGETS = {  # name: (serve options, calibrate options)
@@ -99,10 +99,7 @@ def main() -> int:
                        f"{collect['device_time_s']:.1f} | {100 * error:.2f} % | {100 * predicted:.2f} % | "
                        f"{predicted / error:.2f}")
                 if args.baseline_mavcal:
-                    subprocess.run([args.baseline_mavcal, "fit", str(out / "recording.mcap"), "-o",
-                                    str(out / "base.json"), "--quiet"], check=True)
-                    base, base_predicted = model_errors(out / "base.json", PROFILE, unit)
-                    row += f" | {100 * base:.2f} % | {100 * base_predicted:.2f} % | {error / base:.2f}"
+                    row += baseline_cells(args.baseline_mavcal, out, PROFILE, unit, error)
                 print(row + f" | {wall:.0f} |", flush=True)
     return 0
 

@@ -26,7 +26,7 @@ from pathlib import Path
 from mavcal.profiles import shipped_profiles
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fit_sim import model_errors  # noqa: E402
+from fit_sim import baseline_cells, model_errors  # noqa: E402
 
 
 def main() -> int:
@@ -57,10 +57,7 @@ def main() -> int:
                     row = (f"| {profile} | {rate} | {unit} | {speed:.2f} | {100 * error:.2f} % | "
                            f"{100 * predicted:.2f} % | {predicted / error:.2f}")
                     if args.baseline_mavcal:
-                        subprocess.run([args.baseline_mavcal, "fit", str(out / "recording.mcap"), "-o",
-                                        str(out / "base.json"), "--quiet"], check=True)
-                        base, base_predicted = model_errors(out / "base.json", profile, unit)
-                        row += f" | {100 * base:.2f} % | {100 * base_predicted:.2f} % | {error / base:.2f}"
+                        row += baseline_cells(args.baseline_mavcal, out, profile, unit, error)
                     print(row + " |", flush=True)
     return 0
 
