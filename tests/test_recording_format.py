@@ -148,7 +148,10 @@ def test_a_signal_that_arrives_during_a_write_waits_until_the_record_is_whole(tm
     cut = read_recording(tmp_path / "cut.mcap")
     assert not cut.complete and len(cut.samples) == 500
     assert np.array_equal(cut.samples["effort"], old.samples["effort"][:500])
-    # and a signal outside any write is raised at once, as before
+    # and a signal outside any write is raised at once, as before (from Ctrl-C's default disposition: a
+    # process started in the background by a shell without job control inherits SIGINT ignored, and
+    # interrupts.install keeps it so)
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
     previous = interrupts.install()
     try:
         with pytest.raises(KeyboardInterrupt):
@@ -157,3 +160,4 @@ def test_a_signal_that_arrives_during_a_write_waits_until_the_record_is_whole(tm
                 pass
     finally:
         interrupts.restore(previous)
+        signal.signal(signal.SIGINT, inherited)
