@@ -140,8 +140,8 @@ def test_a_link_limited_streams_boxcar_and_sparse_samples_are_undone():
     (4 samples a period of order 252). The mean keeps order 84 at 0.989 and 252 at 0.906, and a
     quintic filter over its shortest 7 samples, longer than the window asked for, finds 64 % of
     the acceleration at 252, where the inertial term is 0.44 times the cogging. Orders 84, 168 and
-    252 come within 0.19 %, 0.87 % and 2.2 %; without undoing the mean 1.2 %, 4.4 % and 8.0 %, and
-    without undoing the filter's droop 0.22 %, 1.6 % and 13 %."""
+    252 come within 0.20 %, 0.95 % and 2.5 %; without undoing the mean 1.2 %, 4.3 % and 8.5 %, and
+    with that quintic filter's acceleration 0.22 %, 1.6 % and 13 %."""
     inertia = 6e-6
     ripple = np.array([2e-3, 2e-4, 4e-4])
     wave = sweep(0.54, inertia, ripple, noise_counts=0.3, rate_hz=RATE_HZ / 91, boxcar_cycles=91)

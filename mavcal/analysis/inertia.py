@@ -17,7 +17,7 @@ import numpy as np
 
 from ..angles import wrap_angle
 from ..waveform import Waveform
-from .spectrum import noise_floor, undone, zero_phase
+from .spectrum import noise_floor, zero_phase
 
 # The acceleration filter: a quintic Savitzky-Golay second derivative of the measured angle,
 # within 0.7 % of the true one up to frequencies whose period is twice the window (a cubic
@@ -91,7 +91,7 @@ def fitted_motion(waveform: Waveform, max_order: int, window: float) -> tuple[np
         size = min(max(asked, ACCEL_POLYORDER + 2 | 1), ts.size - (1 - ts.size % 2))
         angle_out[seg], accel_out[seg] = local_derivative(ts, angle, size, ACCEL_POLYORDER, (0, 2))
         if size > asked and evenly_spaced(ts):
-            accel_out[seg] = undo_droop(accel_out[seg], size, ACCEL_POLYORDER)
+            accel_out[seg] = spectral_acceleration(angle, dt)
         context = int(max(0.0, span - 2 * math.pi) / 2 / (speed * dt))  # samples past each end of the revolution
         edge = min(size // 2, context, (ts.size - 1) // 2)
         if edge > 0:
@@ -135,26 +135,22 @@ def evenly_spaced(time_s: np.ndarray) -> bool:
     return bool(np.ptp(dt) <= EVEN_TIMES * float(np.median(dt)))
 
 
-def undo_droop(accel: np.ndarray, size: int, polyorder: int) -> np.ndarray:
-    """``accel``, a Savitzky-Golay second derivative over ``size`` evenly spaced samples, with the
-    filter's droop below the true derivative undone, for where the window asked for was shorter
-    than the shortest fit (``polyorder`` + 2 samples): samples too sparse for the cogging orders (a
-    link-limited stream, 88 samples/s at 0.54 rad/s: 4 a period of order 252). Its gain against
-    the true second derivative, 1 at low frequency and 0.64 at 0.246 cycles per sample (that order
-    252), is divided out, never by less than 0.5 (from 0.28 cycles per sample), over the band the
-    samples resolve (:func:`.spectrum.undone`). Not for host-stamped samples (ODrive over CAN at
-    122 samples/s): there it gained nothing, and on gbm2804's unit 1 the model error rose from
-    5.25 % to 5.66 %."""
-    t = np.arange(-(size // 2), size // 2 + 1, dtype=float)
-    kernel = 2.0 * np.linalg.pinv(t[:, None] ** np.arange(polyorder + 1))[2]  # second derivative per step^2
-
-    def inverse(per_sample: np.ndarray) -> np.ndarray:
-        ideal = -((2 * math.pi * per_sample) ** 2)
-        response = np.cos(2 * math.pi * np.outer(per_sample, t)) @ kernel
-        ratio = np.divide(response, ideal, out=np.ones(per_sample.size), where=per_sample > 0)
-        return undone(np.maximum(ratio, 0.5), per_sample)
-
-    return zero_phase(accel, inverse, 8 * size)
+def spectral_acceleration(angle_rad: np.ndarray, dt: float) -> np.ndarray:
+    """Second derivative [rad/s^2] of evenly spaced angles (``dt`` s apart), exact for what lies
+    below half the sample rate: for samples too sparse for the window asked for, where the
+    shortest quintic fit (7 samples) is longer (a link-limited stream, 88 samples/s at 0.54 rad/s:
+    4 a period of order 252). That fit finds 64 % of the acceleration at a quarter cycle per
+    sample and none from 0.4, where the velocity loop's own response can sit (gbm2804: about 51 Hz,
+    0.40 cycles per sample at 127 samples/s): uncancelled there, the effort's share of it stays in
+    the corrected effort and the fit takes it for cogging (the unit 1 sweep at 8 kHz, averaged 63
+    samples by 63: 2.20 % model error, 0.63 % with this; at 8 kHz 0.36 %). The quadratic trend is
+    taken out first, and the rest extended past each end by its odd mirror image (value and slope
+    run on)."""
+    k = np.arange(angle_rad.size, dtype=float)
+    trend = np.polyfit(k, angle_rad, 2)
+    ripple = angle_rad - np.polyval(trend, k)
+    curvature = zero_phase(ripple, lambda per_sample: -((2 * math.pi * per_sample) ** 2), 64, odd=True)
+    return (curvature + 2.0 * trend[0]) / dt**2
 
 
 def savgol_derivative(values: np.ndarray, size: int, polyorder: int, deriv: int, dt: float) -> np.ndarray:

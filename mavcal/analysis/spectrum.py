@@ -245,13 +245,15 @@ def undone(gain: np.ndarray, per_sample: np.ndarray) -> np.ndarray:
     return np.exp(-share * np.log(gain))
 
 
-def zero_phase(values: np.ndarray, gain: Callable[[np.ndarray], np.ndarray], pad: int) -> np.ndarray:
+def zero_phase(values: np.ndarray, gain: Callable[[np.ndarray], np.ndarray], pad: int,
+               odd: bool = False) -> np.ndarray:
     """Evenly spaced ``values`` through a zero-phase filter whose amplitude gain is
     ``gain(frequency)`` [frequency in cycles per sample, 0..0.5]. The run is mirrored ``pad``
     samples at each end (the filter's impulse response should fit in it), and further at the far
-    one up to a power of two (a run's own length may factor badly: 5x slower)."""
+    one up to a power of two (a run's own length may factor badly: 5x slower); ``odd``: the mirror
+    image turned over about each end value, so the run's slope goes on too (for derivatives)."""
     x = np.asarray(values, dtype=float)
     pad = min(x.size - 1, pad)
     extra = min((1 << (x.size + 2 * pad - 1).bit_length()) - x.size - 2 * pad, x.size - 1 - pad)
-    y = np.pad(x, (pad, pad + extra), mode="reflect")
+    y = np.pad(x, (pad, pad + extra), mode="reflect", reflect_type="odd" if odd else "even")
     return np.fft.irfft(np.fft.rfft(y) * gain(np.fft.rfftfreq(y.size)), y.size)[pad : pad + x.size]

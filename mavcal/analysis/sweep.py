@@ -178,7 +178,7 @@ def filter_samples(values: np.ndarray, waveform: Waveform, angle_rad: np.ndarray
     cycles since the last one (a link-limited v2 stream), which passes f Hz with
     :func:`.ripple.boxcar_gain` (order 252 at 0.54 rad/s and 88 samples/s: 0.91): that gain is
     undone, so the samples read as the effort at their times (a 125 kbit/s CAN calibration of
-    gbm2804's unit 0 had order 84 0.9 % low without it, 0.3 % high with it and :func:`.inertia.undo_droop`).
+    gbm2804's unit 0 had order 84 0.9 % low without it, 0.3 % high with it and :func:`.inertia.spectral_acceleration`).
 
     ``low_pass``: what lies above twice the orders a fit may use is taken out before the samples
     are averaged into angle bins: flat to ``ANTI_ALIAS_PASS`` or 2 x ``max_order`` (whichever is
