@@ -27,21 +27,24 @@ COGGING_PHASE = np.array([0.4, 1.7, -2.2])
 
 def sweep(speed_rad_s: float, inertia: float, ripple_rad: np.ndarray, noise_counts: float, seed: int = 0,
           lag_rad: float = 0.6, reaction_a_per_rad: float = 0.0, context_rad: float = 0.0,
-          delay_s: float = 0.0, rate_hz: float = RATE_HZ, uneven: bool = False, boxcar_cycles: int = 1) -> Waveform:
+          delay_s: float = 0.0, rate_hz: float = RATE_HZ, uneven: bool = False, boxcar_cycles: int = 1,
+          shape: float = 2.0) -> Waveform:
     """One revolution forward and one back at ``speed_rad_s`` (and ``context_rad`` more at each
     end, as mavcal records). The rotor's position ripple at each order (``ripple_rad``) lags by
     ``lag_rad``, a phase that flips with the direction, as behind a controller; the effort is
     cogging + inertia * true acceleration / KT + friction, minus ``reaction_a_per_rad`` times
     each reading's error (a controller reacting at once); its cogging is the torque ``delay_s``
     later (a current command ahead of its current). ``uneven``: samples ``rate_hz`` a second on
-    average, their spacing a gamma of shape 2 (a host's timestamps), else evenly spaced.
+    average, their spacing a gamma of ``shape`` (a host's timestamps: 2 spreads them widely), else
+    evenly spaced.
     ``boxcar_cycles`` > 1: each sample is the mean of that many control cycles (a link-limited
     protocol v2 stream, its ``stream`` metadata as a recording has it)."""
     rng = np.random.default_rng(seed)
     parts = []
     for d in (1, -1):
         n = int((2 * math.pi + 2 * context_rad) / speed_rad_s * rate_hz) * boxcar_cycles
-        t = np.cumsum(rng.gamma(2.0, 0.5 / rate_hz, n)) if uneven else np.arange(n) / (rate_hz * boxcar_cycles)
+        step = 1.0 / (rate_hz * boxcar_cycles)
+        t = np.cumsum(rng.gamma(shape, step / shape, n)) if uneven else np.arange(n) * step
 
         def position(time):
             nominal = d * (speed_rad_s * time - context_rad)
@@ -148,6 +151,19 @@ def test_a_link_limited_streams_boxcar_and_sparse_samples_are_undone():
     assert inertia * ripple[2] * (252 * 0.54) ** 2 / KT > 0.4 * COGGING_A[2]
     errors = order_errors(wave, inertia)
     assert errors[0] < 0.005 and errors[1] < 0.012 and errors[2] < 0.04, errors
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_sparse_samples_a_host_timestamps_are_differentiated_on_an_even_grid(seed):
+    """ODrive over a slow CAN bus: about 100 polls a second, each stamped by the host (spacing
+    spread +-35 %), 3.4 samples a period of order 252 at 0.54 rad/s. The shortest quintic fit on
+    the samples' own times left order 252 6.8-9.4 % off (seeds 1-4); the exact derivative on an
+    even grid, the angles put there by a cubic spline, 1.1-2.3 %."""
+    inertia = 6e-6
+    wave = sweep(0.54, inertia, np.array([2e-3, 2e-4, 4e-4]), noise_counts=0.3, seed=seed, rate_hz=100.0,
+                 uneven=True, shape=30.0)
+    assert np.ptp(np.diff(wave.time_s[wave.direction > 0])) > 0.5 / 100.0
+    assert order_errors(wave, inertia)[2] < 0.03
 
 
 def test_effort_is_placed_at_the_fitted_angle_not_the_noisy_reading():

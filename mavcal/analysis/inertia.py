@@ -90,8 +90,8 @@ def fitted_motion(waveform: Waveform, max_order: int, window: float) -> tuple[np
         asked = int(period_s * window / dt) | 1
         size = min(max(asked, ACCEL_POLYORDER + 2 | 1), ts.size - (1 - ts.size % 2))
         angle_out[seg], accel_out[seg] = local_derivative(ts, angle, size, ACCEL_POLYORDER, (0, 2))
-        if size > asked and evenly_spaced(ts):
-            accel_out[seg] = spectral_acceleration(angle, dt)
+        if size > asked:
+            accel_out[seg] = spectral_acceleration(ts, angle)
         context = int(max(0.0, span - 2 * math.pi) / 2 / (speed * dt))  # samples past each end of the revolution
         edge = min(size // 2, context, (ts.size - 1) // 2)
         if edge > 0:
@@ -135,17 +135,31 @@ def evenly_spaced(time_s: np.ndarray) -> bool:
     return bool(np.ptp(dt) <= EVEN_TIMES * float(np.median(dt)))
 
 
-def spectral_acceleration(angle_rad: np.ndarray, dt: float) -> np.ndarray:
-    """Second derivative [rad/s^2] of evenly spaced angles (``dt`` s apart), exact for what lies
-    below half the sample rate: for samples too sparse for the window asked for, where the
-    shortest quintic fit (7 samples) is longer (a link-limited stream, 88 samples/s at 0.54 rad/s:
-    4 a period of order 252). That fit finds 64 % of the acceleration at a quarter cycle per
-    sample and none from 0.4, where the velocity loop's own response can sit (gbm2804: about 51 Hz,
-    0.40 cycles per sample at 127 samples/s): uncancelled there, the effort's share of it stays in
-    the corrected effort and the fit takes it for cogging (the unit 1 sweep at 8 kHz, averaged 63
-    samples by 63: 2.20 % model error, 0.63 % with this; at 8 kHz 0.36 %). The quadratic trend is
-    taken out first, and the rest extended past each end by its odd mirror image (value and slope
-    run on)."""
+def spectral_acceleration(time_s: np.ndarray, angle_rad: np.ndarray) -> np.ndarray:
+    """Second derivative [rad/s^2] of the angles at ``time_s``, exact for what lies below half
+    the sample rate: for samples too sparse for the window asked for, where the shortest quintic
+    fit (7 samples) is longer (a link-limited stream, 88 samples/s at 0.54 rad/s: 4 a period of
+    order 252). That fit finds 64 % of the acceleration at a quarter cycle per sample and none
+    from 0.4, where the velocity loop's own response can sit (gbm2804: about 51 Hz, 0.40 cycles
+    per sample at 127 samples/s): uncancelled there, the effort's share of it stays in the
+    corrected effort and the fit takes it for cogging (the unit 1 sweep at 8 kHz, averaged 63
+    samples by 63: 2.20 % model error, 0.63 % with this; at 8 kHz 0.36 %). Samples a host
+    timestamps (ODrive over CAN at 122 polls/s) are first put on an even grid at their median
+    spacing by a cubic spline, and the result read back at their own times (gbm2804 units 0-2:
+    2.63/5.25/2.32 % -> 2.93/2.90/1.49 %; unit 0 lost sideband 170 from its selection)."""
+    dt = float(np.median(np.diff(time_s)))
+    if evenly_spaced(time_s):
+        return _even_acceleration(angle_rad, dt)
+    from scipy.interpolate import CubicSpline  # only here: its import costs every fit otherwise
+
+    grid = time_s[0] + dt * np.arange(int(round((time_s[-1] - time_s[0]) / dt)) + 1)
+    accel = _even_acceleration(CubicSpline(time_s, angle_rad)(np.minimum(grid, time_s[-1])), dt)
+    return CubicSpline(grid, accel)(time_s)
+
+
+def _even_acceleration(angle_rad: np.ndarray, dt: float) -> np.ndarray:
+    """:func:`spectral_acceleration` of angles ``dt`` s apart: the quadratic trend out, the rest
+    extended past each end by its odd mirror image (value and slope run on), differentiated by FFT."""
     k = np.arange(angle_rad.size, dtype=float)
     trend = np.polyfit(k, angle_rad, 2)
     ripple = angle_rad - np.polyval(trend, k)
