@@ -89,9 +89,11 @@ def fitted_motion(waveform: Waveform, max_order: int, window: float) -> tuple[np
         period_s = 2 * math.pi / (speed * max(1, max_order))
         asked = int(period_s * window / dt) | 1
         size = min(max(asked, ACCEL_POLYORDER + 2 | 1), ts.size - (1 - ts.size % 2))
-        angle_out[seg], accel_out[seg] = local_derivative(ts, angle, size, ACCEL_POLYORDER, (0, 2))
-        if size > asked:
+        if size > asked:  # too sparse for the window asked: the fit smooths the angle only
+            angle_out[seg] = local_derivative(ts, angle, size, ACCEL_POLYORDER, (0,))[0]
             accel_out[seg] = spectral_acceleration(ts, angle)
+        else:
+            angle_out[seg], accel_out[seg] = local_derivative(ts, angle, size, ACCEL_POLYORDER, (0, 2))
         context = int(max(0.0, span - 2 * math.pi) / 2 / (speed * dt))  # samples past each end of the revolution
         edge = min(size // 2, context, (ts.size - 1) // 2)
         if edge > 0:
