@@ -28,6 +28,7 @@ from .broadband_stage import broadband_stage
 from .document import json_ready
 from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
 from .points import Points, build_points
+from .replay import less_bias, linear_gain, replayed
 from .selection import Selection, candidate_orders, select_orders, strong_candidates
 from .sidebands import FrictionRipple, Sidebands, fit_sidebands
 from .spectrum import Sampling, sampling
@@ -76,10 +77,11 @@ def profile_of(waveforms: list[Waveform]) -> Profile | None:
 
 def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int | None = None,
             max_order: int | None = None, profile: Profile | None = None,
-            offset_correction: str = "auto", align: str = "auto") -> FitResult:
+            offset_correction: str = "auto", align: str = "auto", replay: bool = True) -> FitResult:
     """Fit a cogging model to ``waveforms``. ``slots``/``poles`` override the profile's (given,
     or recorded in the inputs); without either, order selection is purely data-driven.
-    ``align``: line several inputs up in angle before combining them (:mod:`.align`)."""
+    ``align``: line several inputs up in angle before combining them (:mod:`.align`).
+    ``replay``: take the sampling's bias off a model of boxcar-averaged sweeps (:mod:`.replay`)."""
     if (slots is None) != (poles is None):
         raise InputError("give both --slots and --poles, or neither")
     if slots is not None and (slots < 1 or poles < 2 or poles % 2):
@@ -144,6 +146,7 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
         mean_effort=fit.offset,
         directions=points.direction_label,
     )
+    replay_rms = _replay_bias(model, waveforms, slots, poles, max_order, profile, offset_correction) if replay else None
     model.friction = json_ready(_friction_section(points, selection, curve, offset, corrected))
     if not physics and max_order > samp.resolvable_order:
         points.notes.append(f"orders above {samp.resolvable_order} cannot be resolved with "
@@ -154,6 +157,11 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     model.quality["max_order"] = max_order
     if sidebands is not None:
         model.quality["kt_ripple"] = json_ready(sidebands.as_dict())
+    if replay_rms is not None:
+        model.quality["boxcar_replay"] = {
+            "correction_rms": replay_rms,
+            "method": "the model played through the recording's motion and boxcar, fitted again; the difference "
+                      "taken off the model's orders"}
     if ripple is not None:
         model.quality["speed_probe"] = json_ready(ripple.as_dict())
     model.warnings = quality.warnings_for(points, samp, selection, model.quality,
@@ -162,6 +170,29 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     if alignments:
         model.provenance["alignment"] = [a.as_dict() for a in alignments]
     return FitResult(model, points, samp, selection, curve, offset, broadband)
+
+
+def _replay_bias(model: CoggingModel, waveforms: list[Waveform], slots: int | None, poles: int | None,
+                 max_order: int, profile: Profile | None, offset_correction: str) -> float | None:
+    """Where every input is a boxcar-averaged sweep: the model's harmonics with the sampling's
+    bias taken off (:func:`.replay.less_bias`: the model replayed through each input's motion and
+    boxcar, fitted as they were, without the inertial term the replay does not hold), and the RMS
+    of the correction [effort unit]; else None and the model as it was."""
+    plays = [replayed(w, model.evaluate) if w.kind == "sweep" else None for w in waveforms]
+    if not plays or any(p is None for p in plays):
+        return None
+    if profile is not None:
+        profile = dataclasses.replace(profile, motor=dataclasses.replace(profile.motor, inertia_kg_m2=None))
+    try:
+        again = analyze(plays, slots=slots, poles=poles, max_order=max_order, profile=profile,
+                        offset_correction=offset_correction, align="off", replay=False).model
+    except InputError:  # the replay's fit finds no model (one too small to fit twice): nothing to correct
+        return None
+    orders = np.array([h.order for h in model.harmonics])
+    weights = np.array([len(p) for p in plays], dtype=float)
+    gain = sum(wt * linear_gain(w, orders) for wt, w in zip(weights / weights.sum(), waveforms))
+    model.harmonics, rms = less_bias(model.harmonics, again.harmonics, gain)
+    return rms
 
 
 def _correct_offset(offset: AngleOffset, mode: str, waveforms: list[Waveform]) -> bool:

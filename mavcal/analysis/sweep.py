@@ -30,6 +30,7 @@ from .spectrum import undone, zero_phase
 SWEEP_BINS = 16384  # bins per revolution when a long sweep is thinned
 _THIN_ABOVE = SWEEP_BINS  # samples per direction beyond which a sweep is thinned
 ANTI_ALIAS_PASS = SWEEP_BINS // 8  # orders a sweep's samples keep in full before binning (:func:`filter_samples`)
+FILTERED_SEGMENT = 64  # samples: shorter segments are left as they are by :func:`filter_samples`
 
 
 @dataclass(frozen=True)
@@ -115,7 +116,7 @@ def correct_sweep(waveform: Waveform, motor: MotorConstants, max_order: int,
     they are binned; samples the recording's ``stream`` metadata says are boxcar means are
     corrected for it either way (:func:`filter_samples`)."""
     notes: list[str] = []
-    boxcar = _boxcar(waveform)
+    boxcar = stream_boxcar(waveform)
     effort = waveform.effort.astype(float)
     tolerance = motor.correction_tolerance(waveform.effort_unit)
     unscaled, drag = np.zeros(effort.size), np.zeros(effort.size)  # the profile's inertial effort, the drag
@@ -198,7 +199,7 @@ def filter_samples(values: np.ndarray, waveform: Waveform, angle_rad: np.ndarray
         x = out[seg]
         step = float(np.median(np.abs(np.diff(angle_rad[seg])))) if x.size > 1 else 0.0
         cut = low_pass and step > 0 and math.pi / step > pass_order
-        if x.size < 64 or not (cut or boxcar):
+        if x.size < FILTERED_SEGMENT or not (cut or boxcar):
             continue
         gain = functools.partial(_sample_gain, low_pass_step=step if cut else None, pass_order=pass_order,
                                  boxcar=boxcar)
@@ -222,7 +223,7 @@ def _sample_gain(per_sample: np.ndarray, low_pass_step: float | None, pass_order
     return gain
 
 
-def _boxcar(waveform: Waveform) -> tuple[int, float] | None:
+def stream_boxcar(waveform: Waveform) -> tuple[int, float] | None:
     """(cycles per sample, loop rate [Hz]) where the recording's ``stream`` metadata says each
     sample is the mean of more than one control cycle; else None."""
     stream = waveform.metadata.get("stream") or {}

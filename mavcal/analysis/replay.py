@@ -1,0 +1,109 @@
+"""A link-limited sweep's sampling bias, measured by replaying the model through the sampling.
+
+A device that sends each sample as the mean of its control cycles (a boxcar, ``stream``
+metadata) averages the effort over the angles the rotor passed in those cycles. Undoing the
+boxcar as a filter in time (:func:`.sweep.filter_samples`) is exact for a rotor at constant
+speed; the cogging's own speed ripple modulates the angle, and the effort's time series then
+carries sidebands (orders k +- the ripple's) up to and past what the samples resolve, which the
+fade of the undo and the placement of each sample at its smoothed angle do not restore. On a
+noise-free simulated gbm2804 at 0.54 rad/s and 88 samples/s that leaves 1.0 % model error where
+every control cycle gives 0.1 %.
+
+The error is a property of the sampling and the motion, both recorded: the model's cogging is
+played through the recording's own motion (each sample's cycles at its angles, the boxcar
+undone on the angle and a cubic spline between the samples) and averaged as the device
+averages, the result fitted as the recording was, and the difference (the sampling's bias at
+each of the model's orders) taken off the model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable
+
+import numpy as np
+
+from ..model import ModelHarmonic
+from ..waveform import Waveform
+from .inertia import segments
+from .ripple import boxcar_gain
+from .spectrum import undone
+from .sweep import FILTERED_SEGMENT, filter_samples, stream_boxcar
+
+
+def instantaneous_angle(waveform: Waveform, boxcar: tuple[int, float]) -> np.ndarray:
+    """Per sample [rad, unwrapped per segment]: the angle at the sample's time, from the boxcar
+    means of the angle (``boxcar``: cycles per sample, loop rate [Hz]): their quadratic trend
+    kept, the mean undone on the ripple about it as on the effort (:func:`.sweep.filter_samples`)."""
+    angle = np.asarray(waveform.angle_rad, dtype=float).copy()
+    trend = np.zeros(angle.size)
+    for seg in segments(waveform):
+        angle[seg] = np.unwrap(angle[seg])
+        k = np.arange(angle[seg].size, dtype=float)
+        trend[seg] = np.polyval(np.polyfit(k, angle[seg], min(2, k.size - 1)), k)
+    ripple, _ = filter_samples(angle - trend, waveform, angle, 1, low_pass=False, boxcar=boxcar)
+    return trend + ripple
+
+
+def boxcar_replay(waveform: Waveform, effort_of_angle: Callable[[np.ndarray], np.ndarray]) -> np.ndarray | None:
+    """The effort [the waveform's unit] a boxcar device sends for ``effort_of_angle`` along the
+    recording's own motion: each sample the mean over its control cycles (at their times, angles
+    by a cubic spline through :func:`instantaneous_angle`). None where the recording is not a
+    boxcar stream."""
+    boxcar = stream_boxcar(waveform)
+    if boxcar is None or waveform.time_s is None:
+        return None
+    from scipy.interpolate import CubicSpline  # only here: its import costs every fit otherwise
+
+    cycles, loop_rate_hz = boxcar
+    angle = instantaneous_angle(waveform, boxcar)
+    offsets = (np.arange(cycles) - (cycles - 1) / 2.0) / loop_rate_hz  # each cycle's time about the sample's
+    out = np.empty(len(waveform))
+    for seg in segments(waveform):
+        t = waveform.time_s[seg]
+        if t.size < FILTERED_SEGMENT:
+            out[seg] = effort_of_angle(angle[seg])
+            continue
+        times = np.clip(t[:, None] + offsets[None, :], t[0], t[-1])
+        out[seg] = effort_of_angle(CubicSpline(t, angle[seg])(times)).mean(axis=1)
+    return out
+
+
+def replayed(waveform: Waveform, effort_of_angle: Callable[[np.ndarray], np.ndarray]) -> Waveform | None:
+    """The waveform's slow traverses (not a speed probe: its comparison asks for the real effort
+    at two speeds) with the effort :func:`boxcar_replay` gives; None where it is not a boxcar stream."""
+    main = waveform.split_speed_probe()[0]
+    effort = boxcar_replay(main, effort_of_angle)
+    return None if effort is None else dataclasses.replace(main, effort=effort)
+
+
+def linear_gain(waveform: Waveform, orders: np.ndarray) -> np.ndarray:
+    """What the fit keeps of each of ``orders`` where the rotor turns at constant speed: the
+    boxcar's gain times its undo at the order's cycles per sample on the slow traverses (1 in the
+    band the undo restores, the boxcar's own gain above it: the undo fades out there on purpose,
+    for the noise it would raise). The replay's fit shows that as well as the bias; only the bias
+    is taken off."""
+    main = waveform.split_speed_probe()[0]
+    cycles, loop_rate_hz = stream_boxcar(main)
+    steps = np.concatenate([np.abs(np.diff(np.unwrap(main.angle_rad[seg]))) for seg in segments(main)])
+    per_sample = np.asarray(orders, dtype=float) * (float(np.median(steps)) if steps.size else 0.0) / (2 * math.pi)
+    gain = boxcar_gain(per_sample * loop_rate_hz / cycles, cycles, loop_rate_hz)
+    return gain * undone(gain, per_sample)
+
+
+def less_bias(harmonics: list[ModelHarmonic], replay: list[ModelHarmonic],
+              gain: np.ndarray) -> tuple[list[ModelHarmonic], float]:
+    """The model's ``harmonics`` with the sampling's bias at each of their orders taken off: the
+    fit of the replay minus ``gain`` (:func:`linear_gain`, one per harmonic) times the model
+    (orders only the replay's fit holds are left out: the model has none there to correct); and
+    the RMS of what was taken off [effort unit]."""
+    replayed = {h.order: h.amplitude * np.exp(1j * h.phase_rad) for h in replay}
+    out, removed = [], 0.0
+    for h, g in zip(harmonics, gain):
+        model = h.amplitude * np.exp(1j * h.phase_rad)
+        bias = replayed.get(h.order, 0.0) - g * model
+        removed += abs(bias) ** 2 / 2.0
+        corrected = model - bias
+        out.append(dataclasses.replace(h, amplitude=float(abs(corrected)), phase_rad=float(np.angle(corrected))))
+    return out, math.sqrt(removed)
