@@ -31,6 +31,10 @@ from .ripple import boxcar_gain
 from .spectrum import undone
 from .sweep import FILTERED_SEGMENT, filter_samples, stream_boxcar
 
+# Gauss-Legendre nodes for a sample's mean over its cycles: what the samples resolve turns at most half a
+# cycle in a sample's span, where 8 nodes give the mean of the cycles within 1e-4 of its amplitude
+MEAN_NODES = 8
+
 
 def instantaneous_angle(waveform: Waveform, boxcar: tuple[int, float]) -> np.ndarray:
     """Per sample [rad, unwrapped per segment]: the angle at the sample's time, from the boxcar
@@ -48,9 +52,9 @@ def instantaneous_angle(waveform: Waveform, boxcar: tuple[int, float]) -> np.nda
 
 def boxcar_replay(waveform: Waveform, effort_of_angle: Callable[[np.ndarray], np.ndarray]) -> np.ndarray | None:
     """The effort [the waveform's unit] a boxcar device sends for ``effort_of_angle`` along the
-    recording's own motion: each sample the mean over its control cycles (at their times, angles
-    by a cubic spline through :func:`instantaneous_angle`). None where the recording is not a
-    boxcar stream."""
+    recording's own motion: each sample the mean over its control cycles' span (MEAN_NODES-point
+    Gauss-Legendre, angles by a cubic spline through :func:`instantaneous_angle`). None where the
+    recording is not a boxcar stream."""
     boxcar = stream_boxcar(waveform)
     if boxcar is None or waveform.time_s is None:
         return None
@@ -58,7 +62,8 @@ def boxcar_replay(waveform: Waveform, effort_of_angle: Callable[[np.ndarray], np
 
     cycles, loop_rate_hz = boxcar
     angle = instantaneous_angle(waveform, boxcar)
-    offsets = (np.arange(cycles) - (cycles - 1) / 2.0) / loop_rate_hz  # each cycle's time about the sample's
+    nodes, weights = np.polynomial.legendre.leggauss(MEAN_NODES)
+    offsets = nodes * cycles / (2.0 * loop_rate_hz)  # about the sample's time, over its cycles' span
     out = np.empty(len(waveform))
     for seg in segments(waveform):
         t = waveform.time_s[seg]
@@ -66,7 +71,7 @@ def boxcar_replay(waveform: Waveform, effort_of_angle: Callable[[np.ndarray], np
             out[seg] = effort_of_angle(angle[seg])
             continue
         times = np.clip(t[:, None] + offsets[None, :], t[0], t[-1])
-        out[seg] = effort_of_angle(CubicSpline(t, angle[seg])(times)).mean(axis=1)
+        out[seg] = effort_of_angle(CubicSpline(t, angle[seg])(times)) @ weights / 2.0
     return out
 
 
