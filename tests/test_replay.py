@@ -74,8 +74,8 @@ def test_the_sampling_bias_of_a_boxcar_stream_is_taken_off(ripple_rad):
 
 
 def test_a_rotor_at_constant_speed_needs_little_correction_and_other_streams_are_not_replayed():
-    """At constant speed the undo is exact in time: the replay moves the model by 0.22 % of the cogging
-    (its error 0.107 % -> 0.123 %)."""
+    """At constant speed the undo is exact in time: the replay moves the model by 0.08 % of the cogging
+    (its error 0.107 % -> 0.049 %)."""
     still, quality = model_error(boxcar_sweep(np.zeros(3)), replay=True)
     assert still < 0.002 and quality["boxcar_replay"]["correction_rms"] < 0.003 * COGGING_RMS
     _, quality = model_error(boxcar_sweep(np.array([2e-4, 2e-5, 4e-6]), boxcar=False), replay=True)

@@ -28,7 +28,7 @@ from .broadband_stage import broadband_stage
 from .document import json_ready
 from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
 from .points import Points, build_points
-from .replay import less_bias, linear_gain, replayed
+from .replay import less_bias, linear_gain, replayed, sampling_bias
 from .selection import Selection, candidate_orders, select_orders, strong_candidates
 from .sidebands import FrictionRipple, Sidebands, fit_sidebands
 from .spectrum import Sampling, sampling
@@ -146,7 +146,8 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
         mean_effort=fit.offset,
         directions=points.direction_label,
     )
-    replay_rms = _replay_bias(model, waveforms, slots, poles, max_order, profile, offset_correction) if replay else None
+    replay_rms = (_replay_bias(model, waveforms, sweep_order, selection.orders, profile, offset_correction)
+                  if replay else None)
     model.friction = json_ready(_friction_section(points, selection, curve, offset, corrected))
     if not physics and max_order > samp.resolvable_order:
         points.notes.append(f"orders above {samp.resolvable_order} cannot be resolved with "
@@ -160,8 +161,8 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     if replay_rms is not None:
         model.quality["boxcar_replay"] = {
             "correction_rms": replay_rms,
-            "method": "the model played through the recording's motion and boxcar, fitted again; the difference "
-                      "taken off the model's orders"}
+            "method": "the model played through the recording's motion and boxcar and prepared as the recording "
+                      "was; what that holds at the model's orders beyond the model taken off them"}
     if ripple is not None:
         model.quality["speed_probe"] = json_ready(ripple.as_dict())
     model.warnings = quality.warnings_for(points, samp, selection, model.quality,
@@ -172,26 +173,26 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     return FitResult(model, points, samp, selection, curve, offset, broadband)
 
 
-def _replay_bias(model: CoggingModel, waveforms: list[Waveform], slots: int | None, poles: int | None,
-                 max_order: int, profile: Profile | None, offset_correction: str) -> float | None:
+def _replay_bias(model: CoggingModel, waveforms: list[Waveform], sweep_order: int, selected: tuple[int, ...],
+                 profile: Profile | None, offset_correction: str) -> float | None:
     """Where every input is a boxcar-averaged sweep: the model's harmonics with the sampling's
-    bias taken off (:func:`.replay.less_bias`: the model replayed through each input's motion and
-    boxcar, fitted as they were, without the inertial term the replay does not hold), and the RMS
-    of the correction [effort unit]; else None and the model as it was."""
+    bias taken off (:func:`.replay.sampling_bias`: the model replayed through each input's motion
+    and boxcar, its points prepared as the inputs' were at ``sweep_order`` and lined up by the
+    ``selected`` orders, without the inertial term the replay does not hold), and the RMS of the
+    correction [effort unit]; else None and the model as it was."""
     plays = [replayed(w, model.evaluate) if w.kind == "sweep" else None for w in waveforms]
-    if not plays or any(p is None for p in plays):
+    if not plays or any(p is None for p in plays) or not model.harmonics:
         return None
     if profile is not None:
         profile = dataclasses.replace(profile, motor=dataclasses.replace(profile.motor, inertia_kg_m2=None))
-    try:
-        again = analyze(plays, slots=slots, poles=poles, max_order=max_order, profile=profile,
-                        offset_correction=offset_correction, align="off", replay=False).model
-    except InputError:  # the replay's fit finds no model (one too small to fit twice): nothing to correct
-        return None
+    points = build_points(plays, MotorConstants.from_profile(profile), sweep_order)
+    offset = direction_offset(points, selected)
+    if offset is not None and _correct_offset(offset, offset_correction, plays):
+        points = points.shifted(offset.offset_rad)
     orders = np.array([h.order for h in model.harmonics])
     weights = np.array([len(p) for p in plays], dtype=float)
     gain = sum(wt * linear_gain(w, orders) for wt, w in zip(weights / weights.sum(), waveforms))
-    model.harmonics, rms = less_bias(model.harmonics, again.harmonics, gain)
+    model.harmonics, rms = less_bias(model.harmonics, sampling_bias(points, model.harmonics, gain))
     return rms
 
 

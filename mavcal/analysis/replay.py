@@ -12,8 +12,8 @@ every control cycle gives 0.1 %.
 The error is a property of the sampling and the motion, both recorded: the model's cogging is
 played through the recording's own motion (each sample's cycles at its angles, the boxcar
 undone on the angle and a cubic spline between the samples) and averaged as the device
-averages, the result fitted as the recording was, and the difference (the sampling's bias at
-each of the model's orders) taken off the model.
+averages, the result prepared as the recording was and fitted at the model's orders, and
+the difference (the sampling's bias at each of them) taken off the model.
 """
 
 from __future__ import annotations
@@ -24,9 +24,11 @@ from typing import Callable
 
 import numpy as np
 
+from ..harmonics import fit_harmonics
 from ..model import ModelHarmonic
 from ..waveform import Waveform
 from .inertia import segments
+from .points import Points
 from .ripple import boxcar_gain
 from .spectrum import undone
 from .sweep import FILTERED_SEGMENT, filter_samples, stream_boxcar
@@ -97,18 +99,30 @@ def linear_gain(waveform: Waveform, orders: np.ndarray) -> np.ndarray:
     return gain * undone(gain, per_sample)
 
 
-def less_bias(harmonics: list[ModelHarmonic], replay: list[ModelHarmonic],
-              gain: np.ndarray) -> tuple[list[ModelHarmonic], float]:
-    """The model's ``harmonics`` with the sampling's bias at each of their orders taken off: the
-    fit of the replay minus ``gain`` (:func:`linear_gain`, one per harmonic) times the model
-    (orders only the replay's fit holds are left out: the model has none there to correct); and
-    the RMS of what was taken off [effort unit]."""
-    replayed = {h.order: h.amplitude * np.exp(1j * h.phase_rad) for h in replay}
-    out, removed = [], 0.0
-    for h, g in zip(harmonics, gain):
-        model = h.amplitude * np.exp(1j * h.phase_rad)
-        bias = replayed.get(h.order, 0.0) - g * model
-        removed += abs(bias) ** 2 / 2.0
-        corrected = model - bias
+def sampling_bias(points: Points, harmonics: list[ModelHarmonic], gain: np.ndarray) -> np.ndarray:
+    """Per harmonic, the sampling's bias at its order [effort unit, complex ``c``: ``|c| cos(k angle
+    + arg c)``]: the replay's ``points`` (:func:`replayed`, prepared as the recording's were) fitted
+    at the harmonics' orders as the selection fits them (the mean of each direction's least
+    squares, which :func:`.selection.joint_fit`'s friction terms make its harmonics), less ``gain``
+    (:func:`linear_gain`) times each harmonic. No order is selected again: the replay has no
+    noise, so a selection would keep hundreds more orders (cm12n14p at 88 samples/s: the fit 22 s,
+    5.3 s this way, 4.4 s with no replay), and the model's own orders are what it corrects."""
+    orders = [h.order for h in harmonics]
+    fitted = np.zeros(len(orders), dtype=complex)
+    sides = [points.direction == d for d in (1, -1) if (points.direction == d).any()]
+    for side in sides:
+        fit = fit_harmonics(points.angle_rad[side], points.effort[side], orders, points.weights()[side])
+        by_order = dict(zip(fit.orders.tolist(), fit.amplitudes * np.exp(1j * fit.phases_rad)))
+        fitted += np.array([by_order[k] for k in orders]) / len(sides)
+    model = np.array([h.amplitude * np.exp(1j * h.phase_rad) for h in harmonics])
+    return fitted - gain * model
+
+
+def less_bias(harmonics: list[ModelHarmonic], bias: np.ndarray) -> tuple[list[ModelHarmonic], float]:
+    """The model's ``harmonics`` with ``bias`` (:func:`sampling_bias`, one per harmonic) taken off,
+    and the RMS of what was taken off [effort unit]."""
+    out = []
+    for h, b in zip(harmonics, bias):
+        corrected = h.amplitude * np.exp(1j * h.phase_rad) - b
         out.append(dataclasses.replace(h, amplitude=float(abs(corrected)), phase_rad=float(np.angle(corrected))))
-    return out, math.sqrt(removed)
+    return out, math.sqrt(float(np.sum(np.abs(bias) ** 2)) / 2.0)
