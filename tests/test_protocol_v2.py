@@ -71,7 +71,7 @@ def test_a_boxcar_sample_is_the_mean_of_its_cycles():
 def test_a_boxcars_gain_is_the_mean_of_its_cycles_phasors():
     """The mean of 8 cycles at 8 kHz: order 84 at 0.5 rad/s (6.68 Hz) passes at about the sinc of half
     the window's phase (0.021 rad), 1 kHz (one period per window) not at all."""
-    from mavcal.analysis.ripple import boxcar_gain
+    from mavcal.analysis.spectrum import boxcar_gain
 
     assert float(boxcar_gain(84 * 0.5 / (2 * math.pi), 8, 8000.0)) == pytest.approx(math.sin(0.021) / 0.021, rel=1e-4)
     assert float(boxcar_gain(1000.0, 8, 8000.0)) == pytest.approx(0.0, abs=1e-12)

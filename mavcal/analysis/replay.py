@@ -29,8 +29,7 @@ from ..model import ModelHarmonic
 from ..waveform import Waveform
 from .inertia import segments
 from .points import Points
-from .ripple import boxcar_gain
-from .spectrum import undone
+from .spectrum import boxcar_gain, undone
 from .sweep import FILTERED_SEGMENT, filter_samples, stream_boxcar
 
 # Gauss-Legendre nodes for a sample's mean over its cycles: what the samples resolve turns at most half a

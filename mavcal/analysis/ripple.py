@@ -29,7 +29,7 @@ import numpy as np
 from scipy import optimize, signal, special
 
 from ..harmonics import HarmonicFit, fit_harmonics
-from .spectrum import harmonic_coefficients
+from .spectrum import boxcar_gain, harmonic_coefficients
 
 COMPONENTS = ("cogging", "friction", "dead_time", "current_ripple", "residual")
 
@@ -140,14 +140,6 @@ def uncommanded_current(current_a: np.ndarray, command_a: np.ndarray, sample_rat
     alpha = 1.0 - math.exp(-2.0 * math.pi * current_bandwidth_hz / sample_rate_hz)
     tracked = signal.lfilter([alpha], [1.0, alpha - 1.0], command_a, zi=[(1.0 - alpha) * command_a[0]])[0]
     return current_a - tracked
-
-
-def boxcar_gain(frequency_hz, cycles: int, loop_rate_hz: float) -> np.ndarray:
-    """Amplitude gain of the mean of ``cycles`` consecutive control cycles at ``frequency_hz``."""
-    x = np.pi * np.asarray(frequency_hz, dtype=float) / loop_rate_hz
-    with np.errstate(invalid="ignore", divide="ignore"):
-        gain = np.abs(np.sin(cycles * x) / (cycles * np.sin(x)))
-    return np.where(x == 0, 1.0, gain)
 
 
 @dataclass(frozen=True)

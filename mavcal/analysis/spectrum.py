@@ -233,6 +233,14 @@ def rayleigh_threshold(false_alarm: float) -> float:
     return math.sqrt(-2.0 * math.log(false_alarm))
 
 
+def boxcar_gain(frequency_hz, cycles: int, loop_rate_hz: float) -> np.ndarray:
+    """Amplitude gain of the mean of ``cycles`` consecutive control cycles at ``frequency_hz``."""
+    x = np.pi * np.asarray(frequency_hz, dtype=float) / loop_rate_hz
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gain = np.abs(np.sin(cycles * x) / (cycles * np.sin(x)))
+    return np.where(x == 0, 1.0, gain)
+
+
 def undone(gain: np.ndarray, per_sample: np.ndarray) -> np.ndarray:
     """The factor that undoes a sampling filter's ``gain`` (> 0) at ``per_sample`` cycles per
     sample over the band a sweep's samples resolve (to RESOLVED_PER_SAMPLE: four samples a

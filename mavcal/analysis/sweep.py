@@ -24,8 +24,7 @@ from ..angles import wrap_angle
 from ..profiles import Profile
 from ..waveform import Waveform
 from .inertia import ACCEL_WINDOWS, DEFAULT_ACCEL_WINDOW, corrected_inertia, fitted_motion, inertia_scale, segments
-from .ripple import boxcar_gain
-from .spectrum import undone, zero_phase
+from .spectrum import boxcar_gain, undone, zero_phase
 
 SWEEP_BINS = 16384  # bins per revolution when a long sweep is thinned
 _THIN_ABOVE = SWEEP_BINS  # samples per direction beyond which a sweep is thinned
@@ -177,7 +176,7 @@ def filter_samples(values: np.ndarray, waveform: Waveform, angle_rad: np.ndarray
 
     ``boxcar`` (cycles per sample, loop rate [Hz]): each sample is the mean of the control
     cycles since the last one (a link-limited v2 stream), which passes f Hz with
-    :func:`.ripple.boxcar_gain` (order 252 at 0.54 rad/s and 88 samples/s: 0.91): that gain is
+    :func:`.spectrum.boxcar_gain` (order 252 at 0.54 rad/s and 88 samples/s: 0.91): that gain is
     undone, so the samples read as the effort at their times (a 125 kbit/s CAN calibration of
     gbm2804's unit 0 had order 84 0.9 % low without it, 0.3 % high with it and :func:`.inertia.spectral_acceleration`).
 
