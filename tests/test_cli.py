@@ -13,6 +13,8 @@ import pytest
 from mavcal import __version__
 from mavcal.cli import COMMANDS, cli, command_entry
 
+from .conftest import FIXTURES
+
 
 def _all_commands(group: click.Group, prefix=()):
     ctx = click.Context(group)
@@ -115,6 +117,22 @@ def test_top_level_help_imports_no_command_and_no_heavy_library():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert "HEAVY [] CMDS []" in done.stderr
     assert "calibrate" in done.stdout and "export-table" in done.stdout
+
+
+def test_fit_of_a_map_does_not_import_the_characterize_analysis(tmp_path):
+    """scipy's signal, optimize and special (the characterize analysis, analysis.ripple) took 1.2 s
+    of a map fit's 2.3 s on scipy 1.17.1, over the 2 s goal: the fit path must not load them."""
+    cm = FIXTURES / "real" / "siteks-odrive" / "cm.npy"
+    code = ("import sys\nfrom mavcal.cli import main\n"
+            f"sys.argv = ['mavcal', 'fit', {str(cm)!r}, '--cpr', '32768', '--slots', '12', '--poles', '14',"
+            f" '-o', {str(tmp_path / 'model.json')!r}]\n"
+            "try:\n    main()\nexcept SystemExit as done:\n    assert not done.code, done.code\n"
+            "loaded = sorted(m for m in sys.modules if m in {'scipy.signal', 'scipy.optimize', 'scipy.special',"
+            " 'mavcal.analysis.ripple'})\n"
+            "print('LOADED', loaded, file=sys.stderr)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert (tmp_path / "model.json").exists()
+    assert "LOADED []" in done.stderr, done.stderr
 
 
 def test_command_summaries_are_the_commands_own_first_lines():
