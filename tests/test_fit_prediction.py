@@ -418,3 +418,26 @@ def test_holds_a_little_off_their_grid_fill_a_cell_each():
     error = float(np.std(model.evaluate(theta) - true))
     assert error < 2.0 * _oracle_rms(angle, effort, dense, theta, true)
     assert model.quality["remaining_ripple_rms_predicted"] == pytest.approx(error, rel=0.35)
+
+
+def test_the_noise_under_a_taper_follows_a_trend_only_where_enough_orders_show_it():
+    """Under the broadband taper content hides the noise, so its level there is carried down from
+    the floor above the taper. A trend of that floor is followed where TREND_ORDERS or more orders
+    show it; a taper six orders under a 512-cell grid's top leaves six, whose noisy slope once put
+    the noise at order 1 a thousand times under its level at 250 (cm12n14p over a 115200-baud
+    link: the prediction 0.69 of the error). Those are taken flat."""
+    from mavcal.analysis.broadband_cells import TREND_ORDERS, trend_below
+
+    rng = np.random.default_rng(5)
+    orders = np.arange(257)
+    excluded = np.zeros(257, dtype=bool)
+    excluded[0] = True
+    rising = 1e-6 * np.maximum(orders, 1) / 100.0  # noise power growing with order, as a sweep's does
+    floor = rising * rng.exponential(1.0, orders.size)
+    few, n_few = trend_below(floor, 249.0, excluded)  # six orders above: 250..255 (256 is the grid's Nyquist)
+    assert n_few == 6 < TREND_ORDERS
+    np.testing.assert_allclose(few[1:250], np.exp(np.mean(np.log(floor[250:256]))))  # their level, flat
+    np.testing.assert_array_equal(few[250:], floor[250:])
+    many, n_many = trend_below(rising, 100.0, excluded)  # a clean trend over orders 101..256
+    assert n_many >= TREND_ORDERS
+    np.testing.assert_allclose(many[1:101], rising[1:101], rtol=1e-9)  # followed down to order 1

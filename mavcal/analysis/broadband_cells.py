@@ -136,7 +136,7 @@ def fit_broadband(grid: CellGrid, max_order: int, exclude=(), predicted=()) -> B
         best = _one_standard_error(errors, cell_w, tapers)
         cv_error, cv_none = (math.sqrt(e) for e in (cell_w @ errors)[[best, 0]])
         floor, _ = running_noise(np.abs(coeff) ** 2, excluded)
-        noise, n_band = _trend_below(floor, tapers[best][1], excluded)
+        noise, n_band = trend_below(floor, tapers[best][1], excluded)
         under = np.where(orders <= tapers[best][1], noise, np.nan)[: max_order + 1]
     else:
         m, tapers, best, cv_error, cv_none = _cross_validated_taper(r, cell_w, max_order, excluded)
@@ -175,18 +175,20 @@ def _cross_validated_taper(r: np.ndarray, cell_w: np.ndarray, max_order: int, ex
     return m, tapers, best, math.sqrt(mean_error[best]), math.sqrt(mean_error[0])
 
 
-def _trend_below(floor: np.ndarray, k2: float, excluded: np.ndarray) -> tuple[np.ndarray, int]:
+def trend_below(floor: np.ndarray, k2: float, excluded: np.ndarray) -> tuple[np.ndarray, int]:
     """``floor`` (noise power per order, read where signal is sparse) with the orders at and below
     ``k2``, where content raises it, taken along its trend above: a power law fitted to the orders
-    k2..4 k2 (at least TREND_ORDERS of them), never falling with order. With it, the orders the
-    level rests on."""
+    k2..4 k2 (at least TREND_ORDERS of them), never falling with order; flat at their level where
+    fewer than TREND_ORDERS lie above ``k2`` (a taper near the grid's top: a slope fitted to six
+    noisy orders put cm12n14p's noise at order 1 a thousand times under its level at 250, and
+    the selected orders' standard errors with it). With it, the orders the level rests on."""
     usable = np.flatnonzero(~excluded[: floor.size - 1])
     above = usable[usable > k2]
     band = above[(above <= 4 * k2) | (np.arange(above.size) < TREND_ORDERS)]
     if k2 < 1 or band.size < 2:
         return floor, int(band.size)
     x, y = np.log(band), np.log(np.maximum(floor[band], np.finfo(float).tiny))
-    slope = max(0.0, float(np.polyfit(x, y, 1)[0]))
+    slope = max(0.0, float(np.polyfit(x, y, 1)[0])) if band.size >= TREND_ORDERS else 0.0
     level = float(np.exp(np.mean(y) - slope * np.mean(x)))
     orders = np.arange(floor.size)
     return np.where(orders <= k2, level * np.maximum(orders, 1) ** slope, floor), int(band.size)
