@@ -112,3 +112,24 @@ def test_sweep_measures_the_inertial_scale_where_its_orders_agree(run_cli, tmp_p
     assert abs(ratio - 1) > 0.05 and abs(scale - ratio) < 0.01 and stderr < 0.01, found
     scale, stderr, _, tolerance = found["gbm2804"]
     assert scale == 1.0 and stderr == tolerance, found
+
+
+def test_a_sweep_of_a_dense_map_predicts_its_error(run_cli, tmp_path):
+    """cm12n14p's cogging has content at every order, and its eccentric encoder's sidebands are
+    modelled before the broadband stage refits what they leave: that stage's held-out error then
+    measures their error too, and counting the sidebands' own as well read 2.7-4.5x the model's
+    error on five units of six (``bench/results/2026-12-25/fit_sim-eccentricity.md``)."""
+    recording, model_path = tmp_path / "run.mcap", tmp_path / "model.json"
+    result = run_cli("collect", "--device", "sim://cm12n14p?seed=1&unit=1", "-o", recording, "--quiet",
+                     "--method", "sweep", "--speed", "0.5", "--until-converged")
+    assert result.exit_code == 0, result.output
+    result = run_cli("fit", recording, "-o", model_path)
+    assert result.exit_code == 0, result.output
+    model = CoggingModel.load(model_path)
+    assert next(s for s in model.quality["sidebands"]["shifts"] if s["order_shift"] == 1)["weight"] > 0
+    truth = SimDevice(SimMotor(load_profile("cm12n14p"), unit=1, seed=1)).motor.truth
+    theta = np.linspace(0, 2 * math.pi, 1 << 15, endpoint=False)
+    true = truth.cogging_effort_in_encoder_frame(theta)
+    fitted = model.evaluate(theta)
+    error = np.std(fitted - fitted.mean() - (true - true.mean()))
+    assert 0.65 < model.remaining_rms_predicted() / error < 1.35

@@ -1,6 +1,7 @@
-"""The torque-per-amp ripple's sidebands of the cogging current (mavcal.analysis.sidebands):
-the design's algebra, that one ratio per ripple multiple is found where it is and left out
-where it is not, that its stated error is the error it makes, and the fit that uses it."""
+"""The sidebands of the cogging current (mavcal.analysis.sidebands), the drive's torque-per-amp
+ripple's and an eccentric encoder's: the design's algebra, that one ratio per ripple multiple is
+found where it is and left out where it is not, that its stated error is the error it makes, and
+the fit that uses it."""
 
 from __future__ import annotations
 
@@ -49,6 +50,26 @@ def test_design_maps_a_ratio_to_every_sideband_both_sides_of_low_carriers():
     assert np.max(np.abs(actual[others])) < 1e-12  # the design names every order the product reaches
 
 
+def test_an_angle_errors_design_is_the_carriers_slope_times_the_error():
+    """Flagged as an angle error, q at shift 1 is the error ``2 Im(q e^{i angle})`` [rad] in the
+    angle: to first order the carriers' slope times it, ``k q c`` at k + 1 and ``-k conj(q) c``
+    at k - 1; and a map read through an encoder eccentric by e holds q = -(e / 2) e^{i phi}."""
+    q = 0.004 - 0.009j
+    error = 2 * np.imag(q * np.exp(1j * THETA))
+    slope = sum(np.real(1j * k * c * np.exp(1j * k * THETA)) for k, c in CARRIERS.items())
+    orders, design = sideband_design(CARRIERS, (1,), TOP, exclude=set(CARRIERS), angle_error=(True,))
+    actual = _coefficients(error * slope, TOP)
+    np.testing.assert_allclose(design @ np.array([q.real, q.imag]), actual[orders], atol=1e-12)
+    assert set(orders.tolist()) == {k + d for k in CARRIERS for d in (-1, 1)}
+    e, phi = 2e-5, 0.7  # small: the second order, (k e)^2, is below the tolerance
+    read = _waveform(CARRIERS)  # the map at the encoder's reading holds the cogging at the true angle
+    true_angle = THETA - e * np.sin(THETA + phi)
+    mapped = sum(np.real(c * np.exp(1j * k * true_angle)) for k, c in CARRIERS.items())
+    q = -(e / 2) * np.exp(1j * phi)
+    np.testing.assert_allclose(design @ np.array([q.real, q.imag]), _coefficients(mapped - read, TOP)[orders],
+                               atol=2e-5 * np.max(np.abs(design @ np.array([q.real, q.imag]))))
+
+
 def _trials(r6: float, r12: float, count: int = 40, seed: int = 3):
     """``count`` noisy residuals of a drive whose torque per amp ripples by r6 and r12 (random
     phases), each fitted: (fit, truth coefficients) per trial."""
@@ -90,8 +111,8 @@ def test_weak_ripple_costs_no_more_than_leaving_it_out():
 
 
 def test_no_ripple_is_mostly_left_alone_and_its_error_stated():
-    """Without torque ripple a ratio is kept about as often as noise alone passes selection's
-    false-alarm rate (1e-3), and its error part is then 0: nothing is added."""
+    """Without torque ripple or encoder eccentricity a ratio is kept about as often as noise alone
+    passes selection's false-alarm rate (1e-3), and its error part is then 0: nothing is added."""
     rng = np.random.default_rng(11)
     sigma = 0.004
     floor = np.full(TOP + 1, sigma)
@@ -101,12 +122,35 @@ def test_no_ripple_is_mostly_left_alone_and_its_error_stated():
         residual = sigma * (rng.standard_normal(TOP + 1) + 1j * rng.standard_normal(TOP + 1))
         residual[0] = 0.0
         residual[list(CARRIERS)] = 0.0
-        s = fit_sidebands(residual, floor, {k: truth[k] for k in CARRIERS}, SHIFTS, exclude=set(CARRIERS))
+        s = fit_sidebands(residual, floor, {k: truth[k] for k in CARRIERS}, (*SHIFTS, 1), exclude=set(CARRIERS),
+                          angle_error=(False, False, True))
         if np.any(s.weight > 0):
             kept += 1
         else:
             assert not np.any(s.coefficients) and s.error_part.mean_square == 0
-    assert kept <= 3  # 400 x 2 ratios x 1e-3 = 0.8
+    assert kept <= 4  # 400 x 3 ratios x 1e-3 = 1.2
+
+
+def _fitted_maps(run_cli, tmp_path, truth: np.ndarray, carriers: dict[int, complex], noise: float, slots: int,
+                 poles: int, seeds: int = 3):
+    """``truth`` plus ``noise`` (seeded), fitted by ``mavcal fit`` once per seed: per fit the CLI's
+    result, the sideband stage's ratios (``quality.sidebands.shifts``) and the share of the
+    sideband content (truth minus the bare ``carriers``) the model leaves, in power."""
+    from mavcal.model import CoggingModel
+
+    content = _coefficients(truth - truth.mean(), TOP) - _coefficients(_waveform(carriers), TOP)
+    sidebands = np.flatnonzero(np.abs(content) > 1e-6)
+    sidebands = sidebands[~np.isin(sidebands, list(carriers))]
+    for seed in range(seeds):
+        rng = np.random.default_rng(seed)
+        np.save(tmp_path / "map.npy", truth + noise * rng.standard_normal(N))
+        result = run_cli("fit", tmp_path / "map.npy", "--cpr", N, "--slots", slots, "--poles", poles,
+                         "-o", tmp_path / "m.json")
+        assert result.exit_code == 0, result.output
+        shifts = json.loads((tmp_path / "m.json").read_text())["quality"]["sidebands"]["shifts"]
+        fitted = CoggingModel.load(tmp_path / "m.json").evaluate(THETA)
+        error = _coefficients(fitted - fitted.mean(), TOP) - _coefficients(truth - truth.mean(), TOP)
+        yield result, shifts, np.sum(np.abs(error[sidebands]) ** 2) / np.sum(np.abs(content[sidebands]) ** 2)
 
 
 def test_fit_models_the_sidebands_of_a_rippled_map_and_reports_the_ripple(run_cli, tmp_path):
@@ -114,26 +158,14 @@ def test_fit_models_the_sidebands_of_a_rippled_map_and_reports_the_ripple(run_cl
     electrical, noisy enough that the main order's sidebands are 3-4 sigma (selection keeps one
     now and then) and the rest less. The fit says so within its error, and its model is far
     closer to the truth at the sidebands than their own size."""
-    from mavcal.model import CoggingModel
-
-    truth = _rippled(0.025, 0.7, 0.0, 0.0)
-    bare = _coefficients(_waveform(CARRIERS), TOP)
-    content = _coefficients(truth, TOP) - bare
-    sidebands = np.flatnonzero(np.abs(content) > 1e-6)
-    sidebands = sidebands[~np.isin(sidebands, list(CARRIERS))]
     left = []
-    for seed in range(3):
-        rng = np.random.default_rng(seed)
-        np.save(tmp_path / "map.npy", truth + 0.08 * rng.standard_normal(N))
-        result = run_cli("fit", tmp_path / "map.npy", "--cpr", N, "--slots", 24, "--poles", 22, "-o", tmp_path / "m.json")
-        assert result.exit_code == 0, result.output
-        six = json.loads((tmp_path / "m.json").read_text())["quality"]["kt_ripple"]["shifts"][0]
+    rippled = _rippled(0.025, 0.7, 0.0, 0.0)
+    for result, shifts, share in _fitted_maps(run_cli, tmp_path, rippled, CARRIERS, 0.08, 24, 22):
+        six = shifts[0]
         assert six["order_shift"] == 66 and six["weight"] > 0.5
         assert abs(six["kt_ripple_fraction"] - 0.025) < 3 * six["kt_ripple_stderr"]
         assert "torque per amp ripples" in result.output and "at order 66" in result.output
-        fitted = CoggingModel.load(tmp_path / "m.json").evaluate(THETA)
-        error = _coefficients(fitted - fitted.mean(), TOP) - _coefficients(truth - truth.mean(), TOP)
-        left.append(np.sum(np.abs(error[sidebands]) ** 2) / np.sum(np.abs(content[sidebands]) ** 2))
+        left.append(share)
     assert np.mean(left) < 0.35
     report = run_cli("report", tmp_path / "m.json", "-o", tmp_path / "report.md")
     assert report.exit_code == 0, report.output
@@ -187,3 +219,31 @@ def test_one_direction_maps_leave_the_ripple_on_the_friction_current_out(run_cli
             assert abs(_order(fitted, 66) - _order(truth, 66)) < 0.25 * leaked
     assert np.mean(made) < 0.4 * leaked
     assert 0.4 < np.mean(np.square(made)) / np.mean(stated) < 2.5
+
+
+# a 9N12P motor (LCM 36) whose stronger carriers' eccentricity sidebands selection keeps on their
+# own and whose weaker ones (108 to 180: 2.4-2.9 sigma each at 3 mrad) it does not
+ECCENTRIC = {36: 1.0 * np.exp(0.3j), 72: 0.35 * np.exp(-1.0j), 108: 0.12 * np.exp(2.2j), 144: 0.08 * np.exp(-0.4j),
+             180: 0.06 * np.exp(1.1j), 9: 0.3 * np.exp(0.9j), 12: 0.2 * np.exp(-2.5j), 18: 0.12 * np.exp(1.4j)}
+
+
+def test_fit_models_an_eccentric_encoders_sidebands_and_reports_it(run_cli, tmp_path):
+    """Through ``mavcal fit``: maps read through an encoder eccentric by 3 mrad, noisy enough that
+    only the strongest carriers' sidebands pass selection alone. The fit reads the eccentricity
+    within its error and models the sidebands left out: of their content it leaves a tenth or less
+    (about a fifth without the eccentricity's ratio: what selection keeps alone)."""
+    e, phi = 0.003, 0.7
+    true_angle = THETA - e * np.sin(THETA + phi)
+    truth = sum(np.real(c * np.exp(1j * k * true_angle)) for k, c in ECCENTRIC.items())
+    left = []
+    for result, shifts, share in _fitted_maps(run_cli, tmp_path, truth, ECCENTRIC, 0.3, 9, 12):
+        found = next(s for s in shifts if s["order_shift"] == 1)
+        assert found["cause"] == "encoder eccentricity" and found["weight"] > 0.5
+        assert abs(found["angle_error_rad"] - e) < 3 * found["angle_error_stderr_rad"]
+        assert "an eccentric encoder puts at orders +- 1 modelled" in result.output
+        left.append(share)
+    assert np.mean(left) < 0.12
+    report = run_cli("report", tmp_path / "m.json", "-o", tmp_path / "report.md")
+    assert report.exit_code == 0, report.output
+    assert any("Encoder eccentricity" in line and "first-order angle error" in line
+               for line in (tmp_path / "report.md").read_text().splitlines())

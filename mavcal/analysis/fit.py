@@ -30,7 +30,7 @@ from .friction import AngleOffset, FrictionCurve, direction_offset, friction_cur
 from .points import Points, build_points
 from .replay import less_bias, linear_gain, replayed, sampling_bias
 from .selection import Selection, candidate_orders, select_orders, strong_candidates
-from .sidebands import FrictionRipple, Sidebands, fit_sidebands
+from .sidebands import ECCENTRICITY, FrictionRipple, Sidebands, fit_sidebands
 from .spectrum import Sampling, sampling
 from .speed import SpeedRipple, speed_ripple
 from .sweep import MotorConstants
@@ -157,7 +157,7 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
                                                ripple, sidebands))
     model.quality["max_order"] = max_order
     if sidebands is not None:
-        model.quality["kt_ripple"] = json_ready(sidebands.as_dict())
+        model.quality["sidebands"] = json_ready(sidebands.as_dict())
     if replay_rms is not None:
         model.quality["boxcar_replay"] = {
             "correction_rms": replay_rms,
@@ -222,14 +222,15 @@ def default_max_order(samp: Sampling, slots: int | None, poles: int | None) -> i
 
 
 def sideband_stage(selection: Selection, shifts: tuple[int, ...], probed) -> Sidebands:
-    """The torque-per-amp ripple's sidebands of the selected orders (:mod:`.sidebands`), fitted to
+    """The sidebands of the selected orders (:mod:`.sidebands`): the torque-per-amp ripple's at
+    ``shifts`` and the encoder eccentricity's at k +- 1, fitted to
     the direction average of their residual (selection's own coefficients of it) at the orders
     selection left out (not at the orders the speed probe tests), against the residual spectrum's
     floor: for one ratio, the other small orders a dense map holds there are noise too."""
     fit = selection.fit
     carriers = {int(k): complex(a * np.exp(1j * p)) for k, a, p in zip(fit.orders, fit.amplitudes, fit.phases_rad)}
-    return fit_sidebands(selection.residual_coefficients, selection.floor, carriers, shifts,
-                         exclude={*fit.orders, *probed})
+    return fit_sidebands(selection.residual_coefficients, selection.floor, carriers, (*shifts, ECCENTRICITY),
+                         exclude={*fit.orders, *probed}, angle_error=(False,) * len(shifts) + (True,))
 
 
 def model_harmonics(fit, *parts) -> list[ModelHarmonic]:

@@ -145,8 +145,8 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
     its floor plus that uncertainty. ``ripple``: the speed probe's corrections (:mod:`.speed`),
     whose errors are part of that uncertainty (at the selected orders their standard errors
     hold them already), as is the error the corrections made to the points may leave
-    (:func:`correction_uncertainty`, :func:`delay_uncertainty`); ``sidebands``: the torque-per-amp
-    ripple's sidebands (:mod:`.sidebands`), whose error is part of it too."""
+    (:func:`correction_uncertainty`, :func:`delay_uncertainty`); ``sidebands``: the sideband stage
+    (:mod:`.sidebands`), whose error is part of it where no broadband stage measures it."""
     fit = selection.fit
     correction_rms = math.hypot(correction_uncertainty(points, selection.orders), delay_uncertainty(points, model))
     w = points.weights()
@@ -168,11 +168,15 @@ def figures(points: Points, sampling: Sampling, selection: Selection, model: Cog
     model_unc = math.sqrt(sum(per_order))
     model_unc = math.hypot(model_unc, math.sqrt(sum(v for k, v in probe.items() if k not in selected)))
     selected_part = _selected_part(per_order, model_unc)
-    sideband_part = sidebands.error_part if sidebands is not None else ErrorPart(0.0, 0.0)
+    # the sideband stage's error, where no broadband stage measures it: the broadband stage's held-out
+    # error is that of the residual the sidebands leave at their orders (refitted there where its taper
+    # reaches, content left out where not), and counting the ratios' noise as well counted it twice
+    # (cm12n14p's sweeps, an eccentricity read at 2 mrad: 0.34 % predicted against 0.12 %)
+    sideband_part = sidebands.error_part if sidebands is not None and broadband is None else ErrorPart(0.0, 0.0)
     model_unc = math.sqrt(model_unc**2 + correction_rms**2 + sideband_part.mean_square)
     if broadband is not None:
         unmodelled_rms = broadband.predicted_error_rms
-        parts = [*broadband.error_parts, selected_part, ErrorPart.shared(correction_rms), sideband_part]
+        parts = [*broadband.error_parts, selected_part, ErrorPart.shared(correction_rms)]
         interval = list(rms_interval(parts))
         method = ("cross-validated: held-out error of the broadband stage minus the held-out noise, combined with "
                   "the selected orders' standard errors")
@@ -323,7 +327,7 @@ def describe(model: CoggingModel) -> list[str]:
     within = f", 95 % interval {_g(interval[0])}-{_g(interval[1])} {u}" if interval else ""
     lines.append(f"predicted after compensation: ripple RMS {_g(q.get('remaining_ripple_rms_predicted'))} {u} "
                  f"({_g(q.get('ripple_reduction_predicted_percent'), 3)}% reduction{within})")
-    lines += kt_ripple_lines(q)
+    lines += [line for _, line in sideband_lines(q)]
     ratio = q.get("torque_ripple_ratio")
     if ratio:
         lines.append(f"torque ripple ratio (p2p / {ratio['reference']}): {_pct(ratio['before'])} before, "
@@ -331,11 +335,24 @@ def describe(model: CoggingModel) -> list[str]:
     return lines
 
 
-def kt_ripple_lines(quality: dict) -> list[str]:
-    """The drive's torque-per-amp ripple the fit kept (:mod:`.sidebands`), one line per multiple."""
-    return [f"torque per amp ripples {_pct(s['kt_ripple_fraction'])} +/- {_pct(s['kt_ripple_stderr'])} at order "
-            f"{s['order_shift']}: its sidebands of the cogging modelled"
-            for s in (quality.get("kt_ripple") or {}).get("shifts", []) if s["weight"] > 0]
+def sideband_lines(quality: dict) -> list[tuple[str, str]]:
+    """What the fit's sideband stage kept (:mod:`.sidebands`), one (cause, line) per ratio: the
+    drive's torque-per-amp ripple per multiple, the encoder's eccentricity."""
+    lines = []
+    for s in (quality.get("sidebands") or {}).get("shifts", []):
+        if s["weight"] <= 0:
+            continue
+        if "angle_error_rad" in s:
+            # a ratio, not a measurement of the encoder: it models the sidebands selection left out and
+            # reads low beside those it kept (gbm2804 unit 1: 0.86 of its 3.47 mrad); characterize measures it
+            size = f"{_g(s['angle_error_rad'])} +/- {_g(s['angle_error_stderr_rad'], 2)} rad"
+            lines.append(("Encoder eccentricity", f"the sidebands an eccentric encoder puts at orders +- 1 modelled "
+                                                  f"where selection left them out (first-order angle error {size})"))
+        else:
+            size = f"{_pct(s['kt_ripple_fraction'])} +/- {_pct(s['kt_ripple_stderr'])} at order {s['order_shift']}"
+            lines.append(("Drive torque-per-amp ripple",
+                          f"torque per amp ripples {size}: its sidebands of the cogging modelled"))
+    return lines
 
 
 def hold_drift_lines(friction: dict, unit: str) -> list[str]:

@@ -1,4 +1,4 @@
-"""The cogging current's sidebands from the drive's torque-per-amp ripple.
+"""The cogging current's sidebands: the drive's torque-per-amp ripple, the encoder's eccentricity.
 
 A sine-commutated drive's torque per amp ripples with the electrical angle (back-EMF harmonics,
 current-sensing gain and offset errors): ``Kt (1 + r cos(m p angle + phi))`` at m = 6 and 12
@@ -16,6 +16,22 @@ shrinkage, as the speed probe's corrections are), so a drive without such ripple
 The noise is the residual spectrum's floor, which on a dense map also holds the many small
 orders: for one ratio they are noise too. Orders the speed probe tests (``m p`` itself, the
 dead-time ripple's) are not sidebands.
+
+An eccentric encoder reads ``angle + e sin(angle + phi)`` (an order-1 angle error), so a map
+indexed by its reading holds every cogging order k phase-modulated: ``-(k e / 2) exp(i phi)`` times
+order k at k + 1 and ``(k e / 2) exp(-i phi)`` at k - 1 to first order, one complex number for
+every k again, now weighted by k. It is the same stage's third ratio (shift 1, ``angle_error``):
+selection keeps a sideband beside a strong carrier on its own evidence (drone1306's 35 and 37
+beside 36), but those of weaker carriers sit near the noise (its 107 and 109 beside 108, 3.6 and
+2.7 sigma at 127 samples/s: 1.3 % of the cogging RMS left out, most of the model's error). The
+ratio is fitted, like the others, to the orders selection left out, with every selected order as
+a carrier, the sidebands it kept among them; their own sidebands are the angle error's second
+order, which first order overstates, so where selection kept the strongest sidebands the ratio
+reads low as an eccentricity (gbm2804 unit 1: 0.86 of its 3.47 mrad). It is the first-order angle
+error that best models what was left out, not a measurement of the encoder (``characterize``
+measures that). Fitting it to the kept sidebands as well, on the predicted carriers alone, read
+the eccentricity within 6 % on five simulated units but modelled less (arm5208 at 88 samples/s:
+0.46 % error against 0.24 %).
 
 The ripple acts on the friction current too: a one-direction map's effort holds friction as well,
 ``tau_f / Kt(angle)``, so its mean effort ``I0`` puts ``2 I0 q`` at each shift itself
@@ -37,6 +53,7 @@ from .selection import FALSE_ALARM
 from .spectrum import series
 from .speed import SHRINK
 
+ECCENTRICITY = 1  # the shift of the encoder's eccentricity: an order-1 angle error
 KEEP_CHI2 = -2.0 * math.log(FALSE_ALARM)  # chi-square of 2 that noise alone exceeds with probability FALSE_ALARM
 
 
@@ -46,8 +63,9 @@ class Sidebands:
     in the data's effort unit; complex values are ``amplitude * exp(i phase)`` of
     ``amplitude cos(order angle + phase)``."""
 
-    shifts: tuple[int, ...]  # m x pole pairs, one per ripple multiple
-    ratio: np.ndarray  # complex per shift, as kept: upper sideband / carrier (-r/2 exp(i phi))
+    shifts: tuple[int, ...]  # m x pole pairs, one per ripple multiple; 1 for the encoder's eccentricity
+    angle_error: tuple[bool, ...]  # per shift: an angle error's phase modulation (sidebands k times the ratio)
+    ratio: np.ndarray  # complex per shift, as kept: upper sideband / carrier (-r/2 exp(i phi); / k for an angle error)
     ratio_noise_rms: np.ndarray  # RMS of the noise in each fitted ratio (complex amplitude)
     ratio_error_rms: np.ndarray  # RMS error of each ratio as kept: its noise and what shrinking leaves (0: not kept)
     weight: np.ndarray  # shrinkage of each ratio, 0..1
@@ -58,7 +76,8 @@ class Sidebands:
 
     @property
     def kt_ripple_fraction(self) -> np.ndarray:
-        """r per shift: the torque-per-amp ripple's amplitude as a fraction of Kt (as kept)."""
+        """r per shift: the torque-per-amp ripple's amplitude as a fraction of Kt (as kept); for
+        the angle error's shift its amplitude e [rad]."""
         return 2.0 * np.abs(self.ratio)
 
     def evaluate(self, angle_rad: np.ndarray) -> np.ndarray:
@@ -69,18 +88,22 @@ class Sidebands:
         """The content the kept ratios put on a constant ``friction`` current [effort unit]:
         ``2 friction q`` at each shift (the ripple's product with order 0) among the orders
         ``held`` (those the model holds: elsewhere there is nothing to take it out of)."""
-        kept = (self.weight > 0) & np.isin(np.asarray(self.shifts), list(held))
+        kt = ~np.asarray(self.angle_error, dtype=bool)  # an angle error does not act on a constant current
+        kept = (self.weight > 0) & kt & np.isin(np.asarray(self.shifts), list(held))
         return FrictionRipple(tuple(int(s) for s in np.asarray(self.shifts)[kept]), 2.0 * friction * self.ratio[kept],
                               2.0 * abs(friction) * self.ratio_error_rms[kept] / math.sqrt(2.0), friction)
 
     def as_dict(self) -> dict:
+        def shift(s, angle_error, r, n, w) -> dict:
+            size = ({"cause": "encoder eccentricity", "angle_error_rad": float(2 * abs(r)),
+                     "angle_error_stderr_rad": float(2 * n)} if angle_error else
+                    {"cause": "torque-per-amp ripple", "kt_ripple_fraction": float(2 * abs(r)),
+                     "kt_ripple_stderr": float(2 * n)})
+            return {"order_shift": int(s), **size, "phase_rad": float(np.angle(-r)) if r else 0.0, "weight": float(w)}
+
         return {
-            "shifts": [
-                {"order_shift": int(s), "kt_ripple_fraction": float(2 * abs(r)),
-                 "kt_ripple_stderr": float(2 * n), "phase_rad": float(np.angle(-r)) if r else 0.0,
-                 "weight": float(w)}
-                for s, r, n, w in zip(self.shifts, self.ratio, self.ratio_noise_rms, self.weight)
-            ],
+            "shifts": [shift(*row) for row in zip(self.shifts, self.angle_error, self.ratio, self.ratio_noise_rms,
+                                                  self.weight)],
             "orders": int(self.orders.size),
             "rms": float(np.sqrt(np.sum(np.abs(self.coefficients) ** 2) / 2.0)),
             "predicted_error_rms": float(np.sqrt(self.error_part.mean_square)),
@@ -105,20 +128,29 @@ class FrictionRipple:
                 f"torque-per-amp ripple is not cogging: {parts}, taken out of the model")
 
 
-def sideband_design(carriers: dict[int, complex], shifts: tuple[int, ...], top: int,
-                    exclude) -> tuple[np.ndarray, np.ndarray]:
+def sideband_design(carriers: dict[int, complex], shifts: tuple[int, ...], top: int, exclude,
+                    angle_error: tuple[bool, ...] = ()) -> tuple[np.ndarray, np.ndarray]:
     """The sideband orders of ``carriers`` (order -> complex coefficient) at each of ``shifts``,
     up to ``top`` and outside ``exclude``, and the design mapping the real and imaginary parts
     of each shift's ratio to their coefficients: (orders, complex array [orders, 2 x shifts]).
 
     With ratio q at shift s, carrier c at order k gives ``q c`` at k + s, ``conj(q) c`` at
     k - s (k > s) and ``q conj(c)`` at s - k (k < s): the terms of ``Re(c e^{ik angle})``
-    times ``2 Re(q e^{is angle})``."""
+    times ``2 Re(q e^{is angle})``. A shift flagged in ``angle_error`` (default none) is an
+    error ``2 Im(q e^{is angle})`` [rad] in the angle instead (the map at an angle holds the
+    carriers at that angle plus it): to first order it adds that times the carriers' slope,
+    ``k q c`` at k + s and ``-k conj(q) c`` at k - s."""
     excluded = set(int(k) for k in exclude)
+    flags = tuple(angle_error) + (False,) * (len(shifts) - len(angle_error))
     columns: dict[int, np.ndarray] = {}
     for i, s in enumerate(shifts):
         for k, c in carriers.items():
-            lower = (k - s, c, -1j * c) if k > s else (s - k, np.conj(c), 1j * np.conj(c))
+            if flags[i]:
+                c = k * c
+            if k > s:
+                lower = (k - s, -c, 1j * c) if flags[i] else (k - s, c, -1j * c)
+            else:
+                lower = (s - k, -np.conj(c), -1j * np.conj(c)) if flags[i] else (s - k, np.conj(c), 1j * np.conj(c))
             for j, real_part, imag_part in ((k + s, c, 1j * c), lower):
                 if 1 <= j <= top and j != s and j not in excluded:
                     row = columns.setdefault(j, np.zeros(2 * len(shifts), dtype=complex))
@@ -130,16 +162,18 @@ def sideband_design(carriers: dict[int, complex], shifts: tuple[int, ...], top: 
 
 
 def fit_sidebands(residual: np.ndarray, floor: np.ndarray, carriers: dict[int, complex],
-                  shifts: tuple[int, ...], exclude) -> Sidebands:
+                  shifts: tuple[int, ...], exclude, angle_error: tuple[bool, ...] = ()) -> Sidebands:
     """Fit one ratio per shift to ``residual`` (complex coefficients by order, index 0 unused:
     the data minus the selected orders) at the carriers' sideband orders outside ``exclude``,
-    each weighted by its noise: ``floor`` (Rayleigh scale per order, the noise of each part)."""
+    each weighted by its noise: ``floor`` (Rayleigh scale per order, the noise of each part).
+    ``angle_error``: the shifts that are an angle error's (:func:`sideband_design`)."""
     top = residual.size - 1
-    orders, design = sideband_design(carriers, shifts, top, exclude)
+    flags = tuple(bool(f) for f in angle_error) + (False,) * (len(shifts) - len(angle_error))
+    orders, design = sideband_design(carriers, shifts, top, exclude, flags)
     n = 2 * len(shifts)
-    empty = Sidebands(tuple(shifts), np.zeros(len(shifts), complex), np.zeros(len(shifts)), np.zeros(len(shifts)),
-                      np.zeros(len(shifts)), np.zeros(0, np.int64), np.zeros(0, complex), np.zeros(0),
-                      ErrorPart(0.0, 0.0))
+    none = np.zeros(len(shifts))
+    empty = Sidebands(tuple(shifts), flags, np.zeros(len(shifts), complex), none, none, none,
+                      np.zeros(0, np.int64), np.zeros(0, complex), np.zeros(0), ErrorPart(0.0, 0.0))
     if orders.size < len(shifts) or not np.all(floor[orders] > 0):
         return empty
     scale = 1.0 / floor[orders]
@@ -179,7 +213,7 @@ def fit_sidebands(residual: np.ndarray, floor: np.ndarray, carriers: dict[int, c
     noise = np.sqrt(np.array([cov[2 * i, 2 * i] + cov[2 * i + 1, 2 * i + 1] for i in range(len(shifts))]))
     modelled = coefficients != 0  # the orders of the ratios kept
     # each shift's error is set by its two ratio parts: its square is about a chi-square of 2
-    return Sidebands(tuple(int(s) for s in shifts), ratio, noise, noise * np.sqrt(risk), weight, orders[modelled],
+    return Sidebands(tuple(int(s) for s in shifts), flags, ratio, noise, noise * np.sqrt(risk), weight, orders[modelled],
                      coefficients[modelled], np.sqrt(power[modelled] / 2.0),
                      ErrorPart(float(per_shift.sum()), float(np.sum(per_shift**2))))
 

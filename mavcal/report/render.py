@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ..analysis.diagnostics import diagnose
 from ..analysis.fit import FitResult
-from ..analysis.quality import hold_drift_lines, kt_ripple_lines
+from ..analysis.quality import hold_drift_lines, sideband_lines
 from ..analysis.sweep import MotorConstants
 from ..errors import InputError
 from ..export.trace import describe, model_trace
@@ -99,7 +99,7 @@ def _summary_rows(model: CoggingModel, verify: dict | None) -> list[tuple[str, s
         rows.append(("Speed probe", f"{probe['probe_speed_rad_s']:g} rad/s against the sweep's "
                                     f"{probe['speed_rad_s']:g}: ripple that grows with speed (dead time, 6/12 x pole "
                                     "pairs), standstill values kept; " + "; ".join(taken)))
-    rows += [("Drive torque-per-amp ripple", line) for line in kt_ripple_lines(q)]
+    rows += sideband_lines(q)
     ratio = q.get("torque_ripple_ratio")
     if ratio:
         rows.append(("Torque ripple ratio", f"{100 * ratio['before']:.3g}% before, {100 * ratio['after_predicted']:.3g}% "
