@@ -128,6 +128,11 @@ class FrictionRipple:
                 f"torque-per-amp ripple is not cogging: {parts}, taken out of the model")
 
 
+def _angle_error_flags(angle_error, count: int) -> tuple[bool, ...]:
+    """``angle_error`` as one flag per shift, the shifts it does not name not an angle error's."""
+    return tuple(bool(f) for f in angle_error) + (False,) * (count - len(angle_error))
+
+
 def sideband_design(carriers: dict[int, complex], shifts: tuple[int, ...], top: int, exclude,
                     angle_error: tuple[bool, ...] = ()) -> tuple[np.ndarray, np.ndarray]:
     """The sideband orders of ``carriers`` (order -> complex coefficient) at each of ``shifts``,
@@ -140,17 +145,13 @@ def sideband_design(carriers: dict[int, complex], shifts: tuple[int, ...], top: 
     error ``2 Im(q e^{is angle})`` [rad] in the angle instead (the map at an angle holds the
     carriers at that angle plus it): to first order it adds that times the carriers' slope,
     ``k q c`` at k + s and ``-k conj(q) c`` at k - s."""
-    excluded = set(int(k) for k in exclude)
-    flags = tuple(angle_error) + (False,) * (len(shifts) - len(angle_error))
+    excluded = {int(k) for k in exclude}
+    flags = _angle_error_flags(angle_error, len(shifts))
     columns: dict[int, np.ndarray] = {}
     for i, s in enumerate(shifts):
         for k, c in carriers.items():
-            if flags[i]:
-                c = k * c
-            if k > s:
-                lower = (k - s, -c, 1j * c) if flags[i] else (k - s, c, -1j * c)
-            else:
-                lower = (s - k, -np.conj(c), -1j * np.conj(c)) if flags[i] else (s - k, np.conj(c), 1j * np.conj(c))
+            c, sign = (k * c, -1.0) if flags[i] else (c, 1.0)  # an angle error: the slope, the lower side negated
+            lower = (k - s, sign * c, -sign * 1j * c) if k > s else (s - k, sign * np.conj(c), sign * 1j * np.conj(c))
             for j, real_part, imag_part in ((k + s, c, 1j * c), lower):
                 if 1 <= j <= top and j != s and j not in excluded:
                     row = columns.setdefault(j, np.zeros(2 * len(shifts), dtype=complex))
@@ -168,7 +169,7 @@ def fit_sidebands(residual: np.ndarray, floor: np.ndarray, carriers: dict[int, c
     each weighted by its noise: ``floor`` (Rayleigh scale per order, the noise of each part).
     ``angle_error``: the shifts that are an angle error's (:func:`sideband_design`)."""
     top = residual.size - 1
-    flags = tuple(bool(f) for f in angle_error) + (False,) * (len(shifts) - len(angle_error))
+    flags = _angle_error_flags(angle_error, len(shifts))
     orders, design = sideband_design(carriers, shifts, top, exclude, flags)
     n = 2 * len(shifts)
     none = np.zeros(len(shifts))
@@ -213,7 +214,7 @@ def fit_sidebands(residual: np.ndarray, floor: np.ndarray, carriers: dict[int, c
     noise = np.sqrt(np.array([cov[2 * i, 2 * i] + cov[2 * i + 1, 2 * i + 1] for i in range(len(shifts))]))
     modelled = coefficients != 0  # the orders of the ratios kept
     # each shift's error is set by its two ratio parts: its square is about a chi-square of 2
-    return Sidebands(tuple(int(s) for s in shifts), flags, ratio, noise, noise * np.sqrt(risk), weight, orders[modelled],
-                     coefficients[modelled], np.sqrt(power[modelled] / 2.0),
+    return Sidebands(tuple(int(s) for s in shifts), flags, ratio, noise, noise * np.sqrt(risk), weight,
+                     orders[modelled], coefficients[modelled], np.sqrt(power[modelled] / 2.0),
                      ErrorPart(float(per_shift.sum()), float(np.sum(per_shift**2))))
 
