@@ -223,14 +223,18 @@ def default_max_order(samp: Sampling, slots: int | None, poles: int | None) -> i
 
 def sideband_stage(selection: Selection, shifts: tuple[int, ...], probed) -> Sidebands:
     """The sidebands of the selected orders (:mod:`.sidebands`): the torque-per-amp ripple's at
-    ``shifts`` and the encoder eccentricity's at k +- 1, fitted to
+    ``shifts``, then the encoder eccentricity's at k +- 1 to what those leave, each fitted to
     the direction average of their residual (selection's own coefficients of it) at the orders
     selection left out (not at the orders the speed probe tests), against the residual spectrum's
     floor: for one ratio, the other small orders a dense map holds there are noise too."""
     fit = selection.fit
     carriers = {int(k): complex(a * np.exp(1j * p)) for k, a, p in zip(fit.orders, fit.amplitudes, fit.phases_rad)}
-    return fit_sidebands(selection.residual_coefficients, selection.floor, carriers, (*shifts, ECCENTRICITY),
-                         exclude={*fit.orders, *probed}, angle_error=(False,) * len(shifts) + (True,))
+    exclude = {*fit.orders, *probed}
+    ripple = fit_sidebands(selection.residual_coefficients, selection.floor, carriers, shifts, exclude)
+    left = selection.residual_coefficients.copy()
+    left[ripple.orders] -= ripple.coefficients
+    eccentric = fit_sidebands(left, selection.floor, carriers, (ECCENTRICITY,), exclude, angle_error=(True,))
+    return ripple.joined(eccentric)
 
 
 def model_harmonics(fit, *parts) -> list[ModelHarmonic]:

@@ -20,7 +20,9 @@ dead-time ripple's) are not sidebands.
 An eccentric encoder reads ``angle + e sin(angle + phi)`` (an order-1 angle error), so a map
 indexed by its reading holds every cogging order k phase-modulated: ``-(k e / 2) exp(i phi)`` times
 order k at k + 1 and ``(k e / 2) exp(-i phi)`` at k - 1 to first order, one complex number for
-every k again, now weighted by k. It is the same stage's third ratio (shift 1, ``angle_error``):
+every k again, now weighted by k. It is the stage's third ratio (shift 1, ``angle_error``), fitted to
+what the torque-ripple ratios leave (fitted with them, its columns shared orders with theirs and
+took the evidence of gbm2804's 6 x electrical ripple below its threshold, 1.06x the model error):
 selection keeps a sideband beside a strong carrier on its own evidence (drone1306's 35 and 37
 beside 36), but those of weaker carriers sit near the noise (its 107 and 109 beside 108, 3.6 and
 2.7 sigma at 127 samples/s: 1.3 % of the cogging RMS left out, most of the model's error). The
@@ -92,6 +94,25 @@ class Sidebands:
         kept = (self.weight > 0) & kt & np.isin(np.asarray(self.shifts), list(held))
         return FrictionRipple(tuple(int(s) for s in np.asarray(self.shifts)[kept]), 2.0 * friction * self.ratio[kept],
                               2.0 * abs(friction) * self.ratio_error_rms[kept] / math.sqrt(2.0), friction)
+
+    def joined(self, other: Sidebands) -> Sidebands:
+        """This stage's ratios and ``other``'s as one: their orders' content summed order by order,
+        standard errors in quadrature, error parts added."""
+        content: dict[int, tuple[complex, float]] = {}
+        for part in (self, other):
+            for k, c, se in zip(part.orders, part.coefficients, part.coefficient_stderr):
+                total, variance = content.get(int(k), (0j, 0.0))
+                content[int(k)] = (total + c, variance + float(se) ** 2)
+        orders = np.array(sorted(content), dtype=np.int64)
+        return Sidebands(self.shifts + other.shifts, self.angle_error + other.angle_error,
+                         np.concatenate([self.ratio, other.ratio]),
+                         np.concatenate([self.ratio_noise_rms, other.ratio_noise_rms]),
+                         np.concatenate([self.ratio_error_rms, other.ratio_error_rms]),
+                         np.concatenate([self.weight, other.weight]), orders,
+                         np.array([content[int(k)][0] for k in orders], dtype=complex),
+                         np.sqrt([content[int(k)][1] for k in orders]),
+                         ErrorPart(self.error_part.mean_square + other.error_part.mean_square,
+                                   self.error_part.variance + other.error_part.variance))
 
     def as_dict(self) -> dict:
         def shift(s, angle_error, r, n, w) -> dict:
