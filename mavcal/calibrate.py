@@ -175,7 +175,9 @@ def describe_collection(profile: Profile, chosen: HoldSettings | SweepSettings, 
             + (f", until the estimate's noise is within {100 * chosen.noise_budget:g} % (at most "
                f"{chosen.revolutions} passes)" if chosen.until_converged else f", {chosen.revolutions} pass(es)"))
     if chosen.probe_speed_rad_s:
-        line += (f"; then one revolution forward at {chosen.probe_speed_rad_s:g} rad/s (speed probe: tells "
+        signs = chosen.direction_signs
+        ways = "each way" if len(signs) == 2 else "forward" if signs == (1,) else "backward"
+        line += (f"; then one revolution {ways} at {chosen.probe_speed_rad_s:g} rad/s (speed probe: tells "
                  "ripple that grows with speed from cogging)")
     return line
 

@@ -43,11 +43,12 @@ def electrical_orders(poles: int) -> tuple[int, ...]:
     return tuple(m * (poles // 2) for m in ELECTRICAL_MULTIPLES)
 
 
-def speed_orders(slots: int, poles: int, max_order: int) -> tuple[int, ...]:
+def speed_orders(poles: int, max_order: int) -> tuple[int, ...]:
     """Orders where ripple that grows with speed is sought (:mod:`mavcal.analysis.speed`): 6 and
-    12 x pole pairs up to ``max_order``, without multiples of LCM(slots, poles)."""
-    fundamental = math.lcm(slots, poles)
-    return tuple(k for k in electrical_orders(poles) if k <= max_order and k % fundamental)
+    12 x pole pairs up to ``max_order``, multiples of LCM(slots, poles) among them (drone1306,
+    9N12P: 6 x 6 pole pairs = 36 = LCM(9, 12)), which a probe can test where it ran both
+    directions (:func:`mavcal.analysis.speed.testable_orders`)."""
+    return tuple(k for k in electrical_orders(poles) if k <= max_order)
 
 
 @dataclass(frozen=True)

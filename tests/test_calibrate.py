@@ -36,9 +36,9 @@ def test_calibrate_removes_at_least_85_percent_of_the_ripple(tmp_path, run_cli, 
         assert any(line.startswith(row) for line in result.output.splitlines()), row
     # device time: collect + verify = total, in the summary and printed; the verification reused
     # the collection as its "off" run and measured only "on", one revolution at the same speed:
-    # the speed probe's (one revolution forward at twice the sweep speed) where the motor has
-    # orders to probe (gbm2804: 42 = 6 x 7 pole pairs), else the sweep's (drone1306: 36 and 72 are
-    # LCM multiples)
+    # the speed probe's forward revolution (it runs a revolution each way at twice the sweep speed)
+    # where the motor has an order to probe that is no LCM multiple (gbm2804: 42 = 6 x 7 pole pairs),
+    # else the sweep's (drone1306: 36 and 72 are LCM multiples)
     device = summary["device_time"]
     assert device["collect_s"] == pytest.approx(summary["collect"]["device_time_s"])
     assert device["verify_s"] == pytest.approx(summary["verify"]["device_time_s"])
@@ -49,7 +49,7 @@ def test_calibrate_removes_at_least_85_percent_of_the_ripple(tmp_path, run_cli, 
     assert summary["verify"]["reference"] == "the calibration's own sweep"
     probe = summary["collect"]["probe_speed_rad_s"]
     assert probe == (2 * speed if profile == "gbm2804" else None)
-    assert ("then one revolution forward at" in result.output) == (probe is not None)
+    assert ("then one revolution each way at" in result.output) == (probe is not None)
     assert f"at {probe or speed:g} rad/s" in summary["verify"]["measurement"]
     assert ("<th>Speed probe</th>" in (out / "report.html").read_text()) == (probe is not None)
     assert device["verify_s"] < (0.35 if probe else 0.6) * device["collect_s"]

@@ -53,7 +53,7 @@ def test_a_real_time_sweep_loses_nothing_and_matches_lockstep(run_cli, tmp_path,
         finally:
             server.stop()
     (rec, model), (_, ref_model) = fits["real time"], fits["lockstep"]
-    assert rec.complete and sorted(rec.traverses["speed_rad_s"]) == [2.0, 2.0, 4.0]  # the probe came through too
+    assert rec.complete and sorted(rec.traverses["speed_rad_s"]) == [2.0, 2.0, 4.0, 4.0]  # the probe came through too
     stream = rec.metadata["stream"]
     assert stream["boxcar"] and stream["loop_rate_hz"] / stream["cycles_per_sample"] <= {
         "--serial": 921600 / 10 / 86, "--can": 1e6 / 1350}[transport[0]]  # what the line carries

@@ -3,7 +3,7 @@
 Synthetic sweeps of a 24-slot 22-pole motor (11 pole pairs: the driver's dead-time ripple at
 6 x 11 = 66) whose effort holds, besides cogging, a ripple at order 66 in proportion to the
 speed, alike in both directions (as the simulator's dead time); and the simulator end to end:
-`mavcal collect --probe-speed` records the probe, `mavcal fit` uses it.
+`mavcal collect` records the probe (a revolution each way the sweep ran), `mavcal fit` uses it.
 """
 
 from __future__ import annotations
@@ -15,7 +15,10 @@ import numpy as np
 import pytest
 
 from mavcal.analysis import analyze
+from mavcal.device.sim import SimDevice
+from mavcal.profiles import load_profile
 from mavcal.recording import read_recording
+from mavcal.sim import SimMotor
 from mavcal.waveform import Waveform
 
 RATE_HZ = 2000.0
@@ -37,10 +40,10 @@ def traverse(speed: float, direction: int, start_s: float, rng, noise_a: float =
     return (start_s + t, counts * 2 * math.pi / CPR, np.full(t.size, direction), effort, np.full(t.size, speed))
 
 
-def sweep(speed: float, probe_speed: float | None, seed: int = 0) -> Waveform:
+def sweep(speed: float, probe_speed: float | None, seed: int = 0, probe_directions=(1,)) -> Waveform:
     rng = np.random.default_rng(seed)
     parts, start = [], 0.0
-    plan = [(speed, 1), (speed, -1)] + ([(probe_speed, 1)] if probe_speed else [])
+    plan = [(speed, 1), (speed, -1)] + ([(probe_speed, d) for d in probe_directions] if probe_speed else [])
     for v, d in plan:
         parts.append(traverse(v, d, start, rng))
         start = parts[-1][0][-1] + 1.0
@@ -63,7 +66,7 @@ def test_the_probe_takes_the_ripple_that_grows_with_speed_out_of_the_model():
     probe = probed.model.quality["speed_probe"]
     assert (probe["speed_rad_s"], probe["probe_speed_rad_s"]) == (0.5, 1.0)
     rows = {o["order"]: o for o in probe["orders"]}
-    assert set(rows) == {66, 132}  # 6 and 12 x pole pairs; 264 = LCM(24, 22) is not tested
+    assert set(rows) == {66, 132}  # 6 and 12 x pole pairs
     assert rows[66]["weight"] > 0.9 and rows[66]["removed"] == pytest.approx(abs(growth), rel=0.15)
     # order 132 does not change with speed: what the probe shows there is noise, left alone
     assert rows[132]["weight"] < 0.5
@@ -78,23 +81,23 @@ def test_a_probe_is_only_used_where_physics_says_where_to_look():
 
 
 def test_collect_records_the_probe_and_fit_uses_it(run_cli, tmp_path):
-    """By default: joint24n22p's 66 and 132 are no multiples of LCM(24, 22) = 264."""
+    """By default, one revolution each way at twice the speed: joint24n22p's 66 and 132."""
     path = tmp_path / "r.mcap"
     result = run_cli("collect", "--device", "sim://joint24n22p?seed=3", "-o", path, "--method", "sweep",
                      "--speed", "1", "--max-order", "132")
     assert result.exit_code == 0, result.output
     rec = read_recording(path)
-    assert sorted(rec.traverses["speed_rad_s"]) == [1.0, 1.0, 2.0]
+    assert sorted(rec.traverses["speed_rad_s"]) == [1.0, 1.0, 2.0, 2.0]
     main, probe = rec.sweep_samples(), rec.sweep_samples(probe=True)
-    assert set(main["direction"]) == {1, -1} and set(probe["direction"]) == {1}
+    assert set(main["direction"]) == {1, -1} and set(probe["direction"]) == {1, -1}
     assert len(rec.sweep_samples(probe=None)) == len(main) + len(probe)
-    assert len(probe) == pytest.approx(len(main) / 4, rel=0.05)  # one revolution at twice the speed
+    assert len(probe) == pytest.approx(len(main) / 2, rel=0.05)  # a revolution each way at twice the speed
     shown = run_cli("inspect", path)
     assert "passes       1 of 1 finished" in shown.output and "fwd          1 traverses" in shown.output
-    assert f"speed probe  one revolution forward at 2 rad/s: {len(probe)} samples" in shown.output
+    assert f"speed probe  one revolution each way at 2 rad/s: {len(probe)} samples" in shown.output
     # the count the progress line gave (the revolution), beside the run-up context the fit's filters use
     in_revolution = int(rec.traverses["n_samples"][rec.traverses["speed_rad_s"] == 2.0].sum())
-    assert f"({in_revolution} in the revolution, the rest run-up context)" in shown.output
+    assert f"({in_revolution} in the revolutions, the rest run-up context)" in shown.output
     model_path = tmp_path / "m.json"
     result = run_cli("fit", path, "-o", model_path, "--max-order", "300")
     assert result.exit_code == 0, result.output
@@ -103,11 +106,107 @@ def test_collect_records_the_probe_and_fit_uses_it(run_cli, tmp_path):
     assert [o["order"] for o in quality["speed_probe"]["orders"]] == [66, 132]
 
 
+def test_a_sweep_one_way_is_probed_that_way(run_cli, tmp_path):
+    """A backward sweep's probe runs backward too: the change is taken over the directions both ran."""
+    path = tmp_path / "r.mcap"
+    result = run_cli("collect", "--device", "sim://joint24n22p?seed=3", "-o", path, "--method", "sweep",
+                     "--speed", "1", "--max-order", "132", "--directions", "bwd")
+    assert result.exit_code == 0, result.output
+    rec = read_recording(path)
+    assert set(rec.sweep_samples()["direction"]) == set(rec.sweep_samples(probe=True)["direction"]) == {-1}
+    assert "speed probe  one revolution backward at 2 rad/s" in run_cli("inspect", path).output
+    model_path = tmp_path / "m.json"
+    assert run_cli("fit", path, "-o", model_path, "--quiet").exit_code == 0
+    assert [o["order"] for o in json.loads(model_path.read_text())["quality"]["speed_probe"]["orders"]] == [66, 132]
+
+
+def test_the_dead_time_ripple_at_the_cogging_fundamental_is_probed_both_ways_and_taken_out(run_cli, tmp_path):
+    """drone1306 (9N12P): the dead time's order 6 x 6 pole pairs = 36 is LCM(9, 12), the cogging's
+    fundamental. Asked for at 0.5 rad/s (collect adds none by default there: see the next test), the
+    probe each way tells the ripple's growth from the cogging (its noise counts the inertial
+    correction's error, 4 x as large at twice the speed); the model's order 36 is then nearer the
+    truth than a fit of the same sweep without its probe."""
+    path = tmp_path / "r.mcap"
+    result = run_cli("collect", "--device", "sim://drone1306?seed=2&unit=1", "-o", path, "--method", "sweep",
+                     "--speed", "0.5", "--until-converged", "--max-order", "72", "--probe-speed", "1", "--quiet")
+    assert result.exit_code == 0, result.output
+    rec = read_recording(path)
+    assert set(rec.sweep_samples(probe=True)["direction"]) == {1, -1}
+    truth = SimDevice(SimMotor(load_profile("drone1306"), unit=1, seed=2)).motor.truth
+    theta = np.arange(4096) * 2 * math.pi / 4096
+
+    def order_36(values):
+        return 2 * np.mean(values * np.exp(-36j * theta))
+
+    true = order_36(truth.cogging_effort_in_encoder_frame(theta))
+    probed = analyze([rec.waveform(probe=None)]).model
+    alone = analyze([rec.waveform(probe=False)]).model
+    rows = {o["order"]: o for o in probed.quality["speed_probe"]["orders"]}
+    assert set(rows) == {36, 72} and "speed_probe" not in alone.quality
+    assert rows[36]["weight"] > 0.3 and rows[72]["weight"] < 0.5  # the simulator's dead time is at 6 x only
+    error, error_alone = (abs(order_36(m.evaluate(theta)) - true) for m in (probed, alone))
+    assert error < 0.7 * error_alone
+
+
+def test_a_one_way_probe_does_not_test_the_cogging_fundamental():
+    """Forward only, the change at an LCM multiple holds the current loop's lag and the inertial
+    effort out of phase with the cogging, in proportion to it: 9N12P's 36 and 72 are left untested,
+    and the fit says why; a probe each way tests them."""
+    one_way = analyze([sweep(0.5, 1.0)], slots=9, poles=12)
+    assert "speed_probe" not in one_way.model.quality
+    assert any("speed probe is not used: it ran forward only" in w and "LCM(9, 12)" in w
+               for w in one_way.model.warnings)
+    both = analyze([sweep(0.5, 1.0, probe_directions=(1, -1))], slots=9, poles=12)
+    assert [o["order"] for o in both.model.quality["speed_probe"]["orders"]] == [36, 72]
+
+
+def test_a_change_the_inertial_correction_could_make_is_left_alone():
+    """The sweep correction's shared 1-sigma error (its inertial term grows with speed squared)
+    is part of the change's noise: a change of that size is not taken for ripple."""
+    from mavcal.analysis.speed import speed_ripple
+
+    n = 4096
+    theta = np.arange(n) * 2 * math.pi / n
+    rng = np.random.default_rng(0)
+    cogging = 0.05 * np.cos(36 * theta + 0.4)
+    main = cogging + 1e-5 * rng.standard_normal(n)
+    shift = 0.002 * np.cos(36 * theta + 0.4)  # what a 4 % error in the inertial factor would change at 2 x speed
+    probe = cogging + shift + 1e-5 * rng.standard_normal(n)
+    ones = np.ones(n)
+    bare = speed_ripple(theta, ones, main, theta, ones, probe, (36,), (), 0.5, 1.0)
+    assert bare.weight[0] > 0.9  # the nearby orders' noise alone: the change is ripple
+    counted = speed_ripple(theta, ones, main, theta, ones, probe, (36,), (), 0.5, 1.0,
+                           np.zeros(n), shift)
+    assert counted.weight[0] == 0.0 and counted.noise_rms[0] == pytest.approx(0.002, rel=0.01)
+
+
+def test_lcm_multiples_are_not_tested_where_the_untested_ones_show_the_correction_erring():
+    """Faster, the sweep correction errs at the cogging's large orders beyond its stated error. An
+    LCM multiple the probe does not test (72, beside the tested 36 of a 36-periodic motor) shows
+    it: where its change stands out of its noise, the tested multiples are left untested too (the
+    change there would be the correction's, not ripple); orders no LCM multiple are still tested."""
+    from mavcal.analysis.speed import speed_ripple
+
+    n = 4096
+    theta = np.arange(n) * 2 * math.pi / n
+    rng = np.random.default_rng(1)
+    cogging = 0.05 * np.cos(36 * theta + 0.4) + 0.02 * np.cos(72 * theta - 1.0)
+    growth = 0.002 * np.cos(36 * theta + 2.0) + 0.001 * np.cos(66 * theta)  # dead time at 36 and at 66
+    main = cogging + 1e-5 * rng.standard_normal(n)
+    ones = np.ones(n)
+    for error_at_72, tested in ((0.0, (36, 66)), (0.001, (66,))):
+        probe = cogging + growth + error_at_72 * np.cos(72 * theta - 1.0) + 1e-5 * rng.standard_normal(n)
+        ripple = speed_ripple(theta, ones, main, theta, ones, probe, (36, 66), (), 0.5, 1.0, fundamental=36)
+        assert ripple.orders == tested and ripple.untested == tuple(k for k in (36,) if k not in tested)
+        assert ripple.weight[ripple.orders.index(66)] > 0.9
+
+
 @pytest.mark.parametrize("device, options", [
-    ("sim://drone1306", ()),  # 6 x and 12 x its 7 pole pairs are multiples of LCM(12, 14) = 84: nothing to test
+    ("sim://drone1306", ()),  # 36 and 72 = 6 and 12 x its 6 pole pairs are LCM(9, 12) multiples: none by default
     ("sim://joint24n22p", ("--probe-speed", "0")),  # asked for none
 ])
-def test_collect_records_no_probe_where_there_is_nothing_to_test_or_none_is_asked(run_cli, tmp_path, device, options):
+def test_collect_records_no_probe_where_only_lcm_multiples_are_to_test_or_none_is_asked(run_cli, tmp_path, device,
+                                                                                         options):
     path = tmp_path / "r.mcap"
     result = run_cli("collect", "--device", device, "-o", path, "--method", "sweep", "--speed", "2",
                      "--max-order", "84", *options)

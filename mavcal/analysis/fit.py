@@ -32,7 +32,7 @@ from .replay import less_bias, linear_gain, replayed, sampling_bias
 from .selection import Selection, candidate_orders, select_orders, strong_candidates
 from .sidebands import ECCENTRICITY, FrictionRipple, Sidebands, fit_sidebands
 from .spectrum import Sampling, sampling
-from .speed import SpeedRipple, speed_ripple
+from .speed import SpeedRipple, shared_directions, speed_ripple, testable_orders
 from .sweep import MotorConstants
 
 OFFSET_MODES = ("auto", "on", "off")
@@ -95,7 +95,7 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     waveforms, alignments = align_inputs(waveforms, align)
     physics = slots is not None
     sweep_order = max_order or (2 * math.lcm(slots, poles) if physics else 256)
-    probed = speed_orders(slots, poles, sweep_order) if physics else ()
+    probed = speed_orders(poles, sweep_order) if physics else ()
     points = build_points(waveforms, motor, sweep_order, probe_order=2 * max(probed) if probed else None)
     points.notes.extend(note for a in alignments for note in a.notes(points.frame.cpr))
     serials = dict.fromkeys(s for w in waveforms if (s := (w.metadata.get("device") or {}).get("serial_number")))
@@ -122,10 +122,22 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     selection, broadband = broadband_stage(fitted, samp, selection, tuple(candidates))
     ripple = None
     if points.probe is not None:
-        ripple = speed_ripple(points.angle_rad, points.direction, points.effort, points.probe.angle_rad,
-                              points.probe.direction, points.probe.effort, probed, selection.orders,
-                              *points.probe_speeds_rad_s)
-        selection, broadband = take_out(selection, broadband, ripple)
+        ways = shared_directions(points.direction, points.probe.direction)
+        tested = testable_orders(probed, ways, math.lcm(slots, poles))
+        if not ways:
+            points.notes.append(f"the speed probe is not used: it ran {points.probe.direction_label} only, the sweep "
+                                f"{points.direction_label}")
+        elif tested:
+            ripple = speed_ripple(points.angle_rad, points.direction, points.effort, points.probe.angle_rad,
+                                  points.probe.direction, points.probe.effort, tested, selection.orders,
+                                  *points.probe_speeds_rad_s, points.correction_stderr, points.probe.correction_stderr,
+                                  math.lcm(slots, poles))
+            selection, broadband = take_out(selection, broadband, ripple)
+        else:
+            listed = ", ".join(map(str, probed))
+            points.notes.append(f"the speed probe is not used: it ran {points.probe.direction_label} only, and the "
+                                f"orders to test ({listed}) are multiples of LCM({slots}, {poles}), where one "
+                                "direction cannot tell the ripple from the cogging's dynamics; collect both directions")
     if sidebands is not None and not points.both_directions:
         held = {int(k) for k in (*selection.fit.orders, *(broadband.orders if broadband is not None else ()))}
         on_friction = sidebands.on_friction(selection.fit.offset, held)

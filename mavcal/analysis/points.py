@@ -145,13 +145,16 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
         if w.kind == "sweep":
             w, probe = w.split_speed_probe()
             s = correct_sweep(w, motor, max_order, low_pass=both)
-            if probe is not None and probe_order:  # one direction: it takes the sweep's inertial scale
-                p = correct_sweep(probe, motor, probe_order, accel_window=max(ACCEL_WINDOWS), scale=s.inertia_scale)
-                probes.append((p.angle_rad, p.direction, p.effort))
+            if probe is not None and probe_order:  # it takes the sweep's inertial scale: one factor error for both
+                # low-passed as the sweep is where it ran both ways (the forward-only probe older recordings
+                # hold: as it was); drone1306 unit 0: the change's noise at order 36 7.7e-5 -> 3.8e-5 A
+                p = correct_sweep(probe, motor, probe_order, accel_window=max(ACCEL_WINDOWS), scale=s.inertia_scale,
+                                  low_pass=both and {1, -1} <= set(np.unique(probe.direction).tolist()))
+                probes.append((p.angle_rad, p.direction, p.effort, p.correction_stderr))
                 speeds.add((float(w.sweep_speed_rad_s[0]), float(probe.sweep_speed_rad_s[0])))
             elif probe is not None:
                 notes.append(f"{w.source}: its speed probe is not used: no order to test for ripple that grows with "
-                             "speed (no slots and poles, or 6 and 12 x the pole pairs are LCM multiples)")
+                             "speed without slots and poles")
             notes += s.notes
             sweep[w.source] = {"inertial_rms_removed": None if math.isnan(s.inertial_rms) else s.inertial_rms,
                                "viscous_per_rad_s": s.viscous_per_rad_s, "points_after_thinning": int(s.angle_rad.size),
@@ -204,9 +207,10 @@ def build_points(waveforms: list[Waveform], motor: MotorConstants, max_order: in
     if len(speeds) > 1:
         notes.append("the inputs' speed probes ran at different speeds: none is used")
     elif probes:
-        p_angle, p_direction, p_effort = (np.concatenate(column) for column in zip(*probes))
+        p_angle, p_direction, p_effort, p_stderr = (np.concatenate(column) for column in zip(*probes))
         nan = np.full(p_angle.size, np.nan)
-        points.probe = Points(p_angle, p_direction.astype(np.int8), p_effort, points.effort_unit, frame, nan, nan)
+        points.probe = Points(p_angle, p_direction.astype(np.int8), p_effort, points.effort_unit, frame, nan, nan,
+                              correction_stderr=p_stderr)
         points.probe_speeds_rad_s = speeds.pop()
     distinct = np.unique(np.round(points.angle_rad, 9)).size
     if distinct < MIN_POINTS:

@@ -321,6 +321,10 @@ def describe(model: CoggingModel) -> list[str]:
             done = (f"{_g(o['removed'])} {u} taken out (standstill value kept)" if o["weight"] > 0 else
                     "within the noise, left alone")
             lines.append(f"  order {o['order']}: {_g(o['change'])} {u} change (noise {_g(o['noise_rms'])}): {done}")
+        if probe.get("untested_orders"):
+            listed = ", ".join(map(str, probe["untested_orders"]))
+            lines.append(f"  order(s) {listed} not tested: cogging multiples, where the sweep correction's change "
+                         "between the speeds exceeds its noise (sweep slower to test them)")
     lines.append(f"residual: RMS {_g(q.get('residual_rms'))} {u} ({_pct(q.get('residual_fraction'))} of cogging RMS); "
                  f"noise floor {_g((q.get('noise') or {}).get('harmonic_floor_median'))} {u} per harmonic")
     interval = q.get("remaining_ripple_rms_interval")

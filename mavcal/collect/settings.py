@@ -225,7 +225,7 @@ class SweepSettings(_Common):
     revolutions: int = 1
     runup_s: float = 0.3
     chunk_s: float = 0.25  # samples are streamed, checked and written this many seconds at a time
-    # then one revolution forward at this speed [rad/s] (the speed probe: collect.sweep); None: none
+    # then one revolution each way the sweep ran at this speed [rad/s] (the speed probe: collect.sweep); None: none
     probe_speed_rad_s: float | None = None
 
     def __post_init__(self):
@@ -246,15 +246,21 @@ class SweepSettings(_Common):
                     limits: SafetyLimits | None = None, speed_probe: bool = False,
                     **overrides: Any) -> SweepSettings:
         """``speed_probe``: a calibration sweep (collect's, calibrate's), which ends with a speed
-        probe at PROBE_SPEED_RATIO x its speed where the motor has orders that ripple growing with
-        speed can hold apart from its LCM multiples (``probe_speed_rad_s=None`` given: none)."""
+        probe at PROBE_SPEED_RATIO x its speed where the motor has an order at which ripple grows
+        with speed (6 or 12 x pole pairs) that is no multiple of LCM(slots, poles)
+        (``probe_speed_rad_s=None`` given: none). Where all are (drone1306: 36 and 72), none by
+        default: at its calibration speeds (1.1-1.3 rad/s, probe at twice that) the sweep correction
+        changes between the speeds at the cogging's multiples by 3-6 x its noise, so the fit cannot
+        test them (:func:`mavcal.analysis.speed.correction_consistent`); at 0.5 rad/s it can
+        (``--probe-speed 1``: the model error 0.64-0.88 x, units 0-5)."""
         max_order = overrides.pop("max_order", None) or profile.motor.expected_max_order
         values: dict[str, Any] = dict(speed_rad_s=default_sweep_speed(profile, gains),
                                       revolutions=4 if until_converged else 1)
         probe_given = "probe_speed_rad_s" in overrides
         values.update({k: v for k, v in overrides.items() if v is not None})
         m = profile.motor
-        if speed_probe and not probe_given and speed_orders(m.slots, m.poles, 2 * m.cogging_fundamental):
+        if speed_probe and not probe_given and any(k % m.cogging_fundamental
+                                                   for k in speed_orders(m.poles, 2 * m.cogging_fundamental)):
             values["probe_speed_rad_s"] = PROBE_SPEED_RATIO * values["speed_rad_s"]
         return cls(max_order=max_order, until_converged=until_converged,
                    limits=limits or SafetyLimits.for_profile(profile), **values)

@@ -8,9 +8,12 @@ viscous friction and, to first order, the controller's phase lag; what is left i
 inertial share (see :func:`mavcal.collect.settings.default_sweep_speed`), which the raw
 angle, velocity and time samples let the analysis correct offline.
 
-With ``probe_speed_rad_s`` the passes are followed by one revolution forward at that speed,
-whatever the convergence said: the speed probe, from which the analysis tells the ripple that
-grows with speed (the driver's dead time, at 6 x pole pairs) from cogging (:mod:`mavcal.analysis.speed`).
+With ``probe_speed_rad_s`` the passes are followed by one revolution at that speed in each
+direction the sweep runs, whatever the convergence said: the speed probe, from which the
+analysis tells the ripple that grows with speed (the driver's dead time, at 6 x pole pairs) from
+cogging (:mod:`mavcal.analysis.speed`). Both ways, so that the probe's direction average cancels
+what the sweep's does (the current loop's lag, the speed ripple's inertial effort out of phase
+with the cogging): at the cogging's own orders those are larger than the ripple sought.
 """
 
 from __future__ import annotations
@@ -49,7 +52,8 @@ class Traverse:
 def plan_sweep(settings: SweepSettings) -> list[Traverse]:
     """Every traverse in order. Both directions: up then back over one revolution; one
     direction: each pass continues onto the next turn instead of travelling back. The speed
-    probe, if any, last: forward over the first pass's revolution (pass index = revolutions)."""
+    probe, if any, last: over the first pass's revolution in each of the sweep's directions
+    (pass index = revolutions)."""
     signs = settings.direction_signs
     plan = []
     lower = 0.0 if signs != (-1,) else -TWO_PI
@@ -59,8 +63,8 @@ def plan_sweep(settings: SweepSettings) -> list[Traverse]:
         if len(signs) == 1:
             lower += signs[0] * TWO_PI
     if settings.probe_speed_rad_s:
-        plan.append(Traverse(settings.revolutions, 1, 0.0 if signs != (-1,) else -TWO_PI,
-                             settings.probe_speed_rad_s, probe=True))
+        first = 0.0 if signs != (-1,) else -TWO_PI
+        plan += [Traverse(settings.revolutions, d, first, settings.probe_speed_rad_s, probe=True) for d in signs]
     return plan
 
 
@@ -108,8 +112,9 @@ def run_sweep(rec: Recorder, settings: SweepSettings, traverses: Iterable[Traver
         if abs(position_rad - start) > 1e-12:
             rec.move(position_rad, start, settings.move_speed_rad_s, direction=trav.direction,
                      pass_index=trav.pass_index)
-        title = ("sweep fwd speed probe" if trav.probe else
-                 f"sweep {'fwd' if trav.direction > 0 else 'bwd'} pass {trav.pass_index + 1}/{settings.revolutions}")
+        way = "fwd" if trav.direction > 0 else "bwd"
+        title = (f"sweep {way} speed probe" if trav.probe else
+                 f"sweep {way} pass {trav.pass_index + 1}/{settings.revolutions}")
         summary = _traverse(rec, settings, trav, start, end, lower, upper, progress, title,
                             None if trav.probe else convergence)
         position_rad = end

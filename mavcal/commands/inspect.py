@@ -53,7 +53,9 @@ def command(recording: Path, as_json: bool) -> None:
                          f"coverage {100 * d['coverage']:.1f}% of 1-degree bins")
         probe = info.get("speed_probe")
         if probe:
-            lines.append(f"  speed probe  one revolution forward at {probe['speed_rad_s']:g} rad/s: "
+            ways = {("fwd",): "forward", ("bwd",): "backward",
+                    ("fwd", "bwd"): "each way"}.get(tuple(probe["directions"]))
+            lines.append(f"  speed probe  one revolution {ways or 'planned'} at {probe['speed_rad_s']:g} rad/s: "
                          + (f"{probe['samples']} samples{_context(probe)}" if probe["finished"] else "not finished"))
     bad = info["bad_points"]
     shown = ", ".join(f"{b['point']} {'fwd' if b['direction'] > 0 else 'bwd'}" for b in bad[:10])

@@ -244,7 +244,9 @@ class Recording:
             out["passes"] = {"planned": int(method["revolutions"]), "finished": int(main_traverses["pass"].nunique())}
             if method.get("probe_speed_rad_s"):
                 probe = self.sweep_samples(probe=True)
-                out["speed_probe"] = {"speed_rad_s": float(method["probe_speed_rad_s"]),
+                ways = [name for d, name in ((1, "fwd"), (-1, "bwd")) if (traverses["direction"][~at_main] == d).any()]
+                out["speed_probe"] = {"speed_rad_s": float(method["probe_speed_rad_s"]), "directions": ways,
+                                      "traverses": int((~at_main).sum()),
                                       "finished": bool((~at_main).any()), "samples": int(len(probe)),
                                       "revolution_samples": int(traverses["n_samples"][~at_main].sum())}
             out["directions"] = per_direction
