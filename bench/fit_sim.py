@@ -11,6 +11,8 @@ of that error (``remaining_ripple_rms_predicted``) beside it, with their ratio. 
 profiles an oracle column fits the same data with least squares on exactly the true orders.
 ``--baseline-json`` puts the figures of an earlier run (another version) beside these.
 ``--directions fwd`` collects forward only (what a user gets with ``collect --directions fwd``).
+``--probe`` asks every sweep for the speed probe (``--probe-speed 1``, twice the sweep's 0.5 rad/s):
+``collect`` adds it by default except on drone1306, whose dead-time orders are all LCM multiples.
 For holds whose drift law was applied it also prints the share of the law's effect the model
 error implies (:data:`mavcal.analysis.hold.LAW_UNCERTAINTY` is the share the prediction assumes).
 """
@@ -112,11 +114,14 @@ def oracle_error(profile: str, unit: int, recording: Path, theta: np.ndarray, tr
     return float(np.sqrt(np.mean((fit.evaluate(theta) - true) ** 2)) / np.sqrt(np.mean(true**2)))
 
 
-def collect(profile: str, unit: int, method: str, cache: Path, directions: str = "both") -> Path:
-    path = cache / f"{profile}-u{unit}-{method}{'' if directions == 'both' else '-' + directions}.mcap"
+def collect(profile: str, unit: int, method: str, cache: Path, directions: str = "both", probe: bool = False) -> Path:
+    probe = probe and method == "sweep"
+    path = cache / (f"{profile}-u{unit}-{method}{'' if directions == 'both' else '-' + directions}"
+                    f"{'-probe' if probe else ''}.mcap")
     if not path.exists():
         subprocess.run(["mavcal", "collect", "--device", f"sim://{profile}?seed={SEED}&unit={unit}", "-o", str(path),
-                        "--quiet", *COLLECT[method], "--directions", directions], check=True)
+                        "--quiet", *COLLECT[method], "--directions", directions,
+                        *(("--probe-speed", "1.0") if probe else ())], check=True)
     return path
 
 
@@ -133,6 +138,7 @@ def main() -> int:
     ap.add_argument("--first-unit", type=int, default=0, help="units FIRST .. FIRST+UNITS-1 (held-out units)")
     ap.add_argument("--methods", default="sweep,hold")
     ap.add_argument("--directions", choices=("both", "fwd"), default="both")
+    ap.add_argument("--probe", action="store_true", help="every sweep with the speed probe (--probe-speed 1)")
     ap.add_argument("--cache", type=Path, default=Path("/tmp/mavcal-fit-sim"))
     ap.add_argument("--baseline-json", type=Path)
     ap.add_argument("--json", type=Path)
@@ -144,7 +150,7 @@ def main() -> int:
     for profile in args.profiles.split(","):
         for method in args.methods.split(","):
             for unit in range(args.first_unit, args.first_unit + args.units):
-                rec = collect(profile, unit, method, args.cache, args.directions)
+                rec = collect(profile, unit, method, args.cache, args.directions, args.probe)
                 model, wall = fit(rec, rec.with_suffix(".json"))
                 true = truth_effort(profile, unit, theta)
                 rms = float(np.sqrt(np.mean(true**2)))
