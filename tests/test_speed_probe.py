@@ -243,3 +243,34 @@ def test_the_correction_says_its_own_error_where_the_probe_shows_a_change_near_t
         errors.append(abs(ripple.correction[0] - truth) ** 2)
         stated.append(ripple.correction_stderr[0] ** 2)
     assert math.sqrt(np.mean(stated)) == pytest.approx(math.sqrt(np.mean(errors)), rel=0.35)
+
+
+def test_a_link_limited_probe_is_compared_without_the_change_its_sampling_makes(run_cli, tmp_path):
+    """At 88 samples/s (a 125 kbit/s link) each sample is the mean of its control cycles, and at
+    twice the speed that mean spans twice the angle: the sampling alone changes order 42 between
+    the speeds. The model replayed through both speeds' motion and boxcar says by how much; with it
+    taken off, the probe's correction brings order 42 (6 x 7 pole pairs, the dead time's) near the
+    truth, without it the correction points away."""
+    out = tmp_path / "cal"
+    result = run_cli("calibrate", "--device", "sim://gbm2804?seed=5&unit=1", "--sample-rate", "88", "--no-verify",
+                     "--no-report", "--quiet", "-o", out)
+    assert result.exit_code == 0, result.output
+    rec = read_recording(out / "recording.mcap")
+    truth = SimDevice(SimMotor(load_profile("gbm2804"), unit=1, seed=5)).motor.truth
+    theta = np.arange(4096) * 2 * math.pi / 4096
+
+    def order_42(values):
+        return 2 * np.mean(values * np.exp(-42j * theta))
+
+    true = order_42(truth.cogging_effort_in_encoder_frame(theta))
+    errors = {}
+    for replay in (True, False):
+        model = analyze([rec.waveform(probe=None)], replay=replay).model
+        row = model.quality["speed_probe"]["orders"][0]
+        assert row["order"] == 42 and row["weight"] > 0.5
+        fitted = order_42(model.evaluate(theta))
+        before = fitted + row["removed"] * np.exp(1j * row["removed_phase_rad"])  # the model before the correction
+        errors[replay] = (abs(before - true), abs(fitted - true))
+    before, after = errors[True]
+    assert after < 0.5 * before
+    assert errors[False][1] > errors[False][0]

@@ -28,11 +28,11 @@ from .broadband_stage import broadband_stage
 from .document import json_ready
 from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
 from .points import Points, build_points
-from .replay import less_bias, linear_gain, replayed, sampling_bias
+from .replay import boxcar_replay, less_bias, linear_gain, replayed, sampling_bias
 from .selection import Selection, candidate_orders, select_orders, strong_candidates
 from .sidebands import ECCENTRICITY, FrictionRipple, Sidebands, fit_sidebands
 from .spectrum import Sampling, sampling
-from .speed import SpeedRipple, shared_directions, speed_ripple, testable_orders
+from .speed import SpeedRipple, probe_change, shared_directions, speed_ripple, testable_orders
 from .sweep import MotorConstants
 
 OFFSET_MODES = ("auto", "on", "off")
@@ -128,10 +128,17 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
             points.notes.append(f"the speed probe is not used: it ran {points.probe.direction_label} only, the sweep "
                                 f"{points.direction_label}")
         elif tested:
+            def so_far(angle):  # the model so far, at angles of any shape
+                flat = np.ravel(angle)
+                return (selection.fit.evaluate(flat) + sum((part.evaluate(flat) for part in (broadband, sidebands)
+                                                            if part is not None), np.zeros(flat.size))).reshape(np.shape(angle))
+
+            sampled = _probe_sampling_change(so_far, waveforms, profile, sweep_order, 2 * max(probed),
+                                             offset.offset_rad if corrected else 0.0, 2 * max(tested)) if replay else None
             ripple = speed_ripple(points.angle_rad, points.direction, points.effort, points.probe.angle_rad,
                                   points.probe.direction, points.probe.effort, tested, selection.orders,
                                   *points.probe_speeds_rad_s, points.correction_stderr, points.probe.correction_stderr,
-                                  math.lcm(slots, poles))
+                                  math.lcm(slots, poles), sampled)
             selection, broadband = take_out(selection, broadband, ripple)
         else:
             listed = ", ".join(map(str, probed))
@@ -185,6 +192,36 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     return FitResult(model, points, samp, selection, curve, offset, broadband)
 
 
+def _probe_sampling_change(effort_of_angle, waveforms: list[Waveform], profile: Profile | None, sweep_order: int,
+                           probe_order: int, shift_rad: float, top: int) -> np.ndarray | None:
+    """Where every input is a boxcar-averaged sweep: the change between the speed probe and the
+    sweep (orders 0..``top``, :func:`.speed.probe_change`) that the sampling alone makes, from
+    ``effort_of_angle`` (the model so far) replayed through each input's whole motion and boxcar,
+    probe included, prepared as the inputs were (``shift_rad``: their direction offset's shift);
+    else None. The boxcar at twice the speed spans twice the angle, so its bias differs between
+    the two: gbm2804 unit 2 at 88 samples/s, 0.85e-5 + 4.72e-5j A at order 42, beside a dead-time
+    ripple of -2.24e-5 A there."""
+    efforts = [boxcar_replay(w, effort_of_angle) if w.kind == "sweep" else None for w in waveforms]
+    if not efforts or any(e is None for e in efforts):
+        return None
+    plays = [dataclasses.replace(w, effort=e) for w, e in zip(waveforms, efforts)]
+    points = build_points(plays, MotorConstants.from_profile(_without_inertia(profile)), sweep_order,
+                          probe_order=probe_order)
+    if points.probe is None:
+        return None
+    if shift_rad:
+        points = points.shifted(shift_rad)
+    return probe_change(points.angle_rad, points.direction, points.effort, points.probe.angle_rad,
+                        points.probe.direction, points.probe.effort, top)
+
+
+def _without_inertia(profile: Profile | None) -> Profile | None:
+    """``profile`` without the rotor inertia: a replayed effort holds no inertial term to correct."""
+    if profile is None:
+        return None
+    return dataclasses.replace(profile, motor=dataclasses.replace(profile.motor, inertia_kg_m2=None))
+
+
 def _replay_bias(model: CoggingModel, waveforms: list[Waveform], sweep_order: int, selected: tuple[int, ...],
                  profile: Profile | None, offset_correction: str) -> float | None:
     """Where every input is a boxcar-averaged sweep: the model's harmonics with the sampling's
@@ -195,9 +232,7 @@ def _replay_bias(model: CoggingModel, waveforms: list[Waveform], sweep_order: in
     plays = [replayed(w, model.evaluate) if w.kind == "sweep" else None for w in waveforms]
     if not plays or any(p is None for p in plays) or not model.harmonics:
         return None
-    if profile is not None:
-        profile = dataclasses.replace(profile, motor=dataclasses.replace(profile.motor, inertia_kg_m2=None))
-    points = build_points(plays, MotorConstants.from_profile(profile), sweep_order)
+    points = build_points(plays, MotorConstants.from_profile(_without_inertia(profile)), sweep_order)
     offset = direction_offset(points, selected)
     if offset is not None and _correct_offset(offset, offset_correction, plays):
         points = points.shifted(offset.offset_rad)

@@ -130,11 +130,25 @@ def correction_consistent(change: np.ndarray, noise_power: np.ndarray, orders: t
     return chi2_survival(chi2, 2 * len(control)) >= CORRECTION_CONSISTENCY
 
 
+def probe_change(angle_rad: np.ndarray, direction: np.ndarray, values: np.ndarray, probe_angle_rad: np.ndarray,
+                 probe_direction: np.ndarray, probe_values: np.ndarray, top: int) -> np.ndarray:
+    """The probe's complex coefficients of ``probe_values`` minus the sweep's of ``values``, orders
+    0..``top``, averaged over the directions both ran (:func:`shared_directions`)."""
+    change = np.zeros(top + 1, dtype=complex)
+    directions = shared_directions(direction, probe_direction)
+    for d in directions:
+        probe, main = probe_direction == d, direction == d
+        change += (harmonic_coefficients(probe_angle_rad[probe], probe_values[probe], top)
+                   - harmonic_coefficients(angle_rad[main], values[main], top)) / len(directions)
+    return change
+
+
 def speed_ripple(angle_rad: np.ndarray, direction: np.ndarray, effort: np.ndarray,
                  probe_angle_rad: np.ndarray, probe_direction: np.ndarray, probe_effort: np.ndarray,
                  orders: tuple[int, ...], exclude, speed_rad_s: float, probe_speed_rad_s: float,
                  correction_stderr: np.ndarray | None = None,
-                 probe_correction_stderr: np.ndarray | None = None, fundamental: int | None = None) -> SpeedRipple:
+                 probe_correction_stderr: np.ndarray | None = None, fundamental: int | None = None,
+                 sampling_change: np.ndarray | None = None) -> SpeedRipple:
     """Compare the main sweep (``angle_rad``, ``direction``, ``effort``: sweep-corrected points)
     with the probe at ``orders``, over the directions both ran. The noise of the change comes
     from its spectrum at the nearby orders outside ``orders`` and ``exclude`` (the model's
@@ -143,18 +157,17 @@ def speed_ripple(angle_rad: np.ndarray, direction: np.ndarray, effort: np.ndarra
     [effort unit]: :attr:`.points.Points.correction_stderr`, one error shared by every point of
     both), whose difference at each order is the change's error from it. With ``fundamental``
     (LCM(slots, poles)), its multiples among ``orders`` are left untested (``untested``) where those
-    not among them show the correction erring (:func:`correction_consistent`)."""
+    not among them show the correction erring (:func:`correction_consistent`). ``sampling_change``:
+    the change (orders 0..2 x max(``orders``)) the sampling alone makes, taken off (a boxcar stream's:
+    the model replayed through both speeds' motion and boxcar, :func:`.replay.boxcar_replay`)."""
     top = 2 * max(orders)
-    change = np.zeros(top + 1, dtype=complex)
+    change = probe_change(angle_rad, direction, effort, probe_angle_rad, probe_direction, probe_effort, top)
+    if sampling_change is not None:
+        change = change - sampling_change
     shared = np.zeros(top + 1, dtype=complex)  # the correction's 1-sigma error in the change
-    directions = shared_directions(direction, probe_direction)
-    for d in directions:
-        probe, main = probe_direction == d, direction == d
-        change += (harmonic_coefficients(probe_angle_rad[probe], probe_effort[probe], top)
-                   - harmonic_coefficients(angle_rad[main], effort[main], top)) / len(directions)
-        if correction_stderr is not None and probe_correction_stderr is not None:
-            shared += (harmonic_coefficients(probe_angle_rad[probe], probe_correction_stderr[probe], top)
-                       - harmonic_coefficients(angle_rad[main], correction_stderr[main], top)) / len(directions)
+    if correction_stderr is not None and probe_correction_stderr is not None:
+        shared = probe_change(angle_rad, direction, correction_stderr, probe_angle_rad, probe_direction,
+                              probe_correction_stderr, top)
     excluded = np.zeros(top + 1, dtype=bool)
     excluded[0] = True
     excluded[[k for k in (*orders, *exclude) if k <= top]] = True
