@@ -51,6 +51,12 @@ def sweep(speed: float, probe_speed: float | None, seed: int = 0, probe_directio
     return Waveform(angle, direction, effort, "A", "sweep", "synthetic", time_s=time, sweep_speed_rad_s=commanded)
 
 
+def at_order(effort_of_angle, order: int) -> complex:
+    """The complex coefficient (amplitude * exp(i phase)) of ``order`` in ``effort_of_angle`` over a revolution."""
+    theta = np.arange(4096) * 2 * math.pi / 4096
+    return complex(2 * np.mean(effort_of_angle(theta) * np.exp(-1j * order * theta)))
+
+
 def coefficient(model, order: int) -> complex:
     h = next((h for h in model.harmonics if h.order == order), None)
     return 0j if h is None else h.amplitude * np.exp(1j * h.phase_rad)
@@ -133,18 +139,13 @@ def test_the_dead_time_ripple_at_the_cogging_fundamental_is_probed_both_ways_and
     rec = read_recording(path)
     assert set(rec.sweep_samples(probe=True)["direction"]) == {1, -1}
     truth = SimDevice(SimMotor(load_profile("drone1306"), unit=1, seed=2)).motor.truth
-    theta = np.arange(4096) * 2 * math.pi / 4096
-
-    def order_36(values):
-        return 2 * np.mean(values * np.exp(-36j * theta))
-
-    true = order_36(truth.cogging_effort_in_encoder_frame(theta))
+    true = at_order(truth.cogging_effort_in_encoder_frame, 36)
     probed = analyze([rec.waveform(probe=None)]).model
     alone = analyze([rec.waveform(probe=False)]).model
     rows = {o["order"]: o for o in probed.quality["speed_probe"]["orders"]}
     assert set(rows) == {36, 72} and "speed_probe" not in alone.quality
     assert rows[36]["weight"] > 0.3 and rows[72]["weight"] < 0.5  # the simulator's dead time is at 6 x only
-    error, error_alone = (abs(order_36(m.evaluate(theta)) - true) for m in (probed, alone))
+    error, error_alone = (abs(at_order(m.evaluate, 36) - true) for m in (probed, alone))
     assert error < 0.7 * error_alone
 
 
@@ -257,18 +258,13 @@ def test_a_link_limited_probe_is_compared_without_the_change_its_sampling_makes(
     assert result.exit_code == 0, result.output
     rec = read_recording(out / "recording.mcap")
     truth = SimDevice(SimMotor(load_profile("gbm2804"), unit=1, seed=5)).motor.truth
-    theta = np.arange(4096) * 2 * math.pi / 4096
-
-    def order_42(values):
-        return 2 * np.mean(values * np.exp(-42j * theta))
-
-    true = order_42(truth.cogging_effort_in_encoder_frame(theta))
+    true = at_order(truth.cogging_effort_in_encoder_frame, 42)
     errors = {}
     for replay in (True, False):
         model = analyze([rec.waveform(probe=None)], replay=replay).model
         row = model.quality["speed_probe"]["orders"][0]
         assert row["order"] == 42 and row["weight"] > 0.5
-        fitted = order_42(model.evaluate(theta))
+        fitted = at_order(model.evaluate, 42)
         before = fitted + row["removed"] * np.exp(1j * row["removed_phase_rad"])  # the model before the correction
         errors[replay] = (abs(before - true), abs(fitted - true))
     before, after = errors[True]

@@ -28,11 +28,11 @@ from .broadband_stage import broadband_stage
 from .document import json_ready
 from .friction import AngleOffset, FrictionCurve, direction_offset, friction_curve
 from .points import Points, build_points
-from .replay import boxcar_replay, less_bias, linear_gain, replayed, sampling_bias
+from .replay import less_bias, linear_gain, probe_sampling_change, replay_constants, replayed, sampling_bias
 from .selection import Selection, candidate_orders, select_orders, strong_candidates
 from .sidebands import ECCENTRICITY, FrictionRipple, Sidebands, fit_sidebands
 from .spectrum import Sampling, sampling
-from .speed import SpeedRipple, probe_change, shared_directions, speed_ripple, testable_orders
+from .speed import SpeedRipple, shared_directions, speed_ripple, testable_orders
 from .sweep import MotorConstants
 
 OFFSET_MODES = ("auto", "on", "off")
@@ -122,29 +122,11 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     selection, broadband = broadband_stage(fitted, samp, selection, tuple(candidates))
     ripple = None
     if points.probe is not None:
-        ways = shared_directions(points.direction, points.probe.direction)
-        tested = testable_orders(probed, ways, math.lcm(slots, poles))
-        if not ways:
-            points.notes.append(f"the speed probe is not used: it ran {points.probe.direction_label} only, the sweep "
-                                f"{points.direction_label}")
-        elif tested:
-            def so_far(angle):  # the model so far, at angles of any shape
-                flat = np.ravel(angle)
-                return (selection.fit.evaluate(flat) + sum((part.evaluate(flat) for part in (broadband, sidebands)
-                                                            if part is not None), np.zeros(flat.size))).reshape(np.shape(angle))
-
-            sampled = _probe_sampling_change(so_far, waveforms, profile, sweep_order, 2 * max(probed),
-                                             offset.offset_rad if corrected else 0.0, 2 * max(tested)) if replay else None
-            ripple = speed_ripple(points.angle_rad, points.direction, points.effort, points.probe.angle_rad,
-                                  points.probe.direction, points.probe.effort, tested, selection.orders,
-                                  *points.probe_speeds_rad_s, points.correction_stderr, points.probe.correction_stderr,
-                                  math.lcm(slots, poles), sampled)
+        ripple = _speed_probe(points, waveforms, profile, probed, (slots, poles), sweep_order,
+                              offset.offset_rad if corrected else 0.0, selection.orders,
+                              _cogging(selection.fit, broadband, sidebands) if replay else None)
+        if ripple is not None:
             selection, broadband = take_out(selection, broadband, ripple)
-        else:
-            listed = ", ".join(map(str, probed))
-            points.notes.append(f"the speed probe is not used: it ran {points.probe.direction_label} only, and the "
-                                f"orders to test ({listed}) are multiples of LCM({slots}, {poles}), where one "
-                                "direction cannot tell the ripple from the cogging's dynamics; collect both directions")
     if sidebands is not None and not points.both_directions:
         held = {int(k) for k in (*selection.fit.orders, *(broadband.orders if broadband is not None else ()))}
         on_friction = sidebands.on_friction(selection.fit.offset, held)
@@ -152,9 +134,7 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
             selection, broadband = take_out(selection, broadband, on_friction)
             points.notes.append(on_friction.note(points.effort_unit))
     fit = selection.fit
-    cogging = fit.evaluate(points.angle_rad) + sum(
-        (part.evaluate(points.angle_rad) for part in (broadband, sidebands) if part is not None), np.zeros(len(points)))
-    curve = friction_curve(points, points.effort - fit.offset - cogging)
+    curve = friction_curve(points, points.effort - fit.offset - _cogging(fit, broadband, sidebands)(points.angle_rad))
     model = CoggingModel(
         harmonics=model_harmonics(fit, *(part for part in (broadband, sidebands) if part is not None)),
         effort_unit=points.effort_unit,
@@ -192,34 +172,40 @@ def analyze(waveforms: list[Waveform], *, slots: int | None = None, poles: int |
     return FitResult(model, points, samp, selection, curve, offset, broadband)
 
 
-def _probe_sampling_change(effort_of_angle, waveforms: list[Waveform], profile: Profile | None, sweep_order: int,
-                           probe_order: int, shift_rad: float, top: int) -> np.ndarray | None:
-    """Where every input is a boxcar-averaged sweep: the change between the speed probe and the
-    sweep (orders 0..``top``, :func:`.speed.probe_change`) that the sampling alone makes, from
-    ``effort_of_angle`` (the model so far) replayed through each input's whole motion and boxcar,
-    probe included, prepared as the inputs were (``shift_rad``: their direction offset's shift);
-    else None. The boxcar at twice the speed spans twice the angle, so its bias differs between
-    the two: gbm2804 unit 2 at 88 samples/s, 0.85e-5 + 4.72e-5j A at order 42, beside a dead-time
-    ripple of -2.24e-5 A there."""
-    efforts = [boxcar_replay(w, effort_of_angle) if w.kind == "sweep" else None for w in waveforms]
-    if not efforts or any(e is None for e in efforts):
-        return None
-    plays = [dataclasses.replace(w, effort=e) for w, e in zip(waveforms, efforts)]
-    points = build_points(plays, MotorConstants.from_profile(_without_inertia(profile)), sweep_order,
-                          probe_order=probe_order)
-    if points.probe is None:
-        return None
-    if shift_rad:
-        points = points.shifted(shift_rad)
-    return probe_change(points.angle_rad, points.direction, points.effort, points.probe.angle_rad,
-                        points.probe.direction, points.probe.effort, top)
+def _cogging(fit, *parts):
+    """The model so far as a function of angle [rad, any shape]: ``fit``'s harmonics and those of
+    each further part (broadband, sidebands; None: none)."""
+    def evaluate(angle):
+        flat = np.ravel(angle)
+        total = fit.evaluate(flat) + sum((p.evaluate(flat) for p in parts if p is not None), np.zeros(flat.size))
+        return total.reshape(np.shape(angle))
+    return evaluate
 
 
-def _without_inertia(profile: Profile | None) -> Profile | None:
-    """``profile`` without the rotor inertia: a replayed effort holds no inertial term to correct."""
-    if profile is None:
+def _speed_probe(points: Points, waveforms: list[Waveform], profile: Profile | None, probed: tuple[int, ...],
+                 motor: tuple[int, int], sweep_order: int, shift_rad: float, selected,
+                 model_so_far) -> SpeedRipple | None:
+    """The speed probe's comparison (:mod:`.speed`) at the dead-time orders ``probed`` the probe can
+    test (``motor``: slots, poles), its change taken after the one the sampling alone makes where the
+    inputs are boxcar streams (``model_so_far`` replayed through them, :func:`.replay.probe_sampling_change`;
+    None: not replayed); None, with a note, where it can test none."""
+    fundamental = math.lcm(*motor)
+    ways = shared_directions(points.direction, points.probe.direction)
+    tested = testable_orders(probed, ways, fundamental)
+    if not ways:
+        points.notes.append(f"the speed probe is not used: it ran {points.probe.direction_label} only, the sweep "
+                            f"{points.direction_label}")
         return None
-    return dataclasses.replace(profile, motor=dataclasses.replace(profile.motor, inertia_kg_m2=None))
+    if not tested:
+        points.notes.append(f"the speed probe is not used: it ran {points.probe.direction_label} only, and the "
+                            f"orders to test ({', '.join(map(str, probed))}) are multiples of LCM{motor}, where one "
+                            "direction cannot tell the ripple from the cogging's dynamics; collect both directions")
+        return None
+    sampled = None if model_so_far is None else probe_sampling_change(
+        model_so_far, waveforms, profile, sweep_order, 2 * max(probed), shift_rad, 2 * max(tested))
+    return speed_ripple(points.angle_rad, points.direction, points.effort, points.probe.angle_rad,
+                        points.probe.direction, points.probe.effort, tested, selected, *points.probe_speeds_rad_s,
+                        points.correction_stderr, points.probe.correction_stderr, fundamental, sampled)
 
 
 def _replay_bias(model: CoggingModel, waveforms: list[Waveform], sweep_order: int, selected: tuple[int, ...],
@@ -232,7 +218,7 @@ def _replay_bias(model: CoggingModel, waveforms: list[Waveform], sweep_order: in
     plays = [replayed(w, model.evaluate) if w.kind == "sweep" else None for w in waveforms]
     if not plays or any(p is None for p in plays) or not model.harmonics:
         return None
-    points = build_points(plays, MotorConstants.from_profile(_without_inertia(profile)), sweep_order)
+    points = build_points(plays, replay_constants(profile), sweep_order)
     offset = direction_offset(points, selected)
     if offset is not None and _correct_offset(offset, offset_correction, plays):
         points = points.shifted(offset.offset_rad)

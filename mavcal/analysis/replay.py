@@ -26,11 +26,13 @@ import numpy as np
 
 from ..harmonics import fit_harmonics
 from ..model import ModelHarmonic
+from ..profiles import Profile
 from ..waveform import Waveform
 from .inertia import segments
-from .points import Points
+from .points import Points, build_points
 from .spectrum import boxcar_gain, undone
-from .sweep import FILTERED_SEGMENT, filter_samples, stream_boxcar
+from .speed import probe_change
+from .sweep import FILTERED_SEGMENT, MotorConstants, filter_samples, stream_boxcar
 
 # Gauss-Legendre nodes for a sample's mean over its cycles: what the samples resolve turns at most half a
 # cycle in a sample's span, where 8 nodes give the mean of the cycles within 1e-4 of its amplitude
@@ -82,6 +84,37 @@ def replayed(waveform: Waveform, effort_of_angle: Callable[[np.ndarray], np.ndar
     main = waveform.split_speed_probe()[0]
     effort = boxcar_replay(main, effort_of_angle)
     return None if effort is None else dataclasses.replace(main, effort=effort)
+
+
+def replay_constants(profile: Profile | None) -> MotorConstants:
+    """The sweep correction's constants for a replayed effort: the profile's without the rotor
+    inertia (the replay holds no inertial term to correct)."""
+    if profile is not None:
+        profile = dataclasses.replace(profile, motor=dataclasses.replace(profile.motor, inertia_kg_m2=None))
+    return MotorConstants.from_profile(profile)
+
+
+def probe_sampling_change(effort_of_angle: Callable[[np.ndarray], np.ndarray], waveforms: list[Waveform],
+                          profile: Profile | None, sweep_order: int, probe_order: int, shift_rad: float,
+                          top: int) -> np.ndarray | None:
+    """Where every input is a boxcar-averaged sweep: the change between the speed probe and the
+    sweep (orders 0..``top``, :func:`.speed.probe_change`) that the sampling alone makes, from
+    ``effort_of_angle`` replayed through each input's whole motion and boxcar, probe included,
+    prepared as the inputs were (``shift_rad``: their direction offset's shift); else None. The
+    boxcar at twice the speed spans twice the angle, so its bias differs between the two: gbm2804
+    unit 2 at 88 samples/s, 0.85e-5 + 4.72e-5j A at order 42, beside a dead-time ripple of
+    -2.24e-5 A there."""
+    efforts = [boxcar_replay(w, effort_of_angle) if w.kind == "sweep" else None for w in waveforms]
+    if not efforts or any(e is None for e in efforts):
+        return None
+    plays = [dataclasses.replace(w, effort=e) for w, e in zip(waveforms, efforts)]
+    points = build_points(plays, replay_constants(profile), sweep_order, probe_order=probe_order)
+    if points.probe is None:
+        return None
+    if shift_rad:
+        points = points.shifted(shift_rad)
+    return probe_change(points.angle_rad, points.direction, points.effort, points.probe.angle_rad,
+                        points.probe.direction, points.probe.effort, top)
 
 
 def linear_gain(waveform: Waveform, orders: np.ndarray) -> np.ndarray:
