@@ -248,6 +248,49 @@ def test_orders_physics_does_not_predict_need_more_evidence_to_count_as_content_
     assert predicted > 1.25 * unpredicted
 
 
+def test_the_noise_level_a_sum_is_measured_against_errs_as_its_powers_do():
+    """The running mean of a halves' difference powers, summed over an octave (256-511, orders 66,
+    132 and 264 held out, noise rising with order) varies over 400 seeds as
+    :func:`running_sum_variance` says, within 20 %, and about as much as the octave's own powers:
+    the evidence an octave's sum needs counts both."""
+    from mavcal.analysis.broadband import (
+        excluded_orders,
+        running_noise,
+        running_sum_variance,
+    )
+
+    top = 1000
+    k = np.arange(top + 1)
+    excluded = excluded_orders(top, (66, 132, 264))
+    level = 1e-8 * (1 + (k / 300.0) ** 2)
+    weights = np.where((k >= 256) & (k < 512) & ~excluded, 1.0, 0.0)
+    sums = [float(np.sum(weights * running_noise(level * np.random.default_rng(seed).exponential(1.0, top + 1),
+                                                 excluded, mean=True)[0])) for seed in range(400)]
+    stated = running_sum_variance(level, excluded, weights)
+    assert np.var(sums) == pytest.approx(stated, rel=0.2)
+    assert stated == pytest.approx(float(np.sum(weights * level**2)), rel=0.3)
+
+
+def test_noise_alone_is_rarely_counted_beyond_its_stated_spread_as_content_left_out():
+    """Noise alone in both directions (1000 orders, all predicted, 100 seeds): the content the
+    predicted error counts as left out stands more than two of its own standard deviations above
+    zero on at most 3 seeds (measured: 1). Against the octaves' powers alone, without the error of
+    the noise level they are measured against, it did on 6."""
+    from mavcal.analysis.broadband import fit_broadband_halves
+
+    top = 1000
+    sigma = 1e-4
+
+    def beyond(seed: int) -> bool:
+        rng = np.random.default_rng(seed)
+        fw, bw = (sigma * (rng.standard_normal(top + 1) + 1j * rng.standard_normal(top + 1)) for _ in range(2))
+        fw[0] = bw[0] = 0.0
+        part = fit_broadband_halves(fw, bw, top, predicted=tuple(range(1, top + 1))).error_parts[1]
+        return part.mean_square > 2.0 * math.sqrt(part.variance)
+
+    assert sum(beyond(seed) for seed in range(100)) <= 3
+
+
 def test_an_octave_half_counted_is_uncertain_by_its_content_or_none():
     """An octave whose sum stands at its bar counts half its content; the variance it leaves is at
     least w (1 - w) s^2, the spread of a content that is there or not."""

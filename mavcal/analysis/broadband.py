@@ -162,7 +162,7 @@ def fit_broadband_halves(first: np.ndarray, second: np.ndarray, max_order: int, 
         signal_to = max(max_order / 2, tapers[best][1])
         measured = np.where(orders > signal_to, measured * ratio, measured)
     result = tapered(coeff, np.ones(coeff.size), measured, n_band, tapers[best], excluded, free, 0, 0, math.nan,
-                      math.nan, math.nan, predicted, signal_to)
+                      math.nan, math.nan, predicted, signal_to, running=True)
     if not free[1:max_order].any():
         # the selected orders fill the band: the halves' difference, fitted away at each of them,
         # measured no order's noise (it would read as none: every standard error 0, a 100 % reduction)
@@ -182,7 +182,7 @@ def excluded_orders(top: int, exclude) -> np.ndarray:
 
 
 def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, shared, cv_error, cv_none,
-            predicted=(), signal_to: float = math.inf) -> Broadband:
+            predicted=(), signal_to: float = math.inf, running: bool = False) -> Broadband:
     """The chosen taper applied to ``coeff`` (``frame``: the factor that puts them in the angle
     frame), with the expected error of the result against the truth.
 
@@ -192,7 +192,9 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
     joint24n22p hold: 0.57 % of the cogging RMS outside the selected orders, none of it predicted).
     Within a family each octave of orders counts by its own evidence (:func:`left_out_power`),
     the orders physics does not predict at a higher bar (UNPREDICTED_BAR).
-    Above ``signal_to`` no signal is counted (where the data say signal is sparse)."""
+    Above ``signal_to`` no signal is counted (where the data say signal is sparse). ``running``:
+    ``noise`` is :func:`running_noise`'s running mean of measured powers (the halves' difference),
+    whose own error each octave's evidence counts too (:func:`running_sum_variance`)."""
     k1, k2 = taper
     orders = np.arange(coeff.size)
     weight = taper_weights(orders, k1, k2) * ~excluded
@@ -209,8 +211,12 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
     spread = np.where(counted, (1.0 - weight) ** 2 * np.sqrt(noise**2 + 2.0 * content * noise), 0.0)
     prior = np.zeros(coeff.size, dtype=bool)
     prior[[k for k in predicted if k < coeff.size]] = True
-    left_out = [left_out_power(signal, null, spread, free & prior),
-                left_out_power(signal, null, spread, free & ~prior, bar=UNPREDICTED_BAR)]
+    estimate = None
+    if running:
+        def estimate(octave):
+            return running_sum_variance(noise, excluded, np.where(octave & counted, (1.0 - weight) ** 2, 0.0))
+    left_out = [left_out_power(signal, null, spread, free & prior, estimate=estimate),
+                left_out_power(signal, null, spread, free & ~prior, bar=UNPREDICTED_BAR, estimate=estimate)]
     # the kept orders' noise; its level is a mean of about n_band exponential powers (relative
     # standard error 1/sqrt(n_band)), shared by all of them
     kept = ErrorPart.orders((weight**2 * noise)[free] / 2.0)
@@ -232,7 +238,7 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
 
 
 def left_out_power(signal: np.ndarray, null: np.ndarray, spread: np.ndarray, mask: np.ndarray,
-                   bar: float = 1.0) -> ErrorPart:
+                   bar: float = 1.0, estimate=None) -> ErrorPart:
     """Mean square [effort unit^2] of the content a model leaves out at the ``mask`` orders,
     and its uncertainty: ``signal`` (each order's observed power less its noise, 2x the mean
     square) summed octave by octave (orders 2^j .. 2^(j+1) - 1), each octave's sum s weighted
@@ -247,16 +253,22 @@ def left_out_power(signal: np.ndarray, null: np.ndarray, spread: np.ndarray, mas
     uncertain: w sd^2 per octave, sd the sum's standard deviation with its content (``spread``),
     and w (1 - w) s^2, for the octave holds its content or none (a two-point mix, most uncertain
     where w is a half): an octave counted in full is uncertain by its sd, one counted as empty not
-    at all."""
+    at all. ``estimate``: where the noise is itself measured, the variance [power^2] of an octave's
+    sum of it (given the octave's mask), added to both: a sum of noise levels read from a few
+    hundred powers errs as much as the sum of the octave's own powers (joint24n22p sweeps, orders
+    256-511 outside the model, four recordings: the octave's power over its measured noise read
+    0.77-1.30 where its powers alone spread it by +-0.07-0.13; noise alone, 100 seeds: counted
+    beyond two of its stated standard deviations on 6 without this, on 1 with it)."""
     orders = np.arange(signal.size)
     total = variance = 0.0
     for low in 2 ** np.arange(int(math.log2(max(signal.size - 1, 1))) + 1):
         octave = mask & (orders >= low) & (orders < 2 * low)
         s = float(np.sum(signal[octave])) / 2.0
         if s > 0:
-            weight = s**2 / (s**2 + bar**2 * float(np.sum(null[octave] ** 2)) / 4.0)
+            level = estimate(octave) / 4.0 if estimate is not None else 0.0
+            weight = s**2 / (s**2 + bar**2 * (float(np.sum(null[octave] ** 2)) / 4.0 + level))
             total += weight * s
-            variance += weight * float(np.sum(spread[octave] ** 2)) / 4.0 + weight * (1.0 - weight) * s**2
+            variance += weight * (float(np.sum(spread[octave] ** 2)) / 4.0 + level) + weight * (1.0 - weight) * s**2
     return ErrorPart(total, variance)
 
 
@@ -282,22 +294,48 @@ def running_noise(power: np.ndarray, excluded: np.ndarray, mean: bool = False) -
     instead, what a sum of noise powers needs: where the noise level varies from order to order
     the median under-reads the mean (arm5208 sweeps: by 27 % in the top half of the band), and
     the cut keeps out the lines of real content (an exponential passes it once in 10^6)."""
-    top = power.size - 1
-    usable = ~excluded
-    usable[top] = False
-    orders = np.flatnonzero(usable)
-    half = _window(power.size) // 2
+    orders, lo, hi, span = _windows(excluded)
     noise = np.empty(power.size)
-    # an order whose window holds no usable order (all of them more than half a window below it)
-    # takes the nearest one, not the median of nothing (a calibrate of cm12n14p at 115200 baud)
-    lo = np.minimum(np.searchsorted(orders, np.arange(power.size) - half), max(orders.size - 1, 0))
-    hi = np.searchsorted(orders, np.arange(power.size) + half + 1)
     values = power[orders]
     for k in range(power.size):
-        window = values[lo[k] : max(hi[k], lo[k] + 1)] if orders.size else np.zeros(1)
+        window = values[lo[k] : hi[k]] if orders.size else np.zeros(1)
         median = np.median(window)
         noise[k] = np.mean(window[window <= LINE * median]) if mean and median > 0 else median / math.log(2.0)
-    return noise, 2 * half
+    return noise, span
+
+
+def _windows(excluded: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """The usable orders (not ``excluded``, below the top) and, per order 0..top, the index range
+    ``[lo, hi)`` into them of the window :func:`running_noise` takes its level from; and the
+    window's span in orders."""
+    size = excluded.size
+    usable = ~excluded
+    usable[size - 1] = False
+    orders = np.flatnonzero(usable)
+    half = _window(size) // 2
+    # an order whose window holds no usable order (all of them more than half a window below it)
+    # takes the nearest one, not the median of nothing (a calibrate of cm12n14p at 115200 baud)
+    lo = np.minimum(np.searchsorted(orders, np.arange(size) - half), max(orders.size - 1, 0))
+    hi = np.maximum(np.searchsorted(orders, np.arange(size) + half + 1), lo + 1)
+    return orders, lo, hi, 2 * half
+
+
+def running_sum_variance(noise: np.ndarray, excluded: np.ndarray, weights: np.ndarray) -> float:
+    """Variance [power^2] of ``sum_k weights_k noise_k`` where ``noise`` is the running mean
+    (:func:`running_noise`, ``mean=True``) of exponential powers of means ``noise`` at the usable
+    orders: each usable order's power enters every window that holds it, 1/len of each, so
+    nearby orders' levels share their errors, and an octave's sum of them is uncertain about as
+    much as the sum of its own powers (where the octave spans a window or more) or more."""
+    orders, lo, hi, _ = _windows(excluded)
+    if not orders.size:
+        return 0.0
+    share = np.zeros(orders.size + 1)
+    k = np.flatnonzero(weights)
+    per = weights[k] / (hi[k] - lo[k])
+    np.add.at(share, lo[k], per)
+    np.add.at(share, hi[k], -per)
+    share = np.cumsum(share[:-1])
+    return float(np.sum(share**2 * noise[orders] ** 2))
 
 
 def _window(size: int) -> int:
