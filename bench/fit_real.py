@@ -8,7 +8,10 @@ orders 1..200 and the same with per-order shrinkage (amplitude x max(0, 1 - 2 va
 and, with ``--baseline-mavcal PATH``, an earlier mavcal's ``fit`` + ``export-table`` (4096
 entries, as a user would). Beside them: the model's predicted remaining ripple and what the
 repeat shows (RMS difference to the repeat with the repeat's own noise taken out: half the
-variance of the difference of the two runs), both as a fraction of the cogging RMS.
+variance of the difference of the two runs), both as a fraction of the cogging RMS. Two columns
+bound what choosing better could reach, each chosen against the repeat itself: the best taper (the
+shape mavcal's broadband stage uses) and the best smooth per-order weights. Repeat errors print to
+four decimals: the issue's bars (<= 0.095) sit within a few ten-thousandths of them.
 
 Then a Markdown table per data set: the orders found, the residual, and a split-half check -- fit on
 half the points, predict the other half -- next to what a raw lookup map built from the same
@@ -162,6 +165,16 @@ def hindsight_error(train: np.ndarray, repeat: np.ndarray, half: int = 32) -> fl
     return repeat_error(np.fft.irfft(a * weight, train.size), repeat)
 
 
+def hindsight_taper_error(train: np.ndarray, repeat: np.ndarray) -> float:
+    """The repeat error of the best taper in hindsight (weight 1 to order k1, falling linearly to
+    0 at k2, the shape mavcal's broadband stage uses), k1 and k2 chosen against the repeat itself
+    on a grid of 5 and 10 orders: what choosing the taper better could reach at most."""
+    a = np.fft.rfft(train - train.mean())
+    k = np.arange(a.size)
+    return min(repeat_error(np.fft.irfft(a * np.clip((k2 - k) / (k2 - k1), 0, 1), train.size), repeat)
+               for k1 in range(40, 300, 5) for k2 in range(k1 + 10, 700, 10))
+
+
 def repeat_table(baseline: str | None) -> list[str]:
     """Fit one map (or every 8th or 16th point of it: 512 or 256 points, the latter too few to
     resolve 2 x LCM), predict the repeat: cm/cm1 (a repeat pair), and
@@ -169,7 +182,8 @@ def repeat_table(baseline: str | None) -> list[str]:
     odrive = REAL / "siteks-odrive"
     maps = {s: np.load(odrive / f"{s}.npy") for s in ("cm", "cm1", "cm0_raw_v2", "cm2_raw")}
     head = ["fit on -> predict", "points", "mavcal: repeat error", "raw map", "LS 1..200", "LS 1..200 shrunk",
-            *(["previous mavcal"] if baseline else []), "best smooth weights in hindsight", "mavcal / raw map",
+            *(["previous mavcal"] if baseline else []), "best taper in hindsight", "best smooth weights in hindsight",
+            "mavcal / raw map",
             "orders kept", "predicted remaining (95 %)", "repeat shows", "predicted / shown", "shown inside", "fit s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     pairs = [(a, b, every) for a, b in (("cm", "cm1"), ("cm1", "cm"), ("cm0_raw_v2", "cm2_raw"), ("cm2_raw", "cm0_raw_v2"))
@@ -191,8 +205,9 @@ def repeat_table(baseline: str | None) -> list[str]:
         top = min(200, train.size // 2 - 1)
         plain = repeat_error(fourier_prediction(train, n, top, False), repeat)
         shrunk = repeat_error(fourier_prediction(train, n, top, True), repeat)
-        old = [f"{repeat_error(baseline_prediction(baseline, odrive / f'{src}.npy', every, n), repeat):.3f}"] if baseline else []
-        floor = f"{hindsight_error(train_full, repeat):.3f}" if every == 1 else ""
+        old = [f"{repeat_error(baseline_prediction(baseline, odrive / f'{src}.npy', every, n), repeat):.4f}"] if baseline else []
+        floor = [f"{hindsight_taper_error(train_full, repeat):.4f}", f"{hindsight_error(train_full, repeat):.4f}"] \
+            if every == 1 else ["", ""]
         cog = model.quality["cogging_rms"]
         mse = float(np.var(repeat - model.evaluate(theta)))
         shown = math.sqrt(max(mse - np.var(train_full - repeat) / 2.0, 0.0)) / cog
@@ -200,7 +215,7 @@ def repeat_table(baseline: str | None) -> list[str]:
         lo, hi = (x / cog for x in model.quality["remaining_ripple_rms_interval"])
         name = f"{src}.npy{'' if every == 1 else f' every {every}th point'} -> {dst}.npy"
         lines.append("| " + " | ".join([
-            name, str(len(w)), f"**{ours:.3f}**", f"{raw:.3f}", f"{plain:.3f}", f"{shrunk:.3f}", *old, floor,
+            name, str(len(w)), f"**{ours:.4f}**", f"{raw:.4f}", f"{plain:.4f}", f"{shrunk:.4f}", *old, *floor,
             f"{ours / raw:.2f}", str(len(model.harmonics)), f"{predicted:.3f} ({lo:.3f}-{hi:.3f})", f"{shown:.3f}",
             f"{predicted / shown:.2f}", "yes" if lo <= shown <= hi else "no", f"{seconds:.2f}"]) + " |")
     return lines
