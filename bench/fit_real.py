@@ -178,7 +178,10 @@ def hindsight_taper_error(train: np.ndarray, repeat: np.ndarray) -> float:
 def repeat_table(baseline: str | None) -> list[str]:
     """Fit one map (or every 8th or 16th point of it: 512 or 256 points, the latter too few to
     resolve 2 x LCM), predict the repeat: cm/cm1 (a repeat pair), and
-    cm0_raw_v2/cm2_raw (two later, noisier maps of the same motor: a harder pair)."""
+    cm0_raw_v2/cm2_raw (two later, noisier maps: a harder pair, and no repeat by ``mavcal fit
+    --compare``'s verdict, "different: maps differ by 31% of the cogging RMS even after the best
+    shift", half of that power at orders 1-100, against "same motor, same frame", 6.8 %, for cm/cm1;
+    their "repeat shows" holds that change)."""
     odrive = REAL / "siteks-odrive"
     maps = {s: np.load(odrive / f"{s}.npy") for s in ("cm", "cm1", "cm0_raw_v2", "cm2_raw")}
     head = ["fit on -> predict", "points", "mavcal: repeat error", "raw map", "LS 1..200", "LS 1..200 shrunk",
