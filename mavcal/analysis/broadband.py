@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -238,7 +239,7 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
 
 
 def left_out_power(signal: np.ndarray, null: np.ndarray, spread: np.ndarray, mask: np.ndarray,
-                   bar: float = 1.0, estimate=None) -> ErrorPart:
+                   bar: float = 1.0, estimate: Callable[[np.ndarray], float] | None = None) -> ErrorPart:
     """Mean square [effort unit^2] of the content a model leaves out at the ``mask`` orders,
     and its uncertainty: ``signal`` (each order's observed power less its noise, 2x the mean
     square) summed octave by octave (orders 2^j .. 2^(j+1) - 1), each octave's sum s weighted
