@@ -163,7 +163,8 @@ def fit_broadband_halves(first: np.ndarray, second: np.ndarray, max_order: int, 
         signal_to = max(max_order / 2, tapers[best][1])
         measured = np.where(orders > signal_to, measured * ratio, measured)
     result = tapered(coeff, np.ones(coeff.size), measured, n_band, tapers[best], excluded, free, 0, 0, math.nan,
-                      math.nan, math.nan, predicted, signal_to, running=True)
+                      math.nan, math.nan, predicted, signal_to,
+                      lambda weights: running_sum_variance(measured, excluded, weights))
     if not free[1:max_order].any():
         # the selected orders fill the band: the halves' difference, fitted away at each of them,
         # measured no order's noise (it would read as none: every standard error 0, a 100 % reduction)
@@ -183,7 +184,8 @@ def excluded_orders(top: int, exclude) -> np.ndarray:
 
 
 def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, shared, cv_error, cv_none,
-            predicted=(), signal_to: float = math.inf, running: bool = False) -> Broadband:
+            predicted=(), signal_to: float = math.inf,
+            noise_sum_variance: Callable[[np.ndarray], float] | None = None) -> Broadband:
     """The chosen taper applied to ``coeff`` (``frame``: the factor that puts them in the angle
     frame), with the expected error of the result against the truth.
 
@@ -193,9 +195,10 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
     joint24n22p hold: 0.57 % of the cogging RMS outside the selected orders, none of it predicted).
     Within a family each octave of orders counts by its own evidence (:func:`left_out_power`),
     the orders physics does not predict at a higher bar (UNPREDICTED_BAR).
-    Above ``signal_to`` no signal is counted (where the data say signal is sparse). ``running``:
-    ``noise`` is :func:`running_noise`'s running mean of measured powers (the halves' difference),
-    whose own error each octave's evidence counts too (:func:`running_sum_variance`)."""
+    Above ``signal_to`` no signal is counted (where the data say signal is sparse).
+    ``noise_sum_variance``: where ``noise`` is itself measured, the variance [power^2] of
+    ``sum_k weights_k noise_k`` for given weights (:func:`running_sum_variance`), which each
+    octave's evidence counts too; None: the noise is taken as known."""
     k1, k2 = taper
     orders = np.arange(coeff.size)
     weight = taper_weights(orders, k1, k2) * ~excluded
@@ -213,9 +216,9 @@ def tapered(coeff, frame, noise, n_band, taper, excluded, free, cells, folds, sh
     prior = np.zeros(coeff.size, dtype=bool)
     prior[[k for k in predicted if k < coeff.size]] = True
     estimate = None
-    if running:
+    if noise_sum_variance is not None:
         def estimate(octave):
-            return running_sum_variance(noise, excluded, np.where(octave & counted, (1.0 - weight) ** 2, 0.0))
+            return noise_sum_variance(np.where(octave & counted, (1.0 - weight) ** 2, 0.0))
     left_out = [left_out_power(signal, null, spread, free & prior, estimate=estimate),
                 left_out_power(signal, null, spread, free & ~prior, bar=UNPREDICTED_BAR, estimate=estimate)]
     # the kept orders' noise; its level is a mean of about n_band exponential powers (relative
